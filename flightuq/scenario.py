@@ -1,0 +1,356 @@
+"""Scenario files: one TOML file holds everything a user may change about a task.
+
+The schema below is the single source of truth: loading, validation, `flightuq scenario check` and the
+README's key reference all read it. A bad file raises `ScenarioError` with one line naming the file, the
+key and what is allowed.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from flightuq.dynamics.aircraft import SUPPORTED_AIRCRAFT
+from flightuq.errors import ScenarioError
+from flightuq.resources import bundled_dir
+
+DEFAULT_SCENARIO = "paper"
+__all__ = ["DEFAULT_SCENARIO", "Scenario", "ScenarioError", "load_scenario", "parse_scenario"]
+
+
+# --------------------------------------------------------------------------------------------------
+# Typed result
+
+
+@dataclass(frozen=True)
+class Aircraft:
+    model: str
+    altitude_m: float
+    airspeed_mps: float
+    bank_limit_deg: float
+
+
+@dataclass(frozen=True)
+class Timing:
+    decision_interval_s: float
+    fdm_rate_hz: float
+    max_decisions: int
+
+
+@dataclass(frozen=True)
+class Start:
+    lat_deg: tuple[float, float]
+    lon_deg: tuple[float, float]
+    heading_deg: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Action:
+    max_heading_change_deg: float
+
+
+@dataclass(frozen=True)
+class Goal:
+    line: str  # "meridian" (constant longitude) or "parallel" (constant latitude)
+    at_deg: float
+    direction: str  # west/east for a meridian, north/south for a parallel
+
+    @property
+    def heading_deg(self) -> float:
+        """True heading that crosses the line in the goal direction."""
+        return {"north": 0.0, "east": 90.0, "south": 180.0, "west": -90.0}[self.direction]
+
+
+@dataclass(frozen=True)
+class Detector:
+    lat_deg: float
+    lon_deg: float
+    range_m: float
+
+
+@dataclass(frozen=True)
+class Reward:
+    heading_scale_deg: float
+    success_bonus: float
+    detection_penalty: float
+
+
+@dataclass(frozen=True)
+class Observation:
+    distance_scale_m: float
+
+
+@dataclass(frozen=True)
+class Kinematic:
+    turn_model: str  # "coordinated" (bank-limited rate after a lag) or "uniform" (paper)
+    turn_lag_s: float
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    aircraft: Aircraft
+    timing: Timing
+    start: Start
+    action: Action
+    goal: Goal
+    detectors: tuple[Detector, ...]
+    reward: Reward
+    observation: Observation
+    kinematic: Kinematic
+    source: str = field(default="<built-in>", compare=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Resolved scenario as plain TOML-able data (every key, defaults filled in)."""
+        out: dict[str, Any] = {"name": self.name, "description": self.description}
+        for section in _SECTIONS:
+            out[section] = {k: _plain(v) for k, v in vars(getattr(self, section)).items()}
+        out["detectors"] = [vars(d).copy() for d in self.detectors]
+        return out
+
+
+def _plain(v: Any) -> Any:
+    return list(v) if isinstance(v, tuple) else v
+
+
+# --------------------------------------------------------------------------------------------------
+# Schema: (key, kind, default, check, unit, doc). default=REQUIRED means the key must be present.
+
+REQUIRED = object()
+Check = Callable[[Any], str | None]  # returns what is allowed when the value is bad, else None
+
+
+def _range(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False) -> Check:
+    def check(v: Any) -> str | None:
+        values = v if isinstance(v, tuple) else (v,)
+        for x in values:
+            if lo is not None and (x <= lo if lo_open else x < lo):
+                break
+            if hi is not None and x > hi:
+                break
+        else:
+            return None
+        lo_s = "" if lo is None else (f"> {lo:g}" if lo_open else f">= {lo:g}")
+        hi_s = "" if hi is None else f"<= {hi:g}"
+        return " and ".join(s for s in (lo_s, hi_s) if s)
+
+    return check
+
+
+def _one_of(*allowed: str) -> Check:
+    return lambda v: None if v in allowed else "one of " + ", ".join(allowed)
+
+
+def _ordered(check: Check) -> Check:
+    def both(v: tuple[float, float]) -> str | None:
+        return check(v) or (None if v[0] <= v[1] else "[min, max] with min <= max")
+
+    return both
+
+
+@dataclass(frozen=True)
+class Key:
+    name: str
+    kind: str  # "float", "int", "str", "range" ([min, max] floats)
+    default: Any
+    check: Check | None
+    unit: str
+    doc: str
+
+
+_SCHEMA: dict[str, tuple[Key, ...]] = {
+    "aircraft": (
+        Key("model", "str", "c172p", _one_of(*SUPPORTED_AIRCRAFT), "", "JSBSim aircraft (JSBSim backend)"),
+        Key("altitude_m", "float", 1524.0, _range(100.0, 12000.0), "m", "altitude held (MSL)"),
+        Key("airspeed_mps", "float", 50.0, _range(0.0, 300.0, lo_open=True), "m/s", "true airspeed held"),
+        Key("bank_limit_deg", "float", 30.0, _range(5.0, 60.0), "deg", "autopilot bank limit"),
+    ),
+    "timing": (
+        Key("decision_interval_s", "float", 20.0, _range(0.0, 600.0, lo_open=True), "s", "time per decision"),
+        Key("fdm_rate_hz", "float", 120.0, _range(30.0, 1000.0), "Hz", "JSBSim integration rate"),
+        Key("max_decisions", "int", 800, _range(1, 1_000_000), "", "step limit (truncation)"),
+    ),
+    "start": (
+        Key("lat_deg", "range", (0.0, 0.0), _ordered(_range(-89.0, 89.0)), "deg", "start latitude, uniform"),
+        Key("lon_deg", "range", (3.0, 3.0), _ordered(_range(-180.0, 180.0)), "deg", "start longitude, uniform"),
+        Key("heading_deg", "range", (-180.0, 180.0), _ordered(_range(-180.0, 180.0)), "deg",
+            "start true heading, uniform"),
+    ),
+    "action": (
+        Key("max_heading_change_deg", "float", 20.0, _range(0.0, 180.0, lo_open=True), "deg",
+            "heading change for action ±1"),
+    ),
+    "goal": (
+        Key("line", "str", "meridian", _one_of("meridian", "parallel"), "", "goal line of constant lon / lat"),
+        Key("at_deg", "float", 0.0, _range(-180.0, 180.0), "deg", "longitude (meridian) or latitude (parallel)"),
+        Key("direction", "str", "west", _one_of("west", "east", "north", "south"), "",
+            "crossing direction (west/east for a meridian, north/south for a parallel)"),
+    ),
+    "reward": (
+        Key("heading_scale_deg", "float", 60.0, _range(0.0, None, lo_open=True), "deg",
+            "r = exp(-(h / scale)^2), h = heading off the goal direction"),
+        Key("success_bonus", "float", 100.0, _range(0.0, None), "", "added once when the goal is crossed"),
+        Key("detection_penalty", "float", 100.0, _range(0.0, None), "", "subtracted once on detection"),
+    ),
+    "observation": (
+        Key("distance_scale_m", "float", 100_000.0, _range(0.0, None, lo_open=True), "m",
+            "distances in the observation are divided by this"),
+    ),
+    "kinematic": (
+        Key("turn_model", "str", "coordinated", _one_of("coordinated", "uniform"), "",
+            "coordinated: bank-limited turn rate after a lag (matches JSBSim); uniform: the paper's "
+            "constant rate over the whole interval"),
+        Key("turn_lag_s", "float", 0.0, _range(0.0, None), "s", "delay before the turn starts (coordinated)"),
+    ),
+}
+_DETECTOR_SCHEMA: tuple[Key, ...] = (
+    Key("lat_deg", "float", REQUIRED, _range(-90.0, 90.0), "deg", "detector latitude"),
+    Key("lon_deg", "float", REQUIRED, _range(-180.0, 180.0), "deg", "detector longitude"),
+    Key("range_m", "float", 10_000.0, _range(0.0, None, lo_open=True), "m", "p_d = exp(-(d / range)^2)"),
+)
+_SECTIONS = tuple(_SCHEMA)
+_SECTION_TYPES = {
+    "aircraft": Aircraft, "timing": Timing, "start": Start, "action": Action, "goal": Goal,
+    "reward": Reward, "observation": Observation, "kinematic": Kinematic,
+}
+
+
+def schema() -> dict[str, tuple[Key, ...]]:
+    """Every section's keys, plus ``detectors`` (an array of tables), for documentation."""
+    return {**_SCHEMA, "detectors": _DETECTOR_SCHEMA}
+
+
+# --------------------------------------------------------------------------------------------------
+# Loading
+
+
+def bundled_scenarios() -> list[str]:
+    return sorted(p.stem for p in bundled_dir("scenarios").glob("*.toml"))
+
+
+def resolve_path(name_or_path: str | Path) -> Path:
+    """A bundled scenario name ("paper") or a path to a TOML file."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.parent != Path(".") or p.exists():
+        if not p.is_file():
+            raise ScenarioError(f"{p}: no such scenario file")
+        return p
+    bundled = bundled_dir("scenarios") / f"{name_or_path}.toml"
+    if not bundled.is_file():
+        raise ScenarioError(
+            f"{name_or_path}: unknown scenario; bundled ones are {', '.join(bundled_scenarios())} "
+            "(or give a path to a .toml file)"
+        )
+    return bundled
+
+
+def load_scenario(name_or_path: str | Path | Scenario = DEFAULT_SCENARIO) -> Scenario:
+    """Read and validate a scenario. Raises `ScenarioError` with a one-line message on bad input."""
+    if isinstance(name_or_path, Scenario):
+        return name_or_path
+    path = resolve_path(name_or_path)
+    try:
+        with path.open("rb") as f:
+            data = tomllib.load(f)
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{path}: not valid TOML ({e})") from None
+    except OSError as e:
+        raise ScenarioError(f"{path}: cannot read ({e.strerror})") from None
+    return parse_scenario(data, source=str(path), default_name=path.stem)
+
+
+def parse_scenario(data: dict[str, Any], *, source: str = "<dict>", default_name: str = "custom") -> Scenario:
+    """Validate already-parsed TOML data into a `Scenario`."""
+
+    def fail(key: str, allowed: str, value: Any = None, *, show_value: bool = True) -> None:
+        got = f" (got {value!r})" if show_value else ""
+        raise ScenarioError(f"{source}: key '{key}': {allowed}{got}")
+
+    top_keys = {"name", "description", "detectors", *_SECTIONS}
+    for k in data:
+        if k not in top_keys:
+            fail(k, "unknown key; allowed top-level keys are " + ", ".join(sorted(top_keys)), show_value=False)
+    name = data.get("name", default_name)
+    description = data.get("description", "")
+    for k, v in (("name", name), ("description", description)):
+        if not isinstance(v, str):
+            fail(k, "must be a string", v)
+
+    sections: dict[str, Any] = {}
+    for section, keys in _SCHEMA.items():
+        raw = data.get(section, {})
+        if not isinstance(raw, dict):
+            fail(section, "must be a table ([" + section + "])", raw)
+        sections[section] = _SECTION_TYPES[section](**_parse_table(raw, keys, section, fail))
+
+    raw_detectors = data.get("detectors")
+    if raw_detectors is None:
+        fail("detectors", "required: at least one [[detectors]] table", show_value=False)
+    if not isinstance(raw_detectors, list) or not all(isinstance(d, dict) for d in raw_detectors):
+        fail("detectors", "must be an array of tables ([[detectors]])", raw_detectors)
+    if not raw_detectors:
+        fail("detectors", "at least one detector is required", show_value=False)
+    detectors = tuple(
+        Detector(**_parse_table(d, _DETECTOR_SCHEMA, f"detectors[{i}]", fail)) for i, d in enumerate(raw_detectors)
+    )
+
+    goal: Goal = sections["goal"]
+    allowed_dirs = ("west", "east") if goal.line == "meridian" else ("north", "south")
+    if goal.direction not in allowed_dirs:
+        fail("goal.direction", f"for a {goal.line} goal line one of {', '.join(allowed_dirs)}", goal.direction)
+    if goal.line == "parallel" and abs(goal.at_deg) > 89.0:
+        fail("goal.at_deg", "a parallel goal line needs a latitude within ±89", goal.at_deg)
+    return Scenario(name=name, description=description, detectors=detectors, source=source, **sections)
+
+
+def _parse_table(raw: dict[str, Any], keys: tuple[Key, ...], prefix: str, fail: Callable[..., None]) -> dict:
+    known = {k.name: k for k in keys}
+    for k in raw:
+        if k not in known:
+            fail(f"{prefix}.{k}", "unknown key; allowed: " + ", ".join(known), show_value=False)
+    out: dict[str, Any] = {}
+    for key in keys:
+        full = f"{prefix}.{key.name}"
+        if key.name not in raw:
+            if key.default is REQUIRED:
+                fail(full, f"required ({key.doc})", show_value=False)
+            out[key.name] = key.default
+            continue
+        value = _coerce(raw[key.name], key, full, fail)
+        if key.check is not None and (allowed := key.check(value)) is not None:
+            fail(full, f"must be {allowed}" if not allowed.startswith("one of") else f"must be {allowed}", value)
+        out[key.name] = value
+    return out
+
+
+def _coerce(v: Any, key: Key, full: str, fail: Callable[..., None]) -> Any:
+    def number(x: Any, what: str) -> float:
+        if isinstance(x, bool) or not isinstance(x, int | float):
+            fail(full, f"must be {what}", x)
+        if not math.isfinite(x):
+            fail(full, "must be a finite number", x)
+        return float(x)
+
+    if key.kind == "float":
+        return number(v, "a number")
+    if key.kind == "int":
+        if isinstance(v, bool) or not isinstance(v, int):
+            fail(full, "must be an integer", v)
+        return int(v)
+    if key.kind == "str":
+        if not isinstance(v, str):
+            fail(full, "must be a string", v)
+        return v
+    if key.kind == "range":
+        if isinstance(v, int | float) and not isinstance(v, bool):
+            x = number(v, "a number or [min, max]")
+            return (x, x)
+        if not isinstance(v, list) or len(v) != 2:
+            fail(full, "must be a number or [min, max]", v)
+        return (number(v[0], "[min, max] numbers"), number(v[1], "[min, max] numbers"))
+    raise AssertionError(key.kind)
