@@ -177,34 +177,81 @@ _SCHEMA: dict[str, tuple[Key, ...]] = {
     ),
     "start": (
         Key("lat_deg", "range", (0.0, 0.0), _ordered(_range(-89.0, 89.0)), "deg", "start latitude, uniform"),
-        Key("lon_deg", "range", (3.0, 3.0), _ordered(_range(-180.0, 180.0)), "deg", "start longitude, uniform"),
-        Key("heading_deg", "range", (-180.0, 180.0), _ordered(_range(-180.0, 180.0)), "deg",
-            "start true heading, uniform"),
+        Key(
+            "lon_deg", "range", (3.0, 3.0), _ordered(_range(-180.0, 180.0)), "deg", "start longitude, uniform"
+        ),
+        Key(
+            "heading_deg",
+            "range",
+            (-180.0, 180.0),
+            _ordered(_range(-180.0, 180.0)),
+            "deg",
+            "start true heading, uniform",
+        ),
     ),
     "action": (
-        Key("max_heading_change_deg", "float", 20.0, _range(0.0, 180.0, lo_open=True), "deg",
-            "heading change for action ±1"),
+        Key(
+            "max_heading_change_deg",
+            "float",
+            20.0,
+            _range(0.0, 180.0, lo_open=True),
+            "deg",
+            "heading change for action ±1",
+        ),
     ),
     "goal": (
-        Key("line", "str", "meridian", _one_of("meridian", "parallel"), "", "goal line of constant lon / lat"),
-        Key("at_deg", "float", 0.0, _range(-180.0, 180.0), "deg", "longitude (meridian) or latitude (parallel)"),
-        Key("direction", "str", "west", _one_of("west", "east", "north", "south"), "",
-            "crossing direction (west/east for a meridian, north/south for a parallel)"),
+        Key(
+            "line", "str", "meridian", _one_of("meridian", "parallel"), "", "goal line of constant lon / lat"
+        ),
+        Key(
+            "at_deg",
+            "float",
+            0.0,
+            _range(-180.0, 180.0),
+            "deg",
+            "longitude (meridian) or latitude (parallel)",
+        ),
+        Key(
+            "direction",
+            "str",
+            "west",
+            _one_of("west", "east", "north", "south"),
+            "",
+            "crossing direction (west/east for a meridian, north/south for a parallel)",
+        ),
     ),
     "reward": (
-        Key("heading_scale_deg", "float", 60.0, _range(0.0, None, lo_open=True), "deg",
-            "r = exp(-(h / scale)^2), h = heading off the goal direction"),
+        Key(
+            "heading_scale_deg",
+            "float",
+            60.0,
+            _range(0.0, None, lo_open=True),
+            "deg",
+            "r = exp(-(h / scale)^2), h = heading off the goal direction",
+        ),
         Key("success_bonus", "float", 100.0, _range(0.0, None), "", "added once when the goal is crossed"),
         Key("detection_penalty", "float", 100.0, _range(0.0, None), "", "subtracted once on detection"),
     ),
     "observation": (
-        Key("distance_scale_m", "float", 100_000.0, _range(0.0, None, lo_open=True), "m",
-            "distances in the observation are divided by this"),
+        Key(
+            "distance_scale_m",
+            "float",
+            100_000.0,
+            _range(0.0, None, lo_open=True),
+            "m",
+            "distances in the observation are divided by this",
+        ),
     ),
     "kinematic": (
-        Key("turn_model", "str", "coordinated", _one_of("coordinated", "uniform"), "",
+        Key(
+            "turn_model",
+            "str",
+            "coordinated",
+            _one_of("coordinated", "uniform"),
+            "",
             "coordinated: bank-limited turn rate after a lag (matches JSBSim); uniform: the paper's "
-            "constant rate over the whole interval"),
+            "constant rate over the whole interval",
+        ),
         Key("turn_lag_s", "float", 0.0, _range(0.0, None), "s", "delay before the turn starts (coordinated)"),
     ),
 }
@@ -215,8 +262,14 @@ _DETECTOR_SCHEMA: tuple[Key, ...] = (
 )
 _SECTIONS = tuple(_SCHEMA)
 _SECTION_TYPES = {
-    "aircraft": Aircraft, "timing": Timing, "start": Start, "action": Action, "goal": Goal,
-    "reward": Reward, "observation": Observation, "kinematic": Kinematic,
+    "aircraft": Aircraft,
+    "timing": Timing,
+    "start": Start,
+    "action": Action,
+    "goal": Goal,
+    "reward": Reward,
+    "observation": Observation,
+    "kinematic": Kinematic,
 }
 
 
@@ -274,7 +327,9 @@ def parse_scenario(data: dict[str, Any], *, source: str = "<dict>", default_name
     top_keys = {"name", "description", "detectors", *_SECTIONS}
     for k in data:
         if k not in top_keys:
-            fail(k, "unknown key; allowed top-level keys are " + ", ".join(sorted(top_keys)), show_value=False)
+            fail(
+                k, "unknown key; allowed top-level keys are " + ", ".join(sorted(top_keys)), show_value=False
+            )
     name = data.get("name", default_name)
     description = data.get("description", "")
     for k, v in (("name", name), ("description", description)):
@@ -296,13 +351,16 @@ def parse_scenario(data: dict[str, Any], *, source: str = "<dict>", default_name
     if not raw_detectors:
         fail("detectors", "at least one detector is required", show_value=False)
     detectors = tuple(
-        Detector(**_parse_table(d, _DETECTOR_SCHEMA, f"detectors[{i}]", fail)) for i, d in enumerate(raw_detectors)
+        Detector(**_parse_table(d, _DETECTOR_SCHEMA, f"detectors[{i}]", fail))
+        for i, d in enumerate(raw_detectors)
     )
 
     goal: Goal = sections["goal"]
     allowed_dirs = ("west", "east") if goal.line == "meridian" else ("north", "south")
     if goal.direction not in allowed_dirs:
-        fail("goal.direction", f"for a {goal.line} goal line one of {', '.join(allowed_dirs)}", goal.direction)
+        fail(
+            "goal.direction", f"for a {goal.line} goal line one of {', '.join(allowed_dirs)}", goal.direction
+        )
     if goal.line == "parallel" and abs(goal.at_deg) > 89.0:
         fail("goal.at_deg", "a parallel goal line needs a latitude within ±89", goal.at_deg)
     return Scenario(name=name, description=description, detectors=detectors, source=source, **sections)
@@ -323,7 +381,11 @@ def _parse_table(raw: dict[str, Any], keys: tuple[Key, ...], prefix: str, fail: 
             continue
         value = _coerce(raw[key.name], key, full, fail)
         if key.check is not None and (allowed := key.check(value)) is not None:
-            fail(full, f"must be {allowed}" if not allowed.startswith("one of") else f"must be {allowed}", value)
+            fail(
+                full,
+                f"must be {allowed}" if not allowed.startswith("one of") else f"must be {allowed}",
+                value,
+            )
         out[key.name] = value
     return out
 

@@ -1,9 +1,13 @@
-"""Aircraft state shared by every dynamics backend and the task: arrays of shape (n,), one per aircraft."""
+"""Aircraft state shared by every dynamics backend and the task.
+
+Fields are numpy arrays of shape (n,) for n aircraft, or plain floats for a single aircraft (the single env's fast
+path); the task's formulas accept either (see `flightuq.numeric`).
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -15,26 +19,29 @@ class AircraftState:
     heading_deg is the true heading, clockwise from north, wrapped to [-180, 180).
     """
 
-    lat_deg: np.ndarray
-    lon_deg: np.ndarray
-    heading_deg: np.ndarray
-    altitude_m: np.ndarray
-    airspeed_mps: np.ndarray
-    bank_deg: np.ndarray
+    lat_deg: Any
+    lon_deg: Any
+    heading_deg: Any
+    altitude_m: Any
+    airspeed_mps: Any
+    bank_deg: Any
     # Per aircraft: None, or the reason the flight failed (JSBSim guards: "nan", "attitude", ...).
     failure: list[str | None] | None = None
 
     @property
     def n(self) -> int:
-        return self.lat_deg.shape[0]
+        return self.lat_deg.shape[0] if isinstance(self.lat_deg, np.ndarray) else 1
+
+    def scalar(self, name: str) -> float:
+        """Field `name` of the first (or only) aircraft as a float."""
+        v = getattr(self, name)
+        return float(v[0]) if isinstance(v, np.ndarray) else float(v)
 
     def take(self, idx: np.ndarray | slice | int) -> AircraftState:
         """The state of a subset of aircraft (a copy)."""
         sel = np.atleast_1d(np.arange(self.n)[idx])
         fail = None if self.failure is None else [self.failure[i] for i in sel]
-        return AircraftState(
-            *(np.array(getattr(self, f)[sel]) for f in _ARRAY_FIELDS), failure=fail
-        )
+        return AircraftState(*(np.array(getattr(self, f)[sel]) for f in _ARRAY_FIELDS), failure=fail)
 
     def put(self, idx: np.ndarray, other: AircraftState) -> None:
         """Overwrite aircraft `idx` with `other` (same length as idx), in place."""
@@ -53,11 +60,15 @@ class Dynamics(Protocol):
 
     n: int
 
-    def reset(self, lat_deg: np.ndarray, lon_deg: np.ndarray, heading_deg: np.ndarray,
-              seed: int | None = None) -> AircraftState:
-        """Place the aircraft (trimmed, at the scenario's altitude and airspeed) and return their state."""
+    def reset(
+        self, lat_deg: float, lon_deg: float, heading_deg: float, seed: int | None = None
+    ) -> AircraftState:
+        """Place the aircraft (trimmed, at the scenario's altitude and airspeed) and return its state.
+
+        Single-aircraft backends (what `HeadingEnv` drives) get floats and may return float or (1,)-array state.
+        """
         ...
 
-    def step(self, heading_change_deg: np.ndarray) -> AircraftState:
+    def step(self, heading_change_deg: float) -> AircraftState:
         """Command target heading = current heading + change, fly one decision interval, return the state."""
         ...

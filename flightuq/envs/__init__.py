@@ -1,0 +1,1 @@
+"""Gymnasium environments of flightuq (registered on `import flightuq`)."""

@@ -1,0 +1,109 @@
+"""The paper's simplified dynamics, vectorised over n aircraft: constant altitude and speed, a turn per decision.
+
+Within one decision of length T at speed V the aircraft flies a planar path made of
+  1. a straight leg of `turn_lag_s` (the roll-in before the heading starts to move),
+  2. a constant-rate arc that turns by the commanded change Δ, and
+  3. a straight leg at the new heading for the rest of the interval.
+`turn_model = "coordinated"` turns at the coordinated-turn rate ω = g·tan(bank_limit)/V (what the JSBSim
+autopilot flies, with the lag calibrated against it); `"uniform"` is the paper's model, the heading moving at the
+constant rate Δ/T over the whole interval with no lag. A turn that does not fit in the interval stops where time
+runs out. The path's chord is then flown as one WGS84 geodesic, and the heading on arrival is the geodesic's
+arrival azimuth plus the part of the turn the chord does not contain, so meridian convergence is accounted for.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from flightuq.dynamics.state import AircraftState
+from flightuq.geodesy import T, forward, wrap_deg
+from flightuq.numeric import namespace
+from flightuq.scenario import Scenario
+
+STANDARD_GRAVITY = 9.80665  # m/s²
+
+
+class KinematicModel:
+    """Pure propagation: state + heading change -> state one decision later (arrays, or floats for n = 1)."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        ac = scenario.aircraft
+        self.speed = ac.airspeed_mps
+        self.altitude = ac.altitude_m
+        self.interval = scenario.timing.decision_interval_s
+        self.uniform = scenario.kinematic.turn_model == "uniform"
+        self.lag = 0.0 if self.uniform else min(scenario.kinematic.turn_lag_s, self.interval)
+        self.bank_limit_deg = ac.bank_limit_deg
+        self.turn_rate_deg_s = math.degrees(
+            STANDARD_GRAVITY * math.tan(math.radians(ac.bank_limit_deg)) / self.speed
+        )
+
+    def initial_state(self, lat_deg: T, lon_deg: T, heading_deg: T) -> AircraftState:
+        """Level, unbanked, at the scenario's altitude and speed. Floats in give a float (single) state."""
+        if isinstance(lat_deg, np.ndarray):
+            lat = np.array(lat_deg, dtype=np.float64)
+            return AircraftState(
+                lat,
+                np.array(lon_deg, dtype=np.float64),
+                wrap_deg(np.array(heading_deg, np.float64)),
+                np.full_like(lat, self.altitude),
+                np.full_like(lat, self.speed),
+                np.zeros_like(lat),
+            )
+        return AircraftState(
+            float(lat_deg), float(lon_deg), wrap_deg(float(heading_deg)), self.altitude, self.speed, 0.0
+        )
+
+    def propagate(self, state: AircraftState, heading_change_deg: T) -> AircraftState:
+        xp = namespace(state.lat_deg)
+        change = heading_change_deg
+        v, total = self.speed, self.interval
+        if self.uniform:
+            turn_time = total + 0.0 * change
+            turned = change
+            bank = xp.degrees(xp.arctan(xp.radians(change / total) * v / STANDARD_GRAVITY))
+        else:
+            needed = xp.abs(change) / self.turn_rate_deg_s
+            turn_time = xp.minimum(needed, total - self.lag)
+            turned = xp.sign(change) * self.turn_rate_deg_s * turn_time
+            bank = xp.where(needed > turn_time, xp.sign(change) * self.bank_limit_deg, 0.0)
+        theta = xp.radians(turned)
+        arc = v * turn_time
+        # Arc displacement in the frame (along initial heading, to its right): s·sin θ/θ, s·(1-cos θ)/θ,
+        # written with sinc so θ = 0 needs no special case (1 - cos θ = 2 sin²(θ/2)).
+        half_sinc = xp.sinc(theta / (2.0 * xp.pi))
+        along = v * self.lag + arc * xp.sinc(theta / xp.pi)
+        right = arc * 0.5 * theta * half_sinc * half_sinc
+        straight = v * (total - self.lag - turn_time)
+        along = along + straight * xp.cos(theta)
+        right = right + straight * xp.sin(theta)
+        chord_turn = xp.degrees(xp.arctan2(right, along))
+        lat, lon, arrival_az = forward(
+            state.lat_deg, state.lon_deg, state.heading_deg + chord_turn, xp.hypot(along, right)
+        )
+        return AircraftState(
+            lat, lon, wrap_deg(arrival_az + (turned - chord_turn)), state.altitude_m, state.airspeed_mps, bank
+        )
+
+
+class KinematicDynamics:
+    """`Dynamics` backend over `KinematicModel` for one aircraft (float state: the single env's fast path)."""
+
+    n = 1
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.model = KinematicModel(scenario)
+        self.state: AircraftState | None = None
+
+    def reset(
+        self, lat_deg: float, lon_deg: float, heading_deg: float, seed: int | None = None
+    ) -> AircraftState:
+        self.state = self.model.initial_state(float(lat_deg), float(lon_deg), float(heading_deg))
+        return self.state
+
+    def step(self, heading_change_deg: float) -> AircraftState:
+        assert self.state is not None, "reset() before step()"
+        self.state = self.model.propagate(self.state, heading_change_deg)
+        return self.state

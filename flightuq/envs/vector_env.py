@@ -1,0 +1,136 @@
+"""`KinematicVectorEnv`: M aircraft stepped in one numpy call, a native `gymnasium.vector.VectorEnv`.
+
+Reached with `gymnasium.make_vec("flightuq/HeadingKinematic-v0", num_envs=M,
+vectorization_mode="vector_entry_point", scenario=...)`. Autoreset is next-step (gymnasium 1.x default): the
+step after an aircraft's episode ends resets it, returns its first observation with reward 0, and ignores its
+action. Sub-env i seeded with seed + i consumes exactly the random draws of `HeadingKinematicEnv` seeded so, so
+with the same seeds and actions both produce the same trajectories.
+
+Info holds arrays over aircraft (each key with its `_key` mask): `p_d`, `nearest_detector_m`, `detected`,
+`success`, `decision`, `lat_deg`, `lon_deg`, `heading_deg`, and `outcome` (names, masked to aircraft whose
+episode ended this step).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from flightuq.dynamics.kinematic import KinematicModel
+from flightuq.dynamics.state import AircraftState
+from flightuq.envs.heading_env import RESET_DRAWS, start_values
+from flightuq.envs.uniforms import UniformStreams
+from flightuq.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
+from flightuq.task.observation import observation_space
+from flightuq.task.task import OUTCOMES, RUNNING, Task
+
+_OUTCOME_NAMES = np.array(OUTCOMES, dtype=object)
+
+
+class KinematicVectorEnv(VectorEnv):
+    metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.NEXT_STEP}  # noqa: RUF012
+
+    def __init__(
+        self, num_envs: int, scenario: str | Scenario = DEFAULT_SCENARIO, render_mode: str | None = None
+    ) -> None:
+        self.scenario = load_scenario(scenario)
+        self.num_envs = num_envs
+        self.task = Task(self.scenario)
+        self.model = KinematicModel(self.scenario)
+        self.single_observation_space = observation_space(self.scenario)
+        self.single_action_space = gym.spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.render_mode = render_mode
+        self._all = np.arange(num_envs)
+        self._streams: UniformStreams | None = None
+        self._state: AircraftState | None = None
+        self._decisions = np.zeros(num_envs, dtype=np.int64)
+        self._autoreset = np.zeros(num_envs, dtype=bool)
+
+    @property
+    def state(self) -> AircraftState:
+        assert self._state is not None, "reset() first"
+        return self._state
+
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        if seed is None or isinstance(seed, int):
+            seeds = [None if seed is None else seed + i for i in range(self.num_envs)]
+        else:
+            if len(seed) != self.num_envs:
+                raise ValueError(f"reset(seed=...) needs {self.num_envs} seeds, got {len(seed)}")
+            seeds = list(seed)
+        if self._streams is None or any(s is not None for s in seeds):
+            self._streams = UniformStreams([seeding.np_random(s)[0] for s in seeds])
+        self._state = self._start(self._all)
+        self._decisions[:] = 0
+        self._autoreset[:] = False
+        obs, p_d, nearest = self.task.start(self._state)
+        return obs, self._info(p_d, nearest, None)
+
+    def _start(self, idx: np.ndarray) -> AircraftState:
+        assert self._streams is not None
+        start = start_values(self.scenario, self._streams.take(idx, RESET_DRAWS)[:, :3])
+        return self.model.initial_state(start[:, 0], start[:, 1], start[:, 2])
+
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        assert self._streams is not None and self._state is not None, "reset() first"
+        change = self.task.heading_change_deg(
+            np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1)[:, 0]
+        )
+        state = self.model.propagate(self._state, change)
+        self._decisions += 1
+        uniforms = np.ones(self.num_envs)  # aircraft being reset draw nothing for detection
+        restarting = np.flatnonzero(self._autoreset)
+        if restarting.size:
+            active = np.flatnonzero(~self._autoreset)
+            state.put(restarting, self._start(restarting))
+            self._decisions[restarting] = 0
+            uniforms[active] = self._streams.take(active)[:, 0]
+        else:
+            uniforms = self._streams.take(self._all)[:, 0]
+        self._state = state
+        result = self.task.evaluate(state, self._decisions, uniforms)
+        if restarting.size:
+            result.reward[restarting] = 0.0
+            result.terminated[restarting] = False
+            result.truncated[restarting] = False
+            result.outcome[restarting] = RUNNING
+            result.context.detected[restarting] = False
+            result.context.success[restarting] = False
+        self._autoreset = result.terminated | result.truncated
+        ctx = result.context
+        info = self._info(ctx.p_d, ctx.geometry.nearest_detector_m, result)
+        return result.observation, result.reward, result.terminated, result.truncated, info
+
+    def _info(self, p_d: np.ndarray, nearest: np.ndarray, result: Any) -> dict[str, Any]:
+        s = self._state
+        assert s is not None
+        n = self.num_envs
+        info: dict[str, Any] = {
+            "p_d": p_d,
+            "nearest_detector_m": nearest,
+            "detected": np.zeros(n, bool) if result is None else result.context.detected,
+            "success": np.zeros(n, bool) if result is None else result.context.success,
+            "decision": self._decisions.copy(),
+            "lat_deg": s.lat_deg,
+            "lon_deg": s.lon_deg,
+            "heading_deg": s.heading_deg,
+        }
+        mask = np.ones(n, dtype=bool)
+        for key in list(info):
+            info["_" + key] = mask
+        if result is not None:
+            ended = result.outcome != RUNNING
+            info["outcome"] = np.where(ended, _OUTCOME_NAMES[result.outcome], None)
+            info["_outcome"] = ended
+        return info

@@ -1,0 +1,82 @@
+"""One implementation of the task's formulas for numpy arrays and for plain floats.
+
+The vector env steps thousands of aircraft through numpy; the single env steps one, where numpy's per-call
+overhead on 1-element arrays would cost ~10x the arithmetic. The kernels are written once against a small
+"array namespace" `xp`: `numpy` itself, or `ScalarOps` below, which provides the same functions for Python
+floats with `math` (mirroring numpy's formulas, e.g. `sinc`, so both paths give the same numbers).
+"""
+
+from __future__ import annotations
+
+import math
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+
+class ScalarOps:
+    """The subset of numpy the kernels use, for Python floats.
+
+    `math` where it returns numpy's bits exactly (sin, cos, atan2, sqrt: checked on 1e5 random arguments);
+    numpy's scalar ufunc where libm and numpy's SIMD kernels differ in the last bit (exp, tan, atan, hypot), so
+    a single env and a vector env produce bit-identical trajectories.
+    """
+
+    pi = math.pi
+    sin = staticmethod(math.sin)
+    cos = staticmethod(math.cos)
+    sqrt = staticmethod(math.sqrt)
+    arctan2 = staticmethod(math.atan2)
+
+    @staticmethod
+    def exp(x: float) -> float:
+        return float(np.exp(x))
+
+    @staticmethod
+    def tan(x: float) -> float:
+        return float(np.tan(x))
+
+    @staticmethod
+    def arctan(x: float) -> float:
+        return float(np.arctan(x))
+
+    @staticmethod
+    def hypot(x: float, y: float) -> float:
+        return float(np.hypot(x, y))
+
+    radians = staticmethod(math.radians)
+    degrees = staticmethod(math.degrees)
+    abs = staticmethod(abs)
+    minimum = staticmethod(min)
+    maximum = staticmethod(max)
+
+    @staticmethod
+    def logical_and(a: bool, b: bool) -> bool:
+        return bool(a and b)
+
+    @staticmethod
+    def logical_or(a: bool, b: bool) -> bool:
+        return bool(a or b)
+
+    @staticmethod
+    def logical_not(a: bool) -> bool:
+        return not a
+
+    @staticmethod
+    def sign(x: float) -> float:
+        return (x > 0.0) - (x < 0.0)
+
+    @staticmethod
+    def where(cond: bool, a: Any, b: Any) -> Any:
+        return a if cond else b
+
+    @staticmethod
+    def sinc(x: float) -> float:
+        y = math.pi * (1.0e-20 if x == 0.0 else x)  # numpy.sinc's own formula
+        return math.sin(y) / y
+
+
+def namespace(x: Any) -> ModuleType | type[ScalarOps]:
+    """`numpy` for arrays, `ScalarOps` for Python floats."""
+    return np if isinstance(x, np.ndarray) else ScalarOps

@@ -1,0 +1,86 @@
+"""The observation: a pure, vectorised function of (lat, lon, heading) and the scenario.
+
+Because it needs no episode, tools evaluate policies and critics on lat/lon/heading grids directly (the
+uncertainty fields do exactly that).
+
+| index        | name                      | unit | normalisation                                   |
+|--------------|---------------------------|------|-------------------------------------------------|
+| 0            | sin(heading)              | -    | heading true, clockwise from north              |
+| 1            | cos(heading)              | -    |                                                 |
+| 2            | goal distance             | m    | / distance_scale_m; > 0 before the line, < 0 past it |
+| 3            | sin(goal dir - heading)   | -    | goal dir = heading that crosses the line        |
+| 4            | cos(goal dir - heading)   | -    |                                                 |
+| 5 + 3j       | detector j distance       | m    | / distance_scale_m (geodesic)                   |
+| 6 + 3j       | sin(bearing_j - heading)  | -    | bearing_j = azimuth to detector j               |
+| 7 + 3j       | cos(bearing_j - heading)  | -    |                                                 |
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from flightuq.numeric import namespace
+from flightuq.scenario import Scenario
+from flightuq.task.geometry import Geometry, GeometryModel
+
+_PER_DETECTOR = ("distance", "sin_bearing", "cos_bearing")
+
+
+def observation_names(scenario: Scenario) -> list[str]:
+    names = ["sin_heading", "cos_heading", "goal_distance", "sin_goal_bearing", "cos_goal_bearing"]
+    for j in range(len(scenario.detectors)):
+        names += [f"detector{j}_{n}" for n in _PER_DETECTOR]
+    return names
+
+
+# No two points on WGS84 are further apart than half the equator (20 037.5 km), along a parallel or a geodesic.
+MAX_DISTANCE_M = 20_040_000.0
+
+
+def observation_space(scenario: Scenario) -> spaces.Box:
+    names = observation_names(scenario)
+    d_max = MAX_DISTANCE_M / scenario.observation.distance_scale_m
+    high = np.array([d_max if n.endswith("distance") else 1.0 for n in names], dtype=np.float32)
+    low = np.array(
+        [
+            0.0 if n.startswith("detector") and n.endswith("_distance") else -h
+            for n, h in zip(names, high, strict=True)
+        ],
+        dtype=np.float32,
+    )
+    return spaces.Box(low=low, high=high, dtype=np.float32)
+
+
+class Observer:
+    """Builds observations for a scenario; `observe` for positions, `from_geometry` when geometry is at hand."""
+
+    def __init__(self, scenario: Scenario, geometry: GeometryModel | None = None) -> None:
+        self.geometry = geometry or GeometryModel(scenario)
+        self._goal_heading = scenario.goal.heading_deg
+        self._scale = scenario.observation.distance_scale_m
+        self.size = 5 + 3 * len(scenario.detectors)
+
+    def observe(self, lat_deg: Any, lon_deg: Any, heading_deg: Any) -> np.ndarray:
+        """Observations of shape (n, size), float32, for aircraft at the given positions and headings."""
+        lat, lon, hdg = np.broadcast_arrays(
+            *(np.atleast_1d(np.asarray(x, np.float64)) for x in (lat_deg, lon_deg, heading_deg))
+        )
+        return self.from_geometry(self.geometry.measure(lat.ravel(), lon.ravel()), hdg.ravel())
+
+    def from_geometry(self, geometry: Geometry, heading_deg: Any) -> np.ndarray:
+        """(n, size) float32 for array geometry, or (size,) for a single aircraft's float geometry."""
+        xp = namespace(heading_deg)
+        h = xp.radians(heading_deg)
+        g = xp.radians(self._goal_heading) - h
+        columns = [xp.sin(h), xp.cos(h), geometry.goal_distance_m / self._scale, xp.sin(g), xp.cos(g)]
+        for distance, bearing in zip(
+            geometry.detector_distance_m, geometry.detector_bearing_deg, strict=True
+        ):
+            rel = xp.radians(bearing) - h
+            columns += [distance / self._scale, xp.sin(rel), xp.cos(rel)]
+        if xp is np:
+            return np.stack(columns, axis=1).astype(np.float32)
+        return np.array(columns, dtype=np.float32)

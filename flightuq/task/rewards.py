@@ -1,0 +1,56 @@
+"""Reward terms. The task's reward is the sum of its terms; each is a small callable with a name.
+
+Terms read a `DecisionContext` whose fields are arrays (many aircraft) or floats and bools (one aircraft).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+from flightuq.geodesy import wrap_deg
+from flightuq.numeric import namespace
+from flightuq.task.context import DecisionContext
+
+
+class RewardTerm(Protocol):
+    name: str
+
+    def __call__(self, ctx: DecisionContext) -> Any: ...
+
+
+class HeadingReward:
+    """The paper's per-decision reward r = exp(-(h / scale)^2), h = heading off the goal direction (deg)."""
+
+    name = "heading"
+
+    def __init__(self, goal_heading_deg: float, scale_deg: float) -> None:
+        self.goal_heading_deg = goal_heading_deg
+        self.scale_deg = scale_deg
+
+    def __call__(self, ctx: DecisionContext) -> Any:
+        h = wrap_deg(ctx.state.heading_deg - self.goal_heading_deg) / self.scale_deg
+        return namespace(h).exp(-(h * h))
+
+
+class SuccessBonus:
+    """Paid once, on the decision that crosses the goal line."""
+
+    name = "success_bonus"
+
+    def __init__(self, bonus: float) -> None:
+        self.bonus = bonus
+
+    def __call__(self, ctx: DecisionContext) -> Any:
+        return ctx.success * self.bonus
+
+
+class DetectionPenalty:
+    """Charged once, on the decision the aircraft is detected."""
+
+    name = "detection_penalty"
+
+    def __init__(self, penalty: float) -> None:
+        self.penalty = penalty
+
+    def __call__(self, ctx: DecisionContext) -> Any:
+        return ctx.detected * -self.penalty

@@ -1,0 +1,142 @@
+"""Scenario files: bundled ones load by name, and every kind of bad file gets its one-line message."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from flightuq.errors import ScenarioError
+from flightuq.scenario import load_scenario, parse_scenario, schema
+
+PAPER = Path(__file__).resolve().parents[1] / "scenarios" / "paper.toml"
+
+
+def test_paper_scenario_is_the_papers_task():
+    s = load_scenario("paper")
+    assert (s.start.lat_deg, s.start.lon_deg, s.start.heading_deg) == (
+        (0.0, 0.0),
+        (3.0, 3.0),
+        (-180.0, 180.0),
+    )
+    assert [(d.lat_deg, d.lon_deg, d.range_m) for d in s.detectors] == [(0.0, 1.5, 10_000.0)]
+    assert (s.goal.line, s.goal.at_deg, s.goal.direction, s.goal.heading_deg) == (
+        "meridian",
+        0.0,
+        "west",
+        -90.0,
+    )
+    assert s.action.max_heading_change_deg == 20.0
+    assert s.reward.heading_scale_deg == 60.0
+    assert s.reward.success_bonus > 0 and s.reward.detection_penalty > 0
+    strict = load_scenario("paper-strict")
+    assert strict.reward.success_bonus == 0.0 and strict.reward.detection_penalty == 0.0
+
+
+def test_paper_defaults_are_flyable():
+    """A 20° change fits in one decision at the bank limit, and a straight westward flight is 100-400 decisions."""
+    s = load_scenario("paper")
+    turn_rate = math.degrees(
+        9.80665 * math.tan(math.radians(s.aircraft.bank_limit_deg)) / s.aircraft.airspeed_mps
+    )
+    assert s.kinematic.turn_lag_s + s.action.max_heading_change_deg / turn_rate < s.timing.decision_interval_s
+    decisions = 333_958.5 / (s.aircraft.airspeed_mps * s.timing.decision_interval_s)
+    assert 100 <= decisions <= 400 < s.timing.max_decisions
+
+
+def test_path_and_name_give_the_same_scenario():
+    assert load_scenario(PAPER) == load_scenario("paper")
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    return p
+
+
+DET = "\n[[detectors]]\nlat_deg = 0.0\nlon_deg = 1.5\n"
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (
+            "[aircraft]\nwingspan = 3" + DET,
+            "key 'aircraft.wingspan': unknown key; allowed: model, altitude_m",
+        ),
+        (
+            "[aircraft]\nairspeed_mps = 'fast'" + DET,
+            "key 'aircraft.airspeed_mps': must be a number (got 'fast')",
+        ),
+        (
+            "[aircraft]\nairspeed_mps = -5.0" + DET,
+            "key 'aircraft.airspeed_mps': must be > 0 and <= 300 (got -5.0)",
+        ),
+        (
+            "[aircraft]\nairspeed_mps = nan" + DET,
+            "key 'aircraft.airspeed_mps': must be a finite number (got nan)",
+        ),
+        ("[aircraft]\nmodel = 'spitfire'" + DET, "key 'aircraft.model': must be one of c172p"),
+        ("[start]\nlat_deg = 95.0" + DET, "key 'start.lat_deg': must be >= -89 and <= 89 (got (95.0, 95.0))"),
+        (
+            "[start]\nheading_deg = [10.0, -10.0]" + DET,
+            "key 'start.heading_deg': must be [min, max] with min <= max",
+        ),
+        ("[timing]\nmax_decisions = 1.5" + DET, "key 'timing.max_decisions': must be an integer (got 1.5)"),
+        ("detectors = []", "key 'detectors': at least one detector is required"),
+        ("name = 'x'", "key 'detectors': required: at least one [[detectors]] table"),
+        ("[[detectors]]\nlat_deg = 0.0", "key 'detectors[0].lon_deg': required (detector longitude)"),
+        (
+            "[goal]\nline = 'meridian'\ndirection = 'north'" + DET,
+            "key 'goal.direction': for a meridian goal line one of west, east (got 'north')",
+        ),
+        ("speed = 3" + DET, "key 'speed': unknown key; allowed top-level keys are"),
+        ("[aircraft\nmodel = 'c172p'", "not valid TOML"),
+    ],
+)
+def test_bad_files_name_file_key_and_allowed(tmp_path, text, message):
+    path = _write(tmp_path, text)
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(path)
+    line = str(e.value)
+    assert line.startswith(str(path) + ": ")
+    assert message in line
+    assert "\n" not in line
+
+
+def test_missing_file_and_unknown_name():
+    with pytest.raises(ScenarioError, match=r"nope\.toml: no such scenario file"):
+        load_scenario("nope.toml")
+    with pytest.raises(
+        ScenarioError, match=r"^no-such-name: unknown scenario; bundled ones are paper, "
+    ) as e:
+        load_scenario("no-such-name")
+    assert "paper-strict" in str(e.value)
+
+
+def test_schema_defaults_validate_and_cover_every_field():
+    s = parse_scenario({"detectors": [{"lat_deg": 0.0, "lon_deg": 1.5}]})
+    resolved = s.to_dict()
+    for section, keys in schema().items():
+        if section == "detectors":
+            assert set(resolved["detectors"][0]) == {k.name for k in keys}
+        else:
+            assert set(resolved[section]) == {k.name for k in keys}
+
+
+def test_cli_check_prints_resolved_scenario_and_exits_2_on_bad_file(tmp_path):
+    ok = subprocess.run(
+        [sys.executable, "-m", "flightuq.cli", "scenario", "check", "paper"], capture_output=True, text=True
+    )
+    assert ok.returncode == 0, ok.stderr
+    assert "[aircraft]" in ok.stdout and 'model = "c172p"' in ok.stdout
+    bad = _write(tmp_path, "[aircraft]\nairspeed_mps = -5.0" + DET)
+    out = subprocess.run(
+        [sys.executable, "-m", "flightuq.cli", "scenario", "check", str(bad)], capture_output=True, text=True
+    )
+    assert out.returncode == 2
+    assert out.stderr.strip().count("\n") == 0
+    assert "aircraft.airspeed_mps" in out.stderr and "Traceback" not in out.stderr
