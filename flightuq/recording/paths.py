@@ -1,0 +1,79 @@
+"""Entity paths of flightuq recordings: the recorder writes them, the blueprints lay them out and
+`readback` finds them. Per-episode entities end in an episode key ("ep0003", or "kinematic/ep0003" in
+compare runs) so one view shows every episode of a run as its own line."""
+
+from __future__ import annotations
+
+MAP = "/map"  # GeoPoints / GeoLineStrings (lat, lon)
+LOCAL = "/local"  # 2D view origin; LOCAL_ENU holds (east_m, north_m) and is flipped so north is up
+LOCAL_ENU = "/local/enu"
+SERIES = "/series"  # SERIES/<quantity>/<episode key>
+CONTROLLER = "/controller"  # CONTROLLER/<episode key>: StateChange
+EVENTS = "/events"  # EVENTS/<episode key>: TextLog (+ the event's values as extra components)
+FIELDS = "/fields"  # FIELDS/<name>: the field as an image, north up
+TRAIN = "/train"  # TRAIN/<group>/<metric>
+DIVERGENCE = "/series/divergence_m"
+
+# Flight quantities (EpisodeTrace attribute -> series name) in the order the views list them.
+FLIGHT_SERIES = {
+    "u_e": "u_e", "u_a": "u_a", "u_e_norm": "u_e_norm", "u_a_norm": "u_a_norm", "threshold": "threshold",
+    "p_d": "p_d", "reward": "reward", "heading_deg": "heading_deg", "altitude_m": "altitude_m",
+    "airspeed_mps": "airspeed_mps",
+}
+
+# Training metrics are grouped into views by name.
+TRAIN_GROUPS = {
+    "u_e": "uncertainty", "u_a": "uncertainty", "lambda_e": "uncertainty",
+    "alpha": "alpha", "success_rate": "success", "steps_per_s": "throughput",
+}
+
+
+def episode_key(index: int, label: str | None = None) -> str:
+    key = f"ep{index:04d}"
+    return f"{label}/{key}" if label else key
+
+
+def train_group(metric: str) -> str:
+    if metric in TRAIN_GROUPS:
+        return TRAIN_GROUPS[metric]
+    return "loss" if "loss" in metric else "other"
+
+
+def map_track(key: str) -> str:
+    return f"{MAP}/tracks/{key}"
+
+
+def map_aircraft(key: str) -> str:
+    return f"{MAP}/aircraft/{key}"
+
+
+def local_track(key: str) -> str:
+    return f"{LOCAL_ENU}/tracks/{key}"
+
+
+def local_aircraft(key: str) -> str:
+    return f"{LOCAL_ENU}/aircraft/{key}"
+
+
+def series(quantity: str, key: str) -> str:
+    return f"{SERIES}/{quantity}/{key}"
+
+
+def controller(key: str) -> str:
+    return f"{CONTROLLER}/{key}"
+
+
+def events(key: str) -> str:
+    return f"{EVENTS}/{key}"
+
+
+def field_image(name: str) -> str:
+    return f"{FIELDS}/{name}"
+
+
+def field_points(name: str) -> str:
+    return f"{MAP}/fields/{name}"
+
+
+def train_metric(metric: str) -> str:
+    return f"{TRAIN}/{train_group(metric)}/{metric}"

@@ -1,0 +1,285 @@
+"""Recordings read back with rerun.chunk.RrdReader (via flightuq.recording.readback) and `rerun rrd verify`."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyproj
+import pytest
+
+from flightuq.errors import ConfigError
+from flightuq.recording import (
+    CompareRecorder,
+    EpisodeTrace,
+    FlightRecorder,
+    SwitchEvent,
+    TrainingRecorder,
+    check_connect_url,
+    colors,
+    partial_path,
+)
+from flightuq.recording.geometry import LocalFrame
+from flightuq.recording.readback import Recording, has_footer, verify
+from flightuq.recording.synthetic import synthetic_episode, synthetic_field
+from flightuq.scenario import load_scenario
+
+GEOD = pyproj.Geod(ellps="WGS84")
+STEP_COLUMNS = ("step", "sim_time_s", "lat_deg", "lon_deg", "heading_deg", "altitude_m", "airspeed_mps",
+                "p_d", "reward", "mode", "u_e", "u_a", "u_e_norm", "u_a_norm", "threshold")
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario("paper")
+
+
+@pytest.fixture(scope="module")
+def trace(scenario):
+    tr = synthetic_episode(scenario, 180, seed=3)
+    assert len(tr.switch_events()) >= 3  # the seed must give a few controller switches to check
+    return tr
+
+
+def rows_of(trace: EpisodeTrace) -> list[dict]:
+    return [{k: getattr(trace, k)[i].item() for k in STEP_COLUMNS} for i in range(len(trace))]
+
+
+def assert_verifies(path):
+    ok, output = verify(path)
+    assert ok, output
+
+
+def test_episode_track_series_and_state_read_back(tmp_path, scenario, trace):
+    path = tmp_path / "episodes.rrd"
+    with FlightRecorder(path, recording_id="run-a", scenario=scenario, map_track_every=40) as rec:
+        key = rec.log_episode(2, trace)
+    assert key == "ep0002"
+    assert path.exists() and not partial_path(path).exists() and has_footer(path)
+    assert_verifies(path)
+
+    r = Recording(path)
+    assert r.recording_id == "run-a" and r.application_id == "flightuq"
+    steps, points = r.points("/map/aircraft/ep0002")
+    np.testing.assert_array_equal(steps, trace.step)
+    np.testing.assert_array_equal(np.vstack(points), np.c_[trace.lat_deg, trace.lon_deg])
+    _, colors_logged = r.rows("/map/aircraft/ep0002", "GeoPoints:colors")
+    green = np.uint32(int.from_bytes(bytes(colors.CONTROLLER_COLORS["policy"]), "big"))
+    assert [c[0] == green for c in colors_logged] == list(trace.mode == "policy")
+
+    # Simulated time is a duration timeline in seconds.
+    sim_t, u_e = r.scalars("/series/u_e/ep0002", timeline="sim_time")
+    np.testing.assert_allclose(sim_t, trace.sim_time_s)
+    np.testing.assert_array_equal(u_e, trace.u_e)
+    for quantity in ("u_a", "u_e_norm", "u_a_norm", "threshold", "p_d", "reward", "heading_deg",
+                     "altitude_m", "airspeed_mps"):
+        _, values = r.scalars(f"/series/{quantity}/ep0002")
+        np.testing.assert_array_equal(values, getattr(trace, quantity), err_msg=quantity)
+
+    # Local metres: the same positions projected around the start; the last map track is the whole flight.
+    frame = LocalFrame(0.0, 3.0)
+    _, local = r.points("/local/enu/aircraft/ep0002", "Points2D:positions")
+    np.testing.assert_allclose(np.vstack(local), frame.to_local(trace.lat_deg, trace.lon_deg), atol=0.05)
+    track_steps, tracks = r.strips("/map/tracks/ep0002")
+    assert track_steps[-1] == trace.step[-1]
+    assert list(track_steps[:-1]) == [40, 80, 120, 160]
+    final = tracks[-1]
+    joined = np.vstack([final[0]] + [s[1:] for s in final[1:]])  # strips share their joining points
+    np.testing.assert_array_equal(joined, np.c_[trace.lat_deg, trace.lon_deg])
+    assert len(final) == len(trace.switch_events()) + 1
+
+    # Controller state timeline: one row per change, coloured lanes configured.
+    state_steps, states = r.rows("/controller/ep0002", "StateChange:state")
+    changes = [0] + [e.step for e in trace.switch_events()]
+    assert list(state_steps) == changes
+    assert [s[0] for s in states] == [str(trace.mode[i]) for i in changes]
+    _, config = r.rows("/controller/ep0002", "StateConfiguration:values", timeline=None)
+    assert set(config[-1]) >= {"policy", "heuristic"}
+
+
+def test_local_frame_is_east_north_metres():
+    frame = LocalFrame(10.0, 20.0)
+    lon_e, lat_e, _ = GEOD.fwd(20.0, 10.0, 90.0, 25_000.0)
+    lon_n, lat_n, _ = GEOD.fwd(20.0, 10.0, 0.0, 40_000.0)
+    np.testing.assert_allclose(frame.to_local([lat_e, lat_n], [lon_e, lon_n]), [[25_000, 0], [0, 40_000]],
+                               atol=1e-3)
+    np.testing.assert_allclose(frame.to_geo([25_000.0], [0.0]), [[lat_e, lon_e]], atol=1e-9)
+
+
+def test_switch_events_passed_in_are_logged_with_their_values(tmp_path, scenario, trace):
+    events = [SwitchEvent(5, 100.0, "policy", "heuristic", {"u_e": 0.91, "threshold": 0.6}),
+              SwitchEvent(42, 840.0, "heuristic", "policy", {"u_e": 0.12, "threshold": 0.6})]
+    explicit = EpisodeTrace(**{k: getattr(trace, k) for k in STEP_COLUMNS}, outcome="detected",
+                            switches=events)
+    path = tmp_path / "switches.rrd"
+    with FlightRecorder(path, recording_id="run-b", scenario=scenario) as rec:
+        rec.log_episode(0, explicit)
+    logs = Recording(path).text_logs("/events/ep0000")
+    switches = [e for e in logs if e["event"] == "switch"]
+    assert [(e["step"], e["from_mode"], e["to_mode"], e["u_e"], e["threshold"]) for e in switches] == [
+        (5, "policy", "heuristic", 0.91, 0.6), (42, "heuristic", "policy", 0.12, 0.6)]
+    assert switches[0]["text"] == "switch step 5: policy -> heuristic (u_e=0.91, threshold=0.6)"
+    outcome = [e for e in logs if e["event"] == "outcome"]
+    assert [(e["step"], e["outcome"], e["level"]) for e in outcome] == [(179, "detected", "WARN")]
+
+
+def test_buffered_steps_match_the_trace_across_flushes(tmp_path, scenario, trace):
+    path = tmp_path / "buffered.rrd"
+    with FlightRecorder(path, recording_id="run-c", scenario=scenario) as rec, \
+            rec.episode(1, flush_every=7) as ep:
+        for row in rows_of(trace):
+            ep.add_step(**row)
+        ep.finish("success")
+    r = Recording(path)
+    _, points = r.points("/map/aircraft/ep0001")
+    np.testing.assert_array_equal(np.vstack(points), np.c_[trace.lat_deg, trace.lon_deg])
+    _, reward = r.scalars("/series/reward/ep0001")
+    np.testing.assert_array_equal(reward, trace.reward)
+    # Segments join consecutive decisions, also where a flush split the episode.
+    seg_steps, segments = r.rows("/local/enu/tracks/ep0001", "LineStrips2D:strips")
+    np.testing.assert_array_equal(seg_steps, trace.step[1:])
+    local = LocalFrame(0.0, 3.0).to_local(trace.lat_deg, trace.lon_deg)
+    starts = np.array([s[0][0] for s in segments])
+    ends = np.array([s[0][1] for s in segments])
+    np.testing.assert_allclose(starts, local[:-1], atol=0.05)
+    np.testing.assert_allclose(ends, local[1:], atol=0.05)
+    # Switches found from mode changes while stepping, with that step's values; the outcome last.
+    logs = r.text_logs("/events/ep0001")
+    expected = trace.switch_events()
+    switches = [e for e in logs if e["event"] == "switch"]
+    assert [(e["step"], e["from_mode"], e["to_mode"]) for e in switches] == [
+        (e.step, e.from_mode, e.to_mode) for e in expected]
+    assert [e["u_e_norm"] for e in switches] == [e.values["u_e_norm"] for e in expected]
+    assert logs[-1]["outcome"] == "success"
+    state_steps, _ = r.rows("/controller/ep0001", "StateChange:state")
+    assert list(state_steps) == [0] + [e.step for e in expected]
+
+
+@pytest.mark.parametrize("lat_order", ["south_to_north", "north_to_south"])
+def test_field_image_is_north_up(tmp_path, scenario, lat_order):
+    lat, lon, values = synthetic_field(scenario, (9, 13))
+    if lat_order == "north_to_south":
+        lat, values = lat[::-1], values[::-1]
+    path = tmp_path / "field.rrd"
+    with FlightRecorder(path, recording_id="run-d", scenario=scenario) as rec:
+        rec.log_field("u_e", lat, lon, values, step=12, sim_time_s=240.0)
+    r = Recording(path)
+    steps, images = r.images("/fields/u_e")
+    assert list(steps) == [12]
+    north_first = values if lat_order == "north_to_south" else values[::-1]
+    np.testing.assert_array_equal(images[0], north_first.astype(np.float32))
+    assert images[0][0, 0] == np.float32(values[np.argmax(lat), 0])  # top-left = north-west corner
+    # The same field as points on the map, coloured by value (brightest where the value is largest).
+    _, points = r.points("/map/fields/u_e")
+    _, point_colors = r.rows("/map/fields/u_e", "GeoPoints:colors")
+    top = points[0][int(np.argmax(north_first.ravel()))]
+    assert tuple(top) == (lat[np.argmax(values.max(axis=1))], lon[np.argmax(values.max(axis=0))])
+    assert point_colors[0][int(np.argmax(north_first.ravel()))] == int.from_bytes(bytes([253, 231, 37, 255]),
+                                                                                  "big")
+
+
+def test_field_shape_mismatch_is_one_clear_error(tmp_path, scenario):
+    with FlightRecorder(tmp_path / "bad.rrd", recording_id="run-e", scenario=scenario) as rec, \
+            pytest.raises(ValueError, match=r"field 'u_a': values must have shape .* = \(3, 4\) .* got \(4, 3\)"):
+        rec.log_field("u_a", np.arange(3.0), np.arange(4.0), np.zeros((4, 3)))
+
+
+def test_stored_blueprints_hold_the_expected_views(tmp_path, scenario, trace):
+    with FlightRecorder(tmp_path / "f.rrd", recording_id="f", scenario=scenario) as rec:
+        rec.log_episode(0, trace)
+    with CompareRecorder(tmp_path / "c.rrd", recording_id="c", scenario=scenario) as rec:
+        rec.log_comparison(0, {"kinematic": trace, "jsbsim": trace})
+    with TrainingRecorder(tmp_path / "t.rrd", recording_id="t") as rec:
+        rec.log_metrics(0, u_e=1.0)
+    flight = {(v.kind, v.origin) for v in Recording(tmp_path / "f.rrd").views()}
+    assert flight == {("Map", "/map"), ("2D", "/local"), ("2D", "/fields"), ("TimeSeries", "/series"),
+                      ("StateTimeline", "/controller"), ("TextLog", "/events")}
+    compare = {(v.kind, v.origin) for v in Recording(tmp_path / "c.rrd").views()}
+    assert compare == flight | {("TimeSeries", "/series/divergence_m")}
+    training = {(v.kind, v.origin) for v in Recording(tmp_path / "t.rrd").views()}
+    assert {("TimeSeries", f"/train/{g}") for g in ("uncertainty", "loss", "alpha", "success",
+                                                    "throughput")} <= training
+    assert {("2D", "/fields"), ("Map", "/map")} <= training
+    for name in ("f.rrd", "c.rrd", "t.rrd"):
+        assert_verifies(tmp_path / name)
+
+
+def test_training_metrics_and_field_snapshots(tmp_path, scenario):
+    path = tmp_path / "train.rrd"
+    lat, lon, values = synthetic_field(scenario, (5, 6))
+    with TrainingRecorder(path, recording_id="train-1", scenario=scenario, flush_every=3) as rec:
+        for step in range(0, 1000, 100):
+            rec.log_metrics(step, {"u_e": step / 1000, "loss_critic": 2.0 - step / 1000},
+                            alpha=0.2, lambda_e=None if step < 500 else 0.5,
+                            success_rate=None if step % 200 else step / 2000, steps_per_s=123.0)
+            if step in (300, 900):
+                rec.log_field("u_e", lat, lon, values * step, train_step=step)
+    r = Recording(path)
+    t, u_e = r.scalars("/train/uncertainty/u_e", timeline="train_step")
+    np.testing.assert_array_equal(t, np.arange(0, 1000, 100))
+    np.testing.assert_allclose(u_e, t / 1000)
+    t, lam = r.scalars("/train/uncertainty/lambda_e", timeline="train_step")
+    assert list(t) == [500, 600, 700, 800, 900] and set(lam) == {0.5}
+    t, success = r.scalars("/train/success/success_rate", timeline="train_step")
+    assert list(t) == [0, 200, 400, 600, 800]
+    np.testing.assert_allclose(success, t / 2000)
+    _, loss = r.scalars("/train/loss/loss_critic", timeline="train_step")
+    np.testing.assert_allclose(loss, 2.0 - np.arange(0, 1000, 100) / 1000)
+    assert "/train/alpha/alpha" in r.entities() and "/train/throughput/steps_per_s" in r.entities()
+    t, images = r.images("/fields/u_e", timeline="train_step")
+    assert list(t) == [300, 900]
+    np.testing.assert_allclose(images[1], (values * 900)[::-1], rtol=1e-6)
+    assert "/map/detectors" in r.entities()  # the scene is drawn under the fields
+
+
+def test_compare_logs_both_tracks_and_their_divergence(tmp_path, scenario, trace):
+    other = synthetic_episode(scenario, 150, seed=4)
+    path = tmp_path / "compare.rrd"
+    with CompareRecorder(path, recording_id="cmp", scenario=scenario) as rec:
+        returned = rec.log_comparison(0, {"kinematic": trace, "jsbsim": other})
+    r = Recording(path)
+    for name, tr, color in (("kinematic", trace, colors.BACKEND_COLORS[0]),
+                            ("jsbsim", other, colors.BACKEND_COLORS[1])):
+        _, points = r.points(f"/map/aircraft/{name}/ep0000")
+        np.testing.assert_array_equal(np.vstack(points), np.c_[tr.lat_deg, tr.lon_deg])
+        _, track_colors = r.rows(f"/map/tracks/{name}/ep0000", "GeoLineStrings:colors")
+        assert set(track_colors[-1]) == {int.from_bytes(bytes(color), "big")}
+    steps, divergence = r.scalars("/series/divergence_m/jsbsim_vs_kinematic/ep0000")
+    _, _, expected = GEOD.inv(trace.lon_deg[:150], trace.lat_deg[:150], other.lon_deg, other.lat_deg)
+    np.testing.assert_array_equal(steps, np.arange(150))
+    np.testing.assert_allclose(divergence, expected, rtol=1e-12)
+    np.testing.assert_allclose(returned["jsbsim"], expected, rtol=1e-12)
+    assert divergence[0] == 0.0 and divergence[-1] > 1000.0
+
+
+def test_exception_inside_the_recorder_still_finalises_the_file(tmp_path, scenario, trace):
+    path = tmp_path / "crash.rrd"
+    with pytest.raises(RuntimeError, match="env blew up"), \
+            FlightRecorder(path, recording_id="crash", scenario=scenario) as rec:
+        ep = rec.episode(0)
+        for row in rows_of(trace)[:30]:
+            ep.add_step(**row)
+        raise RuntimeError("env blew up")
+    assert has_footer(path) and not partial_path(path).exists()
+    assert_verifies(path)
+    r = Recording(path)
+    _, points = r.points("/map/aircraft/ep0000")
+    assert len(points) == 30  # buffered steps were sent on the way out
+    assert r.text_logs("/events/ep0000")[-1]["outcome"] == "interrupted"
+    run_log = r.text_logs("/events/run")
+    assert [(e["text"], e["level"]) for e in run_log] == [("run interrupted: RuntimeError: env blew up", "WARN")]
+
+
+def test_trace_rejects_mismatched_arrays(trace):
+    fields = {k: getattr(trace, k) for k in STEP_COLUMNS}
+    fields["p_d"] = fields["p_d"][:-1]
+    with pytest.raises(ValueError, match=r"EpisodeTrace.p_d: length 179, expected 180 \(len\(step\)\)"):
+        EpisodeTrace(**fields)
+
+
+def test_connect_urls(tmp_path, scenario):
+    assert check_connect_url("9877") == "rerun+http://127.0.0.1:9877/proxy"
+    assert check_connect_url("viewer.local:9000") == "rerun+http://viewer.local:9000/proxy"
+    assert check_connect_url("rerun+http://10.0.0.2:9876/proxy") == "rerun+http://10.0.0.2:9876/proxy"
+    with pytest.raises(ConfigError, match=r"^--rerun-connect: 'http://x:1/view' is not a Rerun viewer URL"):
+        check_connect_url("http://x:1/view")
+    with pytest.raises(ValueError, match="needs a file path, a viewer to connect to, or spawn=True"):
+        FlightRecorder(None, recording_id="x", scenario=scenario)
