@@ -1,0 +1,167 @@
+"""Recorders in other processes: killed (SIGKILL), interrupted (Ctrl-C) and streaming to a live viewer."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+
+from flightuq.recording import partial_path
+from flightuq.recording.readback import Recording, has_footer, repair, verify
+from flightuq.recording.synthetic import synthetic_episode
+from flightuq.scenario import load_scenario
+
+REPO = Path(__file__).resolve().parents[1]
+
+# Logs episode 0 completely, then steps episode 1 until told to stop; prints READY once episode 0 and the
+# first 40 steps of episode 1 are on disk.
+CHILD = textwrap.dedent("""
+    import sys, time
+    from flightuq.recording import FlightRecorder
+    from flightuq.recording.synthetic import synthetic_episode
+    from flightuq.scenario import load_scenario
+
+    scenario = load_scenario("paper")
+    trace = synthetic_episode(scenario, 120, seed=7)
+    steps = ("step", "sim_time_s", "lat_deg", "lon_deg", "heading_deg", "altitude_m", "airspeed_mps",
+             "p_d", "reward", "mode", "u_e", "u_a", "u_e_norm", "u_a_norm", "threshold")
+    with FlightRecorder(sys.argv[1], recording_id="child", scenario=scenario) as rec:
+        rec.log_episode(0, trace)
+        ep = rec.episode(1, flush_every=10)
+        for i in range(10**6):
+            j = i % len(trace)
+            ep.add_step(**{k: getattr(trace, k)[j].item() for k in steps} | {"step": i})
+            if i == 39:
+                rec.flush()
+                print("READY", flush=True)
+            if i >= 39:
+                time.sleep(0.01)
+""")
+
+
+def start_child(tmp_path: Path, target: Path) -> subprocess.Popen[str]:
+    script = tmp_path / "child.py"
+    script.write_text(CHILD)
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = subprocess.Popen([sys.executable, str(script), str(target)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path)
+    line = proc.stdout.readline()
+    if line.strip() != "READY":
+        proc.kill()
+        raise AssertionError(f"child did not start: {line!r} {proc.stderr.read()}")
+    return proc
+
+
+def expected_trace():
+    return synthetic_episode(load_scenario("paper"), 120, seed=7)
+
+
+def test_killed_run_leaves_a_readable_file_that_repair_completes(tmp_path):
+    target = tmp_path / "killed.rrd"
+    proc = start_child(tmp_path, target)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    assert proc.returncode == -signal.SIGKILL
+    assert not target.exists()
+    partial = partial_path(target)
+    assert partial.exists() and not has_footer(partial)
+
+    r = Recording(partial)
+    trace = expected_trace()
+    _, points = r.points("/map/aircraft/ep0000")
+    np.testing.assert_array_equal(np.vstack(points), np.c_[trace.lat_deg, trace.lon_deg])
+    steps, _ = r.points("/map/aircraft/ep0001")
+    assert len(steps) >= 40 and list(steps[:40]) == list(range(40))
+
+    ok, output = verify(partial)
+    assert not ok and "footer" in output.lower()
+    fixed = repair(partial)
+    assert fixed == target and has_footer(fixed)
+    ok, output = verify(fixed)
+    assert ok, output
+    fixed_rec = Recording(fixed)
+    _, points = fixed_rec.points("/map/aircraft/ep0000")
+    np.testing.assert_array_equal(np.vstack(points), np.c_[trace.lat_deg, trace.lon_deg])
+    assert {v.kind for v in fixed_rec.views()} >= {"Map", "2D", "StateTimeline"}
+
+
+def test_ctrl_c_finalises_the_file(tmp_path):
+    target = tmp_path / "interrupted.rrd"
+    proc = start_child(tmp_path, target)
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode != 0 and "KeyboardInterrupt" in stderr
+    assert target.exists() and not partial_path(target).exists() and has_footer(target)
+    ok, output = verify(target)
+    assert ok, output
+    r = Recording(target)
+    steps, _ = r.points("/map/aircraft/ep0001")
+    assert len(steps) > 40  # steps buffered after the last flush were sent on the way out
+    np.testing.assert_array_equal(steps, np.arange(len(steps)))
+    assert r.text_logs("/events/ep0001")[-1]["outcome"] == "interrupted"
+    assert r.text_logs("/events/run")[0]["text"].startswith("run interrupted: KeyboardInterrupt")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_for_port(port: int, timeout: float) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.1)
+    raise AssertionError(f"no Rerun server on port {port} after {timeout} s")
+
+
+def test_streams_to_a_running_viewer_while_saving(tmp_path):
+    """`rerun --port P --save live.rrd` stands in for a viewer: it stores what it receives."""
+    from flightuq.recording import FlightRecorder
+
+    port = free_port()
+    received = tmp_path / "received.rrd"
+    server = subprocess.Popen([sys.executable, "-m", "rerun", "--port", str(port), "--save", str(received)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for_port(port, 30)
+        scenario = load_scenario("paper")
+        trace = synthetic_episode(scenario, 60, seed=1)
+        saved = tmp_path / "saved.rrd"
+        with FlightRecorder(saved, recording_id="live", scenario=scenario, connect=str(port)) as rec:
+            rec.log_episode(0, trace)
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:  # the server writes what arrives; wait until the track is in
+            try:
+                if len(Recording(received).points("/map/aircraft/ep0000")[1]) == len(trace):
+                    break
+            except Exception:
+                pass
+            time.sleep(0.2)
+    finally:
+        server.send_signal(signal.SIGINT)
+        try:
+            server.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            server.kill()
+    for path in (saved, received):
+        r = Recording(path)
+        assert r.recording_id == "live"
+        _, points = r.points("/map/aircraft/ep0000")
+        np.testing.assert_array_equal(np.vstack(points), np.c_[trace.lat_deg, trace.lon_deg])
+    assert {v.kind for v in Recording(received).views()} >= {"Map", "2D"}  # the layout is streamed too
+
+
+def test_partial_name_keeps_rrd_suffix(tmp_path):
+    assert partial_path(tmp_path / "run" / "episodes.rrd") == tmp_path / "run" / "episodes.partial.rrd"
