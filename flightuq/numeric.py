@@ -14,20 +14,21 @@ from typing import Any
 
 import numpy as np
 
+_EPS = float(np.finfo(np.float64).eps)
+
 
 class ScalarOps:
     """The subset of numpy the kernels use, for Python floats.
 
-    `math` where it returns numpy's bits exactly (sin, cos, atan2, sqrt: checked on 1e5 random arguments);
-    numpy's scalar ufunc where libm and numpy's SIMD kernels differ in the last bit (exp, tan, atan, hypot), so
-    a single env and a vector env produce bit-identical trajectories.
+    `math` where it returns numpy's bits exactly (sin, cos, sqrt: checked on 1e5 random arguments); numpy's
+    scalar ufunc where libm and numpy's SIMD kernels differ in the last bit (exp, tan, atan, atan2, hypot), so a
+    single env and a vector env produce bit-identical trajectories (tests/test_kinematic_env.py checks).
     """
 
     pi = math.pi
     sin = staticmethod(math.sin)
     cos = staticmethod(math.cos)
     sqrt = staticmethod(math.sqrt)
-    arctan2 = staticmethod(math.atan2)
 
     @staticmethod
     def exp(x: float) -> float:
@@ -40,6 +41,10 @@ class ScalarOps:
     @staticmethod
     def arctan(x: float) -> float:
         return float(np.arctan(x))
+
+    @staticmethod
+    def arctan2(y: float, x: float) -> float:
+        return float(np.arctan2(y, x))
 
     @staticmethod
     def hypot(x: float, y: float) -> float:
@@ -73,7 +78,8 @@ class ScalarOps:
 
     @staticmethod
     def sinc(x: float) -> float:
-        y = math.pi * (1.0e-20 if x == 0.0 else x)  # numpy.sinc's own formula
+        y = math.pi * x  # numpy.sinc's own formula, eps included
+        y = y if y else _EPS
         return math.sin(y) / y
 
 

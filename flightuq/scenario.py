@@ -383,7 +383,7 @@ def _parse_table(raw: dict[str, Any], keys: tuple[Key, ...], prefix: str, fail: 
         if key.check is not None and (allowed := key.check(value)) is not None:
             fail(
                 full,
-                f"must be {allowed}" if not allowed.startswith("one of") else f"must be {allowed}",
+                f"must be {allowed}",
                 value,
             )
         out[key.name] = value
