@@ -30,13 +30,13 @@ def test_check_env_passes_without_warnings():
 def test_due_west_flight_reaches_the_goal_when_speed_times_interval_predicts():
     """lat 0.3° keeps clear of the detector; west along it the goal is N(φ)cos φ · 3° away."""
     env = gym.make(KIN)
-    obs, info = env.reset(seed=0, options={"lat_deg": 0.3, "heading_deg": -90.0})
+    env.reset(seed=0, options={"lat_deg": 0.3, "heading_deg": -90.0})
     distance, _ = inverse(0.3, 3.0, 0.3, 0.0)  # the geodesic is ~the parallel over 334 km (< 1 m apart)
     per_decision = PAPER.aircraft.airspeed_mps * PAPER.timing.decision_interval_s
     expected = math.ceil(distance / per_decision)
     n, total = 0, 0.0
     while True:
-        obs, reward, terminated, truncated, info = env.step(np.zeros(1, np.float32))
+        _obs, reward, terminated, truncated, info = env.step(np.zeros(1, np.float32))
         n += 1
         total += reward
         if terminated or truncated:
@@ -171,7 +171,7 @@ def test_vector_info_reports_outcomes_with_masks():
     obs, _ = venv.reset(seed=0)
     seen = set()
     for _ in range(400):
-        obs, r, te, tr, info = venv.step(ctl(obs))
+        obs, _r, te, tr, info = venv.step(ctl(obs))
         ended = te | tr
         np.testing.assert_array_equal(info["_outcome"], ended)
         seen.update(info["outcome"][ended])
