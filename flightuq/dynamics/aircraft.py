@@ -1,5 +1,11 @@
-"""Aircraft the JSBSim backend supports: stock JSBSim models with flightuq's own autopilot system."""
+"""Aircraft the JSBSim backend supports: stock JSBSim models with flightuq's own autopilot system.
+
+Each name is a model folder of the installed `jsbsim` package with a gains file
+`aircraft/systems/flightuq_gains_<name>.xml` in this project. Two classes: a light piston single (c172p)
+and a twin-jet airliner (737). JSBSim's constant-speed-propeller twins and singles (c310, c182, pa28) do not
+trim with the engines running in JSBSim 1.3, so the jet is the faster class.
+"""
 
 from __future__ import annotations
 
-SUPPORTED_AIRCRAFT: tuple[str, ...] = ("c172p", "c310")
+SUPPORTED_AIRCRAFT: tuple[str, ...] = ("c172p", "737")
