@@ -24,9 +24,17 @@ def wrap_deg(angle: T) -> T:
     return (angle + 180.0) % 360.0 - 180.0
 
 
+def _fresh(*arrays: np.ndarray) -> list[np.ndarray]:
+    """Private float64 copies that pyproj may overwrite (inplace=True skips its own buffer conversions)."""
+    return [np.array(a, dtype=np.float64) for a in arrays]
+
+
 def inverse(lat1: T, lon1: T, lat2: T, lon2: T) -> tuple[T, T]:
     """Geodesic distance (m) and forward azimuth (deg) from point 1 to point 2."""
-    az, _, dist = WGS84.inv(lon1, lat1, lon2, lat2)
+    if isinstance(lat1, np.ndarray):
+        az, _, dist = WGS84.inv(*_fresh(lon1, lat1, lon2, lat2), inplace=True)
+    else:
+        az, _, dist = WGS84.inv(lon1, lat1, lon2, lat2)
     return dist, az
 
 
@@ -36,7 +44,10 @@ def forward(lat: T, lon: T, azimuth_deg: T, distance_m: T) -> tuple[T, T, T]:
     Returns (lat, lon, azimuth at the end point): the heading of the geodesic on arrival, which differs from the
     start azimuth by the convergence of the meridians.
     """
-    lon2, lat2, back_az = WGS84.fwd(lon, lat, azimuth_deg, distance_m)
+    if isinstance(lat, np.ndarray):
+        lon2, lat2, back_az = WGS84.fwd(*_fresh(lon, lat, azimuth_deg, distance_m), inplace=True)
+    else:
+        lon2, lat2, back_az = WGS84.fwd(lon, lat, azimuth_deg, distance_m)
     return lat2, lon2, wrap_deg(back_az + 180.0)
 
 

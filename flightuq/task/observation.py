@@ -82,5 +82,8 @@ class Observer:
             rel = xp.radians(bearing) - h
             columns += [distance / self._scale, xp.sin(rel), xp.cos(rel)]
         if xp is np:
-            return np.stack(columns, axis=1).astype(np.float32)
+            out = np.empty((len(heading_deg), self.size), dtype=np.float32)
+            for i, column in enumerate(columns):
+                out[:, i] = column
+            return out
         return np.array(columns, dtype=np.float32)

@@ -1,0 +1,97 @@
+"""Speed of the kinematic envs, as ratios measured in one run (the machine is shared and noisy).
+
+Prints: single-env steps/s through `gymnasium.make` (floor 30 k/s); vector aircraft-steps/s at M = 1, 64, 1024,
+4096 (floor 1 M/s at 4096); pyproj's own per-element cost of the geodesic calls one decision needs (one forward,
+one inverse per detector) on the same arrays, and the ratio env-step / pyproj floor (goal <= 2).
+
+    python tools/bench_env.py [--seconds 1.0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import flightuq  # noqa: F401
+from flightuq.geodesy import WGS84
+from flightuq.registration import KINEMATIC_ID
+from flightuq.scenario import load_scenario
+
+
+def rate(fn, seconds: float) -> float:
+    """Calls per second of fn(), best of 3 windows (the least disturbed by other load)."""
+    best = 0.0
+    for _ in range(3):
+        n, t0 = 0, time.perf_counter()
+        while (elapsed := time.perf_counter() - t0) < seconds / 3:
+            fn()
+            n += 1
+        best = max(best, n / elapsed)
+    return best
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=1.5, help="time per measurement")
+    args = ap.parse_args()
+    scenario = load_scenario("paper")
+    n_det = len(scenario.detectors)
+
+    env = gym.make(KINEMATIC_ID)
+    env.reset(seed=0)
+    action = np.zeros(1, np.float32)
+    rng = np.random.default_rng(0)
+
+    def single_step() -> None:
+        _, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            env.reset()
+
+    single = rate(single_step, args.seconds)
+    lon, lat = 3.0 - 3.0 * rng.random(1), 0.5 - rng.random(1)
+    scalar_geo = rate(
+        lambda: (
+            WGS84.fwd(float(lon[0]), float(lat[0]), -90.0, 1000.0),
+            WGS84.inv(float(lon[0]), float(lat[0]), 1.5, 0.0),
+        ),
+        args.seconds,
+    )
+    print(
+        f"single env via gymnasium.make: {single:,.0f} steps/s (floor 30,000: "
+        f"{'ok' if single >= 30_000 else 'BELOW'}); its pyproj scalar calls alone: {scalar_geo:,.0f}/s, "
+        f"env/pyproj time ratio {scalar_geo / single:.1f}"
+    )
+    print()
+    print("| M | aircraft-steps/s | ns per aircraft-step | pyproj floor ns | env / pyproj |")
+    print("|---:|---:|---:|---:|---:|")
+    for m in (1, 64, 1024, 4096):
+        venv = gym.make_vec(KINEMATIC_ID, num_envs=m, vectorization_mode="vector_entry_point")
+        venv.reset(seed=0)
+        actions = rng.uniform(-0.2, 0.2, (m, 1)).astype(np.float32)
+        steps = rate(lambda venv=venv, actions=actions: venv.step(actions), args.seconds) * m
+        # The geodesics one decision needs for m aircraft, on arrays like the env's: one forward, and one
+        # inverse per detector (the goal distance along a parallel is closed form).
+        lo, la = 3.0 - 3.0 * rng.random(m), 0.5 - rng.random(m)
+        az, dist = rng.uniform(-180, 180, m), np.full(m, 1000.0)
+        dlon, dlat = np.full(m * n_det, 1.5), np.zeros(m * n_det)
+        lo_d, la_d = np.repeat(lo, n_det), np.repeat(la, n_det)
+        # pyproj at its cheapest: in place on fresh float64 copies (what flightuq.geodesy does).
+        geo = (
+            rate(
+                lambda lo=lo, la=la, az=az, dist=dist, lo_d=lo_d, la_d=la_d, dlon=dlon, dlat=dlat: (
+                    WGS84.fwd(lo.copy(), la.copy(), az.copy(), dist.copy(), inplace=True),
+                    WGS84.inv(lo_d.copy(), la_d.copy(), dlon.copy(), dlat.copy(), inplace=True),
+                ),
+                args.seconds,
+            )
+            * m
+        )
+        print(f"| {m} | {steps:,.0f} | {1e9 / steps:,.0f} | {1e9 / geo:,.0f} | {geo / steps:.2f} |")
+        venv.close()
+
+
+if __name__ == "__main__":
+    main()
