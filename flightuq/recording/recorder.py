@@ -61,6 +61,11 @@ def check_connect_url(url: str) -> str:
     return url
 
 
+def _values(**values: Any) -> rr.AnyValues:
+    """Extra components for a row; one-element lists convert ~7x faster than bare scalars in rerun 0.41."""
+    return rr.AnyValues(**{k: [v] for k, v in values.items()})
+
+
 class _Recorder:
     """Owns the stream and its sinks; subclasses add content. Use as a context manager or call close()."""
 
@@ -87,6 +92,7 @@ class _Recorder:
         if connect is not None:
             sinks.append(rr.GrpcSink(check_connect_url(connect)))
         self._stream.set_sinks(*sinks, default_blueprint=blueprint)
+        self.streaming = connect is not None
         self._closed = False
         _OPEN_RECORDERS.add(self)
 
@@ -338,14 +344,17 @@ class FlightRecorder(_Recorder):
         return key
 
     def episode(self, episode_index: int, *, label: str | None = None, color: colors.RGBA | None = None,
-                flush_every: int = 50, auto_switch_events: bool = True) -> _EpisodeBuffer:
+                flush_every: int | None = None, auto_switch_events: bool = True) -> _EpisodeBuffer:
         """A buffered episode: call `add_step(...)` per decision, then `finish(outcome)` (or use `with`).
 
-        Rows are sent in columns every `flush_every` steps, so a live viewer follows along. With
+        Rows are sent in columns every `flush_every` steps (default: 25 when streaming to a viewer, so it
+        follows along; 1000 when only writing a file, where fewer, larger sends cost less). With
         `auto_switch_events`, a change of `mode` between steps logs a switch event with that step's
         uncertainties; otherwise call `log_switch` yourself.
         """
-        buffer = _EpisodeBuffer(self, paths.episode_key(episode_index, label), color, flush_every,
+        if flush_every is None:
+            flush_every = 25 if self.streaming else 1000
+        buffer = _EpisodeBuffer(self, paths.episode_key(episode_index, label), color, max(1, flush_every),
                                 auto_switch_events)
         self._open_episodes.add(buffer)
         return buffer
@@ -356,22 +365,22 @@ class FlightRecorder(_Recorder):
         self._set_time(step=event.step, sim_time_s=event.sim_time_s)
         self._stream.log(paths.events(key),
                          rr.TextLog(f"switch {event.describe()}", level="INFO"),
-                         rr.AnyValues(event="switch", from_mode=event.from_mode, to_mode=event.to_mode,
-                                      **{k: float(v) for k, v in event.values.items()}))
+                         _values(event="switch", from_mode=event.from_mode, to_mode=event.to_mode,
+                                 **{k: float(v) for k, v in event.values.items()}))
 
     def log_outcome(self, key: str | int, outcome: str, *, step: int, sim_time_s: float) -> None:
         key = paths.episode_key(key) if isinstance(key, int) else key
         level = "INFO" if outcome == "success" else "WARN"
         self._set_time(step=step, sim_time_s=sim_time_s)
         self._stream.log(paths.events(key), rr.TextLog(f"outcome: {outcome} at step {step}", level=level),
-                         rr.AnyValues(event="outcome", outcome=outcome))
+                         _values(event="outcome", outcome=outcome))
 
     def log_event(self, key: str | int, text: str, *, step: int, sim_time_s: float,
                   level: str = "INFO") -> None:
         """Any other rare event of an episode (a failure message, a note from deployment)."""
         key = paths.episode_key(key) if isinstance(key, int) else key
         self._set_time(step=step, sim_time_s=sim_time_s)
-        self._stream.log(paths.events(key), rr.TextLog(text, level=level), rr.AnyValues(event="note"))
+        self._stream.log(paths.events(key), rr.TextLog(text, level=level), _values(event="note"))
 
     def log_field(self, name: str, lat_grid: np.ndarray, lon_grid: np.ndarray, values: np.ndarray, *,
                   step: int | None = None, sim_time_s: float | None = None,
@@ -444,10 +453,10 @@ class FlightRecorder(_Recorder):
         history["lat_deg"].extend(trace.lat_deg.tolist())
         history["lon_deg"].extend(trace.lon_deg.tolist())
         history["mode"].extend(trace.mode.tolist())
-        for i in range(n):
-            if (start + i) % self._map_track_every == 0 and start + i > 0:
-                self._log_map_track(key, history, color, start + i + 1,
-                                    step=int(trace.step[i]), sim_time_s=float(trace.sim_time_s[i]))
+        rows = [i for i in range(n) if (start + i) % self._map_track_every == 0 and start + i > 0]
+        if rows:
+            self._send_map_tracks(key, history, color, [start + i + 1 for i in rows],
+                                  trace.step[rows], trace.sim_time_s[rows])
 
     def _configure_controller_lane(self, key: str, modes: set[str]) -> None:
         """Static colours for the episode's state lane; re-sent only when a new controller name appears."""
@@ -459,26 +468,30 @@ class FlightRecorder(_Recorder):
         self._stream.log(paths.controller(key), rr.StateConfiguration(
             values=names, colors=[colors.controller_color(m) for m in names]), static=True)
 
-    def _log_map_track(self, key: str, history: dict[str, list[Any]], color: colors.RGBA | None,
-                       upto: int, *, step: int, sim_time_s: float) -> None:
-        lat = np.asarray(history["lat_deg"][:upto])
-        lon = np.asarray(history["lon_deg"][:upto])
-        modes = np.asarray(history["mode"][:upto])
-        strips, strip_colors = [], []
-        # One strip per run of decisions flown by the same controller; strips share their joining point.
-        breaks = np.r_[0, np.flatnonzero(modes[1:] != modes[:-1]) + 1, len(modes)]
-        for a, b in itertools.pairwise(breaks):
-            end = min(b + 1, len(lat))
-            strips.append(np.c_[lat[a:end], lon[a:end]])
-            strip_colors.append(color if color is not None else colors.controller_color(str(modes[a])))
-        self._set_time(step=step, sim_time_s=sim_time_s)
-        self._stream.log(paths.map_track(key), rr.GeoLineStrings(lat_lon=strips, colors=strip_colors,
-                                                                 radii=rr.Radius.ui_points(2.5)))
+    def _send_map_tracks(self, key: str, history: dict[str, list[Any]], color: colors.RGBA | None,
+                         ends: list[int], steps: np.ndarray, sim_times: np.ndarray) -> None:
+        """One map-track row per entry of `ends`: the first `end` positions, one strip per controller run."""
+        lat = np.asarray(history["lat_deg"])
+        lon = np.asarray(history["lon_deg"])
+        modes = np.asarray(history["mode"])
+        strips, strip_colors, per_row = [], [], []
+        for upto in ends:
+            # Strips share their joining point, so the line is unbroken where the controller changes.
+            breaks = np.r_[0, np.flatnonzero(modes[1:upto] != modes[:upto - 1]) + 1, upto]
+            for a, b in itertools.pairwise(breaks):
+                end = min(b + 1, upto)
+                strips.append(np.column_stack([lat[a:end], lon[a:end]]))
+                strip_colors.append(color if color is not None else colors.controller_color(str(modes[a])))
+            per_row.append(len(breaks) - 1)
+        columns = rr.GeoLineStrings.columns(line_strings=strips, colors=strip_colors,
+                                            radii=np.full(len(strips), rr.Radius.ui_points(2.5)))
+        self._stream.send_columns(paths.map_track(key), self._times(steps, sim_times),
+                                  columns.partition(per_row))
 
     def _log_final_track(self, key: str, history: dict[str, list[Any]], color: colors.RGBA | None,
                          last: dict[str, Any]) -> None:
-        self._log_map_track(key, history, color, len(history["lat_deg"]), step=int(last["step"]),
-                            sim_time_s=float(last["sim_time_s"]))
+        self._send_map_tracks(key, history, color, [len(history["lat_deg"])], np.array([last["step"]]),
+                              np.array([last["sim_time_s"]]))
 
 
 class CompareRecorder(FlightRecorder):
