@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import socket
+
 import numpy as np
 import pyproj
 import pytest
@@ -283,3 +285,11 @@ def test_connect_urls(tmp_path, scenario):
         check_connect_url("http://x:1/view")
     with pytest.raises(ValueError, match="needs a file path, a viewer to connect to, or spawn=True"):
         FlightRecorder(None, recording_id="x", scenario=scenario)
+
+
+def test_connecting_to_no_viewer_is_one_clear_error(tmp_path, scenario):
+    with socket.socket() as s:  # a port nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with pytest.raises(ConfigError, match=rf"^--rerun-connect: no Rerun viewer at rerun\+http://127.0.0.1:{port}/proxy"):
+        FlightRecorder(tmp_path / "x.rrd", recording_id="x", scenario=scenario, connect=str(port))

@@ -19,11 +19,14 @@ from __future__ import annotations
 import atexit
 import itertools
 import json
+import socket
+import sys
 import weakref
 from collections.abc import Mapping
 from pathlib import Path
 from types import TracebackType
 from typing import Any, Self
+from urllib.parse import urlsplit
 
 import numpy as np
 import rerun as rr
@@ -66,6 +69,17 @@ def _values(**values: Any) -> rr.AnyValues:
     return rr.AnyValues(**{k: [v] for k, v in values.items()})
 
 
+def _require_listening(url: str) -> None:
+    """Fail early, in one line, when nothing listens at a viewer URL (else the SDK retries silently)."""
+    address = urlsplit(url.replace("rerun://", "rerun+https://", 1))
+    port = address.port or (443 if address.scheme.endswith("https") else 80)
+    try:
+        socket.create_connection((address.hostname or "127.0.0.1", port), timeout=2.0).close()
+    except OSError as e:
+        raise ConfigError(f"--rerun-connect: no Rerun viewer at {url} ({e.strerror or e}); start one with "
+                          "`rerun` first, or use --rerun-spawn") from None
+
+
 class _Recorder:
     """Owns the stream and its sinks; subclasses add content. Use as a context manager or call close()."""
 
@@ -90,7 +104,10 @@ class _Recorder:
                 raise ConfigError(f"--rerun-spawn: cannot start the Rerun viewer ({e})") from None
             connect = connect or f"rerun+http://127.0.0.1:{spawn_port}/proxy"
         if connect is not None:
-            sinks.append(rr.GrpcSink(check_connect_url(connect)))
+            url = check_connect_url(connect)
+            if not spawn:
+                _require_listening(url)
+            sinks.append(rr.GrpcSink(url))
         self._stream.set_sinks(*sinks, default_blueprint=blueprint)
         self.streaming = connect is not None
         self._closed = False
@@ -121,7 +138,10 @@ class _Recorder:
                 self._stream.log(f"{paths.EVENTS}/run", rr.TextLog(
                     f"run interrupted: {type(interrupted_by).__name__}: {interrupted_by}", level="WARN"),
                     static=True)
-            self._stream.flush()
+            try:
+                self._stream.flush()
+            except RuntimeError as e:  # the live viewer went away; the file sink is still complete
+                print(f"flightuq: live Rerun stream lost ({e}); the file is still written", file=sys.stderr)
         finally:
             self._stream.disconnect()  # drops the file sink, which writes the footer
             if self.path is not None and partial_path(self.path).exists():
