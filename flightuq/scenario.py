@@ -126,31 +126,36 @@ Check = Callable[[Any], str | None]  # returns what is allowed when the value is
 
 
 def _range(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False) -> Check:
-    def check(v: Any) -> str | None:
-        values = v if isinstance(v, tuple) else (v,)
-        for x in values:
-            if lo is not None and (x <= lo if lo_open else x < lo):
-                break
-            if hi is not None and x > hi:
-                break
-        else:
-            return None
-        lo_s = "" if lo is None else (f"> {lo:g}" if lo_open else f">= {lo:g}")
-        hi_s = "" if hi is None else f"<= {hi:g}"
-        return " and ".join(s for s in (lo_s, hi_s) if s)
+    lo_s = "" if lo is None else (f"> {lo:g}" if lo_open else f">= {lo:g}")
+    hi_s = "" if hi is None else f"<= {hi:g}"
+    allowed = " and ".join(s for s in (lo_s, hi_s) if s)
 
+    def check(v: Any) -> str | None:
+        for x in v if isinstance(v, tuple) else (v,):
+            if (lo is not None and (x <= lo if lo_open else x < lo)) or (hi is not None and x > hi):
+                return allowed
+        return None
+
+    check.allowed = allowed  # type: ignore[attr-defined]
     return check
 
 
-def _one_of(*allowed: str) -> Check:
-    return lambda v: None if v in allowed else "one of " + ", ".join(allowed)
+def _one_of(*options: str) -> Check:
+    allowed = "one of " + ", ".join(options)
+
+    def check(v: Any) -> str | None:
+        return None if v in options else allowed
+
+    check.allowed = allowed  # type: ignore[attr-defined]
+    return check
 
 
-def _ordered(check: Check) -> Check:
-    def both(v: tuple[float, float]) -> str | None:
-        return check(v) or (None if v[0] <= v[1] else "[min, max] with min <= max")
+def _ordered(inner: Check) -> Check:
+    def check(v: tuple[float, float]) -> str | None:
+        return inner(v) or (None if v[0] <= v[1] else "[min, max] with min <= max")
 
-    return both
+    check.allowed = f"{inner.allowed}, min <= max"  # type: ignore[attr-defined]
+    return check
 
 
 @dataclass(frozen=True)
