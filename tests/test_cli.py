@@ -1,0 +1,45 @@
+"""The command line: fly writes its outputs; user errors are one line and exit code 2."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from flightuq.cli import main
+
+
+def _cli(*args: str, cwd=None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "flightuq.cli", *args], capture_output=True, text=True, cwd=cwd
+    )
+
+
+def test_fly_prints_table_and_writes_outcomes_and_recording(tmp_path):
+    out = tmp_path / "run"
+    assert main(["fly", "--episodes", "2", "--seed", "3", "--out", str(out)]) == 0
+    report = json.loads((out / "outcomes.json").read_text())
+    assert report["episodes"] == 2 and report["success_rate"] == 1.0
+    assert [e["seed"] for e in report["episodes_detail"]] == [3, 4]
+    from flightuq.recording.readback import Recording
+
+    rec = Recording(out / "episodes.rrd")
+    assert any("track" in e for e in rec.entities())
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["fly", "--scenario", "nowhere"], "nowhere: unknown scenario; bundled ones are"),
+        (["fly", "--episodes", "0"], "--episodes 0: must be at least 1"),
+        (["fly", "--controller", "no/such/run"], "--controller no/such/run: not 'baseline' and no such run"),
+        (["scenario", "check", "missing.toml"], "missing.toml: no such scenario file"),
+    ],
+)
+def test_user_errors_are_one_line_and_exit_2(tmp_path, args, message):
+    res = _cli(*args, "--out", str(tmp_path / "o")) if args[0] == "fly" else _cli(*args)
+    assert res.returncode == 2
+    assert message in res.stderr
+    assert res.stderr.count("\n") == 1 and "Traceback" not in res.stderr
