@@ -29,6 +29,7 @@ class ScalarOps:
     sin = staticmethod(math.sin)
     cos = staticmethod(math.cos)
     sqrt = staticmethod(math.sqrt)
+    floor = staticmethod(math.floor)
 
     @staticmethod
     def exp(x: float) -> float:

@@ -70,15 +70,16 @@ class KinematicModel:
             turned = xp.sign(change) * self.turn_rate_deg_s * turn_time
             bank = xp.where(needed > turn_time, xp.sign(change) * self.bank_limit_deg, 0.0)
         theta = xp.radians(turned)
+        sin_t, cos_t = xp.sin(theta), xp.cos(theta)
         arc = v * turn_time
-        # Arc displacement in the frame (along initial heading, to its right): s·sin θ/θ, s·(1-cos θ)/θ,
-        # written with sinc so θ = 0 needs no special case (1 - cos θ = 2 sin²(θ/2)).
+        # Arc displacement in the frame (along initial heading, to its right): s·sin θ/θ and s·(1-cos θ)/θ,
+        # the latter as s·(θ/2)·sinc²(θ/2) (1 - cos θ = 2 sin²(θ/2)) so small turns lose no precision.
+        straight_flight = theta == 0.0
+        sin_t_over_t = xp.where(straight_flight, 1.0, sin_t / xp.where(straight_flight, 1.0, theta))
         half_sinc = xp.sinc(theta / (2.0 * xp.pi))
-        along = v * self.lag + arc * xp.sinc(theta / xp.pi)
-        right = arc * 0.5 * theta * half_sinc * half_sinc
         straight = v * (total - self.lag - turn_time)
-        along = along + straight * xp.cos(theta)
-        right = right + straight * xp.sin(theta)
+        along = v * self.lag + arc * sin_t_over_t + straight * cos_t
+        right = arc * 0.5 * theta * half_sinc * half_sinc + straight * sin_t
         chord_turn = xp.degrees(xp.arctan2(right, along))
         lat, lon, arrival_az = forward(
             state.lat_deg, state.lon_deg, state.heading_deg + chord_turn, xp.hypot(along, right)

@@ -17,6 +17,7 @@ uncertainty fields do exactly that).
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -59,7 +60,8 @@ class Observer:
 
     def __init__(self, scenario: Scenario, geometry: GeometryModel | None = None) -> None:
         self.geometry = geometry or GeometryModel(scenario)
-        self._goal_heading = scenario.goal.heading_deg
+        self._sin_goal = math.sin(math.radians(scenario.goal.heading_deg))
+        self._cos_goal = math.cos(math.radians(scenario.goal.heading_deg))
         self._scale = scenario.observation.distance_scale_m
         self.size = 5 + 3 * len(scenario.detectors)
 
@@ -74,8 +76,16 @@ class Observer:
         """(n, size) float32 for array geometry, or (size,) for a single aircraft's float geometry."""
         xp = namespace(heading_deg)
         h = xp.radians(heading_deg)
-        g = xp.radians(self._goal_heading) - h
-        columns = [xp.sin(h), xp.cos(h), geometry.goal_distance_m / self._scale, xp.sin(g), xp.cos(g)]
+        sin_h, cos_h = xp.sin(h), xp.cos(h)
+        # sin/cos of (goal direction - heading) by the difference formulas: no more trigonometry per aircraft.
+        sin_g, cos_g = self._sin_goal, self._cos_goal
+        columns = [
+            sin_h,
+            cos_h,
+            geometry.goal_distance_m / self._scale,
+            sin_g * cos_h - cos_g * sin_h,
+            cos_g * cos_h + sin_g * sin_h,
+        ]
         for distance, bearing in zip(
             geometry.detector_distance_m, geometry.detector_bearing_deg, strict=True
         ):
