@@ -198,3 +198,20 @@ def test_baseline_controller_succeeds_on_the_paper_task():
         outcomes += list(info["outcome"][(te | tr) & ~done])
         done |= te | tr
     assert outcomes.count("success") >= 95
+
+
+def test_two_detectors_and_a_start_box():
+    """gauntlet.toml: starts spread over the box, p_d combines both detectors, the baseline threads them."""
+    scenario = load_scenario("gauntlet")
+    venv = gym.make_vec(KIN, num_envs=40, vectorization_mode="vector_entry_point", scenario=scenario)
+    obs, info = venv.reset(seed=0)
+    assert obs.shape == (40, 11)
+    lats = info["lat_deg"]
+    assert lats.min() >= -0.2 and lats.max() <= 0.2 and lats.std() > 0.05
+    ctl = BaselineController(scenario)
+    done, outcomes = np.zeros(40, bool), []
+    while not done.all():
+        obs, _, te, tr, info = venv.step(ctl(obs))
+        outcomes += list(info["outcome"][(te | tr) & ~done])
+        done |= te | tr
+    assert outcomes.count("success") >= 34

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from flightuq.errors import ScenarioError
-from flightuq.scenario import load_scenario, parse_scenario, schema
+from flightuq.scenario import bundled_scenarios, load_scenario, parse_scenario, schema
 
 PAPER = Path(__file__).resolve().parents[1] / "scenarios" / "paper.toml"
 
@@ -36,15 +36,20 @@ def test_paper_scenario_is_the_papers_task():
     assert strict.reward.success_bonus == 0.0 and strict.reward.detection_penalty == 0.0
 
 
-def test_paper_defaults_are_flyable():
-    """A 20° change fits in one decision at the bank limit, and a straight westward flight is 100-400 decisions."""
-    s = load_scenario("paper")
+@pytest.mark.parametrize("name", bundled_scenarios())
+def test_bundled_scenarios_are_flyable(name):
+    """A full heading change fits in one decision at the bank limit (after the roll-in lag), and a straight
+    flight to the goal takes 100-400 decisions, inside the step limit."""
+    s = load_scenario(name)
     turn_rate = math.degrees(
         9.80665 * math.tan(math.radians(s.aircraft.bank_limit_deg)) / s.aircraft.airspeed_mps
     )
     assert s.kinematic.turn_lag_s + s.action.max_heading_change_deg / turn_rate < s.timing.decision_interval_s
-    decisions = 333_958.5 / (s.aircraft.airspeed_mps * s.timing.decision_interval_s)
-    assert 100 <= decisions <= 400 < s.timing.max_decisions
+    lat = sum(s.start.lat_deg) / 2
+    distance = 111_319.49 * math.cos(math.radians(lat)) * abs(sum(s.start.lon_deg) / 2 - s.goal.at_deg)
+    decisions = distance / (s.aircraft.airspeed_mps * s.timing.decision_interval_s)
+    assert 100 <= decisions <= 400
+    assert decisions < s.timing.max_decisions
 
 
 def test_path_and_name_give_the_same_scenario():
