@@ -115,11 +115,9 @@ def test_bad_files_name_file_key_and_allowed(tmp_path, text, message):
 def test_missing_file_and_unknown_name():
     with pytest.raises(ScenarioError, match=r"nope\.toml: no such scenario file"):
         load_scenario("nope.toml")
-    with pytest.raises(
-        ScenarioError, match=r"^no-such-name: unknown scenario; bundled ones are paper, "
-    ) as e:
+    with pytest.raises(ScenarioError, match=r"^no-such-name: unknown scenario; bundled ones are ") as e:
         load_scenario("no-such-name")
-    assert "paper-strict" in str(e.value)
+    assert all(name in str(e.value) for name in ("paper,", "paper-strict", "gauntlet"))
 
 
 def test_schema_defaults_validate_and_cover_every_field():
