@@ -16,6 +16,14 @@ UNKNOWN_CONTROLLER_COLOR: RGBA = (150, 150, 150, 255)
 # Compare runs colour the track by backend instead (two flights of the same controller).
 BACKEND_COLORS: tuple[RGBA, ...] = ((30, 120, 230, 255), (240, 130, 20, 255), (200, 40, 60, 255))
 
+# Time series, one colour per quantity (every episode of a run draws that quantity in the same colour).
+SERIES_COLORS: dict[str, RGBA] = {
+    "u_e": (30, 120, 230, 255), "u_a": (240, 130, 20, 255), "threshold": (220, 40, 40, 255),
+    "u_e_norm": (30, 120, 230, 255), "u_a_norm": (240, 130, 20, 255), "p_d": (220, 40, 40, 255),
+    "reward": (40, 160, 70, 255), "heading_deg": (150, 70, 200, 255), "altitude_m": (90, 90, 90, 255),
+    "airspeed_mps": (0, 150, 160, 255), "divergence_m": (200, 40, 60, 255),
+}
+
 DETECTOR_COLOR: RGBA = (220, 40, 40, 255)
 RANGE_RING_COLORS: tuple[RGBA, ...] = ((220, 40, 40, 255), (240, 150, 150, 255))
 GOAL_COLOR: RGBA = (240, 200, 0, 255)

@@ -19,6 +19,7 @@ from __future__ import annotations
 import atexit
 import itertools
 import json
+import os
 import socket
 import sys
 import weakref
@@ -110,6 +111,7 @@ class _Recorder:
             sinks.append(rr.GrpcSink(url))
         self._stream.set_sinks(*sinks, default_blueprint=blueprint)
         self.streaming = connect is not None
+        self._pid = os.getpid()
         self._closed = False
         _OPEN_RECORDERS.add(self)
 
@@ -129,7 +131,7 @@ class _Recorder:
 
     def close(self, *, interrupted_by: BaseException | None = None) -> None:
         """Flush, write the file's footer and move it to its final name. Safe to call twice."""
-        if self._closed:
+        if self._closed or os.getpid() != self._pid:  # a forked worker must not finish the parent's file
             return
         self._closed = True
         try:
@@ -454,6 +456,9 @@ class FlightRecorder(_Recorder):
         for attr, quantity in paths.FLIGHT_SERIES.items():
             values = getattr(trace, attr)
             if values is not None:
+                if first:
+                    self._stream.log(paths.series(quantity, key), rr.SeriesLines(
+                        colors=colors.SERIES_COLORS[quantity], names=f"{quantity} {key}"), static=True)
                 send(paths.series(quantity, key), times, rr.Scalars.columns(scalars=values))
 
         # Controller state: one row where the mode changes (and at the episode's first decision).
