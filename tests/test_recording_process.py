@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from flightuq.recording import partial_path
 from flightuq.recording.readback import Recording, has_footer, repair, verify
@@ -165,3 +166,15 @@ def test_streams_to_a_running_viewer_while_saving(tmp_path):
 
 def test_partial_name_keeps_rrd_suffix(tmp_path):
     assert partial_path(tmp_path / "run" / "episodes.rrd") == tmp_path / "run" / "episodes.partial.rrd"
+
+
+def test_spawn_without_a_display_is_one_clear_error(tmp_path, monkeypatch):
+    from flightuq.errors import ConfigError
+    from flightuq.recording import FlightRecorder
+
+    for var in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET"):
+        monkeypatch.delenv(var, raising=False)
+    port = free_port()
+    with pytest.raises(ConfigError, match=rf"^--rerun-spawn: the Rerun viewer did not start on port {port} "):
+        FlightRecorder(tmp_path / "s.rrd", recording_id="s", scenario=load_scenario("paper"), spawn=True,
+                       spawn_port=port)

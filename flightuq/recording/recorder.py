@@ -70,15 +70,15 @@ def _values(**values: Any) -> rr.AnyValues:
     return rr.AnyValues(**{k: [v] for k, v in values.items()})
 
 
-def _require_listening(url: str) -> None:
-    """Fail early, in one line, when nothing listens at a viewer URL (else the SDK retries silently)."""
+def _not_listening(url: str) -> str | None:
+    """Why nothing accepts connections at a viewer URL, or None when something does."""
     address = urlsplit(url.replace("rerun://", "rerun+https://", 1))
     port = address.port or (443 if address.scheme.endswith("https") else 80)
     try:
         socket.create_connection((address.hostname or "127.0.0.1", port), timeout=2.0).close()
     except OSError as e:
-        raise ConfigError(f"--rerun-connect: no Rerun viewer at {url} ({e.strerror or e}); start one with "
-                          "`rerun` first, or use --rerun-spawn") from None
+        return e.strerror or str(e)
+    return None
 
 
 class _Recorder:
@@ -99,18 +99,24 @@ class _Recorder:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             sinks.append(rr.FileSink(str(partial_path(self.path))))
         if spawn:
+            url = f"rerun+http://127.0.0.1:{spawn_port}/proxy"
             try:
                 self._stream.spawn(port=spawn_port, connect=False)
-            except Exception as e:  # the viewer binary is missing or cannot start (no display)
-                raise ConfigError(f"--rerun-spawn: cannot start the Rerun viewer ({e})") from None
-            connect = connect or f"rerun+http://127.0.0.1:{spawn_port}/proxy"
+                failed = _not_listening(url)
+            except Exception as e:  # the viewer binary is missing
+                failed = str(e)
+            if failed:
+                raise ConfigError(f"--rerun-spawn: the Rerun viewer did not start on port {spawn_port} "
+                                  f"({failed}; no display?); use --rerun-connect URL or open the .rrd later")
+            sinks.append(rr.GrpcSink(url))
         if connect is not None:
             url = check_connect_url(connect)
-            if not spawn:
-                _require_listening(url)
+            if (failed := _not_listening(url)) is not None:
+                raise ConfigError(f"--rerun-connect: no Rerun viewer at {url} ({failed}); start one with "
+                                  "`rerun` first, or use --rerun-spawn")
             sinks.append(rr.GrpcSink(url))
         self._stream.set_sinks(*sinks, default_blueprint=blueprint)
-        self.streaming = connect is not None
+        self.streaming = connect is not None or spawn
         self._pid = os.getpid()
         self._closed = False
         _OPEN_RECORDERS.add(self)
@@ -568,7 +574,7 @@ class TrainingRecorder(_Recorder):
 
     def log_metrics(self, train_step: int, metrics: Mapping[str, float | None] | None = None,
                     **more: float | None) -> None:
-        """Values at one training step (None or NaN-free skipping: None values are left out)."""
+        """Metric values at one training step; None values are left out (a metric not measured then)."""
         for name, value in {**(metrics or {}), **more}.items():
             if value is None:
                 continue
