@@ -1,0 +1,64 @@
+"""Checkpoints: one safetensors file holding every tensor plus JSON metadata in its header.
+
+One file per checkpoint keeps tensors and metadata consistent; it is written to a temp file in the same
+folder, fsynced, then renamed over the destination (atomic on POSIX), so a kill at any moment leaves either
+the previous file or the new one. Loading never executes code (safetensors holds raw tensors only).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors import SafetensorError
+from safetensors.torch import load as load_bytes
+from safetensors.torch import save as save_bytes
+
+from flightuq.errors import ConfigError
+
+_META_KEY = "flightuq"
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write `data` to `path` via a temp file in the same folder and os.replace."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        os.fchmod(fd, 0o644)  # mkstemp's 0600 would hide run files from other users
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    atomic_write_bytes(path, text.encode())
+
+
+def save_checkpoint(path: str | Path, tensors: dict[str, torch.Tensor], metadata: dict[str, Any]) -> None:
+    """Write tensors and JSON-able metadata to `path` atomically."""
+    data = save_bytes(
+        {k: v.contiguous() for k, v in tensors.items()}, metadata={_META_KEY: json.dumps(metadata)}
+    )
+    atomic_write_bytes(Path(path), data)
+
+
+def load_checkpoint(path: str | Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+    """Read a checkpoint written by `save_checkpoint`: (tensors on CPU, metadata)."""
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+        tensors = load_bytes(raw)
+        header_len = int.from_bytes(raw[:8], "little")
+        header = json.loads(raw[8 : 8 + header_len])
+        metadata = json.loads(header["__metadata__"][_META_KEY])
+    except (OSError, SafetensorError, KeyError, ValueError) as e:
+        raise ConfigError(f"{path}: not a readable flightuq checkpoint ({type(e).__name__}: {e})") from None
+    return tensors, metadata

@@ -1,0 +1,166 @@
+"""The actor (squashed Gaussian) and the ensemble of N Gaussian critics Z_i(s, a) = N(mu_i, sigma_i^2).
+
+The ensemble keeps each layer's weights of all N members in one stacked tensor (N, in, out) and evaluates
+all members with one `torch.baddbmm` per layer. Measured on the 2-core Xeon this project targets (1 torch
+thread, N = 5, 256x256, batch 256, forward + backward): the batched form ran ~3x faster than a Python loop
+over N `nn.Sequential` critics, because each layer becomes one matmul kernel instead of N small ones and
+N times fewer autograd nodes are created (`python tools/bench_agent.py --loop` reprints the comparison).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+# Actor log-std range (as SB3/CleanRL): keeps exp(log_std) away from 0 and from huge exploration noise.
+LOG_STD_MIN = -5.0
+LOG_STD_MAX = 2.0
+
+
+def _uniform_init_(t: torch.Tensor, fan_in: int, generator: torch.Generator) -> torch.Tensor:
+    """nn.Linear's default init, U(-1/sqrt(fan_in), 1/sqrt(fan_in)), drawn from an explicit generator."""
+    bound = 1.0 / math.sqrt(fan_in)
+    with torch.no_grad():
+        return t.uniform_(-bound, bound, generator=generator)
+
+
+class _WeightGradFromRows(torch.autograd.Function):
+    """out = bias + x @ weight (batched over members), with the weight/bias gradient taken from the first
+    `rows` rows of the batch only; the input gradient covers every row.
+
+    This lets one forward pass carry the critic-loss batch (s, a) and the actor-loss batch (s, pi(s))
+    together: the actor's gradient flows through the critic into the action without touching the
+    critic's parameter gradients (SAC's actor step treats the critic as fixed).
+    """
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor, rows: int) -> torch.Tensor:
+        ctx.save_for_backward(x, weight)
+        ctx.rows = rows
+        return torch.baddbmm(bias, x, weight)
+
+    @staticmethod
+    def backward(ctx, grad_out: torch.Tensor):
+        x, weight = ctx.saved_tensors
+        rows = ctx.rows
+        grad_x = grad_w = grad_b = None
+        if ctx.needs_input_grad[0]:
+            grad_x = torch.bmm(grad_out, weight.transpose(1, 2))
+        if ctx.needs_input_grad[1]:
+            grad_w = torch.bmm(x[:, :rows].transpose(1, 2), grad_out[:, :rows])
+        if ctx.needs_input_grad[2]:
+            grad_b = grad_out[:, :rows].sum(dim=1, keepdim=True)
+        return grad_x, grad_w, grad_b, None
+
+
+class GaussianCriticEnsemble(nn.Module):
+    """N independent MLP critics, each mapping (s, a) to (mu_i, sigma_i) of a Gaussian return Z_i.
+
+    sigma_i = softplus(raw_i) + sigma_min, then capped at sigma_max if given. Parameters are stacked:
+    ``weights[k]`` has shape (N, in_k, out_k), ``biases[k]`` (N, 1, out_k).
+    """
+
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        ensemble_size: int,
+        hidden_sizes: Sequence[int],
+        *,
+        sigma_min: float,
+        sigma_max: float | None,
+        generator: torch.Generator,
+    ) -> None:
+        super().__init__()
+        self.obs_dim, self.act_dim, self.ensemble_size = obs_dim, act_dim, ensemble_size
+        self.sigma_min = float(sigma_min)
+        self.sigma_max = None if sigma_max is None else float(sigma_max)
+        sizes = [obs_dim + act_dim, *hidden_sizes, 2]
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for fan_in, fan_out in itertools.pairwise(sizes):
+            self.weights.append(
+                nn.Parameter(_uniform_init_(torch.empty(ensemble_size, fan_in, fan_out), fan_in, generator))
+            )
+            self.biases.append(
+                nn.Parameter(_uniform_init_(torch.empty(ensemble_size, 1, fan_out), fan_in, generator))
+            )
+
+    def forward(
+        self, obs: torch.Tensor, act: torch.Tensor, *, weight_grad_rows: int | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Every member on the batch: returns (mu, sigma), each of shape (N, B).
+
+        With `weight_grad_rows=k`, parameter gradients come only from the first k rows of the batch
+        (see `_WeightGradFromRows`); the default lets all rows contribute, as an ordinary module.
+        """
+        x = torch.cat([obs, act], dim=-1).expand(self.ensemble_size, -1, -1)
+        return self.forward_members(x, self.weights, self.biases, weight_grad_rows)
+
+    def forward_members(
+        self,
+        x: torch.Tensor,
+        weights: Sequence[torch.Tensor],
+        biases: Sequence[torch.Tensor],
+        weight_grad_rows: int | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The ensemble MLP on x (M, B, in) with the given stacked weights of M members (M may be a subset,
+        e.g. a random pair of target members)."""
+        last = len(weights) - 1
+        for k, (w, b) in enumerate(zip(weights, biases, strict=True)):
+            if weight_grad_rows is None:
+                x = torch.baddbmm(b, x, w)
+            else:
+                x = _WeightGradFromRows.apply(x, w, b, weight_grad_rows)
+            if k < last:
+                x = F.relu(x)
+        mu = x[..., 0]
+        sigma = F.softplus(x[..., 1]) + self.sigma_min
+        if self.sigma_max is not None:
+            sigma = sigma.clamp(max=self.sigma_max)
+        return mu, sigma
+
+
+class SquashedGaussianActor(nn.Module):
+    """pi(a|s): a = tanh(u), u ~ N(m(s), exp(log_std(s))^2); actions live in [-1, 1]^act_dim."""
+
+    def __init__(
+        self, obs_dim: int, act_dim: int, hidden_sizes: Sequence[int], *, generator: torch.Generator
+    ):
+        super().__init__()
+        sizes = [obs_dim, *hidden_sizes]
+        self.hidden = nn.ModuleList(nn.Linear(i, o) for i, o in itertools.pairwise(sizes))
+        self.head = nn.Linear(sizes[-1], 2 * act_dim)
+        self.act_dim = act_dim
+        for layer in [*self.hidden, self.head]:
+            _uniform_init_(layer.weight, layer.in_features, generator)
+            _uniform_init_(layer.bias, layer.in_features, generator)
+
+    def distribution(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mean and log-std of the pre-tanh Gaussian."""
+        x = obs
+        for layer in self.hidden:
+            x = F.relu(layer(x))
+        mean, raw_log_std = self.head(x).split(self.act_dim, dim=-1)
+        # tanh rescaling into [LOG_STD_MIN, LOG_STD_MAX] (CleanRL) keeps gradients alive at the bounds.
+        log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (torch.tanh(raw_log_std) + 1.0)
+        return mean, log_std
+
+    def sample(self, obs: torch.Tensor, noise: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Reparameterised sample a = tanh(m + std * noise) and its log-density log pi(a|s), shape (B,)."""
+        mean, log_std = self.distribution(obs)
+        u = mean + log_std.exp() * noise
+        action = torch.tanh(u)
+        # log N(u; m, std) - sum log(1 - tanh(u)^2); the second term in the stable form 2(log 2 - u - softplus(-2u)).
+        log_prob = (-0.5 * noise.square() - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
+        log_prob = log_prob - (2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))).sum(-1)
+        return action, log_prob
+
+    def act(self, obs: torch.Tensor) -> torch.Tensor:
+        """The deterministic action tanh(m(s))."""
+        return torch.tanh(self.distribution(obs)[0])

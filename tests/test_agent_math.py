@@ -1,0 +1,222 @@
+"""The agent's formulas against independent computations: uncertainty, CVaR, losses, schedules, networks."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from flightuq.agent import losses
+from flightuq.agent.config import AgentConfig
+from flightuq.agent.networks import GaussianCriticEnsemble
+from flightuq.agent.sac import Batch, EnsembleSAC
+from flightuq.agent.schedules import scheduled_value
+from flightuq.agent.uncertainty import ensemble_uncertainty, from_members
+
+OBS, ACT, N, H = 5, 1, 3, 64
+torch.set_num_threads(1)  # the project's default; 2 threads on these small nets are many times slower
+
+
+def make_critic(seed: int = 0, n: int = N) -> GaussianCriticEnsemble:
+    return GaussianCriticEnsemble(
+        OBS, ACT, n, (H, H), sigma_min=0.1, sigma_max=None, generator=torch.Generator().manual_seed(seed)
+    )
+
+
+def member_numpy(critic: GaussianCriticEnsemble, i: int, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Member i as a plain numpy MLP (independent of the batched torch code)."""
+    ws = [w.detach().numpy()[i].astype(np.float64) for w in critic.weights]
+    bs = [b.detach().numpy()[i, 0].astype(np.float64) for b in critic.biases]
+    h = x.astype(np.float64)
+    for k, (w, b) in enumerate(zip(ws, bs, strict=True)):
+        h = h @ w + b
+        if k < len(ws) - 1:
+            h = np.maximum(h, 0.0)
+    sigma = np.log1p(np.exp(h[:, 1])) + critic.sigma_min
+    return h[:, 0], sigma
+
+
+def test_uncertainty_is_variance_of_means_and_mean_of_variances():
+    critic = make_critic()
+    rng = np.random.default_rng(1)
+    obs = rng.normal(size=(40, OBS)).astype(np.float32)
+    act = rng.uniform(-1, 1, size=(40, ACT)).astype(np.float32)
+    u_e, u_a = ensemble_uncertainty(critic, obs, act)
+    members = [member_numpy(critic, i, np.concatenate([obs, act], 1)) for i in range(N)]
+    mus = np.stack([m for m, _ in members])
+    sigmas = np.stack([s for _, s in members])
+    np.testing.assert_allclose(u_e, mus.var(axis=0), rtol=1e-4, atol=1e-9)
+    np.testing.assert_allclose(u_a, (sigmas**2).mean(axis=0), rtol=1e-5)
+    assert u_e.shape == u_a.shape == (40,)
+
+
+def test_from_members_population_variance():
+    mu = torch.tensor([[1.0, 0.0], [3.0, 0.0], [5.0, 0.0]])
+    sigma = torch.tensor([[1.0, 2.0], [2.0, 2.0], [3.0, 2.0]])
+    u_e, u_a = from_members(mu, sigma)
+    assert u_e.tolist() == pytest.approx([8.0 / 3.0, 0.0])
+    assert u_a.tolist() == pytest.approx([14.0 / 3.0, 4.0])
+
+
+@pytest.mark.parametrize("alpha", [0.05, 0.25, 0.9])
+def test_cvar_closed_form_matches_monte_carlo(alpha):
+    mu, sigma = 2.0, 3.0
+    z = np.sort(np.random.default_rng(0).normal(mu, sigma, size=2_000_000))
+    mc = z[: int(alpha * z.size)].mean()  # mean of the worst alpha-fraction
+    closed = losses.gaussian_cvar(torch.tensor(mu), torch.tensor(sigma), alpha).item()
+    assert closed == pytest.approx(mc, abs=0.01 * sigma)
+
+
+def test_cvar_alpha_one_is_the_mean_and_bad_alpha_is_refused():
+    assert losses.gaussian_cvar(torch.tensor(1.5), torch.tensor(4.0), 1.0).item() == 1.5
+    for bad in (0.0, -0.1, 1.01):
+        with pytest.raises(ValueError, match=r"\(0, 1\]"):
+            losses.cvar_coefficient(bad)
+
+
+def test_schedules_follow_their_formulas():
+    assert scheduled_value("constant", 1e-3, 10**6, 100) == 1e-3
+    assert scheduled_value("linear", 1e-2, 250, 1000) == pytest.approx(7.5e-3)
+    assert scheduled_value("linear", 1e-2, 5000, 1000) == 0.0
+    assert scheduled_value("exp", 1e-3, 2000, 1000) == pytest.approx(1e-3 * math.exp(-2.0))
+    assert scheduled_value("step", 1e-2, 2500, 1000, factor=0.5) == pytest.approx(2.5e-3)
+    with pytest.raises(ValueError, match="allowed"):
+        scheduled_value("cosine", 1.0, 0, 1)
+
+
+def test_next_state_rules():
+    mu = torch.tensor([[1.0, 5.0], [2.0, 3.0]])
+    sigma = torch.tensor([[0.5, 0.6], [0.7, 0.8]])
+    m, s = losses.next_state_return(mu, sigma, "pair_min")
+    assert m.tolist() == [1.0, 3.0] and s.tolist() == pytest.approx([0.5, 0.8])
+    m, s = losses.next_state_return(mu, sigma, "mean_minus_std", k=2.0)
+    assert m.tolist() == pytest.approx([1.5 - 2 * 0.5, 4.0 - 2 * 1.0])
+    assert s.tolist() == pytest.approx([math.sqrt((0.25 + 0.49) / 2), math.sqrt((0.36 + 0.64) / 2)])
+
+
+@pytest.mark.parametrize("kind", ["dsac", "nll"])
+def test_critic_loss_falls_and_sigma_learns_the_target_spread(kind):
+    """On a fixed batch with noisy targets y ~ N(m(x), 0.5^2), the loss falls and sigma approaches 0.5."""
+    torch.manual_seed(0)
+    critic = make_critic(seed=3)
+    gen = torch.Generator().manual_seed(0)
+    obs = torch.randn(128, OBS, generator=gen)
+    act = torch.rand(128, ACT, generator=gen) * 2 - 1
+    mean_target = obs[:, 0] + 0.5 * act[:, 0]
+    opt = torch.optim.Adam(critic.parameters(), lr=3e-3)
+    mean_sigma = torch.ones(N)
+    first = last = None
+    for _ in range(400):
+        y_sample = mean_target + 0.5 * torch.randn(128, generator=gen)
+        mu, sigma = critic(obs, act)
+        mean_sigma.lerp_(sigma.detach().mean(1), 0.05)
+        if kind == "dsac":
+            loss = losses.dsac_critic_loss(mu, sigma, mean_target, y_sample, mean_sigma)
+        else:
+            loss = losses.gaussian_nll_critic_loss(mu, sigma, y_sample, mean_sigma)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        # The DSAC loss' value is not an objective on its own; compare the fit error it drives.
+        err = ((mu - mean_target).square().mean() + (sigma - 0.5).square().mean()).item()
+        first = err if first is None else first
+        last = err
+    assert last < 0.1 * first
+    mu, sigma = critic(obs, act)
+    assert sigma.mean().item() == pytest.approx(0.5, abs=0.08)
+
+
+def test_weight_gradient_from_first_rows_only():
+    """The fused forward gives critic weights the gradient of the first rows alone, inputs all rows'."""
+    critic = make_critic()
+    gen = torch.Generator().manual_seed(2)
+    obs = torch.randn(16, OBS, generator=gen)
+    act = (torch.rand(16, ACT, generator=gen) * 2 - 1).requires_grad_(True)
+
+    mu, sigma = critic(obs, act, weight_grad_rows=8)
+    (mu.square().sum() + sigma.sum()).backward()
+    fused_w = [w.grad.clone() for w in critic.weights]
+    fused_a = act.grad.clone()
+
+    critic.zero_grad()
+    act.grad = None
+    mu, sigma = critic(obs[:8], act[:8])
+    (mu.square().sum() + sigma.sum()).backward()
+    for g_fused, w in zip(fused_w, critic.weights, strict=True):
+        torch.testing.assert_close(g_fused, w.grad)
+    a2 = act.detach().clone().requires_grad_(True)
+    mu, sigma = critic(obs, a2)
+    (mu.square().sum() + sigma.sum()).backward()
+    torch.testing.assert_close(fused_a, a2.grad)
+
+
+def test_epistemic_uncertainty_grows_away_from_the_training_data():
+    """Fit the ensemble on a narrow box of states; u_e far outside it exceeds u_e on it."""
+    critic = make_critic(seed=5)
+    gen = torch.Generator().manual_seed(0)
+    opt = torch.optim.Adam(critic.parameters(), lr=1e-3)
+    for _ in range(300):
+        obs = 0.1 * torch.rand(64, OBS, generator=gen)
+        act = 0.1 * torch.rand(64, ACT, generator=gen)
+        target = 3.0 + obs.sum(1)
+        mu, sigma = critic(obs, act)
+        loss = losses.dsac_critic_loss(mu, sigma, target, target, torch.ones(N))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    near_obs = 0.1 * torch.rand(500, OBS, generator=gen)
+    near_act = 0.1 * torch.rand(500, ACT, generator=gen)
+    far_obs = 3.0 + torch.rand(500, OBS, generator=gen)
+    far_act = torch.rand(500, ACT, generator=gen) * 2 - 1
+    u_near, _ = ensemble_uncertainty(critic, near_obs, near_act)
+    u_far, _ = ensemble_uncertainty(critic, far_obs, far_act)
+    assert u_far.mean() > 10.0 * u_near.mean()
+
+
+def _batch(rng: np.random.Generator, b: int = 32) -> Batch:
+    return Batch.from_numpy(
+        (
+            rng.normal(size=(b, OBS)).astype(np.float32),
+            rng.uniform(-1, 1, (b, ACT)).astype(np.float32),
+            rng.normal(size=b).astype(np.float32),
+            rng.normal(size=(b, OBS)).astype(np.float32),
+            (rng.random(b) < 0.2).astype(np.float32),
+        ),
+        torch.device("cpu"),
+    )
+
+
+def tiny_config(**kw) -> AgentConfig:
+    return AgentConfig(ensemble_size=N, hidden_sizes=(H, H), batch_size=32, **kw).validate()
+
+
+def test_reward_shaping_enters_the_targets_with_the_given_lambdas():
+    """With gamma = 0 the mean target is the shaped reward r + lambda_e u_e - lambda_a u_a itself."""
+    agent = EnsembleSAC(OBS, ACT, tiny_config(gamma=0.0))
+    batch = _batch(np.random.default_rng(0))
+    seen = {}
+    orig = losses.dsac_critic_loss
+
+    def spy(mu, sigma, y_mean, y_sample, *a, **k):
+        seen["y_mean"], seen["mu"], seen["sigma"] = y_mean, mu.detach(), sigma.detach()
+        return orig(mu, sigma, y_mean, y_sample, *a, **k)
+
+    losses.dsac_critic_loss = spy
+    try:
+        agent.update(batch, lambda_e=0.3, lambda_a=0.7)
+    finally:
+        losses.dsac_critic_loss = orig
+    u_e = seen["mu"].var(0, correction=0)
+    u_a = seen["sigma"].square().mean(0)
+    torch.testing.assert_close(seen["y_mean"], batch.rew + 0.3 * u_e - 0.7 * u_a)
+
+
+def test_update_is_deterministic_for_a_seed():
+    stats = []
+    for _ in range(2):
+        agent = EnsembleSAC(OBS, ACT, tiny_config(seed=7))
+        rng = np.random.default_rng(0)
+        stats.append([agent.update(_batch(rng), 1e-3, 0.0) for _ in range(5)])
+    assert stats[0] == stats[1]
