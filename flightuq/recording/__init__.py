@@ -1,4 +1,4 @@
-"""Rerun recordings of flightuq runs. `recorder` is the only module that logs to Rerun; the rest of
+"""Rerun recordings of flightuq runs. this package is the only one that logs to Rerun; the rest of
 flightuq calls it:
 
     with FlightRecorder(run_dir / "episodes.rrd", recording_id=run_id, scenario=scenario) as rec:
@@ -10,15 +10,10 @@ flightuq calls it:
 side, `readback.Recording` reads any of them back.
 """
 
-from flightuq.recording.recorder import (
-    DEFAULT_CONNECT_URL,
-    CompareRecorder,
-    FlightRecorder,
-    TrainingRecorder,
-    check_connect_url,
-    partial_path,
-)
+from flightuq.recording.flight import CompareRecorder, FlightRecorder
+from flightuq.recording.recorder import DEFAULT_CONNECT_URL, check_connect_url, partial_path
 from flightuq.recording.trace import EpisodeTrace, SwitchEvent
+from flightuq.recording.training import TrainingRecorder
 
 __all__ = [
     "DEFAULT_CONNECT_URL",
