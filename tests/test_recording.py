@@ -20,7 +20,7 @@ from flightuq.recording import (
     partial_path,
 )
 from flightuq.recording.geometry import LocalFrame
-from flightuq.recording.readback import Recording, has_footer, verify
+from flightuq.recording.readback import Recording, has_footer, same_content, verify
 from flightuq.recording.synthetic import synthetic_episode, synthetic_field
 from flightuq.scenario import load_scenario
 
@@ -295,3 +295,16 @@ def test_connecting_to_no_viewer_is_one_clear_error(tmp_path, scenario):
         port = s.getsockname()[1]
     with pytest.raises(ConfigError, match=rf"^--rerun-connect: no Rerun viewer at rerun\+http://127.0.0.1:{port}/proxy"):
         FlightRecorder(tmp_path / "x.rrd", recording_id="x", scenario=scenario, connect=str(port))
+
+
+def test_same_inputs_give_the_same_recording(tmp_path, scenario, trace):
+    def record(name, tr):
+        with FlightRecorder(tmp_path / name, recording_id="same", scenario=scenario) as rec:
+            rec.log_episode(0, tr)
+            rec.log_field("u_e", *synthetic_field(scenario, (4, 5)), step=3)
+        return tmp_path / name
+
+    first, again = record("a.rrd", trace), record("b.rrd", trace)
+    assert same_content(first, again)[0]
+    other = record("c.rrd", synthetic_episode(scenario, len(trace), seed=4))
+    assert not same_content(first, other)[0]

@@ -200,6 +200,13 @@ def verify(path: str | Path) -> tuple[bool, str]:
     return result.returncode == 0, (result.stdout + result.stderr).strip()
 
 
+def same_content(a: str | Path, b: str | Path) -> tuple[bool, str]:
+    """`rerun rrd compare A B`: whether two recordings hold the same data (row ids and times of logging
+    aside), and its output."""
+    result = _rerun_cli("rrd", "compare", str(a), str(b))
+    return result.returncode == 0, (result.stdout + result.stderr).strip()
+
+
 def repair(path: str | Path, out: str | Path | None = None) -> Path:
     """Rewrite an incomplete recording (e.g. the `.partial.rrd` of a killed run) as a complete one.
 
