@@ -20,7 +20,7 @@ from flightuq.recording.trace import OPTIONAL_SERIES, EpisodeTrace, SwitchEvent
 from flightuq.scenario import Scenario
 
 
-class _EpisodeBuffer:
+class EpisodeBuffer:
     """Per-decision rows of one episode, sent in columns every `flush_every` steps and at the end."""
 
     def __init__(self, recorder: FlightRecorder, key: str, color: colors.RGBA | None, flush_every: int,
@@ -100,7 +100,7 @@ class FlightRecorder(RecorderBase):
         self.scenario = scenario
         self.frame = self._log_scene(scenario)
         self._map_track_every = max(1, int(map_track_every))
-        self._open_episodes: set[_EpisodeBuffer] = set()
+        self._open_episodes: set[EpisodeBuffer] = set()
         self._lane_modes: dict[str, set[str]] = {}
 
     @staticmethod
@@ -125,7 +125,7 @@ class FlightRecorder(RecorderBase):
         return key
 
     def episode(self, episode_index: int, *, label: str | None = None, color: colors.RGBA | None = None,
-                flush_every: int | None = None, auto_switch_events: bool = True) -> _EpisodeBuffer:
+                flush_every: int | None = None, auto_switch_events: bool = True) -> EpisodeBuffer:
         """A buffered episode: call `add_step(...)` per decision, then `finish(outcome)` (or use `with`).
 
         Rows are sent in columns every `flush_every` steps (default: 25 when streaming to a viewer, so it
@@ -135,7 +135,7 @@ class FlightRecorder(RecorderBase):
         """
         if flush_every is None:
             flush_every = 25 if self.streaming else 1000
-        buffer = _EpisodeBuffer(self, paths.episode_key(episode_index, label), color, max(1, flush_every),
+        buffer = EpisodeBuffer(self, paths.episode_key(episode_index, label), color, max(1, flush_every),
                                 auto_switch_events)
         self._open_episodes.add(buffer)
         return buffer
