@@ -26,9 +26,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default="flightuq/HeadingKinematic-v0",
         help="Gymnasium id (default: the kinematic heading task, natively vectorised)",
     )
-    p.add_argument(
-        "--steps", type=int, default=200_000, help="environment steps to train for (default 200000)"
-    )
+    p.add_argument("--steps", type=int, default=None, help="environment steps to train for (default 200000)")
     p.add_argument("--num-envs", type=int, default=8, help="aircraft flown in parallel (default 8)")
     p.add_argument("--ensemble", type=int, default=5, help="number of Gaussian critics N >= 2 (default 5)")
     p.add_argument(
@@ -105,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
         if not config_path.is_file():
             raise ConfigError(f"--resume {args.resume}: not a run folder (no config.json)")
         config = TrainConfig.from_dict(json.loads(config_path.read_text()))
-        if "--steps" in sys.argv:
+        if args.steps is not None:
             config.total_steps = args.steps
         config.progress = not args.no_progress
         out = args.resume
@@ -143,7 +141,7 @@ def run(args: argparse.Namespace) -> int:
             scenario=args.scenario,
             env_id=args.env_id,
             num_envs=args.num_envs,
-            total_steps=args.steps,
+            total_steps=200_000 if args.steps is None else args.steps,
             checkpoint_interval=args.checkpoint_every,
             log_interval=args.log_every,
             eval_interval=args.eval_every,
