@@ -76,7 +76,8 @@ def test_episode_track_series_and_state_read_back(tmp_path, scenario, trace):
         _, values = r.scalars(f"/series/{quantity}/ep0002")
         np.testing.assert_array_equal(values, getattr(trace, quantity), err_msg=quantity)
         _, names = r.rows(f"/series/{quantity}/ep0002", "SeriesLines:names", timeline=None)
-        assert names == [[f"{quantity} ep0002"]]
+        assert names == ([[f"{quantity} ep0002"]] if quantity in {"u_a", "u_e_norm", "u_a_norm", "threshold"}
+                         else [])  # one-quantity views colour their lines in the blueprint
 
     # Local metres: the same positions projected around the start; the last map track is the whole flight.
     frame = LocalFrame(0.0, 3.0)

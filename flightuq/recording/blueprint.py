@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import rerun as rr
 import rerun.blueprint as rrb
 
-from flightuq.recording import paths
+from flightuq.recording import colors, paths
 
 FLIGHT_TIMELINES = ("step", "sim_time")
 
@@ -19,7 +20,10 @@ def _history(timelines: tuple[str, ...]) -> list[rrb.VisibleTimeRange]:
 
 
 def _series_view(name: str, *quantities: str) -> rrb.TimeSeriesView:
-    return rrb.TimeSeriesView(name=name, origin=paths.SERIES,
+    """A view of some quantities; a one-quantity view colours its lines here, the recorder does it for
+    views that mix quantities (see `paths.MIXED_VIEW_SERIES`)."""
+    defaults = [] if len(quantities) > 1 else [rr.SeriesLines(colors=colors.SERIES_COLORS[quantities[0]])]
+    return rrb.TimeSeriesView(name=name, origin=paths.SERIES, defaults=defaults,
                               contents=[f"+ {paths.SERIES}/{q}/**" for q in quantities])
 
 

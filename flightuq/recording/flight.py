@@ -16,7 +16,7 @@ from flightuq.recording import colors, paths
 from flightuq.recording.blueprint import flight_blueprint
 from flightuq.recording.geometry import geodesic_distance_m
 from flightuq.recording.recorder import RecorderBase, _values
-from flightuq.recording.trace import OPTIONAL_SERIES, EpisodeTrace, SwitchEvent
+from flightuq.recording.trace import OPTIONAL_SERIES, REQUIRED_SERIES, EpisodeTrace, SwitchEvent
 from flightuq.scenario import Scenario
 
 
@@ -30,10 +30,11 @@ class EpisodeBuffer:
         self._color = color
         self._flush_every = flush_every
         self._auto_switch_events = auto_switch_events
-        self._rows: list[dict[str, Any]] = []
+        self._columns: dict[str, list[Any]] = {name: [] for name in (*REQUIRED_SERIES, *OPTIONAL_SERIES)}
         self._sent = 0
         self._history: dict[str, list[Any]] = {"lat_deg": [], "lon_deg": [], "mode": []}
-        self._last: dict[str, Any] | None = None
+        self._last_mode: str | None = None
+        self._last_time: tuple[int, float] | None = None
         self.finished = False
 
     def __enter__(self) -> Self:
@@ -49,38 +50,63 @@ class EpisodeBuffer:
                  u_e: float | None = None, u_a: float | None = None, u_e_norm: float | None = None,
                  u_a_norm: float | None = None, threshold: float | None = None) -> None:
         """One decision; see `EpisodeTrace` for the meaning of each value."""
-        row = dict(step=step, sim_time_s=sim_time_s, lat_deg=lat_deg, lon_deg=lon_deg,
-                   heading_deg=heading_deg, altitude_m=altitude_m, airspeed_mps=airspeed_mps, p_d=p_d,
-                   reward=reward, mode=mode, u_e=u_e, u_a=u_a, u_e_norm=u_e_norm, u_a_norm=u_a_norm,
-                   threshold=threshold)
-        if self._auto_switch_events and self._last is not None and self._last["mode"] != mode:
-            values = {k: float(row[k]) for k in OPTIONAL_SERIES if row[k] is not None}
-            self.log_switch(SwitchEvent(step, sim_time_s, self._last["mode"], mode, values))
-        self._rows.append(row)
-        self._last = row
-        if len(self._rows) >= self._flush_every:
+        if self._auto_switch_events and self._last_mode is not None and self._last_mode != mode:
+            values = {k: float(v) for k, v in (("u_e", u_e), ("u_a", u_a), ("u_e_norm", u_e_norm),
+                                               ("u_a_norm", u_a_norm), ("threshold", threshold))
+                      if v is not None}
+            self.log_switch(SwitchEvent(step, sim_time_s, self._last_mode, mode, values))
+        c = self._columns
+        c["step"].append(step)
+        c["sim_time_s"].append(sim_time_s)
+        c["lat_deg"].append(lat_deg)
+        c["lon_deg"].append(lon_deg)
+        c["heading_deg"].append(heading_deg)
+        c["altitude_m"].append(altitude_m)
+        c["airspeed_mps"].append(airspeed_mps)
+        c["p_d"].append(p_d)
+        c["reward"].append(reward)
+        c["mode"].append(mode)
+        c["u_e"].append(u_e)
+        c["u_a"].append(u_a)
+        c["u_e_norm"].append(u_e_norm)
+        c["u_a_norm"].append(u_a_norm)
+        c["threshold"].append(threshold)
+        self._last_mode = mode
+        self._last_time = (step, sim_time_s)
+        if len(c["step"]) >= self._flush_every:
             self.flush()
 
     def log_switch(self, event: SwitchEvent) -> None:
         self._recorder.log_switch(self.key, event)
 
-    def flush(self) -> None:
-        if not self._rows:
+    def flush(self, *, final: bool = False) -> None:
+        if not self._columns["step"]:
             return
-        trace = EpisodeTrace.from_rows(self._rows)
-        self._rows = []
-        self._recorder._send_steps(self.key, trace, self._history, self._color, first=self._sent == 0)
+        columns = {}
+        for name, values in self._columns.items():
+            missing = values.count(None)
+            if missing == 0:
+                columns[name] = values
+            elif missing < len(values):
+                raise ValueError(f"episode {self.key}: '{name}' is given on some steps only")
+        self._columns = {name: [] for name in self._columns}
+        trace = EpisodeTrace(**columns)
+        self._recorder._send_steps(self.key, trace, self._history, self._color, first=self._sent == 0,
+                                   final=final)
         self._sent += len(trace)
 
     def finish(self, outcome: str | None) -> None:
         """Send what is buffered, the final track and the outcome."""
-        self.flush()
+        if self.finished:
+            return
         self.finished = True
-        if self._last is not None:
-            self._recorder._log_final_track(self.key, self._history, self._color, self._last)
-            if outcome is not None:
-                self._recorder.log_outcome(self.key, outcome, step=self._last["step"],
-                                           sim_time_s=self._last["sim_time_s"])
+        if self._columns["step"]:
+            self.flush(final=True)
+        elif self._last_time is not None:  # everything was sent already; add the whole-flight track
+            self._recorder._log_final_track(self.key, self._history, self._color, *self._last_time)
+        if self._last_time is not None and outcome is not None:
+            step, sim_time_s = self._last_time
+            self._recorder.log_outcome(self.key, outcome, step=step, sim_time_s=sim_time_s)
         self._recorder._open_episodes.discard(self)
 
 
@@ -114,14 +140,11 @@ class FlightRecorder(RecorderBase):
         """A finished episode in one go; returns its episode key. `color` replaces controller colours."""
         key = paths.episode_key(episode_index, label)
         history: dict[str, list[Any]] = {"lat_deg": [], "lon_deg": [], "mode": []}
-        self._send_steps(key, trace, history, color, first=True)
+        self._send_steps(key, trace, history, color, first=True, final=True)
         for event in trace.switch_events():
             self.log_switch(key, event)
-        if len(trace):
-            last = {"step": int(trace.step[-1]), "sim_time_s": float(trace.sim_time_s[-1])}
-            self._log_final_track(key, history, color, last)
-            if trace.outcome is not None:
-                self.log_outcome(key, trace.outcome, step=last["step"], sim_time_s=last["sim_time_s"])
+        if len(trace) and trace.outcome is not None:
+            self.log_outcome(key, trace.outcome, step=int(trace.step[-1]), sim_time_s=float(trace.sim_time_s[-1]))
         return key
 
     def episode(self, episode_index: int, *, label: str | None = None, color: colors.RGBA | None = None,
@@ -184,7 +207,7 @@ class FlightRecorder(RecorderBase):
     # -- columns ---------------------------------------------------------------------------------------
 
     def _send_steps(self, key: str, trace: EpisodeTrace, history: dict[str, list[Any]],
-                    color: colors.RGBA | None, *, first: bool) -> None:
+                    color: colors.RGBA | None, *, first: bool, final: bool = False) -> None:
         """Send a block of consecutive decisions; `history` holds the episode's earlier positions/modes."""
         n = len(trace)
         if n == 0:
@@ -215,7 +238,7 @@ class FlightRecorder(RecorderBase):
         for attr, quantity in paths.FLIGHT_SERIES.items():
             values = getattr(trace, attr)
             if values is not None:
-                if first:
+                if first and quantity in paths.MIXED_VIEW_SERIES:
                     self._stream.log(paths.series(quantity, key), rr.SeriesLines(
                         colors=colors.SERIES_COLORS[quantity], names=f"{quantity} {key}"), static=True)
                 send(paths.series(quantity, key), times, rr.Scalars.columns(scalars=values))
@@ -238,6 +261,8 @@ class FlightRecorder(RecorderBase):
         history["lon_deg"].extend(trace.lon_deg.tolist())
         history["mode"].extend(trace.mode.tolist())
         rows = [i for i in range(n) if (start + i) % self._map_track_every == 0 and start + i > 0]
+        if final and (not rows or rows[-1] != n - 1):
+            rows.append(n - 1)  # the whole flight, at its last decision
         if rows:
             self._send_map_tracks(key, history, color, [start + i + 1 for i in rows],
                                   trace.step[rows], trace.sim_time_s[rows])
@@ -273,9 +298,9 @@ class FlightRecorder(RecorderBase):
                                   columns.partition(per_row))
 
     def _log_final_track(self, key: str, history: dict[str, list[Any]], color: colors.RGBA | None,
-                         last: dict[str, Any]) -> None:
-        self._send_map_tracks(key, history, color, [len(history["lat_deg"])], np.array([last["step"]]),
-                              np.array([last["sim_time_s"]]))
+                         step: int, sim_time_s: float) -> None:
+        self._send_map_tracks(key, history, color, [len(history["lat_deg"])], np.array([step]),
+                              np.array([sim_time_s]))
 
 
 class CompareRecorder(FlightRecorder):

@@ -21,6 +21,9 @@ FLIGHT_SERIES = {
     "airspeed_mps": "airspeed_mps",
 }
 
+# Quantities drawn together with others in one view: their lines carry their own colour and name.
+MIXED_VIEW_SERIES = frozenset({"u_e", "u_a", "u_e_norm", "u_a_norm", "threshold"})
+
 # Training metrics are grouped into views by name.
 TRAIN_GROUPS = {
     "u_e": "uncertainty", "u_a": "uncertainty", "lambda_e": "uncertainty",
