@@ -231,9 +231,10 @@ def test_overlay_drops_outputs_adds_our_systems_and_points_stock_files_back(tmp_
     xml = (b'<?xml version="1.0"?><fdm_config name="m"><system file="GNCUtilities"/><autopilot file="myap"/>'
            b'<flight_control name="fcs"><channel><summer><output>fcs/x</output></summer></channel>'
            b'</flight_control><output name="m.csv" type="CSV"/><output name="localhost" type="SOCKET"/>'
+           b'<input port="5137"/>'
            b'</fdm_config>')
     root = ET.fromstring(overlay_xml(xml, stock, overlay_dir, [ours]))
-    assert root.findall("output") == []
+    assert root.findall("output") == [] and root.findall("input") == []
     assert root.find("flight_control/channel/summer/output").text == "fcs/x"  # FCS outputs stay
     tags = [(el.tag, el.get("file")) for el in root]
     assert tags[0] == ("system", "GNCUtilities")  # not in the aircraft folder: left to the systems path
@@ -250,7 +251,9 @@ def test_overlay_of_each_supported_aircraft_is_cached_and_loads_our_systems():
         overlay = paths.aircraft_dir / model / f"{model}.xml"
         assert overlay.is_file()
         assert prepare_model(model) == paths  # reused, not rewritten
-        files = [el.get("file") for el in ET.parse(overlay).getroot().findall("system")]
+        root = ET.parse(overlay).getroot()
+        assert root.findall("output") == [] and root.findall("input") == []  # no CSV files, no sockets
+        files = [el.get("file") for el in root.findall("system")]
         names = [Path(f).name for f in files]
         assert names[-2:] == [f"flightuq_gains_{model}", "flightuq_autopilot"]
         assert not list(Path(paths.aircraft_dir).rglob("*.tmp"))

@@ -59,14 +59,30 @@
         </atan2>
       </function>
     </fcs_function>
-    <pure_gain name="flightuq/ap/bank-cmd-rad">
+    <!-- Bank command: proportional to the heading error, plus an integral that removes the small steady
+         heading offset a straight-flight asymmetry (propeller torque, trim) leaves; without it the offset
+         adds up decision after decision, since each command is relative to the current heading. The
+         integral is frozen while turning (|error| above a few degrees) so a turn cannot wind it up. -->
+    <fcs_function name="flightuq/ap/abs-heading-error-rad">
+      <function><abs><property>flightuq/ap/heading-error-rad</property></abs></function>
+    </fcs_function>
+    <switch name="flightuq/ap/heading-integral-frozen">
+      <default value="0"/>
+      <test value="1">
+        flightuq/ap/abs-heading-error-rad gt flightuq/gain/heading-integrate-within-rad
+      </test>
+    </switch>
+    <pid name="flightuq/ap/bank-cmd-rad">
       <input>flightuq/ap/heading-error-rad</input>
-      <gain>flightuq/gain/heading-to-bank</gain>
+      <kp>flightuq/gain/heading-to-bank</kp>
+      <ki>flightuq/gain/heading-ki</ki>
+      <kd>0</kd>
+      <trigger>flightuq/ap/heading-integral-frozen</trigger>
       <clipto>
         <min>-flightuq/ap/bank-limit-rad</min>
         <max>flightuq/ap/bank-limit-rad</max>
       </clipto>
-    </pure_gain>
+    </pid>
     <summer name="flightuq/ap/bank-error-rad">
       <input>flightuq/ap/bank-cmd-rad</input>
       <input>-attitude/phi-rad</input>

@@ -1,7 +1,9 @@
 <?xml version="1.0"?>
 <!-- flightuq autopilot gains for the stock JSBSim Boeing 737 (see flightuq_autopilot.xml for the loops). -->
 <system name="flightuq gains 737">
-  <property value="2.5">flightuq/gain/heading-to-bank</property>   <!-- rad bank per rad heading error -->
+  <property value="8.0">flightuq/gain/heading-to-bank</property>   <!-- rad bank per rad heading error -->
+  <property value="0.05">flightuq/gain/heading-ki</property>        <!-- rad bank per rad s of heading error -->
+  <property value="0.005">flightuq/gain/heading-integrate-within-rad</property> <!-- 0.3 deg -->
   <property value="2.0">flightuq/gain/roll-kp</property>           <!-- aileron per rad bank error -->
   <property value="0.2">flightuq/gain/roll-ki</property>
   <property value="2.0">flightuq/gain/roll-kd</property>           <!-- aileron per rad/s roll rate -->

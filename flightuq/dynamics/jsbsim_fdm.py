@@ -105,6 +105,9 @@ class JSBSimDynamics:
             fdm[f"fcs/advance-cmd-norm[{i}]"] = 1.0
         fdm["gear/gear-cmd-norm"] = 0.0
         fdm["propulsion/magneto_cmd"] = 3
+        # Constant mass and balance, as the task assumes: burning fuel for an hour and more moves the
+        # centre of gravity enough to change the trim the hold has to find (measured on the 737).
+        fdm["propulsion/fuel_freeze"] = 1
         fdm.reset_to_initial_conditions(0)
         # reset_to_initial_conditions stops the engines (trim needs thrust) and sets every property the
         # system files declare back to its declared value, so the targets are set after it.

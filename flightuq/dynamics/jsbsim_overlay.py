@@ -1,9 +1,9 @@
 """Attach flightuq's autopilot to a stock JSBSim aircraft without copying the aircraft into the project.
 
 The stock aircraft XML is read from the installed `jsbsim` package at run time and an overlay of it is
-written into a cache folder: the same file with flightuq's `<system>` elements added, the stock `<output>`
-elements removed (some write CSV files or open sockets) and every other file reference pointed back at the
-stock folder. JSBSim then loads the overlay as if it were the aircraft.
+written into a cache folder: the same file with flightuq's `<system>` elements added, the stock top-level
+`<output>` and `<input>` elements removed (they write CSV files or open TCP/UDP sockets, e.g. the 737's
+input ports) and every other file reference pointed back at the stock folder. JSBSim then loads the overlay as if it were the aircraft.
 """
 
 from __future__ import annotations
@@ -22,6 +22,8 @@ from flightuq.errors import ScenarioError
 from flightuq.resources import bundled_dir
 
 AUTOPILOT_SYSTEM = "flightuq_autopilot"
+# Bump when `overlay_xml` changes what it writes, so cached overlays of older code are not reused.
+OVERLAY_FORMAT = b"2"
 # Elements whose `file` attribute JSBSim resolves against the aircraft's own folder first.
 _FILE_ELEMENTS = ("system", "autopilot", "flight_control")
 
@@ -71,7 +73,8 @@ def prepare_model(model: str) -> ModelPaths:
         raise ScenarioError(f"aircraft.model: '{model}' has no gains file {gains}")
     # The overlay depends on the stock file, our files and where both live: key the cache on all of them.
     key = hashlib.sha256()
-    for part in (stock_xml, str(stock_dir).encode(), str(ours).encode(), jsbsim.__version__.encode()):
+    for part in (OVERLAY_FORMAT, stock_xml, str(stock_dir).encode(), str(ours).encode(),
+                 jsbsim.__version__.encode()):
         key.update(part + b"\0")
     for f in sorted(ours.glob("*.xml")):
         key.update(f.read_bytes() + b"\0")
@@ -92,11 +95,11 @@ def prepare_model(model: str) -> ModelPaths:
 
 
 def overlay_xml(stock_xml: bytes, stock_dir: Path, overlay_dir: Path, systems: list[Path]) -> bytes:
-    """The stock aircraft XML with `systems` appended, top-level `<output>`s removed and stock file
-    references made relative to `overlay_dir` (JSBSim resolves them against the aircraft folder)."""
+    """The stock aircraft XML with `systems` appended, top-level `<output>`s and `<input>`s removed and
+    stock file references made relative to `overlay_dir` (JSBSim resolves them against the aircraft folder)."""
     root = ET.fromstring(stock_xml)
-    for out in root.findall("output"):
-        root.remove(out)
+    for io in (*root.findall("output"), *root.findall("input")):
+        root.remove(io)
     for el in root:
         name = el.get("file")
         if el.tag in _FILE_ELEMENTS and name and (stock_dir / f"{name}.xml").is_file():
