@@ -257,3 +257,19 @@ def test_overlay_of_each_supported_aircraft_is_cached_and_loads_our_systems():
         names = [Path(f).name for f in files]
         assert names[-2:] == [f"flightuq_gains_{model}", "flightuq_autopilot"]
         assert not list(Path(paths.aircraft_dir).rglob("*.tmp"))
+
+
+@pytest.mark.parametrize("model", SUPPORTED_AIRCRAFT)
+def test_a_long_weaving_flight_keeps_its_mass_and_its_holds(model):
+    # 100 decisions (over half an hour for the c172p): fuel is frozen, so the trim the holds found at the
+    # start stays valid (with fuel burning the 737's centre of gravity moved enough to lose control).
+    scenario = load_scenario(SCENARIO_OF[model])
+    dyn = JSBSimDynamics(scenario)
+    dyn.reset(0.0, 3.0, 0.0, seed=5)
+    fuel = dyn.fdm["propulsion/total-fuel-lbs"]
+    for k in range(100):
+        s = dyn.step(np.array([15.0 if (k // 4) % 2 else -15.0]))
+        assert s.failure == [None]
+        assert dyn.peaks.altitude_error_m * FT_PER_M <= 100.0
+        assert dyn.peaks.airspeed_error_mps * KT_PER_MPS <= 5.0
+    assert dyn.fdm["propulsion/total-fuel-lbs"] == fuel
