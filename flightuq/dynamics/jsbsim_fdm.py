@@ -132,7 +132,10 @@ class JSBSimDynamics:
         return state
 
     def step(self, heading_change_deg: np.ndarray) -> AircraftState:
-        """Target heading = current heading + change; fly one decision interval (shorter on a failure)."""
+        """Target heading = current heading + change; fly one decision interval (shorter on a failure).
+
+        A non-finite change holds the current heading. `peaks` then holds the interval's largest hold errors.
+        """
         fdm = self.fdm
         change = float(np.asarray(heading_change_deg, dtype=float).reshape(-1)[0])
         current = fdm["attitude/psi-deg"]
@@ -212,8 +215,9 @@ class JSBSimDynamics:
                 self._set_targets()
         ac = self.scenario.aircraft
         raise TrimError(
-            f"aircraft '{ac.model}': JSBSim cannot trim level flight at altitude_m = {ac.altitude_m:g} and "
-            f"airspeed_mps = {ac.airspeed_mps:g}; choose values inside the aircraft's envelope"
+            f"{self.scenario.source}: JSBSim cannot trim the {ac.model} in level flight at "
+            f"aircraft.altitude_m = {ac.altitude_m:g} and aircraft.airspeed_mps = {ac.airspeed_mps:g}; "
+            "choose values inside the aircraft's envelope"
         )
 
 
