@@ -90,6 +90,9 @@ def test_episode_track_series_and_state_read_back(tmp_path, scenario, trace):
     joined = np.vstack([final[0]] + [s[1:] for s in final[1:]])  # strips share their joining points
     np.testing.assert_array_equal(joined, np.c_[trace.lat_deg, trace.lon_deg])
     assert len(final) == len(trace.switch_events()) + 1
+    _, strip_colors = r.rows("/map/tracks/ep0002", "GeoLineStrings:colors")
+    first_modes = [trace.mode[0]] + [e.to_mode for e in trace.switch_events()]
+    assert strip_colors[-1] == [int.from_bytes(bytes(colors.controller_color(m)), "big") for m in first_modes]
 
     # Controller state timeline: one row per change, coloured lanes configured.
     state_steps, states = r.rows("/controller/ep0002", "StateChange:state")
@@ -98,6 +101,30 @@ def test_episode_track_series_and_state_read_back(tmp_path, scenario, trace):
     assert [s[0] for s in states] == [str(trace.mode[i]) for i in changes]
     _, config = r.rows("/controller/ep0002", "StateConfiguration:values", timeline=None)
     assert set(config[-1]) >= {"policy", "heuristic"}
+
+
+def test_static_scene_detector_rings_goal_and_start(tmp_path, scenario):
+    path = tmp_path / "scene.rrd"
+    with FlightRecorder(path, recording_id="scene", scenario=scenario):
+        pass
+    r = Recording(path)
+    _, detectors = r.points("/map/detectors", timeline=None)
+    det = scenario.detectors[0]
+    np.testing.assert_array_equal(detectors[-1], [[det.lat_deg, det.lon_deg]])
+    _, rings = r.strips("/map/detectors/rings", timeline=None)
+    assert len(rings[-1]) == 2
+    for ring, k in zip(rings[-1], (1.0, 2.0), strict=True):  # p_d = 37 % and 1.8 % rings
+        _, _, dist = GEOD.inv(np.full(len(ring), det.lon_deg), np.full(len(ring), det.lat_deg),
+                              ring[:, 1], ring[:, 0])
+        np.testing.assert_allclose(dist, k * det.range_m, rtol=1e-9)
+    _, goal = r.strips("/map/goal", timeline=None)
+    assert set(goal[-1][0][:, 1]) == {scenario.goal.at_deg}  # the meridian lon = 0
+    _, start = r.points("/map/start", timeline=None)
+    np.testing.assert_array_equal(start[-1], [[0.0, 3.0]])
+    _, local_start = r.points("/local/enu/start", "Points2D:positions", timeline=None)
+    np.testing.assert_array_equal(local_start[-1], [[0.0, 0.0]])
+    props = r.properties()
+    assert (props["local_frame:ref_lat_deg"], props["local_frame:ref_lon_deg"]) == (0.0, 3.0)
 
 
 def test_local_frame_is_east_north_metres():

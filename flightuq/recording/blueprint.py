@@ -19,11 +19,17 @@ def _history(timelines: tuple[str, ...]) -> list[rrb.VisibleTimeRange]:
     ]
 
 
+def _whole_run_axis() -> rrb.TimeAxis:
+    """Show every step on the time axis (the viewer's default is a window behind the time cursor)."""
+    return rrb.TimeAxis(view_range=rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(),
+                                                 end=rrb.TimeRangeBoundary.infinite()))
+
+
 def _series_view(name: str, *quantities: str) -> rrb.TimeSeriesView:
     """A view of some quantities; a one-quantity view colours its lines here, the recorder does it for
     views that mix quantities (see `paths.MIXED_VIEW_SERIES`)."""
     defaults = [] if len(quantities) > 1 else [rr.SeriesLines(colors=colors.SERIES_COLORS[quantities[0]])]
-    return rrb.TimeSeriesView(name=name, origin=paths.SERIES, defaults=defaults,
+    return rrb.TimeSeriesView(name=name, origin=paths.SERIES, defaults=defaults, axis_x=_whole_run_axis(),
                               contents=[f"+ {paths.SERIES}/{q}/**" for q in quantities])
 
 
@@ -56,7 +62,8 @@ def flight_blueprint(*, compare: bool = False) -> rrb.Blueprint:
         ),
     ]
     if compare:
-        series.insert(0, rrb.TimeSeriesView(name="Divergence between backends (m)", origin=paths.DIVERGENCE))
+        series.insert(0, rrb.TimeSeriesView(name="Divergence between backends (m)", origin=paths.DIVERGENCE,
+                                            axis_x=_whole_run_axis()))
     left = rrb.Vertical(
         _scene_views(),
         rrb.StateTimelineView(name="Controller", origin=paths.CONTROLLER),
@@ -70,7 +77,7 @@ def flight_blueprint(*, compare: bool = False) -> rrb.Blueprint:
 def training_blueprint() -> rrb.Blueprint:
     """Training: metric groups against `train_step`, field snapshots as images and on the map."""
     def group(name: str, group_name: str) -> rrb.TimeSeriesView:
-        return rrb.TimeSeriesView(name=name, origin=f"{paths.TRAIN}/{group_name}")
+        return rrb.TimeSeriesView(name=name, origin=f"{paths.TRAIN}/{group_name}", axis_x=_whole_run_axis())
 
     metrics = rrb.Vertical(
         group("Batch uncertainty u_e, u_a, λ_e", "uncertainty"),
