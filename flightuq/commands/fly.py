@@ -11,6 +11,7 @@ import gymnasium as gym
 
 from flightuq.controllers import load_controller
 from flightuq.errors import ConfigError
+from flightuq.fileio import atomic_write
 from flightuq.registration import JSBSIM_ID, KINEMATIC_ID
 from flightuq.rollout import EpisodeResult, fly_episode, outcome_rates, outcome_table, to_trace
 from flightuq.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
@@ -117,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
         **outcome_rates(results),
         "episodes_detail": [r.summary() for r in results],
     }
-    (folder / "outcomes.json").write_text(json.dumps(report, indent=2))
+    atomic_write(folder / "outcomes.json", json.dumps(report, indent=2) + "\n")
     print(
         f"\nrun folder: {folder}"
         + (f"  (open the recording: rerun {folder / 'episodes.rrd'})" if args.record else "")
