@@ -1,8 +1,8 @@
 """Recorder overhead, as ratios measured in one run (no absolute targets are asserted).
 
-1. Overhead on flown episodes: the baseline controller flies the kinematic env; each decision is also
-   handed to `FlightRecorder.episode().add_step` and the episode finished. Reports recorder time / env time
-   (target <= 5 %) from timing the recorder calls themselves, and the end-to-end ratio.
+1. Overhead on flown episodes: the baseline controller flies the kinematic env; the same episode is
+   recorded step by step (`FlightRecorder.episode().add_step`) and in one go (`log_episode`). Reports
+   recorder time / env time (target <= 5 %), timing the recorder calls themselves.
 2. The same against JSBSim: the JSBSim env if present, otherwise JSBSim's c172p stepped at the scenario's
    FDM rate for one decision interval (the FDM cost alone, a lower bound on a JSBSim decision).
 3. `send_columns` (the recorder) against per-row `rr.log` of the same content.
@@ -68,30 +68,35 @@ def fly(env: Any, controller: BaselineController, seed: int, episode: Any = None
 
 
 def bench_episodes(scenario: Scenario, episodes: int, out: Path) -> dict[str, float]:
+    """Each episode is flown three times with the same seed: bare, recorded step by step
+    (`episode().add_step`, what deployment does) and recorded in one go afterwards (`log_episode`, what
+    `fly` does). Recorder time is timed around the recorder calls; env time is the bare flight."""
     env = HeadingKinematicEnv(scenario)
     controller = BaselineController(scenario)
     fly(env, controller, 0)  # warm-up
-    env_times, rec_times, decisions = [], [], 0
+    env_s, steps_s, once_s, decisions = [], [], [], 0
     clock = Clock()
     with FlightRecorder(out / "bench_episodes.rrd", recording_id="bench", scenario=scenario) as rec:
         for k in range(episodes):
             t = time.perf_counter()
-            n, _ = fly(env, controller, k)
-            env_times.append(time.perf_counter() - t)
+            n, rows = fly(env, controller, k)
+            env_s.append(time.perf_counter() - t)
             clock.total = 0.0
+            fly(env, controller, k, rec.episode(2 * k), clock)
+            steps_s.append(clock.total)
             t = time.perf_counter()
-            fly(env, controller, k, rec.episode(k), clock)
-            rec_times.append(time.perf_counter() - t)
+            rec.log_episode(2 * k + 1, EpisodeTrace.from_rows(rows, outcome="success"))
+            once_s.append(time.perf_counter() - t)
             decisions += n
-            env_times[-1] = min(env_times[-1], rec_times[-1] - clock.total)  # same flight, less noise
-            rec_times[-1] = clock.total
         t = time.perf_counter()
-    close_s = time.perf_counter() - t
-    env_s, rec_s = sum(env_times), sum(rec_times)
-    return {"episodes": episodes, "decisions": decisions, "env_s": env_s, "recorder_s": rec_s + close_s,
-            "ratio": (rec_s + close_s) / env_s, "median_ratio": statistics.median(
-                r / e for r, e in zip(rec_times, env_times, strict=True)),
-            "recorder_us_per_decision": 1e6 * (rec_s + close_s) / decisions}
+    close_s = (time.perf_counter() - t) / 2  # shared by both ways of recording
+    env_total = sum(env_s)
+    return {"episodes": episodes, "decisions": decisions, "env_s": env_total,
+            "steps_s": sum(steps_s) + close_s, "once_s": sum(once_s) + close_s,
+            "steps_ratio": (sum(steps_s) + close_s) / env_total, "once_ratio": (sum(once_s) + close_s) / env_total,
+            "steps_median": statistics.median(r / e for r, e in zip(steps_s, env_s, strict=True)),
+            "once_median": statistics.median(r / e for r, e in zip(once_s, env_s, strict=True)),
+            "steps_us_per_decision": 1e6 * (sum(steps_s) + close_s) / decisions}
 
 
 def jsbsim_decision_s(scenario: Scenario, decisions: int) -> tuple[float, str]:
@@ -180,14 +185,15 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
         ep = bench_episodes(scenario, args.episodes, out)
-        print(f"kinematic env, baseline controller: {ep['episodes']} episodes, {ep['decisions']} decisions")
-        print(f"  env {ep['env_s']:.3f} s, recorder {ep['recorder_s']:.3f} s "
-              f"({ep['recorder_us_per_decision']:.1f} us/decision)")
-        print(f"  recorder / episode wall time: {100 * ep['ratio']:.1f} % "
-              f"(median per episode {100 * ep['median_ratio']:.1f} %)")
+        print(f"kinematic env, baseline controller: {ep['episodes']} episodes, {ep['decisions']} decisions, "
+              f"env {ep['env_s']:.3f} s")
+        for how, key in (("step by step (episode().add_step)", "steps"), ("in one go (log_episode)", "once")):
+            print(f"  recorded {how}: {ep[key + '_s']:.3f} s, recorder / episode wall time "
+                  f"{100 * ep[key + '_ratio']:.1f} % (median per episode {100 * ep[key + '_median']:.1f} %)")
         per_decision_s, source = jsbsim_decision_s(scenario, args.jsbsim_decisions)
-        ratio = ep["recorder_us_per_decision"] * 1e-6 / per_decision_s
-        print(f"JSBSim: {1e3 * per_decision_s:.1f} ms/decision ({source})")
+        ratio = ep["steps_us_per_decision"] * 1e-6 / per_decision_s
+        print(f"JSBSim: {1e3 * per_decision_s:.1f} ms/decision ({source}); recorder step by step "
+              f"{ep['steps_us_per_decision']:.1f} us/decision")
         print(f"  recorder / episode wall time: {100 * ratio:.2f} % (target <= 5 %)")
 
         env = HeadingKinematicEnv(scenario)
