@@ -29,25 +29,32 @@ def _uniform_init_(t: torch.Tensor, fan_in: int, generator: torch.Generator) -> 
         return t.uniform_(-bound, bound, generator=generator)
 
 
-class _WeightGradFromRows(torch.autograd.Function):
-    """out = bias + x @ weight (batched over members), with the weight/bias gradient taken from the first
-    `rows` rows of the batch only; the input gradient covers every row.
+class _EnsembleLinear(torch.autograd.Function):
+    """y = x @ W + b for every member at once (optionally followed by an in-place ReLU), with the weight and
+    bias gradients taken from the first `rows` rows of the batch only; the input gradient covers every row.
 
-    This lets one forward pass carry the critic-loss batch (s, a) and the actor-loss batch (s, pi(s))
-    together: the actor's gradient flows through the critic into the action without touching the
-    critic's parameter gradients (SAC's actor step treats the critic as fixed).
+    The row split lets one forward pass carry the critic-loss batch (s, a) and the actor-loss batch
+    (s, pi(s)) together: the actor's gradient flows through the critics into the action without touching
+    the critics' parameter gradients (SAC's actor step treats the critics as fixed). Doing the ReLU here,
+    in place, saves one activation-sized tensor per layer (these layers are memory-bound on CPU besides
+    the matmuls themselves).
     """
 
     @staticmethod
-    def forward(ctx, x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor, rows: int) -> torch.Tensor:
-        ctx.save_for_backward(x, weight)
-        ctx.rows = rows
-        return torch.baddbmm(bias, x, weight)
+    def forward(ctx, x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor, rows: int, relu: bool):
+        y = torch.baddbmm(bias, x, weight)
+        if relu:
+            y.relu_()
+        ctx.save_for_backward(x, weight, y if relu else None)
+        ctx.rows, ctx.relu = rows, relu
+        return y
 
     @staticmethod
     def backward(ctx, grad_out: torch.Tensor):
-        x, weight = ctx.saved_tensors
+        x, weight, y = ctx.saved_tensors
         rows = ctx.rows
+        if ctx.relu:
+            grad_out = torch.ops.aten.threshold_backward(grad_out, y, 0.0)
         grad_x = grad_w = grad_b = None
         if ctx.needs_input_grad[0]:
             grad_x = torch.bmm(grad_out, weight.transpose(1, 2))
@@ -55,7 +62,7 @@ class _WeightGradFromRows(torch.autograd.Function):
             grad_w = torch.bmm(x[:, :rows].transpose(1, 2), grad_out[:, :rows])
         if ctx.needs_input_grad[2]:
             grad_b = grad_out[:, :rows].sum(dim=1, keepdim=True)
-        return grad_x, grad_w, grad_b, None
+        return grad_x, grad_w, grad_b, None, None
 
 
 class GaussianCriticEnsemble(nn.Module):
@@ -97,7 +104,7 @@ class GaussianCriticEnsemble(nn.Module):
         """Every member on the batch: returns (mu, sigma), each of shape (N, B).
 
         With `weight_grad_rows=k`, parameter gradients come only from the first k rows of the batch
-        (see `_WeightGradFromRows`); the default lets all rows contribute, as an ordinary module.
+        (see `_EnsembleLinear`); the default lets all rows contribute, as an ordinary module.
         """
         x = torch.cat([obs, act], dim=-1).expand(self.ensemble_size, -1, -1)
         return self.forward_members(x, self.weights, self.biases, weight_grad_rows)
@@ -112,13 +119,14 @@ class GaussianCriticEnsemble(nn.Module):
         """The ensemble MLP on x (M, B, in) with the given stacked weights of M members (M may be a subset,
         e.g. a random pair of target members)."""
         last = len(weights) - 1
+        rows = x.shape[1] if weight_grad_rows is None else weight_grad_rows
         for k, (w, b) in enumerate(zip(weights, biases, strict=True)):
-            if weight_grad_rows is None:
+            if torch.is_grad_enabled():
+                x = _EnsembleLinear.apply(x, w, b, rows, k < last)
+            else:  # targets and acting: no autograd bookkeeping
                 x = torch.baddbmm(b, x, w)
-            else:
-                x = _WeightGradFromRows.apply(x, w, b, weight_grad_rows)
-            if k < last:
-                x = F.relu(x)
+                if k < last:
+                    x.relu_()
         mu = x[..., 0]
         sigma = F.softplus(x[..., 1]) + self.sigma_min
         if self.sigma_max is not None:

@@ -10,7 +10,7 @@ One gradient step, in the order of the code below (B = batch, N = critics, alpha
     y_mean = r~ + gamma (1 - terminated)(mu' - alpha log pi(a'|s')), y_sample the same with z' ~ N(mu', sigma'^2).
  6. Critic loss: DSAC-T (losses.dsac_critic_loss) or Gaussian NLL, on the (s, a) half.
     Actor loss:  mean_B [ alpha log pi(a~|s) - mean_i CVaR_cvar_alpha(Z_i(s, a~)) ] on the (s, a~) half; the
-                 critic weights only receive gradient from the first half (networks._WeightGradFromRows),
+                 critic weights only receive gradient from the first half (networks._EnsembleLinear),
                  so both losses share one forward and one backward pass.
     Entropy:     J(log alpha) = -mean_B [ log alpha (log pi(a~|s) + target_entropy) ] (SAC's autotuning).
  7. One Adam step over all parameters, then Polyak: theta_targ <- (1 - tau) theta_targ + tau theta.

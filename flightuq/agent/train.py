@@ -105,7 +105,7 @@ class Trainer:
         self.episodes = 0
         self.update_credit = 0.0
         self.recent: deque[tuple[float, float, float]] = deque(maxlen=100)  # (return, success, detected)
-        self.elapsed_s = 0.0
+        self.elapsed_s = 0.0  # training wall time, evaluations excluded
         if resume:
             self._resume()
         else:
@@ -278,9 +278,12 @@ class Trainer:
                     window_t, window_step, window_updates = now, self.step, self.agent.updates
                     next_log = (self.step // cfg.log_interval + 1) * cfg.log_interval
                 if self.step >= next_eval:
-                    self._evaluate()
+                    t_eval = time.perf_counter()
+                    self._evaluate(t_eval - t_start)
                     next_eval = (self.step // cfg.eval_interval + 1) * cfg.eval_interval
-                    window_t = time.perf_counter()  # evaluation time is not training throughput
+                    # Evaluation time counts neither as training wall time nor against throughput.
+                    t_start += time.perf_counter() - t_eval
+                    window_t += time.perf_counter() - t_eval
                 if self.step >= next_ckpt:
                     self.elapsed_s = time.perf_counter() - t_start
                     self.save_checkpoint()
@@ -312,7 +315,7 @@ class Trainer:
         rec["wall_s"] = wall_s
         return rec
 
-    def _evaluate(self) -> None:
+    def _evaluate(self, train_wall_s: float) -> None:
         from flightuq.agent.evaluate import evaluate_policy
 
         cfg = self.config
@@ -325,7 +328,7 @@ class Trainer:
             uncertainty=self.agent.uncertainty,
             to_agent_action=self._to_agent_action,
         )
-        result.update({"step": self.step, "wall_s": time.perf_counter()})
+        result = {"step": self.step, "train_wall_s": train_wall_s, **result}
         _append_jsonl(self.out / "evals.jsonl", result)
 
     def _to_agent_action(self, env_action: np.ndarray) -> np.ndarray:
