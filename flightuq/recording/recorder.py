@@ -97,8 +97,9 @@ class RecorderBase:
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             sinks.append(rr.FileSink(str(partial_path(self.path))))
+        spawned_url = None
         if spawn:
-            url = f"rerun+http://127.0.0.1:{spawn_port}/proxy"
+            url = spawned_url = f"rerun+http://127.0.0.1:{spawn_port}/proxy"
             try:
                 self._stream.spawn(port=spawn_port, connect=False)
                 failed = _not_listening(url)
@@ -108,7 +109,7 @@ class RecorderBase:
                 raise ConfigError(f"--rerun-spawn: the Rerun viewer did not start on port {spawn_port} "
                                   f"({failed}; no display?); use --rerun-connect URL or open the .rrd later")
             sinks.append(rr.GrpcSink(url))
-        if connect is not None:
+        if connect is not None and check_connect_url(connect) != spawned_url:
             url = check_connect_url(connect)
             if (failed := _not_listening(url)) is not None:
                 raise ConfigError(f"--rerun-connect: no Rerun viewer at {url} ({failed}); start one with "
@@ -142,9 +143,9 @@ class RecorderBase:
         try:
             self._flush_buffers()
             if interrupted_by is not None:
-                self._stream.log(f"{paths.EVENTS}/run", rr.TextLog(
-                    f"run interrupted: {type(interrupted_by).__name__}: {interrupted_by}", level="WARN"),
-                    static=True)
+                why = type(interrupted_by).__name__ + (f": {interrupted_by}" if str(interrupted_by) else "")
+                self._stream.log(f"{paths.EVENTS}/run", rr.TextLog(f"run interrupted: {why}", level="WARN"),
+                                 static=True)
             try:
                 self._stream.flush()
             except RuntimeError as e:  # the live viewer went away; the file sink is still complete
