@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -19,18 +20,21 @@ class TrainingRecorder(RecorderBase):
 
     Metrics are grouped into views by name (see `paths.TRAIN_GROUPS`: u_e, u_a, lambda_e; names containing
     "loss"; alpha; success_rate; steps_per_s; anything else under "other"). They are buffered and sent in
-    columns every `flush_every` calls of `log_metrics` and on close.
+    columns every `flush_every` calls of `log_metrics`, at least every `flush_interval_s` seconds of wall
+    time while streaming to a viewer (so it follows along), and on close.
     """
 
     def __init__(self, path: str | Path | None, *, recording_id: str, scenario: Scenario | None = None,
                  application_id: str = "flightuq", connect: str | None = None, spawn: bool = False,
-                 spawn_port: int = 9876, flush_every: int = 100) -> None:
+                 spawn_port: int = 9876, flush_every: int = 100, flush_interval_s: float = 2.0) -> None:
         super().__init__(path, recording_id=recording_id, application_id=application_id,
                          blueprint=training_blueprint(), connect=connect, spawn=spawn, spawn_port=spawn_port)
         self.frame = self._log_scene(scenario) if scenario is not None else None
         self._flush_every = max(1, int(flush_every))
         self._pending: dict[str, tuple[list[int], list[float]]] = {}
         self._calls = 0
+        self._flush_interval_s = flush_interval_s
+        self._last_flush = time.monotonic()
 
     def log_metrics(self, train_step: int, metrics: Mapping[str, float | None] | None = None,
                     **more: float | None) -> None:
@@ -42,7 +46,8 @@ class TrainingRecorder(RecorderBase):
             steps.append(int(train_step))
             values.append(float(value))
         self._calls += 1
-        if self._calls % self._flush_every == 0:
+        if self._calls % self._flush_every == 0 or (
+                self.streaming and time.monotonic() - self._last_flush >= self._flush_interval_s):
             self._flush_buffers()
 
     def log_field(self, name: str, lat_grid: np.ndarray, lon_grid: np.ndarray, values: np.ndarray, *,
@@ -55,6 +60,7 @@ class TrainingRecorder(RecorderBase):
         self._stream.log(f"{paths.EVENTS}/train", rr.TextLog(text, level=level))
 
     def _flush_buffers(self) -> None:
+        self._last_flush = time.monotonic()
         pending, self._pending = self._pending, {}
         for name, (steps, values) in pending.items():
             self._stream.send_columns(paths.train_metric(name), self._times(train_step=np.array(steps)),
