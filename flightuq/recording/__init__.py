@@ -1,4 +1,4 @@
-"""Rerun recordings of flightuq runs. this package is the only one that logs to Rerun; the rest of
+"""Rerun recordings of flightuq runs. This package is the only one that logs to Rerun; the rest of
 flightuq calls it:
 
     with FlightRecorder(run_dir / "episodes.rrd", recording_id=run_id, scenario=scenario) as rec:
@@ -6,8 +6,9 @@ flightuq calls it:
             for ...: ep.add_step(step=..., sim_time_s=..., lat_deg=..., ..., mode="policy")
             ep.finish(outcome)
 
-`TrainingRecorder` logs training metrics and field snapshots, `CompareRecorder` two backends side by
-side, `readback.Recording` reads any of them back.
+`FlightRecorder.log_episode(k, EpisodeTrace(...))` records a finished episode in one go and `log_field`
+an uncertainty field; `TrainingRecorder` logs training metrics and field snapshots, `CompareRecorder` two
+backends side by side, `readback.Recording` reads any of them back. Entity paths: `paths`.
 """
 
 from flightuq.recording.flight import CompareRecorder, FlightRecorder
