@@ -336,3 +336,28 @@ def test_same_inputs_give_the_same_recording(tmp_path, scenario, trace):
     assert same_content(first, again)[0]
     other = record("c.rrd", synthetic_episode(scenario, len(trace), seed=4))
     assert not same_content(first, other)[0]
+
+
+def test_fast_columns_equal_the_sdk_conversion():
+    import rerun as rr
+
+    from flightuq.recording import columns as fast
+
+    rng = np.random.default_rng(1)
+    lat_lon, rgba = rng.random((7, 2)) * 90, rng.integers(0, 256, (7, 4)).astype(np.uint8)
+    segments = rng.random((6, 2, 2)) * 1e5
+    strips = [rng.random((k, 2)) for k in (4, 2, 5)]
+    pairs = [
+        (fast.geo_points(lat_lon, rgba), rr.GeoPoints.columns(positions=lat_lon, colors=rgba)),
+        (fast.points2d(lat_lon, rgba), rr.Points2D.columns(positions=lat_lon, colors=rgba)),
+        (fast.segments2d(segments, rgba[:6]), rr.LineStrips2D.columns(strips=segments, colors=rgba[:6])),
+        (fast.geo_line_strings(strips, rgba[:3], -2.5, [1, 2]),
+         rr.GeoLineStrings.columns(line_strings=strips, colors=rgba[:3], radii=[-2.5] * 3).partition([1, 2])),
+        (fast.scalars(lat_lon[:, 0]), rr.Scalars.columns(scalars=lat_lon[:, 0])),
+    ]
+    for ours, sdk in pairs:
+        ours, sdk = list(ours), list(sdk)
+        assert [str(c.descriptor) for c in ours] == [str(c.descriptor) for c in sdk]
+        for a, b in zip(ours, sdk, strict=True):
+            assert a.as_arrow_array().type == b.as_arrow_array().type, str(a.descriptor)
+            assert a.as_arrow_array().equals(b.as_arrow_array()), str(a.descriptor)

@@ -13,6 +13,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from flightuq.recording import colors, paths
+from flightuq.recording import columns as fast
 from flightuq.recording.blueprint import flight_blueprint
 from flightuq.recording.geometry import geodesic_distance_m
 from flightuq.recording.recorder import RecorderBase, _values
@@ -214,12 +215,12 @@ class FlightRecorder(RecorderBase):
             return
         send = self._stream.send_columns
         times = self._times(trace.step, trace.sim_time_s)
-        lat_lon = np.c_[trace.lat_deg, trace.lon_deg]
+        lat_lon = np.column_stack([trace.lat_deg, trace.lon_deg])
         local = self.frame.to_local(trace.lat_deg, trace.lon_deg)
         point_colors = (np.tile(np.array(color, dtype=np.uint8), (n, 1)) if color is not None
                         else colors.controller_colors(trace.mode))
-        send(paths.map_aircraft(key), times, rr.GeoPoints.columns(positions=lat_lon, colors=point_colors))
-        send(paths.local_aircraft(key), times, rr.Points2D.columns(positions=local, colors=point_colors))
+        send(paths.map_aircraft(key), times, fast.geo_points(lat_lon, point_colors))
+        send(paths.local_aircraft(key), times, fast.points2d(local, point_colors))
 
         # Track segment i joins decision i-1 to i and is coloured by who flew it (the controller at i-1).
         prev_lat = history["lat_deg"][-1] if history["lat_deg"] else None
@@ -232,8 +233,7 @@ class FlightRecorder(RecorderBase):
                           else colors.controller_colors(all_modes[:-1]))
             offset = 0 if prev_lat is not None else 1
             seg_times = self._times(trace.step[offset:], trace.sim_time_s[offset:])
-            send(paths.local_track(key), seg_times,
-                 rr.LineStrips2D.columns(strips=segments, colors=seg_colors))
+            send(paths.local_track(key), seg_times, fast.segments2d(segments, seg_colors))
 
         for attr, quantity in paths.FLIGHT_SERIES.items():
             values = getattr(trace, attr)
@@ -241,7 +241,7 @@ class FlightRecorder(RecorderBase):
                 if first and quantity in paths.MIXED_VIEW_SERIES:
                     self._stream.log(paths.series(quantity, key), rr.SeriesLines(
                         colors=colors.SERIES_COLORS[quantity], names=f"{quantity} {key}"), static=True)
-                send(paths.series(quantity, key), times, rr.Scalars.columns(scalars=values))
+                send(paths.series(quantity, key), times, fast.scalars(values))
 
         # Controller state: one row where the mode changes (and at the episode's first decision).
         prev_mode = history["mode"][-1] if history["mode"] else None
@@ -280,8 +280,7 @@ class FlightRecorder(RecorderBase):
     def _send_map_tracks(self, key: str, history: dict[str, list[Any]], color: colors.RGBA | None,
                          ends: list[int], steps: np.ndarray, sim_times: np.ndarray) -> None:
         """One map-track row per entry of `ends`: the first `end` positions, one strip per controller run."""
-        lat = np.asarray(history["lat_deg"])
-        lon = np.asarray(history["lon_deg"])
+        lat_lon = np.column_stack([history["lat_deg"], history["lon_deg"]])
         modes = np.asarray(history["mode"])
         strips, strip_colors, per_row = [], [], []
         for upto in ends:
@@ -289,13 +288,12 @@ class FlightRecorder(RecorderBase):
             breaks = np.r_[0, np.flatnonzero(modes[1:upto] != modes[:upto - 1]) + 1, upto]
             for a, b in itertools.pairwise(breaks):
                 end = min(b + 1, upto)
-                strips.append(np.column_stack([lat[a:end], lon[a:end]]))
+                strips.append(lat_lon[a:end])
                 strip_colors.append(color if color is not None else colors.controller_color(str(modes[a])))
             per_row.append(len(breaks) - 1)
-        columns = rr.GeoLineStrings.columns(line_strings=strips, colors=strip_colors,
-                                            radii=np.full(len(strips), rr.Radius.ui_points(2.5)))
         self._stream.send_columns(paths.map_track(key), self._times(steps, sim_times),
-                                  columns.partition(per_row))
+                                  fast.geo_line_strings(strips, np.array(strip_colors, dtype=np.uint8),
+                                                        rr.Radius.ui_points(2.5), per_row))
 
     def _log_final_track(self, key: str, history: dict[str, list[Any]], color: colors.RGBA | None,
                          step: int, sim_time_s: float) -> None:
@@ -326,7 +324,6 @@ class CompareRecorder(FlightRecorder):
             n = min(len(ref), len(other))
             dist = geodesic_distance_m(ref.lat_deg[:n], ref.lon_deg[:n], other.lat_deg[:n], other.lon_deg[:n])
             entity = f"{paths.DIVERGENCE}/{name}_vs_{names[0]}/{paths.episode_key(episode_index)}"
-            self._stream.send_columns(entity, self._times(ref.step[:n], ref.sim_time_s[:n]),
-                                      rr.Scalars.columns(scalars=dist))
+            self._stream.send_columns(entity, self._times(ref.step[:n], ref.sim_time_s[:n]), fast.scalars(dist))
             out[name] = dist
         return out

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
+from flightuq.recording import columns as fast
 from flightuq.recording import paths
 from flightuq.recording.blueprint import training_blueprint
 from flightuq.recording.recorder import RecorderBase
@@ -64,4 +65,4 @@ class TrainingRecorder(RecorderBase):
         pending, self._pending = self._pending, {}
         for name, (steps, values) in pending.items():
             self._stream.send_columns(paths.train_metric(name), self._times(train_step=np.array(steps)),
-                                      rr.Scalars.columns(scalars=np.array(values)))
+                                      fast.scalars(np.array(values)))
