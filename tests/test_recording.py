@@ -127,6 +127,24 @@ def test_static_scene_detector_rings_goal_and_start(tmp_path, scenario):
     assert (props["local_frame:ref_lat_deg"], props["local_frame:ref_lon_deg"]) == (0.0, 3.0)
 
 
+def test_parallel_goal_and_constant_field(tmp_path, scenario):
+    from flightuq.scenario import parse_scenario
+
+    data = scenario.to_dict()
+    data["goal"] = {"line": "parallel", "at_deg": 1.0, "direction": "north"}
+    path = tmp_path / "parallel.rrd"
+    with FlightRecorder(path, recording_id="p", scenario=parse_scenario(data)) as rec:
+        rec.log_field("flat", np.arange(3.0), np.arange(4.0), np.full((3, 4), 0.5))
+    r = Recording(path)
+    _, goal = r.strips("/map/goal", timeline=None)
+    line = goal[-1][0]
+    assert set(line[:, 0]) == {1.0}  # constant latitude, across the scene (lon 1.5 .. 3) with a margin
+    assert (line[:, 1].min(), line[:, 1].max()) == (0.5, 4.0)
+    _, images = r.images("/fields/flat")
+    np.testing.assert_array_equal(images[0], np.full((3, 4), 0.5, dtype=np.float32))
+    assert_verifies(path)
+
+
 def test_local_frame_is_east_north_metres():
     frame = LocalFrame(10.0, 20.0)
     lon_e, lat_e, _ = GEOD.fwd(20.0, 10.0, 90.0, 25_000.0)

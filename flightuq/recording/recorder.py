@@ -235,7 +235,7 @@ class RecorderBase:
         if scenario.goal.line == "meridian":
             along = np.linspace(lats.min() - 1.0, lats.max() + 1.0, 50)
             return np.c_[along, np.full_like(along, scenario.goal.at_deg)]
-        along = np.linspace(min(lons.min(), scenario.goal.at_deg) - 1.0, lons.max() + 1.0, 50)
+        along = np.linspace(lons.min() - 1.0, lons.max() + 1.0, 50)
         return np.c_[np.full_like(along, scenario.goal.at_deg), along]
 
     def _log_field(self, name: str, lat_grid: np.ndarray, lon_grid: np.ndarray, values: np.ndarray,
@@ -253,6 +253,8 @@ class RecorderBase:
         finite = image[np.isfinite(image)]
         lo, hi = value_range if value_range is not None else (
             (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0))
+        if not hi > lo:  # a constant field still needs a non-empty colour range
+            hi = lo + 1.0
         self._set_time(**time)
         self._stream.log(paths.field_image(name),
                          rr.DepthImage(image.astype(np.float32), colormap=colors.FIELD_COLORMAP,
