@@ -233,6 +233,34 @@ def test_divergence_guard_stops_with_what_and_when_and_keeps_the_last_checkpoint
     assert not (out / "model.safetensors").exists()
 
 
+def test_train_command_reports_divergence_with_exit_3(tmp_path, capsys):
+    """An absurd exploration weight (the paper saw lambda_e = 1 diverge) blows the targets up."""
+    out = tmp_path / "blowup"
+    argv = [
+        "train",
+        "--steps",
+        "3000",
+        "--num-envs",
+        "4",
+        *TINY,
+        "--learning-starts",
+        "300",
+        "--out",
+        str(out),
+        "--lambda-e",
+        "1e30",
+        "--lambda-e-schedule",
+        "constant",
+        "--checkpoint-every",
+        "400",
+    ]
+    assert main(argv) == 3
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("flightuq train: training diverged at step ") and "last good checkpoint:" in err
+    assert "\n" not in err and "Traceback" not in err
+    assert json.loads((out / "diverged.json").read_text())["step"] < 3000
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [

@@ -30,7 +30,10 @@ class AgentConfig:
     initial_entropy_coef: float = 1.0  # SAC's alpha at the start (SB3's default)
     autotune_entropy: bool = True  # tune alpha towards target_entropy
     target_entropy: float | None = None  # None: -act_dim
-    cvar_alpha: float = 1.0  # actor maximises mean_i CVaR_alpha(Z_i); 1 = risk-neutral mean
+    # The actor maximises mean_i CVaR_alpha(Z_i); 1 = the risk-neutral mean. 0.5 measured on the paper task
+    # (seed 0, 50 k steps): risk-neutral evaluations swung 83-100 % success as the policy grazed the
+    # detector; at 0.5 it keeps ~30-38 km away and held 98-100 % from 25 k steps on.
+    cvar_alpha: float = 0.5
     critic_loss: str = "dsac"  # "dsac" (DSAC-T) or "nll" (Gaussian NLL)
     target_rule: str = "pair_min"  # see losses.next_state_return
     target_std_k: float = 1.0  # k of "mean_minus_std"

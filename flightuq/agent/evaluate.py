@@ -42,7 +42,7 @@ def evaluate_policy(
         ]
     else:
         rows = _vector_episodes(policy, env_id, scenario, episodes, seed, uncertainty, to_agent_action)
-    return _summary(rows, time.perf_counter() - t0, backend if backend == "jsbsim" else env_id)
+    return _summary(rows, time.perf_counter() - t0, JSBSIM_ID if backend == "jsbsim" else env_id)
 
 
 def _vector_episodes(policy, env_id, scenario, episodes, seed, uncertainty, to_agent_action) -> list[dict]:

@@ -43,8 +43,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--cvar-alpha",
         type=float,
-        default=1.0,
-        help="actor maximises mean_i CVaR_alpha(Z_i), alpha in (0, 1]; 1 = risk-neutral (default)",
+        default=0.5,
+        help="actor maximises mean_i CVaR_alpha(Z_i), alpha in (0, 1]; 1 = risk-neutral (default 0.5)",
     )
     p.add_argument("--critic-loss", default="dsac", help="dsac (DSAC-T, default) or nll (Gaussian NLL)")
     p.add_argument(
