@@ -140,7 +140,7 @@ def test_parallel_goal_and_constant_field(tmp_path, scenario):
     line = goal[-1][0]
     assert set(line[:, 0]) == {1.0}  # constant latitude, across the scene (lon 1.5 .. 3) with a margin
     assert (line[:, 1].min(), line[:, 1].max()) == (0.5, 4.0)
-    _, images = r.images("/fields/flat")
+    _, images = r.images("/fields/flat", timeline=None)  # no step given: the field holds for the run
     np.testing.assert_array_equal(images[0], np.full((3, 4), 0.5, dtype=np.float32))
     assert_verifies(path)
 

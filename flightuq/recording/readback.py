@@ -124,9 +124,9 @@ class Recording:
                 out.append(row)
         return sorted(out, key=lambda r: (r[timeline] is None, r[timeline] or 0))
 
-    def images(self, entity: str, *, timeline: str = "step",
-               archetype: str = "DepthImage") -> tuple[np.ndarray, list[np.ndarray]]:
-        """Decoded single-channel images (rows top to bottom as drawn)."""
+    def images(self, entity: str, *, timeline: str | None = "step",
+               archetype: str = "DepthImage") -> tuple[np.ndarray | None, list[np.ndarray]]:
+        """Decoded single-channel images (rows top to bottom as drawn); `timeline=None`: static ones."""
         t, buffers = self.rows(entity, f"{archetype}:buffer", timeline=timeline)
         _, formats = self.rows(entity, f"{archetype}:format", timeline=timeline)
         images = []
