@@ -62,13 +62,14 @@
     <!-- Bank command: proportional to the heading error, plus an integral that removes the small steady
          heading offset a straight-flight asymmetry (propeller torque, trim) leaves; without it the offset
          adds up decision after decision, since each command is relative to the current heading. The
-         integral is frozen while turning (|error| above a few degrees) so a turn cannot wind it up. -->
+         integral is reset (PID trigger < 0) while turning (|error| above a fraction of a degree): kept, the
+         part wound up at the end of one turn would overshoot the end of the next one the same way. -->
     <fcs_function name="flightuq/ap/abs-heading-error-rad">
       <function><abs><property>flightuq/ap/heading-error-rad</property></abs></function>
     </fcs_function>
-    <switch name="flightuq/ap/heading-integral-frozen">
+    <switch name="flightuq/ap/heading-integral-reset">
       <default value="0"/>
-      <test value="1">
+      <test value="-1">
         flightuq/ap/abs-heading-error-rad gt flightuq/gain/heading-integrate-within-rad
       </test>
     </switch>
@@ -77,7 +78,7 @@
       <kp>flightuq/gain/heading-to-bank</kp>
       <ki>flightuq/gain/heading-ki</ki>
       <kd>0</kd>
-      <trigger>flightuq/ap/heading-integral-frozen</trigger>
+      <trigger>flightuq/ap/heading-integral-reset</trigger>
       <clipto>
         <min>-flightuq/ap/bank-limit-rad</min>
         <max>flightuq/ap/bank-limit-rad</max>
