@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import tomllib
 from pathlib import Path
 
@@ -127,6 +128,9 @@ def test_compare_command_writes_markdown_and_json_with_every_field(tmp_path, cap
     assert md == capsys.readouterr().out.split("run folder:")[0].rstrip("\n") + "\n"
     assert "## Open loop" in md and "## Closed loop" in md and "| kinematic |" in md and "| jsbsim |" in md
     assert sorted(p.name for p in out.iterdir()) == ["compare.json", "compare.md"]
+    umask = os.umask(0)
+    os.umask(umask)
+    assert (out / "compare.json").stat().st_mode & 0o777 == 0o666 & ~umask  # not mkstemp's private 0600
 
 
 def test_compare_command_records_both_tracks(tmp_path):
