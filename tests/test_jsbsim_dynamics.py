@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flightuq.dynamics.aircraft import SUPPORTED_AIRCRAFT
+from flightuq.dynamics.aircraft import BUNDLED_SCENARIO, SUPPORTED_AIRCRAFT
 from flightuq.dynamics.jsbsim_fdm import (
     FT_PER_M,
     KT_PER_MPS,
@@ -22,8 +22,6 @@ from flightuq.dynamics.jsbsim_overlay import check_model, overlay_xml, prepare_m
 from flightuq.errors import ScenarioError
 from flightuq.scenario import load_scenario, parse_scenario
 
-# The bundled scenario of each supported aircraft.
-SCENARIO_OF = {"c172p": "paper", "737": "paper-737"}
 HOLD_DECISIONS = 16  # 16 x 20 s = 320 s of flight
 
 
@@ -55,14 +53,14 @@ def fly(dyn: JSBSimDynamics, changes: np.ndarray, heading: float = -90.0, seed: 
 
 
 def test_every_supported_aircraft_has_a_bundled_scenario():
-    assert set(SCENARIO_OF) == set(SUPPORTED_AIRCRAFT)
-    for model, name in SCENARIO_OF.items():
+    assert set(BUNDLED_SCENARIO) == set(SUPPORTED_AIRCRAFT)
+    for model, name in BUNDLED_SCENARIO.items():
         assert load_scenario(name).aircraft.model == model
 
 
 @pytest.mark.parametrize("model", SUPPORTED_AIRCRAFT)
 def test_autopilot_holds_altitude_speed_bank_and_reaches_the_heading(model):
-    scenario = load_scenario(SCENARIO_OF[model])
+    scenario = load_scenario(BUNDLED_SCENARIO[model])
     ac = scenario.aircraft
     dyn = JSBSimDynamics(scenario)
     state = dyn.reset(0.0, 3.0, 30.0, seed=3)
@@ -263,7 +261,7 @@ def test_overlay_of_each_supported_aircraft_is_cached_and_loads_our_systems():
 def test_a_long_weaving_flight_keeps_its_mass_and_its_holds(model):
     # 100 decisions (over half an hour for the c172p): fuel is frozen, so the trim the holds found at the
     # start stays valid (with fuel burning the 737's centre of gravity moved enough to lose control).
-    scenario = load_scenario(SCENARIO_OF[model])
+    scenario = load_scenario(BUNDLED_SCENARIO[model])
     dyn = JSBSimDynamics(scenario)
     dyn.reset(0.0, 3.0, 0.0, seed=5)
     fuel = dyn.fdm["propulsion/total-fuel-lbs"]

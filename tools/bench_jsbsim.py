@@ -22,11 +22,9 @@ import gymnasium as gym
 import numpy as np
 
 import flightuq  # noqa: F401 (registers the ids)
-from flightuq.dynamics.aircraft import SUPPORTED_AIRCRAFT
+from flightuq.dynamics.aircraft import BUNDLED_SCENARIO, SUPPORTED_AIRCRAFT
 from flightuq.registration import JSBSIM_ID, KINEMATIC_ID
 from flightuq.scenario import load_scenario
-
-SCENARIO_OF = {"c172p": "paper", "737": "paper-737"}
 
 
 def weave(k: int) -> np.ndarray:
@@ -75,7 +73,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"{'aircraft':>8} {'frames/dec':>10} {'env dec/s':>9} {'raw dec/s':>9} {'env/raw':>7} "
           f"{'reset ms':>8} {'kin dec/s':>9} {'kin/jsbsim':>10}")
     for model in SUPPORTED_AIRCRAFT:
-        scenario = load_scenario(SCENARIO_OF[model])
+        scenario = load_scenario(BUNDLED_SCENARIO[model])
         jsb = gym.make(JSBSIM_ID, scenario=scenario)
         kin = gym.make(KINEMATIC_ID, scenario=scenario)
         env_s, raw_s, reset_s, kin_s = [], [], [], []

@@ -17,14 +17,13 @@ import dataclasses
 
 import numpy as np
 
-from flightuq.dynamics.aircraft import SUPPORTED_AIRCRAFT
+from flightuq.dynamics.aircraft import BUNDLED_SCENARIO, SUPPORTED_AIRCRAFT
 from flightuq.dynamics.jsbsim_fdm import JSBSimDynamics
 from flightuq.dynamics.kinematic import KinematicModel
 from flightuq.dynamics.state import AircraftState
 from flightuq.geodesy import inverse, wrap_deg
 from flightuq.scenario import Scenario, load_scenario
 
-SCENARIO_OF = {"c172p": "paper", "737": "paper-737"}
 LAGS = np.round(np.arange(0.0, 8.01, 0.1), 2)
 
 
@@ -68,7 +67,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"{'aircraft':>8} {'best lag s':>10} {'mean pos err m':>14} {'p95 m':>7} {'err at 0 s':>10} "
           f"{'heading err deg':>15} {'dist/decision m':>15}")
     for model in SUPPORTED_AIRCRAFT:
-        scenario = load_scenario(SCENARIO_OF[model])
+        scenario = load_scenario(BUNDLED_SCENARIO[model])
         starts, changes, ends = fly_jsbsim(scenario, args.decisions, args.seed)
         errors = {lag: prediction_errors(scenario, float(lag), starts, changes, ends) for lag in LAGS}
         best = min(LAGS, key=lambda lag: errors[lag][0].mean())

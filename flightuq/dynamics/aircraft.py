@@ -9,3 +9,6 @@ trim with the engines running in JSBSim 1.3, so the jet is the faster class.
 from __future__ import annotations
 
 SUPPORTED_AIRCRAFT: tuple[str, ...] = ("c172p", "737")
+
+# The bundled scenario that flies each supported aircraft (its altitude, speed and calibrated turn lag).
+BUNDLED_SCENARIO: dict[str, str] = {"c172p": "paper", "737": "paper-737"}
