@@ -133,12 +133,20 @@ def test_compare_command_writes_markdown_and_json_with_every_field(tmp_path, cap
     assert (out / "compare.json").stat().st_mode & 0o777 == 0o666 & ~umask  # not mkstemp's private 0600
 
 
-def test_compare_command_records_both_tracks(tmp_path):
+def test_compare_command_records_both_tracks_and_their_divergence(tmp_path):
+    from flightuq.recording.readback import Recording
+
     out = tmp_path / "run"
-    code = main(["compare", "--scenario", str(tiny_scenario_file(tmp_path, max_decisions=3)), "--episodes", "1",
+    code = main(["compare", "--scenario", str(tiny_scenario_file(tmp_path, max_decisions=4)), "--episodes", "1",
                  "--out", str(out), "--record"])
     assert code == 0
-    assert (out / "compare.rrd").stat().st_size > 0
+    report = json.loads((out / "compare.json").read_text())
+    rec = Recording(out / "compare.rrd")
+    for loop, name in (("open_loop", "jsbsim_open_loop"), ("closed_loop", "jsbsim")):
+        _, values = rec.scalars(f"/series/divergence_m/{name}_vs_kinematic/ep0000")
+        np.testing.assert_allclose(values, report[loop]["position_divergence_m"]["median"], rtol=1e-9, atol=1e-9)
+    for backend in ("kinematic", "jsbsim", "jsbsim_open_loop"):  # each flight's track on the map
+        assert rec.entities(f"/map/tracks/{backend}/ep0000") == [f"/map/tracks/{backend}/ep0000"]
 
 
 def test_bad_episode_count_is_one_line_and_exit_2(tmp_path, capsys):
