@@ -120,7 +120,7 @@ def run_sb3(args: argparse.Namespace, seed: int) -> dict:
     env = gym.make("flightuq/HeadingKinematic-v0", scenario=args.scenario)
     model = SAC("MlpPolicy", env, seed=seed, device="cpu", verbose=0)
     callback = Evaluate()
-    model.learn(total_timesteps=args.steps, callback=callback)
+    model.learn(total_timesteps=args.sb3_steps or args.steps, callback=callback)
     wall = time.perf_counter() - callback.t_start - callback.eval_s
     return {
         "run": "sb3",
@@ -143,6 +143,8 @@ def main() -> int:
     p.add_argument("--eval-every", type=int, default=10_000)
     p.add_argument("--eval-episodes", type=int, default=100)
     p.add_argument("--sb3", action="store_true", help="also train SB3 SAC with the same budget")
+    p.add_argument("--sb3-steps", type=int, default=None, help="SB3's budget if not --steps")
+    p.add_argument("--sb3-seeds", type=int, nargs="+", default=None, help="SB3's seeds if not --seeds")
     p.add_argument("--out", type=Path, default=Path("runs/learning-curve"))
     args = p.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -154,7 +156,7 @@ def main() -> int:
             results.append(r)
             print(json.dumps({k: v for k, v in r.items() if k != "evals"}), flush=True)
     if args.sb3:
-        for seed in args.seeds:
+        for seed in args.sb3_seeds or args.seeds:
             r = {"agent": "sb3-sac", "lambda_e": None, "seed": seed, **run_sb3(args, seed)}
             results.append(r)
             print(json.dumps({k: v for k, v in r.items() if k != "evals"}), flush=True)

@@ -1,10 +1,10 @@
 """The actor (squashed Gaussian) and the ensemble of N Gaussian critics Z_i(s, a) = N(mu_i, sigma_i^2).
 
 The ensemble keeps each layer's weights of all N members in one stacked tensor (N, in, out) and evaluates
-all members with one `torch.baddbmm` per layer. Measured on the 2-core Xeon this project targets (1 torch
-thread, N = 5, 256x256, batch 256, forward + backward): the batched form ran ~3x faster than a Python loop
-over N `nn.Sequential` critics, because each layer becomes one matmul kernel instead of N small ones and
-N times fewer autograd nodes are created (`python tools/bench_agent.py --loop` reprints the comparison).
+all members with one `torch.baddbmm` per layer. Measured with `python tools/bench_agent.py --loop` on the
+2-core Xeon this project targets (1 torch thread, N = 5, 256x256, critic forward + backward on 512 rows):
+the batched form ran 1.4-1.7x faster than a Python loop over N `nn.Sequential` critics (one matmul kernel
+and one autograd node per layer instead of N), so the loop is not used.
 """
 
 from __future__ import annotations

@@ -144,6 +144,8 @@ class Trainer:
             lines = path.read_text().splitlines() if path.exists() else []
             kept = [ln for ln in lines if ln.strip() and json.loads(ln)["step"] <= step]
             atomic_write_text(path, "".join(ln + "\n" for ln in kept))
+        # The resumed run's config (total_steps may have been extended) is the run's config from now on.
+        atomic_write_text(self.out / "config.json", json.dumps(self.config.to_dict(), indent=2))
         self.resumed_from = ckpt
 
     def _metadata(self) -> dict[str, Any]:
