@@ -322,6 +322,27 @@ def test_train_and_evaluate_commands(tmp_path, capsys):
     assert "no such run folder" in capsys.readouterr().err
 
 
+def test_evaluate_on_the_jsbsim_backend(trained_run, tmp_path, capsys):
+    """A start 0.1 deg from the goal keeps the JSBSim flight short."""
+    text = (REPO / "scenarios" / "paper.toml").read_text()
+    assert "\nlon_deg = 3.0\n" in text
+    near = tmp_path / "near.toml"
+    near.write_text(text.replace("\nlon_deg = 3.0\n", "\nlon_deg = 0.1\n"))
+    assert (
+        main(
+            ["evaluate", str(trained_run), "--episodes", "1", "--backend", "jsbsim", "--scenario", str(near)]
+        )
+        == 0
+    )
+    result = json.loads(capsys.readouterr().out)
+    assert result["env"] == "flightuq/HeadingJSBSim-v0" and result["episodes"] == 1
+    assert result["success_rate"] + result["detection_rate"] + result["truncation_rate"] + result[
+        "failure_rate"
+    ] == pytest.approx(1.0)
+    # The closest approach counts the start, 1.4 deg of the equator (155.9 km) from the detector.
+    assert result["mean_length"] >= 1 and 0 < result["mean_closest_approach_m"] <= 155_900
+
+
 def test_sb3_sac_runs_on_the_kinematic_env_unchanged():
     from stable_baselines3 import SAC
 
