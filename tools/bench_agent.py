@@ -116,6 +116,18 @@ def flops_per_step(args, obs_dim: int, act_dim: int = 1, target_members: int = 2
     return float(fused + target + actor_flops)
 
 
+def sb3_flops_per_step(args, obs_dim: int, act_dim: int = 1) -> float:
+    """The same count for SB3 SAC's step: 2 critics; its actor loss backpropagates through both critics
+    including their weight gradients (they are discarded), and the target uses both target critics."""
+    h, b = args.hidden, args.batch
+    critic = 2 * b * sum([(obs_dim + act_dim) * h, h * h, h * 2])  # one critic, forward, B rows
+    actor = 2 * b * sum([obs_dim * h, h * h, h * 2 * act_dim])
+    critic_step = 2 * critic * 3  # forward + weight and input gradients, 2 critics
+    target = 2 * critic
+    actor_step = 2 * critic * 3 + 3 * actor + actor  # through both critics; actor fwd on s and s', bwd on s
+    return float(critic_step + target + actor_step)
+
+
 def bench_loop(args) -> None:
     """Critic ensemble forward + backward on 2B rows: batched tensors vs a Python loop of N modules."""
     from torch import nn
@@ -185,6 +197,11 @@ def main() -> int:
     )
     if not args.no_sb3:
         sb3 = best["sb3"]
+        sb3_flops = sb3_flops_per_step(args, buf.obs_dim)
+        print(
+            f"SB3 SAC does {sb3_flops / 1e9:.3f} GFLOP matmul per step (flightuq: {flops / sb3_flops:.2f}x as many) "
+            f"at {sb3 * sb3_flops / 1e9:.1f} GFLOP/s = {100 * sb3 * sb3_flops / 1e9 / ceiling:.0f} % of the ceiling"
+        )
         print(
             f"SB3 SAC (2 critics): {sb3:.1f} gradient steps/s -> flightuq/SB3 = {ours / sb3:.2f}x (goal >= 1.0x)"
         )
