@@ -69,7 +69,7 @@ def fly_episode(
     when they run out the controller takes over."""
     t0 = time.perf_counter()
     obs, info = env.reset(seed=seed, options=options)
-    rows = [info]
+    rows, observations = [info], [obs]
     rewards, taken = [0.0], []
     outcome, failure = "truncated", None
     while True:
@@ -79,13 +79,19 @@ def fly_episode(
         obs, reward, terminated, truncated, info = env.step(action)
         taken.append(float(action[0]))
         rows.append(info)
+        observations.append(obs)
         rewards.append(reward)
         if terminated or truncated:
             outcome = info.get("outcome", "truncated")
             failure = info.get("failure")
             break
+    wall = time.perf_counter() - t0
     trace = {key: np.array([r[key] for r in rows], dtype=np.float64) for key in TRACE_KEYS}
     trace["reward"] = np.array(rewards)
+    if (uncertainty := getattr(controller, "uncertainty", None)) is not None:
+        # The critics' view of each decision as the policy would take it (the final state's too), in one batch.
+        batch = np.array(observations)
+        trace["u_e"], trace["u_a"] = uncertainty(batch, np.atleast_2d(controller(batch)))
     return EpisodeResult(
         index=index,
         seed=seed,
@@ -94,7 +100,7 @@ def fly_episode(
         decisions=len(taken),
         episode_return=float(np.sum(rewards)),
         closest_approach_m=float(np.min([r["nearest_detector_m"] for r in rows])),
-        wall_s=time.perf_counter() - t0,
+        wall_s=wall,
         trace=trace,
         actions=np.array(taken, dtype=np.float32),
         failure=failure,
@@ -157,4 +163,6 @@ def to_trace(result: EpisodeResult, mode: str = "policy") -> Any:
         reward=t["reward"],
         mode=np.full(n, mode, dtype=object),
         outcome=result.outcome,
+        u_e=t.get("u_e"),
+        u_a=t.get("u_a"),
     )

@@ -73,7 +73,7 @@ def connect_url(args: argparse.Namespace) -> str | None:
 
 
 def fly_and_record(
-    scenario: Scenario, args: argparse.Namespace, folder: Path, *, label: str
+    scenario: Scenario, args: argparse.Namespace, folder: Path, *, label: str, recording: str = "episodes.rrd"
 ) -> list[EpisodeResult]:
     """Fly `args.episodes` episodes and (unless --no-record) record each one as it ends."""
     if args.episodes < 1:
@@ -85,7 +85,7 @@ def fly_and_record(
         from flightuq.recording import FlightRecorder
 
         recorder = FlightRecorder(
-            folder / "episodes.rrd" if args.record else None,
+            folder / recording if args.record else None,
             recording_id=f"{label}-{folder.name}",
             scenario=scenario,
             connect=connect_url(args),
