@@ -43,3 +43,18 @@ def test_user_errors_are_one_line_and_exit_2(tmp_path, args, message):
     assert res.returncode == 2
     assert message in res.stderr
     assert res.stderr.count("\n") == 1 and "Traceback" not in res.stderr
+
+
+def test_demo_trains_evaluates_and_records_uncertainty(tmp_path):
+    """The main job end to end on a tiny budget: a trained run, its evaluation, recordings with u_e/u_a."""
+    out = tmp_path / "demo"
+    args = ["demo", "--steps", "2500", "--eval-episodes", "4", "--episodes", "1", "--out", str(out)]
+    assert main(args) == 0
+    assert (out / "agent" / "model.safetensors").is_file() and (out / "agent" / "buffer.npz").is_file()
+    evaluation = json.loads((out / "evaluation.json").read_text())
+    assert evaluation["episodes"] == 4
+    from flightuq.recording.readback import Recording
+
+    for name in ("episodes.rrd", "episodes-jsbsim.rrd"):
+        entities = Recording(out / name).entities()
+        assert "/series/u_e/ep0000" in entities and "/series/u_a/ep0000" in entities
