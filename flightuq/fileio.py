@@ -17,7 +17,7 @@ def atomic_open(path: str | Path) -> Iterator[BinaryIO]:
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        os.fchmod(fd, 0o644)  # mkstemp's 0600 would hide run files from other users
+        os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes it private; give it the usual permissions
         with os.fdopen(fd, "wb") as f:
             yield f
             f.flush()
@@ -32,3 +32,9 @@ def atomic_write(path: str | Path, data: bytes | str) -> None:
     """Replace `path` with `data` (text is written as UTF-8) atomically."""
     with atomic_open(path) as f:
         f.write(data.encode() if isinstance(data, str) else data)
+
+
+def _umask() -> int:
+    current = os.umask(0)
+    os.umask(current)
+    return current

@@ -19,6 +19,7 @@ import jsbsim
 
 from flightuq.dynamics.aircraft import SUPPORTED_AIRCRAFT
 from flightuq.errors import ScenarioError
+from flightuq.fileio import atomic_write
 from flightuq.resources import bundled_dir
 
 AUTOPILOT_SYSTEM = "flightuq_autopilot"
@@ -73,8 +74,13 @@ def prepare_model(model: str) -> ModelPaths:
         raise ScenarioError(f"aircraft.model: '{model}' has no gains file {gains}")
     # The overlay depends on the stock file, our files and where both live: key the cache on all of them.
     key = hashlib.sha256()
-    for part in (OVERLAY_FORMAT, stock_xml, str(stock_dir).encode(), str(ours).encode(),
-                 jsbsim.__version__.encode()):
+    for part in (
+        OVERLAY_FORMAT,
+        stock_xml,
+        str(stock_dir).encode(),
+        str(ours).encode(),
+        jsbsim.__version__.encode(),
+    ):
         key.update(part + b"\0")
     for f in sorted(ours.glob("*.xml")):
         key.update(f.read_bytes() + b"\0")
@@ -85,12 +91,14 @@ def prepare_model(model: str) -> ModelPaths:
         try:
             target.parent.mkdir(parents=True, exist_ok=True)
         except OSError:  # read-only home: fall back to the temp folder
-            aircraft_dir = Path(tempfile.gettempdir()) / f"flightuq-{os.getuid() if hasattr(os, 'getuid') else 0}" / name
+            aircraft_dir = (
+                Path(tempfile.gettempdir()) / f"flightuq-{os.getuid() if hasattr(os, 'getuid') else 0}" / name
+            )
             target = aircraft_dir / model / f"{model}.xml"
             target.parent.mkdir(parents=True, exist_ok=True)
     if not target.is_file():
         text = overlay_xml(stock_xml, stock_dir, target.parent, [gains, ours / f"{AUTOPILOT_SYSTEM}.xml"])
-        _write_atomic(target, text)
+        atomic_write(target, text)
     return ModelPaths(model, root, aircraft_dir, root / "engine", root / "systems")
 
 
@@ -117,21 +125,3 @@ def overlay_xml(stock_xml: bytes, stock_dir: Path, overlay_dir: Path, systems: l
 def _relative(path: Path, start: Path) -> str:
     # JSBSim joins the attribute onto the aircraft folder, so an absolute path would not work.
     return Path(os.path.relpath(path, start)).as_posix()
-
-
-def _write_atomic(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it private; give it the usual permissions
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def _umask() -> int:
-    current = os.umask(0)
-    os.umask(current)
-    return current
