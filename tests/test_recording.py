@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 import socket
 
 import numpy as np
@@ -379,3 +381,73 @@ def test_fast_columns_equal_the_sdk_conversion():
         for a, b in zip(ours, sdk, strict=True):
             assert a.as_arrow_array().type == b.as_arrow_array().type, str(a.descriptor)
             assert a.as_arrow_array().equals(b.as_arrow_array()), str(a.descriptor)
+
+
+def record_everything(path, scenario, trace, *, offload):
+    """Every kind of content, through the public API."""
+    with FlightRecorder(path, recording_id="same", scenario=scenario, offload=offload) as rec:
+        rec.log_episode(0, trace)
+        with rec.episode(1, flush_every=50) as ep:
+            for row in rows_of(trace):
+                ep.add_step(**row)
+            ep.finish("success")
+        rec.log_switch(1, SwitchEvent(5, 100.0, "policy", "heuristic", {"u_e": 0.5}))
+        rec.log_event(1, "a note", step=7, sim_time_s=140.0)
+        rec.log_field("u_e", *synthetic_field(scenario, (4, 5)), step=3)
+    return path
+
+
+def test_offloaded_and_in_process_recordings_are_identical(tmp_path, scenario, trace):
+    offloaded = record_everything(tmp_path / "offloaded.rrd", scenario, trace, offload=True)
+    in_process = record_everything(tmp_path / "in_process.rrd", scenario, trace, offload=False)
+    same, diff = same_content(offloaded, in_process)
+    assert same, diff
+    assert_verifies(offloaded)
+    compared = []
+    for offload in (True, False):
+        path = tmp_path / f"compare_{offload}.rrd"
+        with CompareRecorder(path, recording_id="cmp", scenario=scenario, offload=offload) as rec:
+            other = synthetic_episode(scenario, len(trace), seed=4)
+            rec.log_comparison(0, {"kinematic": trace, "jsbsim": other})
+        compared.append(path)
+    assert same_content(*compared)[0]
+
+
+def test_file_recorders_offload_and_live_ones_do_not(tmp_path, scenario):
+    with FlightRecorder(tmp_path / "a.rrd", recording_id="a", scenario=scenario) as rec:
+        child = rec.recorder_pid
+        assert child is not None and child != os.getpid()
+        assert rec.frame.ref_lat_deg == LocalFrame(0.0, 3.0).ref_lat_deg
+    assert FlightRecorder(tmp_path / "b.rrd", recording_id="b", scenario=scenario,
+                          offload=False).recorder_pid is None
+
+
+def test_error_in_the_recorder_process_is_raised_in_the_caller_as_one_line(tmp_path, scenario, trace):
+    path = tmp_path / "child_error.rrd"
+    rec = FlightRecorder(path, recording_id="err", scenario=scenario)
+    rec.log_episode(0, trace)
+    rec.log_outcome(0, "success", step="not a step", sim_time_s=1.0)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="invalid literal for int") as raised:
+        rec.flush()
+    assert "\n" not in str(raised.value)
+    rec.log_episode(1, trace)  # the recorder goes on after the error
+    rec.close()
+    rec.close()  # idempotent
+    assert has_footer(path) and not partial_path(path).exists()
+    assert len(Recording(path).points("/map/aircraft/ep0001")[1]) == len(trace)
+    # An error reported after the last call is raised by close(), after the file is finalised.
+    with pytest.raises(ValueError, match="invalid literal for int"), \
+            FlightRecorder(tmp_path / "late.rrd", recording_id="late", scenario=scenario) as rec:
+        rec.log_outcome(0, "success", step="x", sim_time_s=1.0)  # type: ignore[arg-type]
+    assert has_footer(tmp_path / "late.rrd")
+
+
+def test_closed_recorders_leave_no_child_processes(tmp_path, scenario, trace):
+    recorders = [FlightRecorder(tmp_path / f"{i}.rrd", recording_id=f"r{i}", scenario=scenario) for i in range(3)]
+    for rec in recorders:
+        rec.log_episode(0, trace)
+    for rec in recorders:
+        rec.close()
+    assert not [p for p in multiprocessing.active_children() if p.name.startswith("flightuq-recorder")]
+    for rec in recorders:
+        assert rec._remote is not None and rec._remote.process.exitcode == 0

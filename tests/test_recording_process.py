@@ -21,8 +21,8 @@ from flightuq.scenario import load_scenario
 
 REPO = Path(__file__).resolve().parents[1]
 
-# Logs episode 0 completely, then steps episode 1 until told to stop; prints READY once episode 0 and the
-# first 40 steps of episode 1 are on disk.
+# Logs episode 0 completely, then steps episode 1 until told to stop; prints READY and the recorder
+# process's id ("None" when in-process) once episode 0 and the first 40 steps of episode 1 are on disk.
 CHILD = textwrap.dedent("""
     import sys, time
     from flightuq.recording import FlightRecorder
@@ -33,7 +33,8 @@ CHILD = textwrap.dedent("""
     trace = synthetic_episode(scenario, 120, seed=7)
     steps = ("step", "sim_time_s", "lat_deg", "lon_deg", "heading_deg", "altitude_m", "airspeed_mps",
              "p_d", "reward", "mode", "u_e", "u_a", "u_e_norm", "u_a_norm", "threshold")
-    with FlightRecorder(sys.argv[1], recording_id="child", scenario=scenario) as rec:
+    with FlightRecorder(sys.argv[1], recording_id="child", scenario=scenario,
+                        offload=sys.argv[2] == "offload") as rec:
         rec.log_episode(0, trace)
         ep = rec.episode(1, flush_every=10)
         for i in range(10**6):
@@ -41,23 +42,35 @@ CHILD = textwrap.dedent("""
             ep.add_step(**{k: getattr(trace, k)[j].item() for k in steps} | {"step": i})
             if i == 39:
                 rec.flush()
-                print("READY", flush=True)
+                print("READY", rec.recorder_pid, flush=True)
             if i >= 39:
                 time.sleep(0.01)
 """)
 
 
-def start_child(tmp_path: Path, target: Path) -> subprocess.Popen[str]:
+def start_child(tmp_path: Path, target: Path, *, offload: bool = True) -> tuple[subprocess.Popen[str], int | None]:
+    """The script above, and its recorder process's id (None when it records in-process)."""
     script = tmp_path / "child.py"
     script.write_text(CHILD)
     env = {**os.environ, "PYTHONPATH": str(REPO)}
-    proc = subprocess.Popen([sys.executable, str(script), str(target)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path)
-    line = proc.stdout.readline()
-    if line.strip() != "READY":
+    proc = subprocess.Popen([sys.executable, str(script), str(target), "offload" if offload else "in-process"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path)
+    line = proc.stdout.readline().split()
+    if not line or line[0] != "READY":
         proc.kill()
         raise AssertionError(f"child did not start: {line!r} {proc.stderr.read()}")
-    return proc
+    return proc, None if line[1] == "None" else int(line[1])
+
+
+def wait_until_gone(pid: int, timeout: float) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"process {pid} still runs after {timeout} s")
 
 
 def expected_trace():
@@ -66,7 +79,7 @@ def expected_trace():
 
 def test_killed_run_leaves_a_readable_file_that_repair_completes(tmp_path):
     target = tmp_path / "killed.rrd"
-    proc = start_child(tmp_path, target)
+    proc, _ = start_child(tmp_path, target, offload=False)
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=30)
     assert proc.returncode == -signal.SIGKILL
@@ -93,9 +106,44 @@ def test_killed_run_leaves_a_readable_file_that_repair_completes(tmp_path):
     assert {v.kind for v in fixed_rec.views()} >= {"Map", "2D", "StateTimeline"}
 
 
-def test_ctrl_c_finalises_the_file(tmp_path):
+def test_killed_parent_leaves_a_complete_file_when_offloaded(tmp_path):
+    target = tmp_path / "parent_killed.rrd"
+    proc, recorder_pid = start_child(tmp_path, target)
+    assert recorder_pid is not None
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    wait_until_gone(recorder_pid, 30)  # it sees the pipe close, finishes the file and exits
+    assert target.exists() and not partial_path(target).exists() and has_footer(target)
+    ok, output = verify(target)
+    assert ok, output
+    r = Recording(target)
+    trace = expected_trace()
+    _, points = r.points("/map/aircraft/ep0000")
+    np.testing.assert_array_equal(np.vstack(points), np.c_[trace.lat_deg, trace.lon_deg])
+    steps, _ = r.points("/map/aircraft/ep0001")
+    assert list(steps[:40]) == list(range(40))
+    assert r.text_logs("/events/run")[0]["text"].startswith("run interrupted: the parent process ended")
+
+
+def test_killed_recorder_process_leaves_the_partial_and_stops_the_caller(tmp_path):
+    target = tmp_path / "recorder_killed.rrd"
+    proc, recorder_pid = start_child(tmp_path, target)
+    assert recorder_pid is not None
+    os.kill(recorder_pid, signal.SIGKILL)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode != 0
+    assert stderr.strip().splitlines()[-1].startswith(
+        "flightuq.recording.offload.RecorderProcessError: the recorder process ended unexpectedly (exit code -9)")
+    assert not target.exists() and partial_path(target).exists()
+    _, points = Recording(partial_path(target)).points("/map/aircraft/ep0000")
+    assert len(points) == len(expected_trace())
+    assert repair(partial_path(target)) == target and has_footer(target)
+
+
+@pytest.mark.parametrize("offload", [True, False])
+def test_ctrl_c_finalises_the_file(tmp_path, offload):
     target = tmp_path / "interrupted.rrd"
-    proc = start_child(tmp_path, target)
+    proc, _ = start_child(tmp_path, target, offload=offload)
     time.sleep(0.3)
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=60)

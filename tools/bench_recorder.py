@@ -1,13 +1,17 @@
 """Recorder overhead, as ratios measured in one run (no absolute targets are asserted).
 
-1. Overhead on flown episodes: the baseline controller flies the kinematic env; the same episode is
-   recorded step by step (`FlightRecorder.episode().add_step`) and in one go (`log_episode`). Reports
-   recorder time / env time (target <= 5 %), timing the recorder calls themselves.
+1. Overhead on flown episodes, end to end: the baseline controller flies K episodes of the kinematic env
+   bare, and again while recording them, in one go after each episode (`log_episode`, what `fly` does)
+   or step by step (`episode().add_step`, what deployment does). The recorded wall time runs from
+   constructing the recorder to `close()` returning (the child's start-up and the wait for it to finish
+   the file included), so overhead = recorded / bare - 1 (target <= 5 %). Bare and recorded runs
+   alternate, `--repeats` times, each way with the recorder offloaded to a child process (the default
+   for files) and in-process; medians are reported.
 2. The same against JSBSim: the JSBSim env if present, otherwise JSBSim's c172p stepped at the scenario's
    FDM rate for one decision interval (the FDM cost alone, a lower bound on a JSBSim decision).
 3. `send_columns` (the recorder) against per-row `rr.log` of the same content.
 
-    nice python tools/bench_recorder.py [--episodes 20] [--jsbsim-decisions 20]
+    nice python tools/bench_recorder.py [--episodes 20] [--repeats 5] [--jsbsim-decisions 20]
 """
 
 from __future__ import annotations
@@ -67,36 +71,73 @@ def fly(env: Any, controller: BaselineController, seed: int, episode: Any = None
     return i, rows
 
 
-def bench_episodes(scenario: Scenario, episodes: int, out: Path) -> dict[str, float]:
-    """Each episode is flown three times with the same seed: bare, recorded step by step
-    (`episode().add_step`, what deployment does) and recorded in one go afterwards (`log_episode`, what
-    `fly` does). Recorder time is timed around the recorder calls; env time is the bare flight."""
+def fly_bare(env: Any, controller: BaselineController, episodes: int) -> tuple[float, int]:
+    """Wall time of K episodes with the traces built (what `fly` does without recording), and decisions."""
+    t = time.perf_counter()
+    decisions = 0
+    for k in range(episodes):
+        n, rows = fly(env, controller, k)
+        EpisodeTrace.from_rows(rows, outcome="success")
+        decisions += n
+    return time.perf_counter() - t, decisions
+
+
+def fly_recorded(env: Any, controller: BaselineController, episodes: int, path: Path, scenario: Scenario, *,
+                 offload: bool, step_by_step: bool) -> tuple[float, float, float]:
+    """Wall time of K recorded episodes, recorder construction to `close()` included, of `close()`, and
+    the time spent inside the recorder's calls (construction and close included)."""
+    t = time.perf_counter()
+    rec = FlightRecorder(path, recording_id="bench", scenario=scenario, offload=offload)
+    t_setup = time.perf_counter()
+    clock = Clock()
+    for k in range(episodes):
+        if step_by_step:
+            fly(env, controller, k, rec.episode(k), clock)
+        else:
+            _, rows = fly(env, controller, k)
+            clock.call(rec.log_episode, k, EpisodeTrace.from_rows(rows, outcome="success"))
+    t_close = time.perf_counter()
+    rec.close()
+    end = time.perf_counter()
+    return end - t, end - t_close, clock.total + (t_setup - t) + (end - t_close)
+
+
+def bench_episodes(scenario: Scenario, episodes: int, repeats: int, out: Path) -> dict[str, Any]:
+    """Median overhead per way of recording; each recorded run is timed next to a bare one."""
     env = HeadingKinematicEnv(scenario)
     controller = BaselineController(scenario)
     fly(env, controller, 0)  # warm-up
-    env_s, steps_s, once_s, decisions = [], [], [], 0
-    clock = Clock()
-    with FlightRecorder(out / "bench_episodes.rrd", recording_id="bench", scenario=scenario) as rec:
+    ways = {(offload, steps): [] for offload in (True, False) for steps in (False, True)}
+    closes: dict[tuple[bool, bool], list[float]] = {way: [] for way in ways}
+    in_calls: dict[tuple[bool, bool], list[float]] = {way: [] for way in ways}
+    bare_s, decisions = [], 0
+    for r in range(repeats):
+        for way in ways:
+            bare, decisions = fly_bare(env, controller, episodes)
+            recorded, close_s, calls_s = fly_recorded(env, controller, episodes, out / f"e{r}.rrd", scenario,
+                                             offload=way[0], step_by_step=way[1])
+            ways[way].append(recorded / bare - 1.0)
+            closes[way].append(close_s)
+            in_calls[way].append(calls_s / bare)
+            bare_s.append(bare)
+    return {"episodes": episodes, "decisions": decisions, "bare_s": statistics.median(bare_s),
+            "overhead": {way: statistics.median(v) for way, v in ways.items()},
+            "spread": {way: (min(v), max(v)) for way, v in ways.items()},
+            "close_s": {way: statistics.median(v) for way, v in closes.items()},
+            "in_calls": {way: statistics.median(v) for way, v in in_calls.items()}}
+
+
+def in_process_us_per_decision(scenario: Scenario, episodes: int, out: Path) -> float:
+    """Recorder calls' own time per decision, step by step and in-process (what JSBSim's loop would wait)."""
+    env = HeadingKinematicEnv(scenario)
+    controller = BaselineController(scenario)
+    clock, decisions = Clock(), 0
+    with FlightRecorder(out / "steps.rrd", recording_id="steps", scenario=scenario, offload=False) as rec:
         for k in range(episodes):
-            t = time.perf_counter()
-            n, rows = fly(env, controller, k)
-            env_s.append(time.perf_counter() - t)
-            clock.total = 0.0
-            fly(env, controller, k, rec.episode(2 * k), clock)
-            steps_s.append(clock.total)
-            t = time.perf_counter()
-            rec.log_episode(2 * k + 1, EpisodeTrace.from_rows(rows, outcome="success"))
-            once_s.append(time.perf_counter() - t)
-            decisions += n
+            decisions += fly(env, controller, k, rec.episode(k), clock)[0]
         t = time.perf_counter()
-    close_s = (time.perf_counter() - t) / 2  # shared by both ways of recording
-    env_total = sum(env_s)
-    return {"episodes": episodes, "decisions": decisions, "env_s": env_total,
-            "steps_s": sum(steps_s) + close_s, "once_s": sum(once_s) + close_s,
-            "steps_ratio": (sum(steps_s) + close_s) / env_total, "once_ratio": (sum(once_s) + close_s) / env_total,
-            "steps_median": statistics.median(r / e for r, e in zip(steps_s, env_s, strict=True)),
-            "once_median": statistics.median(r / e for r, e in zip(once_s, env_s, strict=True)),
-            "steps_us_per_decision": 1e6 * (sum(steps_s) + close_s) / decisions}
+    clock.total += time.perf_counter() - t
+    return 1e6 * clock.total / decisions
 
 
 def jsbsim_decision_s(scenario: Scenario, decisions: int) -> tuple[float, str]:
@@ -160,13 +201,15 @@ def bench_columns_vs_rows(scenario: Scenario, trace: EpisodeTrace, out: Path, re
     """Time to log one episode and flush it to the file; the recorder's setup (scene, layout) is excluded."""
     columns_s, rows_s = [], []
     for r in range(repeats):
-        with FlightRecorder(out / f"columns_{r}.rrd", recording_id=f"columns-{r}", scenario=scenario) as rec:
+        with FlightRecorder(out / f"columns_{r}.rrd", recording_id=f"columns-{r}", scenario=scenario,
+                            offload=False) as rec:
             rec.flush()
             t = time.perf_counter()
             rec.log_episode(0, trace)
             rec.flush()
             columns_s.append(time.perf_counter() - t)
-        with FlightRecorder(out / f"rows_{r}.rrd", recording_id=f"rows-{r}", scenario=scenario) as rec:
+        with FlightRecorder(out / f"rows_{r}.rrd", recording_id=f"rows-{r}", scenario=scenario,
+                            offload=False) as rec:
             rec.flush()
             t = time.perf_counter()
             log_per_row(rec._stream, paths.episode_key(0), trace, rec.frame)
@@ -179,22 +222,27 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--jsbsim-decisions", type=int, default=20)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
     scenario = load_scenario("paper")
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
-        ep = bench_episodes(scenario, args.episodes, out)
-        print(f"kinematic env, baseline controller: {ep['episodes']} episodes, {ep['decisions']} decisions, "
-              f"env {ep['env_s']:.3f} s")
-        for how, key in (("step by step (episode().add_step)", "steps"), ("in one go (log_episode)", "once")):
-            print(f"  recorded {how}: {ep[key + '_s']:.3f} s, recorder / episode wall time "
-                  f"{100 * ep[key + '_ratio']:.1f} % (median per episode {100 * ep[key + '_median']:.1f} %)")
+        ep = bench_episodes(scenario, args.episodes, args.repeats, out)
+        print(f"kinematic env, baseline controller: {ep['episodes']} episodes ({ep['decisions']} decisions) "
+              f"fly in {ep['bare_s']:.3f} s; recorder overhead end to end, median of {args.repeats} "
+              f"(range), target <= 5 %:")
+        for (offload, steps), overhead in ep["overhead"].items():
+            lo, hi = ep["spread"][(offload, steps)]
+            how = "step by step (episode().add_step)" if steps else "in one go (log_episode)"
+            where = "offloaded to a child process" if offload else "in-process"
+            print(f"  {where:28s} {how:34s} {100 * overhead:5.1f} % ({100 * lo:.1f} .. {100 * hi:.1f}); "
+                  f"close() {1e3 * ep['close_s'][(offload, steps)]:.1f} ms; "
+                  f"in recorder calls {100 * ep['in_calls'][(offload, steps)]:.1f} %")
+        us = in_process_us_per_decision(scenario, args.episodes, out)
         per_decision_s, source = jsbsim_decision_s(scenario, args.jsbsim_decisions)
-        ratio = ep["steps_us_per_decision"] * 1e-6 / per_decision_s
-        print(f"JSBSim: {1e3 * per_decision_s:.1f} ms/decision ({source}); recorder step by step "
-              f"{ep['steps_us_per_decision']:.1f} us/decision")
-        print(f"  recorder / episode wall time: {100 * ratio:.2f} % (target <= 5 %)")
+        print(f"JSBSim: {1e3 * per_decision_s:.1f} ms/decision ({source}); recorder in-process, step by step "
+              f"{us:.1f} us/decision")
+        print(f"  recorder / episode wall time: {100 * us * 1e-6 / per_decision_s:.2f} % (target <= 5 %)")
 
         env = HeadingKinematicEnv(scenario)
         _, rows = fly(env, BaselineController(scenario), 0)

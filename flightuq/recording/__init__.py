@@ -8,7 +8,8 @@ flightuq calls it:
 
 `FlightRecorder.log_episode(k, EpisodeTrace(...))` records a finished episode in one go and `log_field`
 an uncertainty field; `TrainingRecorder` logs training metrics and field snapshots, `CompareRecorder` two
-backends side by side, `readback.Recording` reads any of them back. Entity paths: `paths`.
+backends side by side, `readback.Recording` reads any of them back. Entity paths: `paths`. Flight
+recorders that only write a file log in a child process (`offload`), off the episode loop.
 """
 
 from flightuq.recording.flight import CompareRecorder, FlightRecorder

@@ -15,8 +15,8 @@ import rerun.blueprint as rrb
 from flightuq.recording import colors, paths
 from flightuq.recording import columns as fast
 from flightuq.recording.blueprint import flight_blueprint
-from flightuq.recording.geometry import geodesic_distance_m
-from flightuq.recording.recorder import RecorderBase, _values
+from flightuq.recording.geometry import LocalFrame, geodesic_distance_m
+from flightuq.recording.recorder import RecorderBase, _values, default_offload, scene_frame
 from flightuq.recording.trace import OPTIONAL_SERIES, REQUIRED_SERIES, EpisodeTrace, SwitchEvent
 from flightuq.scenario import Scenario
 
@@ -33,7 +33,6 @@ class EpisodeBuffer:
         self._auto_switch_events = auto_switch_events
         self._columns: dict[str, list[Any]] = {name: [] for name in (*REQUIRED_SERIES, *OPTIONAL_SERIES)}
         self._sent = 0
-        self._history: dict[str, list[Any]] = {"lat_deg": [], "lon_deg": [], "mode": []}
         self._last_mode: str | None = None
         self._last_time: tuple[int, float] | None = None
         self.finished = False
@@ -92,8 +91,7 @@ class EpisodeBuffer:
                 raise ValueError(f"episode {self.key}: '{name}' is given on some steps only")
         self._columns = {name: [] for name in self._columns}
         trace = EpisodeTrace(**columns)
-        self._recorder._send_steps(self.key, trace, self._history, self._color, first=self._sent == 0,
-                                   final=final)
+        self._recorder._send_steps(self.key, trace, self._color, first=self._sent == 0, final=final)
         self._sent += len(trace)
 
     def finish(self, outcome: str | None) -> None:
@@ -104,7 +102,7 @@ class EpisodeBuffer:
         if self._columns["step"]:
             self.flush(final=True)
         elif self._last_time is not None:  # everything was sent already; add the whole-flight track
-            self._recorder._log_final_track(self.key, self._history, self._color, *self._last_time)
+            self._recorder._log_final_track(self.key, self._color, *self._last_time)
         if self._last_time is not None and outcome is not None:
             step, sim_time_s = self._last_time
             self._recorder.log_outcome(self.key, outcome, step=step, sim_time_s=sim_time_s)
@@ -116,23 +114,39 @@ class FlightRecorder(RecorderBase):
 
     `path` is the `.rrd` to write (None: stream only); `connect` a viewer URL to stream to (see
     `check_connect_url`); `spawn` starts a viewer and streams to it. Timelines: `step` (decision index
-    within the episode) and `sim_time` (simulated time, a duration).
+    within the episode) and `sim_time` (simulated time, a duration). `offload` does the logging in a
+    child process (default: when only writing a file; see `offload`).
     """
 
     def __init__(self, path: str | Path | None, *, recording_id: str, scenario: Scenario,
                  application_id: str = "flightuq", connect: str | None = None, spawn: bool = False,
-                 spawn_port: int = 9876, map_track_every: int = 25) -> None:
+                 spawn_port: int = 9876, map_track_every: int = 25, offload: bool | None = None) -> None:
+        if offload is None:
+            offload = default_offload(path, connect, spawn)
+        remote = dict(path=path, recording_id=recording_id, scenario=scenario, application_id=application_id,
+                      connect=connect, spawn=spawn, spawn_port=spawn_port, map_track_every=map_track_every)
         super().__init__(path, recording_id=recording_id, application_id=application_id,
-                         blueprint=self._blueprint(), connect=connect, spawn=spawn, spawn_port=spawn_port)
+                         blueprint=None if offload else self._blueprint(), connect=connect, spawn=spawn,
+                         spawn_port=spawn_port, remote=remote if offload else None)
         self.scenario = scenario
-        self.frame = self._log_scene(scenario)
+        # Building the frame takes ~10 ms (pyproj); an offloading parent only builds it if asked for it.
+        self._frame = self._log_scene(scenario) if self._remote is None else None
         self._map_track_every = max(1, int(map_track_every))
         self._open_episodes: set[EpisodeBuffer] = set()
         self._lane_modes: dict[str, set[str]] = {}
+        # Earlier positions and modes of episodes still being sent, for their tracks (kept where logged).
+        self._histories: dict[str, dict[str, list[Any]]] = {}
 
     @staticmethod
     def _blueprint() -> rrb.Blueprint:
         return flight_blueprint()
+
+    @property
+    def frame(self) -> LocalFrame:
+        """The local east/north frame of the scene (`/local/enu`)."""
+        if self._frame is None:
+            self._frame = scene_frame(self.scenario)
+        return self._frame
 
     # -- episodes --------------------------------------------------------------------------------------
 
@@ -140,8 +154,9 @@ class FlightRecorder(RecorderBase):
                     color: colors.RGBA | None = None) -> str:
         """A finished episode in one go; returns its episode key. `color` replaces controller colours."""
         key = paths.episode_key(episode_index, label)
-        history: dict[str, list[Any]] = {"lat_deg": [], "lon_deg": [], "mode": []}
-        self._send_steps(key, trace, history, color, first=True, final=True)
+        if self._forward("log_episode", episode_index, trace, label=label, color=color):
+            return key
+        self._send_steps(key, trace, color, first=True, final=True)
         for event in trace.switch_events():
             self.log_switch(key, event)
         if len(trace) and trace.outcome is not None:
@@ -167,6 +182,8 @@ class FlightRecorder(RecorderBase):
     def log_switch(self, key: str | int, event: SwitchEvent) -> None:
         """A controller switch as a TextLog, its values attached as components (for readback)."""
         key = paths.episode_key(key) if isinstance(key, int) else key
+        if self._forward("log_switch", key, event):
+            return
         self._set_time(step=event.step, sim_time_s=event.sim_time_s)
         self._stream.log(paths.events(key),
                          rr.TextLog(f"switch {event.describe()}", level="INFO"),
@@ -175,6 +192,8 @@ class FlightRecorder(RecorderBase):
 
     def log_outcome(self, key: str | int, outcome: str, *, step: int, sim_time_s: float) -> None:
         key = paths.episode_key(key) if isinstance(key, int) else key
+        if self._forward("log_outcome", key, outcome, step=step, sim_time_s=sim_time_s):
+            return
         level = "INFO" if outcome == "success" else "WARN"
         self._set_time(step=step, sim_time_s=sim_time_s)
         self._stream.log(paths.events(key), rr.TextLog(f"outcome: {outcome} at step {step}", level=level),
@@ -184,6 +203,8 @@ class FlightRecorder(RecorderBase):
                   level: str = "INFO") -> None:
         """Any other rare event of an episode (a failure message, a note from deployment)."""
         key = paths.episode_key(key) if isinstance(key, int) else key
+        if self._forward("log_event", key, text, step=step, sim_time_s=sim_time_s, level=level):
+            return
         self._set_time(step=step, sim_time_s=sim_time_s)
         self._stream.log(paths.events(key), rr.TextLog(text, level=level), _values(event="note"))
 
@@ -207,12 +228,20 @@ class FlightRecorder(RecorderBase):
 
     # -- columns ---------------------------------------------------------------------------------------
 
-    def _send_steps(self, key: str, trace: EpisodeTrace, history: dict[str, list[Any]],
-                    color: colors.RGBA | None, *, first: bool, final: bool = False) -> None:
-        """Send a block of consecutive decisions; `history` holds the episode's earlier positions/modes."""
-        n = len(trace)
-        if n == 0:
+    def _send_steps(self, key: str, trace: EpisodeTrace, color: colors.RGBA | None, *, first: bool,
+                    final: bool = False) -> None:
+        """Send a block of consecutive decisions of episode `key` (`first`: its first block)."""
+        if len(trace) == 0 or self._forward("_send_steps", key, trace, color, first=first, final=final):
             return
+        if first:
+            self._histories[key] = {"lat_deg": [], "lon_deg": [], "mode": []}
+        history = self._histories[key] if not final else self._histories.pop(key)
+        self._send_block(key, trace, history, color, first=first, final=final)
+
+    def _send_block(self, key: str, trace: EpisodeTrace, history: dict[str, list[Any]],
+                    color: colors.RGBA | None, *, first: bool, final: bool) -> None:
+        """`history` holds the episode's earlier positions and modes; this block is added to it."""
+        n = len(trace)
         send = self._stream.send_columns
         times = self._times(trace.step, trace.sim_time_s)
         lat_lon = np.column_stack([trace.lat_deg, trace.lon_deg])
@@ -295,10 +324,17 @@ class FlightRecorder(RecorderBase):
                                   fast.geo_line_strings(strips, np.array(strip_colors, dtype=np.uint8),
                                                         rr.Radius.ui_points(2.5), per_row))
 
-    def _log_final_track(self, key: str, history: dict[str, list[Any]], color: colors.RGBA | None,
-                         step: int, sim_time_s: float) -> None:
+    def _log_final_track(self, key: str, color: colors.RGBA | None, step: int, sim_time_s: float) -> None:
+        if self._forward("_log_final_track", key, color, step, sim_time_s):
+            return
+        history = self._histories.pop(key)
         self._send_map_tracks(key, history, color, [len(history["lat_deg"])], np.array([step]),
                               np.array([sim_time_s]))
+
+    def _send_series(self, entity: str, step: np.ndarray, sim_time_s: np.ndarray, values: np.ndarray) -> None:
+        """One scalar per decision on `entity`."""
+        if not self._forward("_send_series", entity, step, sim_time_s, values):
+            self._stream.send_columns(entity, self._times(step, sim_time_s), fast.scalars(values))
 
 
 class CompareRecorder(FlightRecorder):
@@ -324,6 +360,6 @@ class CompareRecorder(FlightRecorder):
             n = min(len(ref), len(other))
             dist = geodesic_distance_m(ref.lat_deg[:n], ref.lon_deg[:n], other.lat_deg[:n], other.lon_deg[:n])
             entity = f"{paths.DIVERGENCE}/{name}_vs_{names[0]}/{paths.episode_key(episode_index)}"
-            self._stream.send_columns(entity, self._times(ref.step[:n], ref.sim_time_s[:n]), fast.scalars(dist))
+            self._send_series(entity, ref.step[:n], ref.sim_time_s[:n], dist)
             out[name] = dist
         return out

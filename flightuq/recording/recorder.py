@@ -10,11 +10,13 @@ these at once. The default layout (blueprint) is stored with the data, so a file
 Files are written atomically: data goes to `<name>.partial.rrd` next to the target and is renamed to
 `<name>.rrd` once complete (footer written). Closing happens on normal exit of the `with` block, on an
 exception and on Ctrl-C (KeyboardInterrupt), and at interpreter exit for recorders never closed. A
-process killed outright (SIGKILL, power loss) leaves the `.partial.rrd`, which Rerun and
-`readback.Recording` read as it is and `readback.repair` completes.
+process killed outright (SIGKILL, power loss) while it holds the stream leaves the `.partial.rrd`,
+which Rerun and `readback.Recording` read as it is and `readback.repair` completes; with an offloaded
+recorder that is the child process, and a killed parent leaves a complete file.
 
 Per-decision values are buffered and sent in columns (`send_columns`); rare events (switches, outcomes)
-are logged as they happen.
+are logged as they happen. A recorder that only writes a file does its logging in a child process
+(`offload`), so an episode loop waits for none of it; a SIGKILLed parent then still leaves a complete file.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ import rerun.blueprint as rrb
 from flightuq.errors import ConfigError
 from flightuq.recording import colors, paths
 from flightuq.recording.geometry import LocalFrame, geodesic_circle
+from flightuq.recording.offload import Interruption, RecorderProcess, describe
 from flightuq.scenario import Scenario
 
 DEFAULT_CONNECT_URL = "rerun+http://127.0.0.1:9876/proxy"
@@ -80,15 +83,41 @@ def _not_listening(url: str) -> str | None:
     return None
 
 
+def default_offload(path: str | Path | None, connect: str | None, spawn: bool) -> bool:
+    """Offload when only writing a file: a live viewer's connection errors must reach the constructor."""
+    return path is not None and connect is None and not spawn
+
+
+def scene_frame(scenario: Scenario) -> LocalFrame:
+    """The local east/north frame, centred on the start area."""
+    return LocalFrame(float(np.mean(scenario.start.lat_deg)), float(np.mean(scenario.start.lon_deg)))
+
+
 class RecorderBase:
-    """Owns the stream and its sinks; subclasses add content. Use as a context manager or call close()."""
+    """Owns the stream and its sinks; subclasses add content. Use as a context manager or call close().
+
+    With `remote` (the subclass's own constructor arguments), the stream lives in a child process that
+    builds this recorder from them (`offload.RecorderProcess`); every method that touches the stream
+    then forwards its call there instead (see `_forward`).
+    """
 
     def __init__(self, path: str | Path | None, *, recording_id: str, application_id: str,
-                 blueprint: rrb.Blueprint, connect: str | None, spawn: bool, spawn_port: int) -> None:
+                 blueprint: rrb.Blueprint | None, connect: str | None, spawn: bool, spawn_port: int,
+                 remote: dict[str, Any] | None = None) -> None:
         if path is None and connect is None and not spawn:
             raise ValueError("a recorder needs a file path, a viewer to connect to, or spawn=True")
         self.path = Path(path) if path is not None else None
         self.recording_id = recording_id
+        self.streaming = connect is not None or spawn
+        self._pid = os.getpid()
+        self._closed = False
+        self._remote: RecorderProcess | None = None
+        if remote is not None:
+            if self.path is not None:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._remote = RecorderProcess(type(self), {**remote, "offload": False})
+            _OPEN_RECORDERS.add(self)
+            return
         self._stream = rr.RecordingStream(application_id, recording_id=recording_id)
         # Wall-clock timelines would make two runs with the same seed differ; we log on our own timelines.
         self._stream.set_log_time_enabled(False)
@@ -116,10 +145,19 @@ class RecorderBase:
                                   "`rerun` first, or use --rerun-spawn")
             sinks.append(rr.GrpcSink(url))
         self._stream.set_sinks(*sinks, default_blueprint=blueprint)
-        self.streaming = connect is not None or spawn
-        self._pid = os.getpid()
-        self._closed = False
         _OPEN_RECORDERS.add(self)
+
+    @property
+    def recorder_pid(self) -> int | None:
+        """The process id of the child doing the logging, or None when it is done in this process."""
+        return self._remote.process.pid if self._remote is not None else None
+
+    def _forward(self, name: str, *args: Any, **kwargs: Any) -> bool:
+        """Send a call of method `name` to the recorder process; False (nothing sent) when in-process."""
+        if self._remote is None:
+            return False
+        self._remote.call(name, *args, **kwargs)
+        return True
 
     # -- lifecycle -------------------------------------------------------------------------------------
 
@@ -133,17 +171,27 @@ class RecorderBase:
     def flush(self) -> None:
         """Send everything buffered and wait until the sinks have it (the file is readable up to here)."""
         self._flush_buffers()
-        self._stream.flush()
+        if self._remote is not None:
+            self._remote.flush()
+        else:
+            self._stream.flush()
 
     def close(self, *, interrupted_by: BaseException | None = None) -> None:
         """Flush, write the file's footer and move it to its final name. Safe to call twice."""
         if self._closed or os.getpid() != self._pid:  # a forked worker must not finish the parent's file
             return
         self._closed = True
+        if self._remote is not None:
+            try:
+                self._flush_buffers()
+            finally:
+                _OPEN_RECORDERS.discard(self)
+                self._remote.close(describe(interrupted_by) if interrupted_by is not None else None)
+            return
         try:
             self._flush_buffers()
             if interrupted_by is not None:
-                why = type(interrupted_by).__name__ + (f": {interrupted_by}" if str(interrupted_by) else "")
+                why = str(interrupted_by) if isinstance(interrupted_by, Interruption) else describe(interrupted_by)
                 self._stream.log(f"{paths.EVENTS}/run", rr.TextLog(f"run interrupted: {why}", level="WARN"),
                                  static=True)
             try:
@@ -184,9 +232,8 @@ class RecorderBase:
 
     def _log_scene(self, scenario: Scenario) -> LocalFrame:
         """Static scene: detectors with range rings, goal line and start, on the map and in local metres."""
-        start_lat = float(np.mean(scenario.start.lat_deg))
-        start_lon = float(np.mean(scenario.start.lon_deg))
-        frame = LocalFrame(start_lat, start_lon)
+        frame = scene_frame(scenario)
+        start_lat, start_lon = frame.ref_lat_deg, frame.ref_lon_deg
         log = self._stream.log
         self._stream.send_property("local_frame", rr.AnyValues(ref_lat_deg=start_lat, ref_lon_deg=start_lon))
         self._stream.send_property("scenario", rr.AnyValues(name=scenario.name,
@@ -255,6 +302,8 @@ class RecorderBase:
             (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0))
         if not hi > lo:  # a constant field still needs a non-empty colour range
             hi = lo + 1.0
+        if self._forward("_log_field", name, lat, lon, vals, value_range, **time):  # checked here, drawn there
+            return image
         self._set_time(**time)
         self._stream.log(paths.field_image(name),
                          rr.DepthImage(image.astype(np.float32), colormap=colors.FIELD_COLORMAP,

@@ -1,0 +1,165 @@
+"""A recorder in a child process, so Rerun's per-send cost leaves the episode loop's critical path.
+
+The parent sends method calls with plain arguments (EpisodeTrace arrays, switch events, fields) over a
+pipe; the child builds the same recorder in-process and replays them, so the recording's content is the
+same as without offloading. Calls are one-way; an error in the child is sent back at once and raised by
+the parent's next call (or by `flush`/`close`). The child ignores Ctrl-C and finishes the file when the
+parent closes it or when the pipe closes (a parent killed outright still leaves a complete file).
+
+The child is forked where the OS allows it (a few ms, and Rerun cleans up inherited streams after a fork:
+`rr.cleanup_if_forked_child`); a spawned child would first spend ~0.5 s importing Rerun.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import multiprocessing.connection
+import pickle
+import signal
+from typing import Any
+
+START_METHOD = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+CLOSE_TIMEOUT_S = 120.0
+# Parent ends of every open pipe; a forked child closes the ones it inherited, so that EOF on its own
+# pipe really means its parent is gone.
+_PARENT_ENDS: set[multiprocessing.connection.Connection] = set()
+
+
+class RecorderProcessError(RuntimeError):
+    """The recorder process ended or failed in a way that is not one of the caller's own errors."""
+
+
+class Interruption(Exception):
+    """Why the parent stopped, described in the parent (the exception itself may not pickle)."""
+
+
+def describe(exc: BaseException) -> str:
+    return type(exc).__name__ + (f": {exc}" if str(exc) else "")
+
+
+def _portable(exc: BaseException) -> BaseException:
+    """The exception itself if it survives pickling, else a RuntimeError with its one-line description."""
+    try:
+        pickle.loads(pickle.dumps(exc))
+        return exc
+    except Exception:
+        return RuntimeError(describe(exc))
+
+
+def _serve(conn: multiprocessing.connection.Connection, cls: type, kwargs: dict[str, Any],
+           inherited: list[multiprocessing.connection.Connection]) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; it then closes us
+    for other in inherited:
+        other.close()
+    try:
+        recorder = cls(**kwargs)
+    except BaseException as e:
+        conn.send(("error", _portable(e)))
+        return
+    interrupted: BaseException | None = Interruption("the parent process ended before closing the recorder")
+    try:
+        while True:
+            try:
+                kind, *body = conn.recv()
+            except (EOFError, OSError):
+                break
+            if kind == "close":
+                interrupted = Interruption(body[0]) if body[0] is not None else None
+                break
+            try:
+                if kind == "call":
+                    name, args, call_kwargs = body
+                    getattr(recorder, name)(*args, **call_kwargs)
+                elif kind == "flush":
+                    recorder.flush()
+                    conn.send(("ok", None))
+                if not conn.poll():  # idle: get the data to disk now, so that close() has little left to do
+                    recorder.flush()
+            except Exception as e:
+                conn.send(("error", _portable(e)))
+    finally:
+        try:
+            recorder.close(interrupted_by=interrupted)
+            conn.send(("closed", None))
+        except (EOFError, OSError):
+            pass  # the parent is gone; the file is finalised all the same
+        except Exception as e:
+            conn.send(("closed", _portable(e)))
+
+
+class RecorderProcess:
+    """The parent's handle on a recorder child: `call` is one-way, `flush` and `close` wait for it."""
+
+    def __init__(self, cls: type, kwargs: dict[str, Any]) -> None:
+        context = multiprocessing.get_context(START_METHOD)
+        self._conn, child_end = context.Pipe()
+        self.process = context.Process(target=_serve, args=(child_end, cls, kwargs, [self._conn, *_PARENT_ENDS]),
+                                       name=f"flightuq-recorder-{kwargs.get('recording_id')}")
+        self.process.start()
+        child_end.close()
+        _PARENT_ENDS.add(self._conn)
+        self._error: BaseException | None = None
+
+    def call(self, name: str, *args: Any, **kwargs: Any) -> None:
+        self._raise_reported()
+        self._send(("call", name, args, kwargs))
+
+    def flush(self) -> None:
+        self._raise_reported()
+        self._send(("flush",))
+        self._wait_for("ok")
+        self._raise_reported()
+
+    def close(self, interrupted: str | None) -> None:
+        """Finish the file and reap the child; raises what the child reported and was not raised yet."""
+        try:
+            self._send(("close", interrupted))
+            self._wait_for("closed", timeout_s=CLOSE_TIMEOUT_S)
+        finally:
+            _PARENT_ENDS.discard(self._conn)
+            self._conn.close()
+            self.process.join(timeout=CLOSE_TIMEOUT_S)
+            if self.process.is_alive():  # hung: do not leave it behind (the .partial.rrd remains)
+                self.process.kill()
+                self.process.join()
+        self._raise_reported()
+
+    def _send(self, message: tuple[Any, ...]) -> None:
+        try:
+            self._conn.send(message)
+        except (BrokenPipeError, ConnectionResetError, EOFError):
+            self._died()
+
+    def _wait_for(self, reply: str, timeout_s: float | None = None) -> None:
+        while True:
+            if timeout_s is not None and not self._conn.poll(timeout_s):
+                raise RecorderProcessError(f"the recorder process did not answer in {timeout_s:g} s")
+            try:
+                kind, value = self._conn.recv()
+            except (EOFError, ConnectionResetError):
+                self._died()
+            if kind == "error":
+                self._error = self._error or value
+            elif kind == reply:
+                self._error = self._error or value
+                return
+
+    def _raise_reported(self) -> None:
+        while self._error is None and not self._conn.closed and self._conn.poll():
+            try:
+                kind, value = self._conn.recv()
+            except (EOFError, ConnectionResetError):
+                self._died()
+            if kind in ("error", "closed"):
+                self._error = value
+        if self._error is not None:
+            error, self._error = self._error, None
+            raise error
+
+    def _died(self) -> None:
+        self.process.join(timeout=5.0)
+        if self._error is not None:  # it reported why before it ended
+            error, self._error = self._error, None
+            raise error
+        raise RecorderProcessError(f"the recorder process ended unexpectedly (exit code {self.process.exitcode}); "
+                                   "its .partial.rrd holds what it had written")
