@@ -6,6 +6,7 @@ import argparse
 import json
 import time
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 
@@ -93,6 +94,8 @@ def fly_and_record(
         )
     results = []
     try:
+        if recorder is not None and (uncertainty := getattr(controller, "uncertainty", None)) is not None:
+            log_uncertainty_fields(recorder, controller, uncertainty, scenario)
         for k in range(args.episodes):
             result = fly_episode(env, controller, index=k, seed=args.seed + k)
             results.append(result)
@@ -103,6 +106,16 @@ def fly_and_record(
         if recorder is not None:
             recorder.close()
     return results
+
+
+def log_uncertainty_fields(recorder: Any, policy: Any, uncertainty: Any, scenario: Scenario) -> None:
+    """The agent's u_e and u_a over the scenario's area, averaged over headings (the paper's heatmaps)."""
+    from flightuq.fields import scenario_grid, uncertainty_field
+
+    lat, lon = scenario_grid(scenario)
+    field = uncertainty_field(policy, uncertainty, scenario, lat, lon)
+    recorder.log_field("u_e", lat, lon, field.u_e)
+    recorder.log_field("u_a", lat, lon, field.u_a)
 
 
 def run(args: argparse.Namespace) -> int:
