@@ -58,3 +58,4 @@ def test_demo_trains_evaluates_and_records_uncertainty(tmp_path):
     for name in ("episodes.rrd", "episodes-jsbsim.rrd"):
         entities = Recording(out / name).entities()
         assert "/series/u_e/ep0000" in entities and "/series/u_a/ep0000" in entities
+        assert "/fields/u_e" in entities and "/fields/u_a" in entities
