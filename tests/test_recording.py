@@ -413,18 +413,20 @@ def test_offloaded_and_in_process_recordings_are_identical(tmp_path, scenario, t
     assert same_content(*compared)[0]
 
 
-def test_file_recorders_offload_and_live_ones_do_not(tmp_path, scenario):
-    with FlightRecorder(tmp_path / "a.rrd", recording_id="a", scenario=scenario) as rec:
+def test_offloading_is_asked_for_and_only_for_file_recorders(tmp_path, scenario):
+    with FlightRecorder(tmp_path / "a.rrd", recording_id="a", scenario=scenario, offload=True) as rec:
         child = rec.recorder_pid
         assert child is not None and child != os.getpid()
         assert rec.frame.ref_lat_deg == LocalFrame(0.0, 3.0).ref_lat_deg
-    assert FlightRecorder(tmp_path / "b.rrd", recording_id="b", scenario=scenario,
-                          offload=False).recorder_pid is None
+    with FlightRecorder(tmp_path / "b.rrd", recording_id="b", scenario=scenario) as rec:
+        assert rec.recorder_pid is None  # recorder.OFFLOAD_BY_DEFAULT
+    with pytest.raises(ValueError, match="offload=True needs a file path and no live viewer"):
+        FlightRecorder(tmp_path / "c.rrd", recording_id="c", scenario=scenario, offload=True, connect="9876")
 
 
 def test_error_in_the_recorder_process_is_raised_in_the_caller_as_one_line(tmp_path, scenario, trace):
     path = tmp_path / "child_error.rrd"
-    rec = FlightRecorder(path, recording_id="err", scenario=scenario)
+    rec = FlightRecorder(path, recording_id="err", scenario=scenario, offload=True)
     rec.log_episode(0, trace)
     rec.log_outcome(0, "success", step="not a step", sim_time_s=1.0)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="invalid literal for int") as raised:
@@ -437,13 +439,14 @@ def test_error_in_the_recorder_process_is_raised_in_the_caller_as_one_line(tmp_p
     assert len(Recording(path).points("/map/aircraft/ep0001")[1]) == len(trace)
     # An error reported after the last call is raised by close(), after the file is finalised.
     with pytest.raises(ValueError, match="invalid literal for int"), \
-            FlightRecorder(tmp_path / "late.rrd", recording_id="late", scenario=scenario) as rec:
+            FlightRecorder(tmp_path / "late.rrd", recording_id="late", scenario=scenario, offload=True) as rec:
         rec.log_outcome(0, "success", step="x", sim_time_s=1.0)  # type: ignore[arg-type]
     assert has_footer(tmp_path / "late.rrd")
 
 
 def test_closed_recorders_leave_no_child_processes(tmp_path, scenario, trace):
-    recorders = [FlightRecorder(tmp_path / f"{i}.rrd", recording_id=f"r{i}", scenario=scenario) for i in range(3)]
+    recorders = [FlightRecorder(tmp_path / f"{i}.rrd", recording_id=f"r{i}", scenario=scenario, offload=True)
+                 for i in range(3)]
     for rec in recorders:
         rec.log_episode(0, trace)
     for rec in recorders:

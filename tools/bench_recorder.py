@@ -5,8 +5,9 @@
    or step by step (`episode().add_step`, what deployment does). The recorded wall time runs from
    constructing the recorder to `close()` returning (the child's start-up and the wait for it to finish
    the file included), so overhead = recorded / bare - 1 (target <= 5 %). Bare and recorded runs
-   alternate, `--repeats` times, each way with the recorder offloaded to a child process (the default
-   for files) and in-process; medians are reported.
+   alternate, `--repeats` times, each way with the recorder offloaded to a child process (`offload=True`)
+   and in-process (the default); medians are reported. "in recorder calls" is the time the caller spent
+   inside recorder methods, construction and close() included (what offloading takes off its path).
 2. The same against JSBSim: the JSBSim env if present, otherwise JSBSim's c172p stepped at the scenario's
    FDM rate for one decision interval (the FDM cost alone, a lower bound on a JSBSim decision).
 3. `send_columns` (the recorder) against per-row `rr.log` of the same content.

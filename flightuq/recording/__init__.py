@@ -9,7 +9,7 @@ flightuq calls it:
 `FlightRecorder.log_episode(k, EpisodeTrace(...))` records a finished episode in one go and `log_field`
 an uncertainty field; `TrainingRecorder` logs training metrics and field snapshots, `CompareRecorder` two
 backends side by side, `readback.Recording` reads any of them back. Entity paths: `paths`. Flight
-recorders that only write a file log in a child process (`offload`), off the episode loop.
+recorders that only write a file can log in a child process (`offload=True`), off the episode loop.
 """
 
 from flightuq.recording.flight import CompareRecorder, FlightRecorder

@@ -16,7 +16,7 @@ from flightuq.recording import colors, paths
 from flightuq.recording import columns as fast
 from flightuq.recording.blueprint import flight_blueprint
 from flightuq.recording.geometry import LocalFrame, geodesic_distance_m
-from flightuq.recording.recorder import RecorderBase, _values, default_offload, scene_frame
+from flightuq.recording.recorder import RecorderBase, _values, default_offload, offload_possible, scene_frame
 from flightuq.recording.trace import OPTIONAL_SERIES, REQUIRED_SERIES, EpisodeTrace, SwitchEvent
 from flightuq.scenario import Scenario
 
@@ -114,8 +114,8 @@ class FlightRecorder(RecorderBase):
 
     `path` is the `.rrd` to write (None: stream only); `connect` a viewer URL to stream to (see
     `check_connect_url`); `spawn` starts a viewer and streams to it. Timelines: `step` (decision index
-    within the episode) and `sim_time` (simulated time, a duration). `offload` does the logging in a
-    child process (default: when only writing a file; see `offload`).
+    within the episode) and `sim_time` (simulated time, a duration). `offload=True` does the logging in a
+    child process (file-only recorders; default `recorder.OFFLOAD_BY_DEFAULT`; see `offload`).
     """
 
     def __init__(self, path: str | Path | None, *, recording_id: str, scenario: Scenario,
@@ -123,6 +123,8 @@ class FlightRecorder(RecorderBase):
                  spawn_port: int = 9876, map_track_every: int = 25, offload: bool | None = None) -> None:
         if offload is None:
             offload = default_offload(path, connect, spawn)
+        elif offload and not offload_possible(path, connect, spawn):
+            raise ValueError("offload=True needs a file path and no live viewer (connect=None, spawn=False)")
         remote = dict(path=path, recording_id=recording_id, scenario=scenario, application_id=application_id,
                       connect=connect, spawn=spawn, spawn_port=spawn_port, map_track_every=map_track_every)
         super().__init__(path, recording_id=recording_id, application_id=application_id,

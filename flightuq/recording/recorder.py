@@ -15,8 +15,9 @@ which Rerun and `readback.Recording` read as it is and `readback.repair` complet
 recorder that is the child process, and a killed parent leaves a complete file.
 
 Per-decision values are buffered and sent in columns (`send_columns`); rare events (switches, outcomes)
-are logged as they happen. A recorder that only writes a file does its logging in a child process
-(`offload`), so an episode loop waits for none of it; a SIGKILLed parent then still leaves a complete file.
+are logged as they happen. A recorder that only writes a file can do its logging in a child process
+(`offload=True`, see `offload`), so an episode loop waits for none of it as long as a core is free for the
+child; a SIGKILLed parent then still leaves a complete file.
 """
 
 from __future__ import annotations
@@ -83,8 +84,20 @@ def _not_listening(url: str) -> str | None:
     return None
 
 
+# Off by default: offloading pays only when a core is free for the child. On a busy 2-core machine
+# (tools/bench_recorder.py) the child competes with the episode loop and the run got slower, not faster.
+OFFLOAD_BY_DEFAULT = False
+
+
 def default_offload(path: str | Path | None, connect: str | None, spawn: bool) -> bool:
-    """Offload when only writing a file: a live viewer's connection errors must reach the constructor."""
+    """Whether to offload when not told; only file-only recorders can (a live viewer's connection errors
+    must reach the constructor)."""
+    if offload_possible(path, connect, spawn):
+        return OFFLOAD_BY_DEFAULT
+    return False
+
+
+def offload_possible(path: str | Path | None, connect: str | None, spawn: bool) -> bool:
     return path is not None and connect is None and not spawn
 
 
