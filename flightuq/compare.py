@@ -52,16 +52,26 @@ def divergence(a: EpisodeResult, b: EpisodeResult, limit: int | None = None) -> 
     """Geodesic distance (m) and absolute heading difference (deg) at each decision both flights reached."""
     n = min(len(a.trace["lat_deg"]), len(b.trace["lat_deg"]), limit or 1 << 30)
     ta, tb = a.trace, b.trace
-    dist, _ = inverse(ta["lat_deg"][:n].copy(), ta["lon_deg"][:n].copy(), tb["lat_deg"][:n].copy(),
-                      tb["lon_deg"][:n].copy())
+    dist, _ = inverse(
+        ta["lat_deg"][:n].copy(), ta["lon_deg"][:n].copy(), tb["lat_deg"][:n].copy(), tb["lon_deg"][:n].copy()
+    )
     return np.asarray(dist), np.abs(wrap_deg(ta["heading_deg"][:n] - tb["heading_deg"][:n]))
 
 
-def run_comparison(scenario: str | Scenario, policy: Policy, *, episodes: int, seed: int,
-                   on_episode: Callable[[EpisodeComparison], None] | None = None) -> list[EpisodeComparison]:
+def run_comparison(
+    scenario: str | Scenario,
+    policy: Policy,
+    *,
+    episodes: int,
+    seed: int,
+    on_episode: Callable[[EpisodeComparison], None] | None = None,
+) -> list[EpisodeComparison]:
     """Fly `episodes` comparisons; `policy` maps an observation (size,) to an action (1,)."""
     scenario = load_scenario(scenario)
-    envs = {"kinematic": gym.make(KINEMATIC_ID, scenario=scenario), "jsbsim": gym.make(JSBSIM_ID, scenario=scenario)}
+    envs = {
+        "kinematic": gym.make(KINEMATIC_ID, scenario=scenario),
+        "jsbsim": gym.make(JSBSIM_ID, scenario=scenario),
+    }
     out = []
     try:
         for k in range(episodes):
@@ -95,8 +105,9 @@ def _at(series: dict[str, list[float]], decision: int) -> float | None:
     return series["median"][decision] if decision < len(series["median"]) else None
 
 
-def build_report(scenario: Scenario, controller: str, comparisons: list[EpisodeComparison], *,
-                 seed: int, wall_s: float) -> dict[str, Any]:
+def build_report(
+    scenario: Scenario, controller: str, comparisons: list[EpisodeComparison], *, seed: int, wall_s: float
+) -> dict[str, Any]:
     """Everything the Markdown and JSON reports show (plain data)."""
     leg_m = scenario.aircraft.airspeed_mps * scenario.timing.decision_interval_s
     report: dict[str, Any] = {
@@ -118,15 +129,21 @@ def build_report(scenario: Scenario, controller: str, comparisons: list[EpisodeC
         for d in REPORT_DECISIONS:
             m = _at(position, d)
             if m is not None:
-                at[str(d)] = {"position_m": m, "percent_of_distance": 100.0 * m / (leg_m * d),
-                              "heading_deg": _at(heading, d), "episodes": position["episodes"][d]}
+                at[str(d)] = {
+                    "position_m": m,
+                    "percent_of_distance": 100.0 * m / (leg_m * d),
+                    "heading_deg": _at(heading, d),
+                    "episodes": position["episodes"][d],
+                }
         report[loop] = {
             "position_divergence_m": position,
             "heading_divergence_deg": heading,
             "at_decision": at,
             "outcome_agreement": float(np.mean(agree)) if agree else 0.0,
-            "outcomes": {"kinematic": [c.kinematic.outcome for c in comparisons],
-                         "jsbsim": [o.outcome for o in other]},
+            "outcomes": {
+                "kinematic": [c.kinematic.outcome for c in comparisons],
+                "jsbsim": [o.outcome for o in other],
+            },
         }
     cal = report["open_loop"]["at_decision"].get(str(CALIBRATION_DECISION))
     report["calibration"] = {
@@ -171,31 +188,53 @@ def markdown_report(report: dict[str, Any]) -> str:
         )
     ratio = report["speed_ratio_kinematic_to_jsbsim"]
     if ratio is not None:
-        lines += ["", f"The kinematic backend is {ratio:.0f}x faster per decision (controller time included)."]
-    for loop, title in (("open_loop", "Open loop (kinematic actions replayed on JSBSim)"),
-                        ("closed_loop", "Closed loop (the controller on each backend)")):
+        lines += [
+            "",
+            f"The kinematic backend is {ratio:.0f}x faster per decision (controller time included).",
+        ]
+    for loop, title in (
+        ("open_loop", "Open loop (kinematic actions replayed on JSBSim)"),
+        ("closed_loop", "Closed loop (the controller on each backend)"),
+    ):
         r = report[loop]
-        lines += ["", f"## {title}", "", f"Outcome agreement: {r['outcome_agreement']:.0%}.", "",
-                  "| decision | median position divergence | % of distance flown | median heading divergence "
-                  "| episodes |", "|--:|--:|--:|--:|--:|"]
+        lines += [
+            "",
+            f"## {title}",
+            "",
+            f"Outcome agreement: {r['outcome_agreement']:.0%}.",
+            "",
+            "| decision | median position divergence | % of distance flown | median heading divergence "
+            "| episodes |",
+            "|--:|--:|--:|--:|--:|",
+        ]
         for d, v in r["at_decision"].items():
-            lines.append(f"| {d} | {v['position_m']:.0f} m | {v['percent_of_distance']:.2f} % | "
-                         f"{v['heading_deg']:.2f}° | {v['episodes']} |")
+            lines.append(
+                f"| {d} | {v['position_m']:.0f} m | {v['percent_of_distance']:.2f} % | "
+                f"{v['heading_deg']:.2f}° | {v['episodes']} |"
+            )
     cal = report["calibration"]
     lines += ["", "## Calibration floor", ""]
     if cal["percent_of_distance"] is None:
         lines.append(f"No episode reached decision {cal['decision']}: not measured.")
     else:
         verdict = "within" if cal["within_floor"] else "OUTSIDE"
-        lines.append(f"Open loop, median position divergence after {cal['decision']} decisions: "
-                     f"{cal['median_position_divergence_m']:.0f} m = {cal['percent_of_distance']:.2f} % of the "
-                     f"distance flown ({verdict} the {cal['floor_percent']:.0f} % floor).")
+        lines.append(
+            f"Open loop, median position divergence after {cal['decision']} decisions: "
+            f"{cal['median_position_divergence_m']:.0f} m = {cal['percent_of_distance']:.2f} % of the "
+            f"distance flown ({verdict} the {cal['floor_percent']:.0f} % floor)."
+        )
     return "\n".join(lines) + "\n"
 
 
-def timed_comparison(scenario: Scenario, policy: Policy, *, controller: str, episodes: int, seed: int,
-                     on_episode: Callable[[EpisodeComparison], None] | None = None,
-                     ) -> tuple[list[EpisodeComparison], dict[str, Any]]:
+def timed_comparison(
+    scenario: Scenario,
+    policy: Policy,
+    *,
+    controller: str,
+    episodes: int,
+    seed: int,
+    on_episode: Callable[[EpisodeComparison], None] | None = None,
+) -> tuple[list[EpisodeComparison], dict[str, Any]]:
     """`run_comparison` plus its report."""
     t0 = time.perf_counter()
     comparisons = run_comparison(scenario, policy, episodes=episodes, seed=seed, on_episode=on_episode)

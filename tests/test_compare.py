@@ -38,11 +38,23 @@ def tiny_scenario_file(tmp_path: Path, max_decisions: int = 52) -> Path:
 
 def result_with(lat, lon, heading, outcome="truncated") -> EpisodeResult:
     n = len(lat)
-    trace = {"lat_deg": np.array(lat, float), "lon_deg": np.array(lon, float),
-             "heading_deg": np.array(heading, float)}
-    return EpisodeResult(index=0, seed=0, start_heading_deg=heading[0], outcome=outcome, decisions=n - 1,
-                         episode_return=0.0, closest_approach_m=0.0, wall_s=0.1 * (n - 1), trace=trace,
-                         actions=np.zeros(n - 1, np.float32))
+    trace = {
+        "lat_deg": np.array(lat, float),
+        "lon_deg": np.array(lon, float),
+        "heading_deg": np.array(heading, float),
+    }
+    return EpisodeResult(
+        index=0,
+        seed=0,
+        start_heading_deg=heading[0],
+        outcome=outcome,
+        decisions=n - 1,
+        episode_return=0.0,
+        closest_approach_m=0.0,
+        wall_s=0.1 * (n - 1),
+        trace=trace,
+        actions=np.zeros(n - 1, np.float32),
+    )
 
 
 def test_divergence_is_the_geodesic_distance_and_wrapped_heading_difference():
@@ -102,12 +114,30 @@ def test_open_loop_replays_the_kinematic_actions_and_any_callable_is_a_policy(tm
 def test_compare_command_writes_markdown_and_json_with_every_field(tmp_path, capsys):
     scenario = tiny_scenario_file(tmp_path)
     out = tmp_path / "run"
-    code = main(["compare", "--scenario", str(scenario), "--controller", "baseline", "--episodes", "2",
-                 "--seed", "3", "--out", str(out), "--no-record"])
+    code = main(
+        [
+            "compare",
+            "--scenario",
+            str(scenario),
+            "--controller",
+            "baseline",
+            "--episodes",
+            "2",
+            "--seed",
+            "3",
+            "--out",
+            str(out),
+            "--no-record",
+        ]
+    )
     assert code == 0
     report = json.loads((out / "compare.json").read_text())
-    assert (report["scenario"], report["episodes"], report["seed"], report["controller"]) == ("tiny", 2, 3,
-                                                                                               "baseline")
+    assert (report["scenario"], report["episodes"], report["seed"], report["controller"]) == (
+        "tiny",
+        2,
+        3,
+        "baseline",
+    )
     for loop in ("open_loop", "closed_loop"):
         r = report[loop]
         assert len(r["position_divergence_m"]["median"]) == 53  # start + 52 decisions
@@ -137,14 +167,26 @@ def test_compare_command_records_both_tracks_and_their_divergence(tmp_path):
     from flightuq.recording.readback import Recording
 
     out = tmp_path / "run"
-    code = main(["compare", "--scenario", str(tiny_scenario_file(tmp_path, max_decisions=4)), "--episodes", "1",
-                 "--out", str(out), "--record"])
+    code = main(
+        [
+            "compare",
+            "--scenario",
+            str(tiny_scenario_file(tmp_path, max_decisions=4)),
+            "--episodes",
+            "1",
+            "--out",
+            str(out),
+            "--record",
+        ]
+    )
     assert code == 0
     report = json.loads((out / "compare.json").read_text())
     rec = Recording(out / "compare.rrd")
     for loop, name in (("open_loop", "jsbsim_open_loop"), ("closed_loop", "jsbsim")):
         _, values = rec.scalars(f"/series/divergence_m/{name}_vs_kinematic/ep0000")
-        np.testing.assert_allclose(values, report[loop]["position_divergence_m"]["median"], rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(
+            values, report[loop]["position_divergence_m"]["median"], rtol=1e-9, atol=1e-9
+        )
     for backend in ("kinematic", "jsbsim", "jsbsim_open_loop"):  # each flight's track on the map
         assert rec.entities(f"/map/tracks/{backend}/ep0000") == [f"/map/tracks/{backend}/ep0000"]
 

@@ -47,8 +47,9 @@ def fly(dyn: JSBSimDynamics, changes: np.ndarray, heading: float = -90.0, seed: 
     dyn.reset(0.0, 3.0, heading, seed=seed)
     for c in changes:
         s = dyn.step(np.array([c]))
-        rows.append([s.lat_deg[0], s.lon_deg[0], s.heading_deg[0], s.altitude_m[0], s.airspeed_mps[0],
-                     s.bank_deg[0]])
+        rows.append(
+            [s.lat_deg[0], s.lon_deg[0], s.heading_deg[0], s.altitude_m[0], s.airspeed_mps[0], s.bank_deg[0]]
+        )
     return np.array(rows)
 
 
@@ -76,8 +77,15 @@ def test_autopilot_holds_altitude_speed_bank_and_reaches_the_heading(model):
         assert state.failure == [None]
         assert dyn.target_heading_deg == pytest.approx((before + change + 180.0) % 360.0 - 180.0, abs=1e-9)
         p = dyn.peaks
-        worst = np.maximum(worst, [p.altitude_error_m * FT_PER_M, p.airspeed_error_mps * KT_PER_MPS,
-                                   p.bank_deg, heading_error(state.heading_deg[0], dyn.target_heading_deg)])
+        worst = np.maximum(
+            worst,
+            [
+                p.altitude_error_m * FT_PER_M,
+                p.airspeed_error_mps * KT_PER_MPS,
+                p.bank_deg,
+                heading_error(state.heading_deg[0], dyn.target_heading_deg),
+            ],
+        )
     assert dyn.sim_time_s >= 300.0
     alt_ft, speed_kt, bank_deg, heading_deg = worst
     assert alt_ft <= 100.0
@@ -98,11 +106,14 @@ def test_hold_monitors_match_the_state_frame_by_frame():
     max_bank = 0.0
     for _ in range(600):
         # Keep commanding the heading 20 deg right of the start, so the turn goes on across decisions.
-        s = dyn.step(np.array([heading_error(20.0, prev.heading_deg[0]) * np.sign(20.0 - prev.heading_deg[0])]))
+        s = dyn.step(
+            np.array([heading_error(20.0, prev.heading_deg[0]) * np.sign(20.0 - prev.heading_deg[0])])
+        )
         assert dyn.peaks.bank_deg == pytest.approx(abs(s.bank_deg[0]), abs=1e-9)
         assert dyn.peaks.altitude_error_m == pytest.approx(abs(s.altitude_m[0] - ac.altitude_m), abs=1e-6)
-        assert dyn.peaks.airspeed_error_mps == pytest.approx(abs(prev.airspeed_mps[0] - ac.airspeed_mps),
-                                                             abs=1e-9)
+        assert dyn.peaks.airspeed_error_mps == pytest.approx(
+            abs(prev.airspeed_mps[0] - ac.airspeed_mps), abs=1e-9
+        )
         prev = s
         max_bank = max(max_bank, dyn.peaks.bank_deg)
     assert dyn.sim_time_s == pytest.approx(5.0)
@@ -133,8 +144,16 @@ def test_instances_in_one_process_are_independent():
     for ca, cb in zip(a_changes, b_changes, strict=True):
         for dyn, c, rows in ((a, ca, rows_a), (b, cb, rows_b)):
             s = dyn.step(np.array([c]))
-            rows.append([s.lat_deg[0], s.lon_deg[0], s.heading_deg[0], s.altitude_m[0], s.airspeed_mps[0],
-                         s.bank_deg[0]])
+            rows.append(
+                [
+                    s.lat_deg[0],
+                    s.lon_deg[0],
+                    s.heading_deg[0],
+                    s.altitude_m[0],
+                    s.airspeed_mps[0],
+                    s.bank_deg[0],
+                ]
+            )
     np.testing.assert_array_equal(np.array(rows_a), solo_a)
     np.testing.assert_array_equal(np.array(rows_b), solo_b)
 
@@ -226,11 +245,13 @@ def test_overlay_drops_outputs_adds_our_systems_and_points_stock_files_back(tmp_
     (stock / "myap.xml").write_text("<autopilot/>")
     ours = tmp_path / "ours" / "flightuq_autopilot.xml"
     overlay_dir = tmp_path / "cache" / "model"
-    xml = (b'<?xml version="1.0"?><fdm_config name="m"><system file="GNCUtilities"/><autopilot file="myap"/>'
-           b'<flight_control name="fcs"><channel><summer><output>fcs/x</output></summer></channel>'
-           b'</flight_control><output name="m.csv" type="CSV"/><output name="localhost" type="SOCKET"/>'
-           b'<input port="5137"/>'
-           b'</fdm_config>')
+    xml = (
+        b'<?xml version="1.0"?><fdm_config name="m"><system file="GNCUtilities"/><autopilot file="myap"/>'
+        b'<flight_control name="fcs"><channel><summer><output>fcs/x</output></summer></channel>'
+        b'</flight_control><output name="m.csv" type="CSV"/><output name="localhost" type="SOCKET"/>'
+        b'<input port="5137"/>'
+        b"</fdm_config>"
+    )
     root = ET.fromstring(overlay_xml(xml, stock, overlay_dir, [ours]))
     assert root.findall("output") == [] and root.findall("input") == []
     assert root.find("flight_control/channel/summer/output").text == "fcs/x"  # FCS outputs stay

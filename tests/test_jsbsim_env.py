@@ -150,8 +150,9 @@ def test_async_vector_env_with_two_workers_matches_single_envs():
             rewards.append(reward)
     finally:
         vec.close()
-    singles = [rollout(gym.make(JSBSIM_ID, scenario="paper"), s, acts)
-               for s, acts in ((11, actions), (12, -actions))]
+    singles = [
+        rollout(gym.make(JSBSIM_ID, scenario="paper"), s, acts) for s, acts in ((11, actions), (12, -actions))
+    ]
     for i, single in enumerate(singles):
         np.testing.assert_array_equal(obs[i], single[-1][0])
         assert [r[i] for r in rewards] == [step[1] for step in single[1:]]

@@ -27,8 +27,23 @@ from flightuq.recording.synthetic import synthetic_episode, synthetic_field
 from flightuq.scenario import load_scenario
 
 GEOD = pyproj.Geod(ellps="WGS84")
-STEP_COLUMNS = ("step", "sim_time_s", "lat_deg", "lon_deg", "heading_deg", "altitude_m", "airspeed_mps",
-                "p_d", "reward", "mode", "u_e", "u_a", "u_e_norm", "u_a_norm", "threshold")
+STEP_COLUMNS = (
+    "step",
+    "sim_time_s",
+    "lat_deg",
+    "lon_deg",
+    "heading_deg",
+    "altitude_m",
+    "airspeed_mps",
+    "p_d",
+    "reward",
+    "mode",
+    "u_e",
+    "u_a",
+    "u_e_norm",
+    "u_a_norm",
+    "threshold",
+)
 
 
 @pytest.fixture(scope="module")
@@ -73,13 +88,23 @@ def test_episode_track_series_and_state_read_back(tmp_path, scenario, trace):
     sim_t, u_e = r.scalars("/series/u_e/ep0002", timeline="sim_time")
     np.testing.assert_allclose(sim_t, trace.sim_time_s)
     np.testing.assert_array_equal(u_e, trace.u_e)
-    for quantity in ("u_a", "u_e_norm", "u_a_norm", "threshold", "p_d", "reward", "heading_deg",
-                     "altitude_m", "airspeed_mps"):
+    for quantity in (
+        "u_a",
+        "u_e_norm",
+        "u_a_norm",
+        "threshold",
+        "p_d",
+        "reward",
+        "heading_deg",
+        "altitude_m",
+        "airspeed_mps",
+    ):
         _, values = r.scalars(f"/series/{quantity}/ep0002")
         np.testing.assert_array_equal(values, getattr(trace, quantity), err_msg=quantity)
         _, names = r.rows(f"/series/{quantity}/ep0002", "SeriesLines:names", timeline=None)
-        assert names == ([[f"{quantity} ep0002"]] if quantity in {"u_a", "u_e_norm", "u_a_norm", "threshold"}
-                         else [])  # one-quantity views colour their lines in the blueprint
+        assert names == (
+            [[f"{quantity} ep0002"]] if quantity in {"u_a", "u_e_norm", "u_a_norm", "threshold"} else []
+        )  # one-quantity views colour their lines in the blueprint
 
     # Local metres: the same positions projected around the start; the last map track is the whole flight.
     frame = LocalFrame(0.0, 3.0)
@@ -116,8 +141,9 @@ def test_static_scene_detector_rings_goal_and_start(tmp_path, scenario):
     _, rings = r.strips("/map/detectors/rings", timeline=None)
     assert len(rings[-1]) == 2
     for ring, k in zip(rings[-1], (1.0, 2.0), strict=True):  # p_d = 37 % and 1.8 % rings
-        _, _, dist = GEOD.inv(np.full(len(ring), det.lon_deg), np.full(len(ring), det.lat_deg),
-                              ring[:, 1], ring[:, 0])
+        _, _, dist = GEOD.inv(
+            np.full(len(ring), det.lon_deg), np.full(len(ring), det.lat_deg), ring[:, 1], ring[:, 0]
+        )
         np.testing.assert_allclose(dist, k * det.range_m, rtol=1e-9)
     _, goal = r.strips("/map/goal", timeline=None)
     assert set(goal[-1][0][:, 1]) == {scenario.goal.at_deg}  # the meridian lon = 0
@@ -151,23 +177,29 @@ def test_local_frame_is_east_north_metres():
     frame = LocalFrame(10.0, 20.0)
     lon_e, lat_e, _ = GEOD.fwd(20.0, 10.0, 90.0, 25_000.0)
     lon_n, lat_n, _ = GEOD.fwd(20.0, 10.0, 0.0, 40_000.0)
-    np.testing.assert_allclose(frame.to_local([lat_e, lat_n], [lon_e, lon_n]), [[25_000, 0], [0, 40_000]],
-                               atol=1e-3)
+    np.testing.assert_allclose(
+        frame.to_local([lat_e, lat_n], [lon_e, lon_n]), [[25_000, 0], [0, 40_000]], atol=1e-3
+    )
     np.testing.assert_allclose(frame.to_geo([25_000.0], [0.0]), [[lat_e, lon_e]], atol=1e-9)
 
 
 def test_switch_events_passed_in_are_logged_with_their_values(tmp_path, scenario, trace):
-    events = [SwitchEvent(5, 100.0, "policy", "heuristic", {"u_e": 0.91, "threshold": 0.6}),
-              SwitchEvent(42, 840.0, "heuristic", "policy", {"u_e": 0.12, "threshold": 0.6})]
-    explicit = EpisodeTrace(**{k: getattr(trace, k) for k in STEP_COLUMNS}, outcome="detected",
-                            switches=events)
+    events = [
+        SwitchEvent(5, 100.0, "policy", "heuristic", {"u_e": 0.91, "threshold": 0.6}),
+        SwitchEvent(42, 840.0, "heuristic", "policy", {"u_e": 0.12, "threshold": 0.6}),
+    ]
+    explicit = EpisodeTrace(
+        **{k: getattr(trace, k) for k in STEP_COLUMNS}, outcome="detected", switches=events
+    )
     path = tmp_path / "switches.rrd"
     with FlightRecorder(path, recording_id="run-b", scenario=scenario) as rec:
         rec.log_episode(0, explicit)
     logs = Recording(path).text_logs("/events/ep0000")
     switches = [e for e in logs if e["event"] == "switch"]
     assert [(e["step"], e["from_mode"], e["to_mode"], e["u_e"], e["threshold"]) for e in switches] == [
-        (5, "policy", "heuristic", 0.91, 0.6), (42, "heuristic", "policy", 0.12, 0.6)]
+        (5, "policy", "heuristic", 0.91, 0.6),
+        (42, "heuristic", "policy", 0.12, 0.6),
+    ]
     assert switches[0]["text"] == "switch step 5: policy -> heuristic (u_e=0.91, threshold=0.6)"
     outcome = [e for e in logs if e["event"] == "outcome"]
     assert [(e["step"], e["outcome"], e["level"]) for e in outcome] == [(179, "detected", "WARN")]
@@ -175,8 +207,10 @@ def test_switch_events_passed_in_are_logged_with_their_values(tmp_path, scenario
 
 def test_buffered_steps_match_the_trace_across_flushes(tmp_path, scenario, trace):
     path = tmp_path / "buffered.rrd"
-    with FlightRecorder(path, recording_id="run-c", scenario=scenario) as rec, \
-            rec.episode(1, flush_every=7) as ep:
+    with (
+        FlightRecorder(path, recording_id="run-c", scenario=scenario) as rec,
+        rec.episode(1, flush_every=7) as ep,
+    ):
         for row in rows_of(trace):
             ep.add_step(**row)
         ep.finish("success")
@@ -198,7 +232,8 @@ def test_buffered_steps_match_the_trace_across_flushes(tmp_path, scenario, trace
     expected = trace.switch_events()
     switches = [e for e in logs if e["event"] == "switch"]
     assert [(e["step"], e["from_mode"], e["to_mode"]) for e in switches] == [
-        (e.step, e.from_mode, e.to_mode) for e in expected]
+        (e.step, e.from_mode, e.to_mode) for e in expected
+    ]
     assert [e["u_e_norm"] for e in switches] == [e.values["u_e_norm"] for e in expected]
     assert logs[-1]["outcome"] == "success"
     state_steps, _ = r.rows("/controller/ep0001", "StateChange:state")
@@ -224,13 +259,16 @@ def test_field_image_is_north_up(tmp_path, scenario, lat_order):
     _, point_colors = r.rows("/map/fields/u_e", "GeoPoints:colors")
     top = points[0][int(np.argmax(north_first.ravel()))]
     assert tuple(top) == (lat[np.argmax(values.max(axis=1))], lon[np.argmax(values.max(axis=0))])
-    assert point_colors[0][int(np.argmax(north_first.ravel()))] == int.from_bytes(bytes([253, 231, 37, 255]),
-                                                                                  "big")
+    assert point_colors[0][int(np.argmax(north_first.ravel()))] == int.from_bytes(
+        bytes([253, 231, 37, 255]), "big"
+    )
 
 
 def test_field_shape_mismatch_is_one_clear_error(tmp_path, scenario):
-    with FlightRecorder(tmp_path / "bad.rrd", recording_id="run-e", scenario=scenario) as rec, \
-            pytest.raises(ValueError, match=r"field 'u_a': values must have shape .* = \(3, 4\) .* got \(4, 3\)"):
+    with (
+        FlightRecorder(tmp_path / "bad.rrd", recording_id="run-e", scenario=scenario) as rec,
+        pytest.raises(ValueError, match=r"field 'u_a': values must have shape .* = \(3, 4\) .* got \(4, 3\)"),
+    ):
         rec.log_field("u_a", np.arange(3.0), np.arange(4.0), np.zeros((4, 3)))
 
 
@@ -242,13 +280,20 @@ def test_stored_blueprints_hold_the_expected_views(tmp_path, scenario, trace):
     with TrainingRecorder(tmp_path / "t.rrd", recording_id="t") as rec:
         rec.log_metrics(0, u_e=1.0)
     flight = {(v.kind, v.origin) for v in Recording(tmp_path / "f.rrd").views()}
-    assert flight == {("Map", "/map"), ("2D", "/local"), ("2D", "/fields"), ("TimeSeries", "/series"),
-                      ("StateTimeline", "/controller"), ("TextLog", "/events")}
+    assert flight == {
+        ("Map", "/map"),
+        ("2D", "/local"),
+        ("2D", "/fields"),
+        ("TimeSeries", "/series"),
+        ("StateTimeline", "/controller"),
+        ("TextLog", "/events"),
+    }
     compare = {(v.kind, v.origin) for v in Recording(tmp_path / "c.rrd").views()}
     assert compare == flight | {("TimeSeries", "/series/divergence_m")}
     training = {(v.kind, v.origin) for v in Recording(tmp_path / "t.rrd").views()}
-    assert {("TimeSeries", f"/train/{g}") for g in ("uncertainty", "loss", "alpha", "success",
-                                                    "throughput")} <= training
+    assert {
+        ("TimeSeries", f"/train/{g}") for g in ("uncertainty", "loss", "alpha", "success", "throughput")
+    } <= training
     assert {("2D", "/fields"), ("Map", "/map")} <= training
     for name in ("f.rrd", "c.rrd", "t.rrd"):
         assert_verifies(tmp_path / name)
@@ -259,9 +304,14 @@ def test_training_metrics_and_field_snapshots(tmp_path, scenario):
     lat, lon, values = synthetic_field(scenario, (5, 6))
     with TrainingRecorder(path, recording_id="train-1", scenario=scenario, flush_every=3) as rec:
         for step in range(0, 1000, 100):
-            rec.log_metrics(step, {"u_e": step / 1000, "loss_critic": 2.0 - step / 1000},
-                            alpha=0.2, lambda_e=None if step < 500 else 0.5,
-                            success_rate=None if step % 200 else step / 2000, steps_per_s=123.0)
+            rec.log_metrics(
+                step,
+                {"u_e": step / 1000, "loss_critic": 2.0 - step / 1000},
+                alpha=0.2,
+                lambda_e=None if step < 500 else 0.5,
+                success_rate=None if step % 200 else step / 2000,
+                steps_per_s=123.0,
+            )
             if step in (300, 900):
                 rec.log_field("u_e", lat, lon, values * step, train_step=step)
     r = Recording(path)
@@ -288,8 +338,10 @@ def test_compare_logs_both_tracks_and_their_divergence(tmp_path, scenario, trace
     with CompareRecorder(path, recording_id="cmp", scenario=scenario) as rec:
         returned = rec.log_comparison(0, {"kinematic": trace, "jsbsim": other})
     r = Recording(path)
-    for name, tr, color in (("kinematic", trace, colors.BACKEND_COLORS[0]),
-                            ("jsbsim", other, colors.BACKEND_COLORS[1])):
+    for name, tr, color in (
+        ("kinematic", trace, colors.BACKEND_COLORS[0]),
+        ("jsbsim", other, colors.BACKEND_COLORS[1]),
+    ):
         _, points = r.points(f"/map/aircraft/{name}/ep0000")
         np.testing.assert_array_equal(np.vstack(points), np.c_[tr.lat_deg, tr.lon_deg])
         _, track_colors = r.rows(f"/map/tracks/{name}/ep0000", "GeoLineStrings:colors")
@@ -304,8 +356,10 @@ def test_compare_logs_both_tracks_and_their_divergence(tmp_path, scenario, trace
 
 def test_exception_inside_the_recorder_still_finalises_the_file(tmp_path, scenario, trace):
     path = tmp_path / "crash.rrd"
-    with pytest.raises(RuntimeError, match="env blew up"), \
-            FlightRecorder(path, recording_id="crash", scenario=scenario) as rec:
+    with (
+        pytest.raises(RuntimeError, match="env blew up"),
+        FlightRecorder(path, recording_id="crash", scenario=scenario) as rec,
+    ):
         ep = rec.episode(0)
         for row in rows_of(trace)[:30]:
             ep.add_step(**row)
@@ -317,7 +371,9 @@ def test_exception_inside_the_recorder_still_finalises_the_file(tmp_path, scenar
     assert len(points) == 30  # buffered steps were sent on the way out
     assert r.text_logs("/events/ep0000")[-1]["outcome"] == "interrupted"
     run_log = r.text_logs("/events/run")
-    assert [(e["text"], e["level"]) for e in run_log] == [("run interrupted: RuntimeError: env blew up", "WARN")]
+    assert [(e["text"], e["level"]) for e in run_log] == [
+        ("run interrupted: RuntimeError: env blew up", "WARN")
+    ]
 
 
 def test_trace_rejects_mismatched_arrays(trace):
@@ -341,7 +397,9 @@ def test_connecting_to_no_viewer_is_one_clear_error(tmp_path, scenario):
     with socket.socket() as s:  # a port nothing listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    with pytest.raises(ConfigError, match=rf"^--rerun-connect: no Rerun viewer at rerun\+http://127.0.0.1:{port}/proxy"):
+    with pytest.raises(
+        ConfigError, match=rf"^--rerun-connect: no Rerun viewer at rerun\+http://127.0.0.1:{port}/proxy"
+    ):
         FlightRecorder(tmp_path / "x.rrd", recording_id="x", scenario=scenario, connect=str(port))
 
 
@@ -371,8 +429,12 @@ def test_fast_columns_equal_the_sdk_conversion():
         (fast.geo_points(lat_lon, rgba), rr.GeoPoints.columns(positions=lat_lon, colors=rgba)),
         (fast.points2d(lat_lon, rgba), rr.Points2D.columns(positions=lat_lon, colors=rgba)),
         (fast.segments2d(segments, rgba[:6]), rr.LineStrips2D.columns(strips=segments, colors=rgba[:6])),
-        (fast.geo_line_strings(strips, rgba[:3], -2.5, [1, 2]),
-         rr.GeoLineStrings.columns(line_strings=strips, colors=rgba[:3], radii=[-2.5] * 3).partition([1, 2])),
+        (
+            fast.geo_line_strings(strips, rgba[:3], -2.5, [1, 2]),
+            rr.GeoLineStrings.columns(line_strings=strips, colors=rgba[:3], radii=[-2.5] * 3).partition(
+                [1, 2]
+            ),
+        ),
         (fast.scalars(lat_lon[:, 0]), rr.Scalars.columns(scalars=lat_lon[:, 0])),
     ]
     for ours, sdk in pairs:
@@ -438,15 +500,19 @@ def test_error_in_the_recorder_process_is_raised_in_the_caller_as_one_line(tmp_p
     assert has_footer(path) and not partial_path(path).exists()
     assert len(Recording(path).points("/map/aircraft/ep0001")[1]) == len(trace)
     # An error reported after the last call is raised by close(), after the file is finalised.
-    with pytest.raises(ValueError, match="invalid literal for int"), \
-            FlightRecorder(tmp_path / "late.rrd", recording_id="late", scenario=scenario, offload=True) as rec:
+    with (
+        pytest.raises(ValueError, match="invalid literal for int"),
+        FlightRecorder(tmp_path / "late.rrd", recording_id="late", scenario=scenario, offload=True) as rec,
+    ):
         rec.log_outcome(0, "success", step="x", sim_time_s=1.0)  # type: ignore[arg-type]
     assert has_footer(tmp_path / "late.rrd")
 
 
 def test_closed_recorders_leave_no_child_processes(tmp_path, scenario, trace):
-    recorders = [FlightRecorder(tmp_path / f"{i}.rrd", recording_id=f"r{i}", scenario=scenario, offload=True)
-                 for i in range(3)]
+    recorders = [
+        FlightRecorder(tmp_path / f"{i}.rrd", recording_id=f"r{i}", scenario=scenario, offload=True)
+        for i in range(3)
+    ]
     for rec in recorders:
         rec.log_episode(0, trace)
     for rec in recorders:

@@ -48,13 +48,21 @@ CHILD = textwrap.dedent("""
 """)
 
 
-def start_child(tmp_path: Path, target: Path, *, offload: bool = True) -> tuple[subprocess.Popen[str], int | None]:
+def start_child(
+    tmp_path: Path, target: Path, *, offload: bool = True
+) -> tuple[subprocess.Popen[str], int | None]:
     """The script above, and its recorder process's id (None when it records in-process)."""
     script = tmp_path / "child.py"
     script.write_text(CHILD)
     env = {**os.environ, "PYTHONPATH": str(REPO)}
-    proc = subprocess.Popen([sys.executable, str(script), str(target), "offload" if offload else "in-process"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path)
+    proc = subprocess.Popen(
+        [sys.executable, str(script), str(target), "offload" if offload else "in-process"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+    )
     line = proc.stdout.readline().split()
     if not line or line[0] != "READY":
         proc.kill()
@@ -132,8 +140,13 @@ def test_killed_recorder_process_leaves_the_partial_and_stops_the_caller(tmp_pat
     os.kill(recorder_pid, signal.SIGKILL)
     _, stderr = proc.communicate(timeout=60)
     assert proc.returncode != 0
-    assert stderr.strip().splitlines()[-1].startswith(
-        "flightuq.recording.offload.RecorderProcessError: the recorder process ended unexpectedly (exit code -9)")
+    assert (
+        stderr.strip()
+        .splitlines()[-1]
+        .startswith(
+            "flightuq.recording.offload.RecorderProcessError: the recorder process ended unexpectedly (exit code -9)"
+        )
+    )
     assert not target.exists() and partial_path(target).exists()
     _, points = Recording(partial_path(target)).points("/map/aircraft/ep0000")
     assert len(points) == len(expected_trace())
@@ -181,8 +194,12 @@ def test_streams_to_a_running_viewer_while_saving(tmp_path):
 
     port = free_port()
     received = tmp_path / "received.rrd"
-    server = subprocess.Popen([sys.executable, "-m", "rerun", "--port", str(port), "--save", str(received)],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    server = subprocess.Popen(
+        [sys.executable, "-m", "rerun", "--port", str(port), "--save", str(received)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         wait_for_port(port, 30)
         scenario = load_scenario("paper")
@@ -224,5 +241,6 @@ def test_spawn_without_a_display_is_one_clear_error(tmp_path, monkeypatch):
         monkeypatch.delenv(var, raising=False)
     port = free_port()
     with pytest.raises(ConfigError, match=rf"^--rerun-spawn: the Rerun viewer did not start on port {port} "):
-        FlightRecorder(tmp_path / "s.rrd", recording_id="s", scenario=load_scenario("paper"), spawn=True,
-                       spawn_port=port)
+        FlightRecorder(
+            tmp_path / "s.rrd", recording_id="s", scenario=load_scenario("paper"), spawn=True, spawn_port=port
+        )

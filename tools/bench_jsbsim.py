@@ -70,8 +70,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--decisions", type=int, default=40)
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args(argv)
-    print(f"{'aircraft':>8} {'frames/dec':>10} {'env dec/s':>9} {'raw dec/s':>9} {'env/raw':>7} "
-          f"{'reset ms':>8} {'kin dec/s':>9} {'kin/jsbsim':>10}")
+    print(
+        f"{'aircraft':>8} {'frames/dec':>10} {'env dec/s':>9} {'raw dec/s':>9} {'env/raw':>7} "
+        f"{'reset ms':>8} {'kin dec/s':>9} {'kin/jsbsim':>10}"
+    )
     for model in SUPPORTED_AIRCRAFT:
         scenario = load_scenario(BUNDLED_SCENARIO[model])
         jsb = gym.make(JSBSIM_ID, scenario=scenario)
@@ -84,8 +86,10 @@ def main(argv: list[str] | None = None) -> None:
             kin_s.append(time_env_steps(kin, 20 * args.decisions, seed=r))
         env_t, raw_t, reset_t, kin_t = min(env_s), min(raw_s), min(reset_s), min(kin_s)
         frames = jsb.unwrapped.dynamics.frames_per_decision
-        print(f"{model:>8} {frames:>10} {1 / env_t:9.1f} {1 / raw_t:9.1f} {env_t / raw_t:7.3f} "
-              f"{1000 * reset_t:8.2f} {1 / kin_t:9.0f} {env_t / kin_t:10.0f}")
+        print(
+            f"{model:>8} {frames:>10} {1 / env_t:9.1f} {1 / raw_t:9.1f} {env_t / raw_t:7.3f} "
+            f"{1000 * reset_t:8.2f} {1 / kin_t:9.0f} {env_t / kin_t:10.0f}"
+        )
 
 
 if __name__ == "__main__":

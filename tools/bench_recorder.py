@@ -48,18 +48,27 @@ class Clock:
         return out
 
 
-def fly(env: Any, controller: BaselineController, seed: int, episode: Any = None,
-        clock: Clock | None = None) -> tuple[int, list[dict[str, Any]]]:
+def fly(
+    env: Any, controller: BaselineController, seed: int, episode: Any = None, clock: Clock | None = None
+) -> tuple[int, list[dict[str, Any]]]:
     """One episode; rows are what a command would record (state at each decision, reward for it)."""
     obs, info = env.reset(seed=seed)
     rows: list[dict[str, Any]] = []
     i = 0
     while True:
         obs_next, reward, terminated, truncated, info_next = env.step(controller(obs))
-        row = dict(step=i, sim_time_s=info["sim_time_s"], lat_deg=info["lat_deg"], lon_deg=info["lon_deg"],
-                   heading_deg=info["heading_deg"], altitude_m=info["altitude_m"],
-                   airspeed_mps=info["airspeed_mps"], p_d=info["p_d"], reward=reward,
-                   mode="heuristic" if info["p_d"] > 1e-3 else "policy")
+        row = dict(
+            step=i,
+            sim_time_s=info["sim_time_s"],
+            lat_deg=info["lat_deg"],
+            lon_deg=info["lon_deg"],
+            heading_deg=info["heading_deg"],
+            altitude_m=info["altitude_m"],
+            airspeed_mps=info["airspeed_mps"],
+            p_d=info["p_d"],
+            reward=reward,
+            mode="heuristic" if info["p_d"] > 1e-3 else "policy",
+        )
         if episode is not None and clock is not None:
             clock.call(episode.add_step, **row)
         else:
@@ -83,8 +92,16 @@ def fly_bare(env: Any, controller: BaselineController, episodes: int) -> tuple[f
     return time.perf_counter() - t, decisions
 
 
-def fly_recorded(env: Any, controller: BaselineController, episodes: int, path: Path, scenario: Scenario, *,
-                 offload: bool, step_by_step: bool) -> tuple[float, float, float]:
+def fly_recorded(
+    env: Any,
+    controller: BaselineController,
+    episodes: int,
+    path: Path,
+    scenario: Scenario,
+    *,
+    offload: bool,
+    step_by_step: bool,
+) -> tuple[float, float, float]:
     """Wall time of K recorded episodes, recorder construction to `close()` included, of `close()`, and
     the time spent inside the recorder's calls (construction and close included)."""
     t = time.perf_counter()
@@ -115,17 +132,22 @@ def bench_episodes(scenario: Scenario, episodes: int, repeats: int, out: Path) -
     for r in range(repeats):
         for way in ways:
             bare, decisions = fly_bare(env, controller, episodes)
-            recorded, close_s, calls_s = fly_recorded(env, controller, episodes, out / f"e{r}.rrd", scenario,
-                                             offload=way[0], step_by_step=way[1])
+            recorded, close_s, calls_s = fly_recorded(
+                env, controller, episodes, out / f"e{r}.rrd", scenario, offload=way[0], step_by_step=way[1]
+            )
             ways[way].append(recorded / bare - 1.0)
             closes[way].append(close_s)
             in_calls[way].append(calls_s / bare)
             bare_s.append(bare)
-    return {"episodes": episodes, "decisions": decisions, "bare_s": statistics.median(bare_s),
-            "overhead": {way: statistics.median(v) for way, v in ways.items()},
-            "spread": {way: (min(v), max(v)) for way, v in ways.items()},
-            "close_s": {way: statistics.median(v) for way, v in closes.items()},
-            "in_calls": {way: statistics.median(v) for way, v in in_calls.items()}}
+    return {
+        "episodes": episodes,
+        "decisions": decisions,
+        "bare_s": statistics.median(bare_s),
+        "overhead": {way: statistics.median(v) for way, v in ways.items()},
+        "spread": {way: (min(v), max(v)) for way, v in ways.items()},
+        "close_s": {way: statistics.median(v) for way, v in closes.items()},
+        "in_calls": {way: statistics.median(v) for way, v in in_calls.items()},
+    }
 
 
 def in_process_us_per_decision(scenario: Scenario, episodes: int, out: Path) -> float:
@@ -161,8 +183,10 @@ def jsbsim_decision_s(scenario: Scenario, decisions: int) -> tuple[float, str]:
         for _ in range(decisions):
             for _ in range(per_decision):
                 fdm.run()
-        return (time.perf_counter() - t) / decisions, f"bare JSBSim {scenario.aircraft.model} FDM " \
-                                                      f"({per_decision} steps/decision; no env yet)"
+        return (
+            (time.perf_counter() - t) / decisions,
+            f"bare JSBSim {scenario.aircraft.model} FDM ({per_decision} steps/decision; no env yet)",
+        )
     env = HeadingJSBSimEnv(scenario)
     controller = BaselineController(scenario)
     obs, _ = env.reset(seed=0)
@@ -174,19 +198,22 @@ def jsbsim_decision_s(scenario: Scenario, decisions: int) -> tuple[float, str]:
     return (time.perf_counter() - t) / decisions, "JSBSim env"
 
 
-def log_per_row(rec: rr.RecordingStream, key: str, trace: EpisodeTrace, frame: LocalFrame,
-                map_track_every: int = 25) -> None:
+def log_per_row(
+    rec: rr.RecordingStream, key: str, trace: EpisodeTrace, frame: LocalFrame, map_track_every: int = 25
+) -> None:
     """The same content as FlightRecorder.log_episode, one `rr.log` per entity and decision."""
     local = frame.to_local(trace.lat_deg, trace.lon_deg)
     cols = rec_colors.controller_colors(trace.mode)
     for i in range(len(trace)):
         rec.set_time("step", sequence=int(trace.step[i]))
         rec.set_time("sim_time", duration=float(trace.sim_time_s[i]))
-        rec.log(paths.map_aircraft(key), rr.GeoPoints(lat_lon=[[trace.lat_deg[i], trace.lon_deg[i]]],
-                                                      colors=cols[i]))
+        rec.log(
+            paths.map_aircraft(key),
+            rr.GeoPoints(lat_lon=[[trace.lat_deg[i], trace.lon_deg[i]]], colors=cols[i]),
+        )
         rec.log(paths.local_aircraft(key), rr.Points2D([local[i]], colors=cols[i]))
         if i > 0:
-            rec.log(paths.local_track(key), rr.LineStrips2D([local[i - 1:i + 1]], colors=cols[i - 1]))
+            rec.log(paths.local_track(key), rr.LineStrips2D([local[i - 1 : i + 1]], colors=cols[i - 1]))
         for attr, quantity in paths.FLIGHT_SERIES.items():
             values = getattr(trace, attr)
             if values is not None:
@@ -194,23 +221,29 @@ def log_per_row(rec: rr.RecordingStream, key: str, trace: EpisodeTrace, frame: L
         if i == 0 or trace.mode[i] != trace.mode[i - 1]:
             rec.log(paths.controller(key), rr.StateChange(state=str(trace.mode[i])))
         if i % map_track_every == 0 and i > 0:
-            rec.log(paths.map_track(key), rr.GeoLineStrings(lat_lon=[np.c_[trace.lat_deg[:i + 1],
-                                                                          trace.lon_deg[:i + 1]]]))
+            rec.log(
+                paths.map_track(key),
+                rr.GeoLineStrings(lat_lon=[np.c_[trace.lat_deg[: i + 1], trace.lon_deg[: i + 1]]]),
+            )
 
 
-def bench_columns_vs_rows(scenario: Scenario, trace: EpisodeTrace, out: Path, repeats: int) -> dict[str, float]:
+def bench_columns_vs_rows(
+    scenario: Scenario, trace: EpisodeTrace, out: Path, repeats: int
+) -> dict[str, float]:
     """Time to log one episode and flush it to the file; the recorder's setup (scene, layout) is excluded."""
     columns_s, rows_s = [], []
     for r in range(repeats):
-        with FlightRecorder(out / f"columns_{r}.rrd", recording_id=f"columns-{r}", scenario=scenario,
-                            offload=False) as rec:
+        with FlightRecorder(
+            out / f"columns_{r}.rrd", recording_id=f"columns-{r}", scenario=scenario, offload=False
+        ) as rec:
             rec.flush()
             t = time.perf_counter()
             rec.log_episode(0, trace)
             rec.flush()
             columns_s.append(time.perf_counter() - t)
-        with FlightRecorder(out / f"rows_{r}.rrd", recording_id=f"rows-{r}", scenario=scenario,
-                            offload=False) as rec:
+        with FlightRecorder(
+            out / f"rows_{r}.rrd", recording_id=f"rows-{r}", scenario=scenario, offload=False
+        ) as rec:
             rec.flush()
             t = time.perf_counter()
             log_per_row(rec._stream, paths.episode_key(0), trace, rec.frame)
@@ -229,28 +262,36 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
         ep = bench_episodes(scenario, args.episodes, args.repeats, out)
-        print(f"kinematic env, baseline controller: {ep['episodes']} episodes ({ep['decisions']} decisions) "
-              f"fly in {ep['bare_s']:.3f} s; recorder overhead end to end, median of {args.repeats} "
-              f"(range), target <= 5 %:")
+        print(
+            f"kinematic env, baseline controller: {ep['episodes']} episodes ({ep['decisions']} decisions) "
+            f"fly in {ep['bare_s']:.3f} s; recorder overhead end to end, median of {args.repeats} "
+            f"(range), target <= 5 %:"
+        )
         for (offload, steps), overhead in ep["overhead"].items():
             lo, hi = ep["spread"][(offload, steps)]
             how = "step by step (episode().add_step)" if steps else "in one go (log_episode)"
             where = "offloaded to a child process" if offload else "in-process"
-            print(f"  {where:28s} {how:34s} {100 * overhead:5.1f} % ({100 * lo:.1f} .. {100 * hi:.1f}); "
-                  f"close() {1e3 * ep['close_s'][(offload, steps)]:.1f} ms; "
-                  f"in recorder calls {100 * ep['in_calls'][(offload, steps)]:.1f} %")
+            print(
+                f"  {where:28s} {how:34s} {100 * overhead:5.1f} % ({100 * lo:.1f} .. {100 * hi:.1f}); "
+                f"close() {1e3 * ep['close_s'][(offload, steps)]:.1f} ms; "
+                f"in recorder calls {100 * ep['in_calls'][(offload, steps)]:.1f} %"
+            )
         us = in_process_us_per_decision(scenario, args.episodes, out)
         per_decision_s, source = jsbsim_decision_s(scenario, args.jsbsim_decisions)
-        print(f"JSBSim: {1e3 * per_decision_s:.1f} ms/decision ({source}); recorder in-process, step by step "
-              f"{us:.1f} us/decision")
+        print(
+            f"JSBSim: {1e3 * per_decision_s:.1f} ms/decision ({source}); recorder in-process, step by step "
+            f"{us:.1f} us/decision"
+        )
         print(f"  recorder / episode wall time: {100 * us * 1e-6 / per_decision_s:.2f} % (target <= 5 %)")
 
         env = HeadingKinematicEnv(scenario)
         _, rows = fly(env, BaselineController(scenario), 0)
         trace = EpisodeTrace.from_rows(rows)
         cr = bench_columns_vs_rows(scenario, trace, out, args.repeats)
-        print(f"one {len(trace)}-decision episode: send_columns {1e3 * cr['columns_s']:.1f} ms, "
-              f"per-row rr.log {1e3 * cr['rows_s']:.1f} ms -> per-row is {cr['ratio']:.0f}x slower")
+        print(
+            f"one {len(trace)}-decision episode: send_columns {1e3 * cr['columns_s']:.1f} ms, "
+            f"per-row rr.log {1e3 * cr['rows_s']:.1f} ms -> per-row is {cr['ratio']:.0f}x slower"
+        )
 
 
 if __name__ == "__main__":

@@ -44,16 +44,24 @@ def fly_jsbsim(scenario: Scenario, decisions: int, seed: int) -> tuple[np.ndarra
     return np.array(starts), changes, np.array(ends)
 
 
-def prediction_errors(scenario: Scenario, lag_s: float, starts: np.ndarray, changes: np.ndarray,
-                      ends: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def prediction_errors(
+    scenario: Scenario, lag_s: float, starts: np.ndarray, changes: np.ndarray, ends: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Kinematic one-decision prediction errors from JSBSim's start states: position (m), heading (deg)."""
-    tuned = dataclasses.replace(scenario, kinematic=dataclasses.replace(scenario.kinematic, turn_lag_s=lag_s,
-                                                                         turn_model="coordinated"))
+    tuned = dataclasses.replace(
+        scenario,
+        kinematic=dataclasses.replace(scenario.kinematic, turn_lag_s=lag_s, turn_model="coordinated"),
+    )
     model = KinematicModel(tuned)
     n = len(changes)
-    start = AircraftState(starts[:, 0].copy(), starts[:, 1].copy(), starts[:, 2].copy(),
-                          np.full(n, scenario.aircraft.altitude_m), np.full(n, scenario.aircraft.airspeed_mps),
-                          np.zeros(n))
+    start = AircraftState(
+        starts[:, 0].copy(),
+        starts[:, 1].copy(),
+        starts[:, 2].copy(),
+        np.full(n, scenario.aircraft.altitude_m),
+        np.full(n, scenario.aircraft.airspeed_mps),
+        np.zeros(n),
+    )
     pred = model.propagate(start, changes.copy())
     dist, _ = inverse(pred.lat_deg, pred.lon_deg, ends[:, 0].copy(), ends[:, 1].copy())
     return dist, np.abs(wrap_deg(pred.heading_deg - ends[:, 2]))
@@ -64,8 +72,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--decisions", type=int, default=200)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
-    print(f"{'aircraft':>8} {'best lag s':>10} {'mean pos err m':>14} {'p95 m':>7} {'err at 0 s':>10} "
-          f"{'heading err deg':>15} {'dist/decision m':>15}")
+    print(
+        f"{'aircraft':>8} {'best lag s':>10} {'mean pos err m':>14} {'p95 m':>7} {'err at 0 s':>10} "
+        f"{'heading err deg':>15} {'dist/decision m':>15}"
+    )
     for model in SUPPORTED_AIRCRAFT:
         scenario = load_scenario(BUNDLED_SCENARIO[model])
         starts, changes, ends = fly_jsbsim(scenario, args.decisions, args.seed)
@@ -73,8 +83,10 @@ def main(argv: list[str] | None = None) -> None:
         best = min(LAGS, key=lambda lag: errors[lag][0].mean())
         pos, hdg = errors[best]
         flown = scenario.aircraft.airspeed_mps * scenario.timing.decision_interval_s
-        print(f"{model:>8} {best:10.1f} {pos.mean():14.1f} {np.percentile(pos, 95):7.1f} "
-              f"{errors[LAGS[0]][0].mean():10.1f} {hdg.mean():15.2f} {flown:15.0f}")
+        print(
+            f"{model:>8} {best:10.1f} {pos.mean():14.1f} {np.percentile(pos, 95):7.1f} "
+            f"{errors[LAGS[0]][0].mean():10.1f} {hdg.mean():15.2f} {flown:15.0f}"
+        )
 
 
 if __name__ == "__main__":

@@ -79,8 +79,9 @@ class JSBSimDynamics:
     # ----------------------------------------------------------------------------------------------
     # Dynamics protocol
 
-    def reset(self, lat_deg: np.ndarray, lon_deg: np.ndarray, heading_deg: np.ndarray,
-              seed: int | None = None) -> AircraftState:
+    def reset(
+        self, lat_deg: np.ndarray, lon_deg: np.ndarray, heading_deg: np.ndarray, seed: int | None = None
+    ) -> AircraftState:
         """Trimmed straight and level flight at the scenario's altitude and true airspeed."""
         fdm, ac = self.fdm, self.scenario.aircraft
         lat, lon, heading = (float(np.asarray(v).reshape(-1)[0]) for v in (lat_deg, lon_deg, heading_deg))
@@ -89,9 +90,14 @@ class JSBSimDynamics:
             fdm["simulation/randomseed"] = int(seed) % (2**31 - 1)
         _wipe_initial_conditions(fdm)
         for name, value in (
-            ("ic/h-sl-ft", ac.altitude_m * FT_PER_M), ("ic/vt-kts", ac.airspeed_mps * KT_PER_MPS),
-            ("ic/lat-geod-deg", lat), ("ic/long-gc-deg", lon), ("ic/psi-true-deg", heading % 360.0),
-            ("ic/gamma-deg", 0.0), ("ic/phi-deg", 0.0), ("ic/beta-deg", 0.0),
+            ("ic/h-sl-ft", ac.altitude_m * FT_PER_M),
+            ("ic/vt-kts", ac.airspeed_mps * KT_PER_MPS),
+            ("ic/lat-geod-deg", lat),
+            ("ic/long-gc-deg", lon),
+            ("ic/psi-true-deg", heading % 360.0),
+            ("ic/gamma-deg", 0.0),
+            ("ic/phi-deg", 0.0),
+            ("ic/beta-deg", 0.0),
         ):
             fdm[name] = value
         for cmd, trim in _CONTROL_AXES:
@@ -159,8 +165,9 @@ class JSBSimDynamics:
         if state.failure[0] == NONFINITE_REASON:
             # Never hand a NaN on: report the last finite state with the failure.
             assert self._last_finite is not None
-            state = AircraftState(*(np.array(getattr(self._last_finite, f)) for f in _FIELDS),
-                                  failure=[NONFINITE_REASON])
+            state = AircraftState(
+                *(np.array(getattr(self._last_finite, f)) for f in _FIELDS), failure=[NONFINITE_REASON]
+            )
         else:
             self._last_finite = state
         return state
@@ -174,8 +181,12 @@ class JSBSimDynamics:
     def _read_state(self) -> AircraftState:
         fdm = self.fdm
         values = (
-            fdm["position/lat-geod-deg"], fdm["position/long-gc-deg"], fdm["attitude/psi-deg"],
-            fdm["position/h-sl-meters"], fdm["velocities/vtrue-fps"] * 0.3048, fdm["attitude/phi-deg"],
+            fdm["position/lat-geod-deg"],
+            fdm["position/long-gc-deg"],
+            fdm["attitude/psi-deg"],
+            fdm["position/h-sl-meters"],
+            fdm["velocities/vtrue-fps"] * 0.3048,
+            fdm["attitude/phi-deg"],
         )
         if not all(math.isfinite(v) for v in values):
             reason: str | None = NONFINITE_REASON
@@ -183,8 +194,13 @@ class JSBSimDynamics:
             reason = GUARD_REASONS.get(int(fdm["flightuq/guard/code"]))
         lat, lon, psi, alt, tas, phi = values
         return AircraftState(
-            np.array([lat]), np.array([_wrap(lon)]), np.array([_wrap(psi)]), np.array([alt]), np.array([tas]),
-            np.array([phi]), failure=[reason],
+            np.array([lat]),
+            np.array([_wrap(lon)]),
+            np.array([_wrap(psi)]),
+            np.array([alt]),
+            np.array([tas]),
+            np.array([phi]),
+            failure=[reason],
         )
 
     def _set_targets(self) -> None:
@@ -229,9 +245,25 @@ _FIELDS = ("lat_deg", "lon_deg", "heading_deg", "altitude_m", "airspeed_mps", "b
 # angles of the stored quaternion, so the same settings after different episodes differ in the last bits.
 # Zeroing the attitude, velocities and rates first (a few passes, until the Euler round trip is exact)
 # makes every reset start from the same state.
-_IC_WIPE = ("ic/lat-geod-rad", "ic/long-gc-rad", "ic/h-sl-ft", "ic/u-fps", "ic/v-fps", "ic/w-fps",
-            "ic/p-rad_sec", "ic/q-rad_sec", "ic/r-rad_sec", "ic/phi-rad", "ic/theta-rad", "ic/psi-true-rad",
-            "ic/alpha-rad", "ic/beta-rad", "ic/gamma-rad", "ic/vw-mag-fps", "ic/vw-dir-deg")
+_IC_WIPE = (
+    "ic/lat-geod-rad",
+    "ic/long-gc-rad",
+    "ic/h-sl-ft",
+    "ic/u-fps",
+    "ic/v-fps",
+    "ic/w-fps",
+    "ic/p-rad_sec",
+    "ic/q-rad_sec",
+    "ic/r-rad_sec",
+    "ic/phi-rad",
+    "ic/theta-rad",
+    "ic/psi-true-rad",
+    "ic/alpha-rad",
+    "ic/beta-rad",
+    "ic/gamma-rad",
+    "ic/vw-mag-fps",
+    "ic/vw-dir-deg",
+)
 _IC_WIPE_MAX_PASSES = 8
 
 

@@ -13,24 +13,31 @@ FLIGHT_TIMELINES = ("step", "sim_time")
 def _history(timelines: tuple[str, ...]) -> list[rrb.VisibleTimeRange]:
     """Everything logged up to the time cursor, so per-step track segments draw the whole flight so far."""
     return [
-        rrb.VisibleTimeRange(tl, start=rrb.TimeRangeBoundary.infinite(),
-                             end=rrb.TimeRangeBoundary.cursor_relative())
+        rrb.VisibleTimeRange(
+            tl, start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.cursor_relative()
+        )
         for tl in timelines
     ]
 
 
 def _whole_run_axis() -> rrb.TimeAxis:
     """Show every step on the time axis (the viewer's default is a window behind the time cursor)."""
-    return rrb.TimeAxis(view_range=rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(),
-                                                 end=rrb.TimeRangeBoundary.infinite()))
+    return rrb.TimeAxis(
+        view_range=rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite())
+    )
 
 
 def _series_view(name: str, *quantities: str) -> rrb.TimeSeriesView:
     """A view of some quantities; a one-quantity view colours its lines here, the recorder does it for
     views that mix quantities (see `paths.MIXED_VIEW_SERIES`)."""
     defaults = [] if len(quantities) > 1 else [rr.SeriesLines(colors=colors.SERIES_COLORS[quantities[0]])]
-    return rrb.TimeSeriesView(name=name, origin=paths.SERIES, defaults=defaults, axis_x=_whole_run_axis(),
-                              contents=[f"+ {paths.SERIES}/{q}/**" for q in quantities])
+    return rrb.TimeSeriesView(
+        name=name,
+        origin=paths.SERIES,
+        defaults=defaults,
+        axis_x=_whole_run_axis(),
+        contents=[f"+ {paths.SERIES}/{q}/**" for q in quantities],
+    )
 
 
 def _scene_views() -> rrb.Container:
@@ -38,8 +45,9 @@ def _scene_views() -> rrb.Container:
     return rrb.Horizontal(
         rrb.MapView(name="Map", origin=paths.MAP, zoom=7.0),
         rrb.Tabs(
-            rrb.Spatial2DView(name="Local (m, north up)", origin=paths.LOCAL,
-                              time_ranges=_history(FLIGHT_TIMELINES)),
+            rrb.Spatial2DView(
+                name="Local (m, north up)", origin=paths.LOCAL, time_ranges=_history(FLIGHT_TIMELINES)
+            ),
             rrb.Spatial2DView(name="Fields (north up)", origin=paths.FIELDS),
         ),
     )
@@ -62,20 +70,26 @@ def flight_blueprint(*, compare: bool = False) -> rrb.Blueprint:
         ),
     ]
     if compare:
-        series.insert(0, rrb.TimeSeriesView(name="Divergence between backends (m)", origin=paths.DIVERGENCE,
-                                            axis_x=_whole_run_axis()))
+        series.insert(
+            0,
+            rrb.TimeSeriesView(
+                name="Divergence between backends (m)", origin=paths.DIVERGENCE, axis_x=_whole_run_axis()
+            ),
+        )
     left = rrb.Vertical(
         _scene_views(),
         rrb.StateTimelineView(name="Controller", origin=paths.CONTROLLER),
         rrb.TextLogView(name="Events", origin=paths.EVENTS),
         row_shares=[5, 1, 2],
     )
-    return rrb.Blueprint(rrb.Horizontal(left, rrb.Vertical(*series), column_shares=[3, 2]),
-                         collapse_panels=False)
+    return rrb.Blueprint(
+        rrb.Horizontal(left, rrb.Vertical(*series), column_shares=[3, 2]), collapse_panels=False
+    )
 
 
 def training_blueprint() -> rrb.Blueprint:
     """Training: metric groups against `train_step`, field snapshots as images and on the map."""
+
     def group(name: str, group_name: str) -> rrb.TimeSeriesView:
         return rrb.TimeSeriesView(name=name, origin=f"{paths.TRAIN}/{group_name}", axis_x=_whole_run_axis())
 

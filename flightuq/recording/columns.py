@@ -31,8 +31,9 @@ class _ArrowBatch:
         return self._descriptor
 
 
-def _column(descriptor: rr.ComponentDescriptor, array: pa.Array,
-            lengths: np.ndarray | None = None) -> rr.ComponentColumn:
+def _column(
+    descriptor: rr.ComponentDescriptor, array: pa.Array, lengths: np.ndarray | None = None
+) -> rr.ComponentColumn:
     return rr.ComponentColumn(descriptor, _ArrowBatch(array, descriptor), lengths=lengths)
 
 
@@ -47,7 +48,9 @@ def _vec2(values: np.ndarray, kind: pa.DataType, dtype: type) -> pa.Array:
     return pa.FixedSizeListArray.from_arrays(flat, type=kind)
 
 
-def _strips(strips: list[np.ndarray], strip_type: pa.DataType, vec_type: pa.DataType, dtype: type) -> pa.Array:
+def _strips(
+    strips: list[np.ndarray], strip_type: pa.DataType, vec_type: pa.DataType, dtype: type
+) -> pa.Array:
     lengths = np.array([len(s) for s in strips], dtype=np.int32)
     offsets = pa.array(np.concatenate([[0], np.cumsum(lengths)]).astype(np.int32))
     points = _vec2(np.concatenate(strips) if strips else np.zeros((0, 2)), vec_type, dtype)
@@ -56,14 +59,18 @@ def _strips(strips: list[np.ndarray], strip_type: pa.DataType, vec_type: pa.Data
 
 def geo_points(lat_lon: np.ndarray, colors: np.ndarray) -> list[rr.ComponentColumn]:
     """One point per row: GeoPoints positions (n, 2) and colours (n, 4) uint8."""
-    return [_column(rr.GeoPoints.descriptor_positions(), _vec2(lat_lon, _VEC2_F64, np.float64)),
-            _column(rr.GeoPoints.descriptor_colors(), pa.array(pack_colors(colors)))]
+    return [
+        _column(rr.GeoPoints.descriptor_positions(), _vec2(lat_lon, _VEC2_F64, np.float64)),
+        _column(rr.GeoPoints.descriptor_colors(), pa.array(pack_colors(colors))),
+    ]
 
 
 def points2d(positions: np.ndarray, colors: np.ndarray) -> list[rr.ComponentColumn]:
     """One point per row: Points2D positions (n, 2) and colours (n, 4) uint8."""
-    return [_column(rr.Points2D.descriptor_positions(), _vec2(positions, _VEC2_F32, np.float32)),
-            _column(rr.Points2D.descriptor_colors(), pa.array(pack_colors(colors)))]
+    return [
+        _column(rr.Points2D.descriptor_positions(), _vec2(positions, _VEC2_F32, np.float32)),
+        _column(rr.Points2D.descriptor_colors(), pa.array(pack_colors(colors))),
+    ]
 
 
 def segments2d(segments: np.ndarray, colors: np.ndarray) -> list[rr.ComponentColumn]:
@@ -72,19 +79,27 @@ def segments2d(segments: np.ndarray, colors: np.ndarray) -> list[rr.ComponentCol
     offsets = pa.array(np.arange(0, 2 * len(segments) + 1, 2, dtype=np.int32))
     points = _vec2(segments.reshape(-1, 2), _VEC2_F32, np.float32)
     strips = pa.ListArray.from_arrays(offsets, points, type=_STRIP_F32)
-    return [_column(rr.LineStrips2D.descriptor_strips(), strips),
-            _column(rr.LineStrips2D.descriptor_colors(), pa.array(pack_colors(colors)))]
+    return [
+        _column(rr.LineStrips2D.descriptor_strips(), strips),
+        _column(rr.LineStrips2D.descriptor_colors(), pa.array(pack_colors(colors))),
+    ]
 
 
-def geo_line_strings(strips: list[np.ndarray], colors: np.ndarray, radius: float,
-                     strips_per_row: list[int]) -> list[rr.ComponentColumn]:
+def geo_line_strings(
+    strips: list[np.ndarray], colors: np.ndarray, radius: float, strips_per_row: list[int]
+) -> list[rr.ComponentColumn]:
     """GeoLineStrings rows: `strips_per_row[i]` strips of (k, 2) lat/lon each, one colour per strip."""
     lengths = np.asarray(strips_per_row)
     radii = pa.array(np.full(len(strips), radius, dtype=np.float32))
-    return [_column(rr.GeoLineStrings.descriptor_line_strings(),
-                    _strips(strips, _STRIP_F64, _VEC2_F64, np.float64), lengths),
-            _column(rr.GeoLineStrings.descriptor_radii(), radii, lengths),
-            _column(rr.GeoLineStrings.descriptor_colors(), pa.array(pack_colors(colors)), lengths)]
+    return [
+        _column(
+            rr.GeoLineStrings.descriptor_line_strings(),
+            _strips(strips, _STRIP_F64, _VEC2_F64, np.float64),
+            lengths,
+        ),
+        _column(rr.GeoLineStrings.descriptor_radii(), radii, lengths),
+        _column(rr.GeoLineStrings.descriptor_colors(), pa.array(pack_colors(colors)), lengths),
+    ]
 
 
 def scalars(values: np.ndarray) -> list[rr.ComponentColumn]:

@@ -24,8 +24,14 @@ from flightuq.scenario import Scenario
 class EpisodeBuffer:
     """Per-decision rows of one episode, sent in columns every `flush_every` steps and at the end."""
 
-    def __init__(self, recorder: FlightRecorder, key: str, color: colors.RGBA | None, flush_every: int,
-                 auto_switch_events: bool) -> None:
+    def __init__(
+        self,
+        recorder: FlightRecorder,
+        key: str,
+        color: colors.RGBA | None,
+        flush_every: int,
+        auto_switch_events: bool,
+    ) -> None:
         self._recorder = recorder
         self.key = key
         self._color = color
@@ -40,20 +46,44 @@ class EpisodeBuffer:
     def __enter__(self) -> Self:
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
         if not self.finished:
             self.finish("interrupted" if exc is not None else None)
 
-    def add_step(self, *, step: int, sim_time_s: float, lat_deg: float, lon_deg: float, heading_deg: float,
-                 altitude_m: float, airspeed_mps: float, p_d: float, reward: float, mode: str,
-                 u_e: float | None = None, u_a: float | None = None, u_e_norm: float | None = None,
-                 u_a_norm: float | None = None, threshold: float | None = None) -> None:
+    def add_step(
+        self,
+        *,
+        step: int,
+        sim_time_s: float,
+        lat_deg: float,
+        lon_deg: float,
+        heading_deg: float,
+        altitude_m: float,
+        airspeed_mps: float,
+        p_d: float,
+        reward: float,
+        mode: str,
+        u_e: float | None = None,
+        u_a: float | None = None,
+        u_e_norm: float | None = None,
+        u_a_norm: float | None = None,
+        threshold: float | None = None,
+    ) -> None:
         """One decision; see `EpisodeTrace` for the meaning of each value."""
         if self._auto_switch_events and self._last_mode is not None and self._last_mode != mode:
-            values = {k: float(v) for k, v in (("u_e", u_e), ("u_a", u_a), ("u_e_norm", u_e_norm),
-                                               ("u_a_norm", u_a_norm), ("threshold", threshold))
-                      if v is not None}
+            values = {
+                k: float(v)
+                for k, v in (
+                    ("u_e", u_e),
+                    ("u_a", u_a),
+                    ("u_e_norm", u_e_norm),
+                    ("u_a_norm", u_a_norm),
+                    ("threshold", threshold),
+                )
+                if v is not None
+            }
             self.log_switch(SwitchEvent(step, sim_time_s, self._last_mode, mode, values))
         c = self._columns
         c["step"].append(step)
@@ -118,18 +148,43 @@ class FlightRecorder(RecorderBase):
     child process (file-only recorders; default `recorder.OFFLOAD_BY_DEFAULT`; see `offload`).
     """
 
-    def __init__(self, path: str | Path | None, *, recording_id: str, scenario: Scenario,
-                 application_id: str = "flightuq", connect: str | None = None, spawn: bool = False,
-                 spawn_port: int = 9876, map_track_every: int = 25, offload: bool | None = None) -> None:
+    def __init__(
+        self,
+        path: str | Path | None,
+        *,
+        recording_id: str,
+        scenario: Scenario,
+        application_id: str = "flightuq",
+        connect: str | None = None,
+        spawn: bool = False,
+        spawn_port: int = 9876,
+        map_track_every: int = 25,
+        offload: bool | None = None,
+    ) -> None:
         if offload is None:
             offload = default_offload(path, connect, spawn)
         elif offload and not offload_possible(path, connect, spawn):
             raise ValueError("offload=True needs a file path and no live viewer (connect=None, spawn=False)")
-        remote = dict(path=path, recording_id=recording_id, scenario=scenario, application_id=application_id,
-                      connect=connect, spawn=spawn, spawn_port=spawn_port, map_track_every=map_track_every)
-        super().__init__(path, recording_id=recording_id, application_id=application_id,
-                         blueprint=None if offload else self._blueprint(), connect=connect, spawn=spawn,
-                         spawn_port=spawn_port, remote=remote if offload else None)
+        remote = dict(
+            path=path,
+            recording_id=recording_id,
+            scenario=scenario,
+            application_id=application_id,
+            connect=connect,
+            spawn=spawn,
+            spawn_port=spawn_port,
+            map_track_every=map_track_every,
+        )
+        super().__init__(
+            path,
+            recording_id=recording_id,
+            application_id=application_id,
+            blueprint=None if offload else self._blueprint(),
+            connect=connect,
+            spawn=spawn,
+            spawn_port=spawn_port,
+            remote=remote if offload else None,
+        )
         self.scenario = scenario
         # Building the frame takes ~10 ms (pyproj); an offloading parent only builds it if asked for it.
         self._frame = self._log_scene(scenario) if self._remote is None else None
@@ -152,8 +207,14 @@ class FlightRecorder(RecorderBase):
 
     # -- episodes --------------------------------------------------------------------------------------
 
-    def log_episode(self, episode_index: int, trace: EpisodeTrace, *, label: str | None = None,
-                    color: colors.RGBA | None = None) -> str:
+    def log_episode(
+        self,
+        episode_index: int,
+        trace: EpisodeTrace,
+        *,
+        label: str | None = None,
+        color: colors.RGBA | None = None,
+    ) -> str:
         """A finished episode in one go; returns its episode key. `color` replaces controller colours."""
         key = paths.episode_key(episode_index, label)
         if self._forward("log_episode", episode_index, trace, label=label, color=color):
@@ -162,11 +223,20 @@ class FlightRecorder(RecorderBase):
         for event in trace.switch_events():
             self.log_switch(key, event)
         if len(trace) and trace.outcome is not None:
-            self.log_outcome(key, trace.outcome, step=int(trace.step[-1]), sim_time_s=float(trace.sim_time_s[-1]))
+            self.log_outcome(
+                key, trace.outcome, step=int(trace.step[-1]), sim_time_s=float(trace.sim_time_s[-1])
+            )
         return key
 
-    def episode(self, episode_index: int, *, label: str | None = None, color: colors.RGBA | None = None,
-                flush_every: int | None = None, auto_switch_events: bool = True) -> EpisodeBuffer:
+    def episode(
+        self,
+        episode_index: int,
+        *,
+        label: str | None = None,
+        color: colors.RGBA | None = None,
+        flush_every: int | None = None,
+        auto_switch_events: bool = True,
+    ) -> EpisodeBuffer:
         """A buffered episode: call `add_step(...)` per decision, then `finish(outcome)` (or use `with`).
 
         Rows are sent in columns every `flush_every` steps (default: 25 when streaming to a viewer, so it
@@ -176,8 +246,9 @@ class FlightRecorder(RecorderBase):
         """
         if flush_every is None:
             flush_every = 25 if self.streaming else 1000
-        buffer = EpisodeBuffer(self, paths.episode_key(episode_index, label), color, max(1, flush_every),
-                                auto_switch_events)
+        buffer = EpisodeBuffer(
+            self, paths.episode_key(episode_index, label), color, max(1, flush_every), auto_switch_events
+        )
         self._open_episodes.add(buffer)
         return buffer
 
@@ -187,10 +258,16 @@ class FlightRecorder(RecorderBase):
         if self._forward("log_switch", key, event):
             return
         self._set_time(step=event.step, sim_time_s=event.sim_time_s)
-        self._stream.log(paths.events(key),
-                         rr.TextLog(f"switch {event.describe()}", level="INFO"),
-                         _values(event="switch", from_mode=event.from_mode, to_mode=event.to_mode,
-                                 **{k: float(v) for k, v in event.values.items()}))
+        self._stream.log(
+            paths.events(key),
+            rr.TextLog(f"switch {event.describe()}", level="INFO"),
+            _values(
+                event="switch",
+                from_mode=event.from_mode,
+                to_mode=event.to_mode,
+                **{k: float(v) for k, v in event.values.items()},
+            ),
+        )
 
     def log_outcome(self, key: str | int, outcome: str, *, step: int, sim_time_s: float) -> None:
         key = paths.episode_key(key) if isinstance(key, int) else key
@@ -198,11 +275,15 @@ class FlightRecorder(RecorderBase):
             return
         level = "INFO" if outcome == "success" else "WARN"
         self._set_time(step=step, sim_time_s=sim_time_s)
-        self._stream.log(paths.events(key), rr.TextLog(f"outcome: {outcome} at step {step}", level=level),
-                         _values(event="outcome", outcome=outcome))
+        self._stream.log(
+            paths.events(key),
+            rr.TextLog(f"outcome: {outcome} at step {step}", level=level),
+            _values(event="outcome", outcome=outcome),
+        )
 
-    def log_event(self, key: str | int, text: str, *, step: int, sim_time_s: float,
-                  level: str = "INFO") -> None:
+    def log_event(
+        self, key: str | int, text: str, *, step: int, sim_time_s: float, level: str = "INFO"
+    ) -> None:
         """Any other rare event of an episode (a failure message, a note from deployment)."""
         key = paths.episode_key(key) if isinstance(key, int) else key
         if self._forward("log_event", key, text, step=step, sim_time_s=sim_time_s, level=level):
@@ -210,13 +291,22 @@ class FlightRecorder(RecorderBase):
         self._set_time(step=step, sim_time_s=sim_time_s)
         self._stream.log(paths.events(key), rr.TextLog(text, level=level), _values(event="note"))
 
-    def log_field(self, name: str, lat_grid: np.ndarray, lon_grid: np.ndarray, values: np.ndarray, *,
-                  step: int | None = None, sim_time_s: float | None = None,
-                  value_range: tuple[float, float] | None = None) -> np.ndarray:
+    def log_field(
+        self,
+        name: str,
+        lat_grid: np.ndarray,
+        lon_grid: np.ndarray,
+        values: np.ndarray,
+        *,
+        step: int | None = None,
+        sim_time_s: float | None = None,
+        value_range: tuple[float, float] | None = None,
+    ) -> np.ndarray:
         """An uncertainty field: `values[i, j]` at (`lat_grid[i]`, `lon_grid[j]`), as a colour-mapped image
         (north up, west left) and as coloured points on the map. Returns the image array as logged."""
-        return self._log_field(name, lat_grid, lon_grid, values, value_range, step=step,
-                               sim_time_s=sim_time_s)
+        return self._log_field(
+            name, lat_grid, lon_grid, values, value_range, step=step, sim_time_s=sim_time_s
+        )
 
     def _flush_buffers(self) -> None:
         for buffer in list(self._open_episodes):
@@ -230,8 +320,9 @@ class FlightRecorder(RecorderBase):
 
     # -- columns ---------------------------------------------------------------------------------------
 
-    def _send_steps(self, key: str, trace: EpisodeTrace, color: colors.RGBA | None, *, first: bool,
-                    final: bool = False) -> None:
+    def _send_steps(
+        self, key: str, trace: EpisodeTrace, color: colors.RGBA | None, *, first: bool, final: bool = False
+    ) -> None:
         """Send a block of consecutive decisions of episode `key` (`first`: its first block)."""
         if len(trace) == 0 or self._forward("_send_steps", key, trace, color, first=first, final=final):
             return
@@ -240,28 +331,45 @@ class FlightRecorder(RecorderBase):
         history = self._histories[key] if not final else self._histories.pop(key)
         self._send_block(key, trace, history, color, first=first, final=final)
 
-    def _send_block(self, key: str, trace: EpisodeTrace, history: dict[str, list[Any]],
-                    color: colors.RGBA | None, *, first: bool, final: bool) -> None:
+    def _send_block(
+        self,
+        key: str,
+        trace: EpisodeTrace,
+        history: dict[str, list[Any]],
+        color: colors.RGBA | None,
+        *,
+        first: bool,
+        final: bool,
+    ) -> None:
         """`history` holds the episode's earlier positions and modes; this block is added to it."""
         n = len(trace)
         send = self._stream.send_columns
         times = self._times(trace.step, trace.sim_time_s)
         lat_lon = np.column_stack([trace.lat_deg, trace.lon_deg])
         local = self.frame.to_local(trace.lat_deg, trace.lon_deg)
-        point_colors = (np.tile(np.array(color, dtype=np.uint8), (n, 1)) if color is not None
-                        else colors.controller_colors(trace.mode))
+        point_colors = (
+            np.tile(np.array(color, dtype=np.uint8), (n, 1))
+            if color is not None
+            else colors.controller_colors(trace.mode)
+        )
         send(paths.map_aircraft(key), times, fast.geo_points(lat_lon, point_colors))
         send(paths.local_aircraft(key), times, fast.points2d(local, point_colors))
 
         # Track segment i joins decision i-1 to i and is coloured by who flew it (the controller at i-1).
         prev_lat = history["lat_deg"][-1] if history["lat_deg"] else None
-        all_local = local if prev_lat is None else np.r_[
-            self.frame.to_local(np.array([prev_lat]), np.array([history["lon_deg"][-1]])), local]
+        all_local = (
+            local
+            if prev_lat is None
+            else np.r_[self.frame.to_local(np.array([prev_lat]), np.array([history["lon_deg"][-1]])), local]
+        )
         all_modes = trace.mode if prev_lat is None else np.r_[np.array([history["mode"][-1]]), trace.mode]
         if len(all_local) > 1:
             segments = np.stack([all_local[:-1], all_local[1:]], axis=1)
-            seg_colors = (np.tile(np.array(color, dtype=np.uint8), (len(segments), 1)) if color is not None
-                          else colors.controller_colors(all_modes[:-1]))
+            seg_colors = (
+                np.tile(np.array(color, dtype=np.uint8), (len(segments), 1))
+                if color is not None
+                else colors.controller_colors(all_modes[:-1])
+            )
             offset = 0 if prev_lat is not None else 1
             seg_times = self._times(trace.step[offset:], trace.sim_time_s[offset:])
             send(paths.local_track(key), seg_times, fast.segments2d(segments, seg_colors))
@@ -270,8 +378,11 @@ class FlightRecorder(RecorderBase):
             values = getattr(trace, attr)
             if values is not None:
                 if first and quantity in paths.MIXED_VIEW_SERIES:
-                    self._stream.log(paths.series(quantity, key), rr.SeriesLines(
-                        colors=colors.SERIES_COLORS[quantity], names=f"{quantity} {key}"), static=True)
+                    self._stream.log(
+                        paths.series(quantity, key),
+                        rr.SeriesLines(colors=colors.SERIES_COLORS[quantity], names=f"{quantity} {key}"),
+                        static=True,
+                    )
                 send(paths.series(quantity, key), times, fast.scalars(values))
 
         # Controller state: one row where the mode changes (and at the episode's first decision).
@@ -282,8 +393,11 @@ class FlightRecorder(RecorderBase):
         if changed.any():
             self._configure_controller_lane(key, set(trace.mode.tolist()))
             idx = np.flatnonzero(changed)
-            send(paths.controller(key), self._times(trace.step[idx], trace.sim_time_s[idx]),
-                 rr.StateChange.columns(state=trace.mode[idx].tolist()))
+            send(
+                paths.controller(key),
+                self._times(trace.step[idx], trace.sim_time_s[idx]),
+                rr.StateChange.columns(state=trace.mode[idx].tolist()),
+            )
 
         # The map view shows only the latest row of an entity, so the track there is the whole flight
         # so far, re-sent every `map_track_every` decisions (a few dozen rows per episode).
@@ -295,8 +409,9 @@ class FlightRecorder(RecorderBase):
         if final and (not rows or rows[-1] != n - 1):
             rows.append(n - 1)  # the whole flight, at its last decision
         if rows:
-            self._send_map_tracks(key, history, color, [start + i + 1 for i in rows],
-                                  trace.step[rows], trace.sim_time_s[rows])
+            self._send_map_tracks(
+                key, history, color, [start + i + 1 for i in rows], trace.step[rows], trace.sim_time_s[rows]
+            )
 
     def _configure_controller_lane(self, key: str, modes: set[str]) -> None:
         """Static colours for the episode's state lane; re-sent only when a new controller name appears."""
@@ -305,33 +420,48 @@ class FlightRecorder(RecorderBase):
             return
         names = sorted(set(colors.CONTROLLER_COLORS) | (known or set()) | modes)
         self._lane_modes[key] = set(names)
-        self._stream.log(paths.controller(key), rr.StateConfiguration(
-            values=names, colors=[colors.controller_color(m) for m in names]), static=True)
+        self._stream.log(
+            paths.controller(key),
+            rr.StateConfiguration(values=names, colors=[colors.controller_color(m) for m in names]),
+            static=True,
+        )
 
-    def _send_map_tracks(self, key: str, history: dict[str, list[Any]], color: colors.RGBA | None,
-                         ends: list[int], steps: np.ndarray, sim_times: np.ndarray) -> None:
+    def _send_map_tracks(
+        self,
+        key: str,
+        history: dict[str, list[Any]],
+        color: colors.RGBA | None,
+        ends: list[int],
+        steps: np.ndarray,
+        sim_times: np.ndarray,
+    ) -> None:
         """One map-track row per entry of `ends`: the first `end` positions, one strip per controller run."""
         lat_lon = np.column_stack([history["lat_deg"], history["lon_deg"]])
         modes = np.asarray(history["mode"])
         strips, strip_colors, per_row = [], [], []
         for upto in ends:
             # Strips share their joining point, so the line is unbroken where the controller changes.
-            breaks = np.r_[0, np.flatnonzero(modes[1:upto] != modes[:upto - 1]) + 1, upto]
+            breaks = np.r_[0, np.flatnonzero(modes[1:upto] != modes[: upto - 1]) + 1, upto]
             for a, b in itertools.pairwise(breaks):
                 end = min(b + 1, upto)
                 strips.append(lat_lon[a:end])
                 strip_colors.append(color if color is not None else colors.controller_color(str(modes[a])))
             per_row.append(len(breaks) - 1)
-        self._stream.send_columns(paths.map_track(key), self._times(steps, sim_times),
-                                  fast.geo_line_strings(strips, np.array(strip_colors, dtype=np.uint8),
-                                                        rr.Radius.ui_points(2.5), per_row))
+        self._stream.send_columns(
+            paths.map_track(key),
+            self._times(steps, sim_times),
+            fast.geo_line_strings(
+                strips, np.array(strip_colors, dtype=np.uint8), rr.Radius.ui_points(2.5), per_row
+            ),
+        )
 
     def _log_final_track(self, key: str, color: colors.RGBA | None, step: int, sim_time_s: float) -> None:
         if self._forward("_log_final_track", key, color, step, sim_time_s):
             return
         history = self._histories.pop(key)
-        self._send_map_tracks(key, history, color, [len(history["lat_deg"])], np.array([step]),
-                              np.array([sim_time_s]))
+        self._send_map_tracks(
+            key, history, color, [len(history["lat_deg"])], np.array([step]), np.array([sim_time_s])
+        )
 
     def _send_series(self, entity: str, step: np.ndarray, sim_time_s: np.ndarray, values: np.ndarray) -> None:
         """One scalar per decision on `entity`."""
@@ -353,8 +483,12 @@ class CompareRecorder(FlightRecorder):
             raise ValueError(f"log_comparison needs at least two backends, got {list(traces)}")
         names = list(traces)
         for i, name in enumerate(names):
-            self.log_episode(episode_index, traces[name], label=name,
-                             color=colors.BACKEND_COLORS[i % len(colors.BACKEND_COLORS)])
+            self.log_episode(
+                episode_index,
+                traces[name],
+                label=name,
+                color=colors.BACKEND_COLORS[i % len(colors.BACKEND_COLORS)],
+            )
         ref = traces[names[0]]
         out = {}
         for name in names[1:]:

@@ -44,6 +44,7 @@ def geodesic_circle(lat_deg: float, lon_deg: float, radius_m: float, n: int = 12
 
 def geodesic_distance_m(lat1: np.ndarray, lon1: np.ndarray, lat2: np.ndarray, lon2: np.ndarray) -> np.ndarray:
     """Element-wise WGS84 geodesic distance in metres."""
-    _, _, dist = _GEOD.inv(np.asarray(lon1, float), np.asarray(lat1, float),
-                           np.asarray(lon2, float), np.asarray(lat2, float))
+    _, _, dist = _GEOD.inv(
+        np.asarray(lon1, float), np.asarray(lat1, float), np.asarray(lon2, float), np.asarray(lat2, float)
+    )
     return np.atleast_1d(np.asarray(dist, dtype=np.float64))

@@ -46,8 +46,12 @@ def _portable(exc: BaseException) -> BaseException:
         return RuntimeError(describe(exc))
 
 
-def _serve(conn: multiprocessing.connection.Connection, cls: type, kwargs: dict[str, Any],
-           inherited: list[multiprocessing.connection.Connection]) -> None:
+def _serve(
+    conn: multiprocessing.connection.Connection,
+    cls: type,
+    kwargs: dict[str, Any],
+    inherited: list[multiprocessing.connection.Connection],
+) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; it then closes us
     for other in inherited:
         other.close()
@@ -93,8 +97,11 @@ class RecorderProcess:
     def __init__(self, cls: type, kwargs: dict[str, Any]) -> None:
         context = multiprocessing.get_context(START_METHOD)
         self._conn, child_end = context.Pipe()
-        self.process = context.Process(target=_serve, args=(child_end, cls, kwargs, [self._conn, *_PARENT_ENDS]),
-                                       name=f"flightuq-recorder-{kwargs.get('recording_id')}")
+        self.process = context.Process(
+            target=_serve,
+            args=(child_end, cls, kwargs, [self._conn, *_PARENT_ENDS]),
+            name=f"flightuq-recorder-{kwargs.get('recording_id')}",
+        )
         self.process.start()
         child_end.close()
         _PARENT_ENDS.add(self._conn)
@@ -161,5 +168,7 @@ class RecorderProcess:
         if self._error is not None:  # it reported why before it ended
             error, self._error = self._error, None
             raise error
-        raise RecorderProcessError(f"the recorder process ended unexpectedly (exit code {self.process.exitcode}); "
-                                   "its .partial.rrd holds what it had written")
+        raise RecorderProcessError(
+            f"the recorder process ended unexpectedly (exit code {self.process.exitcode}); "
+            "its .partial.rrd holds what it had written"
+        )

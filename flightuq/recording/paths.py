@@ -16,8 +16,15 @@ DIVERGENCE = "/series/divergence_m"
 
 # Flight quantities (EpisodeTrace attribute -> series name) in the order the views list them.
 FLIGHT_SERIES = {
-    "u_e": "u_e", "u_a": "u_a", "u_e_norm": "u_e_norm", "u_a_norm": "u_a_norm", "threshold": "threshold",
-    "p_d": "p_d", "reward": "reward", "heading_deg": "heading_deg", "altitude_m": "altitude_m",
+    "u_e": "u_e",
+    "u_a": "u_a",
+    "u_e_norm": "u_e_norm",
+    "u_a_norm": "u_a_norm",
+    "threshold": "threshold",
+    "p_d": "p_d",
+    "reward": "reward",
+    "heading_deg": "heading_deg",
+    "altitude_m": "altitude_m",
     "airspeed_mps": "airspeed_mps",
 }
 
@@ -26,8 +33,12 @@ MIXED_VIEW_SERIES = frozenset({"u_e", "u_a", "u_e_norm", "u_a_norm", "threshold"
 
 # Training metrics are grouped into views by name.
 TRAIN_GROUPS = {
-    "u_e": "uncertainty", "u_a": "uncertainty", "lambda_e": "uncertainty",
-    "alpha": "alpha", "success_rate": "success", "steps_per_s": "throughput",
+    "u_e": "uncertainty",
+    "u_a": "uncertainty",
+    "lambda_e": "uncertainty",
+    "alpha": "alpha",
+    "success_rate": "success",
+    "steps_per_s": "throughput",
 }
 
 

@@ -19,8 +19,19 @@ import pyarrow as pa
 import rerun_bindings
 from rerun.chunk import Chunk, RrdReader
 
-_NUMPY_CHANNEL_TYPES = {6: np.uint8, 7: np.int8, 8: np.uint16, 9: np.int16, 10: np.uint32, 11: np.int32,
-                        12: np.uint64, 13: np.int64, 33: np.float16, 34: np.float32, 35: np.float64}
+_NUMPY_CHANNEL_TYPES = {
+    6: np.uint8,
+    7: np.int8,
+    8: np.uint16,
+    9: np.int16,
+    10: np.uint32,
+    11: np.int32,
+    12: np.uint64,
+    13: np.int64,
+    33: np.float16,
+    34: np.float32,
+    35: np.float64,
+}
 _CONTROL = "rerun.controls.RowId"
 
 
@@ -58,8 +69,9 @@ class Recording:
     def components(self, entity: str) -> set[str]:
         return {name for c in self._by_entity.get(entity, []) for name in c.to_record_batch().schema.names}
 
-    def rows(self, entity: str, component: str, *, timeline: str | None = "step") -> tuple[np.ndarray | None,
-                                                                                          list[Any]]:
+    def rows(
+        self, entity: str, component: str, *, timeline: str | None = "step"
+    ) -> tuple[np.ndarray | None, list[Any]]:
         """(times, values) of one component, one entry per logged row, sorted by `timeline`.
 
         `timeline=None` reads the static rows instead (times is None). Times of duration timelines are
@@ -90,14 +102,16 @@ class Recording:
         t, rows = self.rows(entity, "Scalars:scalars", timeline=timeline)
         return t, np.array([r[0] for r in rows], dtype=np.float64)
 
-    def points(self, entity: str, component: str = "GeoPoints:positions", *,
-               timeline: str | None = "step") -> tuple[np.ndarray | None, list[np.ndarray]]:
+    def points(
+        self, entity: str, component: str = "GeoPoints:positions", *, timeline: str | None = "step"
+    ) -> tuple[np.ndarray | None, list[np.ndarray]]:
         """Per row, an (k, 2) array of positions (lat/lon for GeoPoints, metres for Points2D)."""
         t, rows = self.rows(entity, component, timeline=timeline)
         return t, [np.array(r, dtype=np.float64).reshape(-1, 2) for r in rows]
 
-    def strips(self, entity: str, component: str = "GeoLineStrings:line_strings", *,
-               timeline: str | None = "step") -> tuple[np.ndarray | None, list[list[np.ndarray]]]:
+    def strips(
+        self, entity: str, component: str = "GeoLineStrings:line_strings", *, timeline: str | None = "step"
+    ) -> tuple[np.ndarray | None, list[list[np.ndarray]]]:
         """Per row, the list of (k, 2) line strips."""
         t, rows = self.rows(entity, component, timeline=timeline)
         return t, [[np.array(s, dtype=np.float64).reshape(-1, 2) for s in r] for r in rows]
@@ -110,7 +124,7 @@ class Recording:
             if "TextLog:text" not in batch.schema.names:
                 continue
             columns = {n: batch.column(n) for n in batch.schema.names if n != _CONTROL}
-            times = (_time_values(columns.pop(timeline)) if timeline in columns else [None] * batch.num_rows)
+            times = _time_values(columns.pop(timeline)) if timeline in columns else [None] * batch.num_rows
             for name in list(columns):
                 if _is_index(batch.schema.field(name)):
                     columns.pop(name)
@@ -124,8 +138,9 @@ class Recording:
                 out.append(row)
         return sorted(out, key=lambda r: (r[timeline] is None, r[timeline] or 0))
 
-    def images(self, entity: str, *, timeline: str | None = "step",
-               archetype: str = "DepthImage") -> tuple[np.ndarray | None, list[np.ndarray]]:
+    def images(
+        self, entity: str, *, timeline: str | None = "step", archetype: str = "DepthImage"
+    ) -> tuple[np.ndarray | None, list[np.ndarray]]:
         """Decoded single-channel images (rows top to bottom as drawn); `timeline=None`: static ones."""
         t, buffers = self.rows(entity, f"{archetype}:buffer", timeline=timeline)
         _, formats = self.rows(entity, f"{archetype}:format", timeline=timeline)
@@ -150,8 +165,13 @@ class Recording:
             col = {n: batch.column(n).to_pylist() for n in names if n.startswith("ViewBlueprint:")}
             for i in range(batch.num_rows):
                 name = col.get("ViewBlueprint:display_name", [None] * batch.num_rows)[i]
-                out.append(ViewInfo(col["ViewBlueprint:class_identifier"][i][0],
-                                    col["ViewBlueprint:space_origin"][i][0], name[0] if name else None))
+                out.append(
+                    ViewInfo(
+                        col["ViewBlueprint:class_identifier"][i][0],
+                        col["ViewBlueprint:space_origin"][i][0],
+                        name[0] if name else None,
+                    )
+                )
         return out
 
     def properties(self) -> dict[str, Any]:
@@ -190,8 +210,9 @@ def has_footer(path: str | Path) -> bool:
 
 
 def _rerun_cli(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "rerun", *args], capture_output=True, text=True,
-                          timeout=timeout, check=False)
+    return subprocess.run(
+        [sys.executable, "-m", "rerun", *args], capture_output=True, text=True, timeout=timeout, check=False
+    )
 
 
 def verify(path: str | Path) -> tuple[bool, str]:

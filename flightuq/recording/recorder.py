@@ -114,9 +114,18 @@ class RecorderBase:
     then forwards its call there instead (see `_forward`).
     """
 
-    def __init__(self, path: str | Path | None, *, recording_id: str, application_id: str,
-                 blueprint: rrb.Blueprint | None, connect: str | None, spawn: bool, spawn_port: int,
-                 remote: dict[str, Any] | None = None) -> None:
+    def __init__(
+        self,
+        path: str | Path | None,
+        *,
+        recording_id: str,
+        application_id: str,
+        blueprint: rrb.Blueprint | None,
+        connect: str | None,
+        spawn: bool,
+        spawn_port: int,
+        remote: dict[str, Any] | None = None,
+    ) -> None:
         if path is None and connect is None and not spawn:
             raise ValueError("a recorder needs a file path, a viewer to connect to, or spawn=True")
         self.path = Path(path) if path is not None else None
@@ -148,14 +157,18 @@ class RecorderBase:
             except Exception as e:  # the viewer binary is missing
                 failed = str(e)
             if failed:
-                raise ConfigError(f"--rerun-spawn: the Rerun viewer did not start on port {spawn_port} "
-                                  f"({failed}; no display?); use --rerun-connect URL or open the .rrd later")
+                raise ConfigError(
+                    f"--rerun-spawn: the Rerun viewer did not start on port {spawn_port} "
+                    f"({failed}; no display?); use --rerun-connect URL or open the .rrd later"
+                )
             sinks.append(rr.GrpcSink(url))
         if connect is not None and check_connect_url(connect) != spawned_url:
             url = check_connect_url(connect)
             if (failed := _not_listening(url)) is not None:
-                raise ConfigError(f"--rerun-connect: no Rerun viewer at {url} ({failed}); start one with "
-                                  "`rerun` first, or use --rerun-spawn")
+                raise ConfigError(
+                    f"--rerun-connect: no Rerun viewer at {url} ({failed}); start one with "
+                    "`rerun` first, or use --rerun-spawn"
+                )
             sinks.append(rr.GrpcSink(url))
         self._stream.set_sinks(*sinks, default_blueprint=blueprint)
         _OPEN_RECORDERS.add(self)
@@ -177,8 +190,9 @@ class RecorderBase:
     def __enter__(self) -> Self:
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
         self.close(interrupted_by=exc)
 
     def flush(self) -> None:
@@ -204,9 +218,14 @@ class RecorderBase:
         try:
             self._flush_buffers()
             if interrupted_by is not None:
-                why = str(interrupted_by) if isinstance(interrupted_by, Interruption) else describe(interrupted_by)
-                self._stream.log(f"{paths.EVENTS}/run", rr.TextLog(f"run interrupted: {why}", level="WARN"),
-                                 static=True)
+                why = (
+                    str(interrupted_by)
+                    if isinstance(interrupted_by, Interruption)
+                    else describe(interrupted_by)
+                )
+                self._stream.log(
+                    f"{paths.EVENTS}/run", rr.TextLog(f"run interrupted: {why}", level="WARN"), static=True
+                )
             try:
                 self._stream.flush()
             except RuntimeError as e:  # the live viewer went away; the file sink is still complete
@@ -222,8 +241,12 @@ class RecorderBase:
 
     # -- shared content --------------------------------------------------------------------------------
 
-    def _times(self, step: np.ndarray | None = None, sim_time_s: np.ndarray | None = None,
-               train_step: np.ndarray | None = None) -> list[rr.TimeColumn]:
+    def _times(
+        self,
+        step: np.ndarray | None = None,
+        sim_time_s: np.ndarray | None = None,
+        train_step: np.ndarray | None = None,
+    ) -> list[rr.TimeColumn]:
         out = []
         if step is not None:
             out.append(rr.TimeColumn("step", sequence=np.asarray(step, dtype=np.int64)))
@@ -233,8 +256,9 @@ class RecorderBase:
             out.append(rr.TimeColumn("train_step", sequence=np.asarray(train_step, dtype=np.int64)))
         return out
 
-    def _set_time(self, *, step: int | None = None, sim_time_s: float | None = None,
-                  train_step: int | None = None) -> None:
+    def _set_time(
+        self, *, step: int | None = None, sim_time_s: float | None = None, train_step: int | None = None
+    ) -> None:
         self._stream.reset_time()
         if step is not None:
             self._stream.set_time("step", sequence=int(step))
@@ -249,42 +273,83 @@ class RecorderBase:
         start_lat, start_lon = frame.ref_lat_deg, frame.ref_lon_deg
         log = self._stream.log
         self._stream.send_property("local_frame", rr.AnyValues(ref_lat_deg=start_lat, ref_lon_deg=start_lon))
-        self._stream.send_property("scenario", rr.AnyValues(name=scenario.name,
-                                                            resolved=json.dumps(scenario.to_dict())))
+        self._stream.send_property(
+            "scenario", rr.AnyValues(name=scenario.name, resolved=json.dumps(scenario.to_dict()))
+        )
         # Rerun's 2D views draw +y downwards; flipping y here keeps the data in (east, north) with north up.
         log(paths.LOCAL_ENU, rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
 
         det_lat = np.array([d.lat_deg for d in scenario.detectors])
         det_lon = np.array([d.lon_deg for d in scenario.detectors])
         labels = [f"detector {i} (range {d.range_m / 1000:g} km)" for i, d in enumerate(scenario.detectors)]
-        log(f"{paths.MAP}/detectors", rr.GeoPoints(lat_lon=np.c_[det_lat, det_lon],
-                                                   radii=rr.Radius.ui_points(8.0),
-                                                   colors=colors.DETECTOR_COLOR), static=True)
-        log(f"{paths.LOCAL_ENU}/detectors", rr.Points2D(frame.to_local(det_lat, det_lon), labels=labels,
-                                                         radii=rr.Radius.ui_points(8.0),
-                                                         colors=colors.DETECTOR_COLOR), static=True)
+        log(
+            f"{paths.MAP}/detectors",
+            rr.GeoPoints(
+                lat_lon=np.c_[det_lat, det_lon], radii=rr.Radius.ui_points(8.0), colors=colors.DETECTOR_COLOR
+            ),
+            static=True,
+        )
+        log(
+            f"{paths.LOCAL_ENU}/detectors",
+            rr.Points2D(
+                frame.to_local(det_lat, det_lon),
+                labels=labels,
+                radii=rr.Radius.ui_points(8.0),
+                colors=colors.DETECTOR_COLOR,
+            ),
+            static=True,
+        )
         # Rings where p_d = exp(-(d / range)^2) is 37 % (d = range) and 1.8 % (d = 2 range).
         rings, ring_colors = [], []
         for d in scenario.detectors:
             for k, color in zip((1.0, 2.0), colors.RANGE_RING_COLORS, strict=True):
                 rings.append(geodesic_circle(d.lat_deg, d.lon_deg, k * d.range_m))
                 ring_colors.append(color)
-        log(f"{paths.MAP}/detectors/rings", rr.GeoLineStrings(lat_lon=rings, colors=ring_colors,
-                                                              radii=rr.Radius.ui_points(1.5)), static=True)
-        log(f"{paths.LOCAL_ENU}/detectors/rings",
-            rr.LineStrips2D([frame.to_local(r[:, 0], r[:, 1]) for r in rings], colors=ring_colors,
-                            radii=rr.Radius.ui_points(1.5)), static=True)
+        log(
+            f"{paths.MAP}/detectors/rings",
+            rr.GeoLineStrings(lat_lon=rings, colors=ring_colors, radii=rr.Radius.ui_points(1.5)),
+            static=True,
+        )
+        log(
+            f"{paths.LOCAL_ENU}/detectors/rings",
+            rr.LineStrips2D(
+                [frame.to_local(r[:, 0], r[:, 1]) for r in rings],
+                colors=ring_colors,
+                radii=rr.Radius.ui_points(1.5),
+            ),
+            static=True,
+        )
 
         goal = self._goal_line(scenario, det_lat, det_lon)
-        log(f"{paths.MAP}/goal", rr.GeoLineStrings(lat_lon=[goal], colors=colors.GOAL_COLOR,
-                                                   radii=rr.Radius.ui_points(3.0)), static=True)
-        log(f"{paths.LOCAL_ENU}/goal", rr.LineStrips2D([frame.to_local(goal[:, 0], goal[:, 1])],
-                                                        colors=colors.GOAL_COLOR, labels=["goal"],
-                                                        radii=rr.Radius.ui_points(3.0)), static=True)
-        log(f"{paths.MAP}/start", rr.GeoPoints(lat_lon=[[start_lat, start_lon]], colors=colors.START_COLOR,
-                                               radii=rr.Radius.ui_points(6.0)), static=True)
-        log(f"{paths.LOCAL_ENU}/start", rr.Points2D([[0.0, 0.0]], colors=colors.START_COLOR, labels=["start"],
-                                                     radii=rr.Radius.ui_points(6.0)), static=True)
+        log(
+            f"{paths.MAP}/goal",
+            rr.GeoLineStrings(lat_lon=[goal], colors=colors.GOAL_COLOR, radii=rr.Radius.ui_points(3.0)),
+            static=True,
+        )
+        log(
+            f"{paths.LOCAL_ENU}/goal",
+            rr.LineStrips2D(
+                [frame.to_local(goal[:, 0], goal[:, 1])],
+                colors=colors.GOAL_COLOR,
+                labels=["goal"],
+                radii=rr.Radius.ui_points(3.0),
+            ),
+            static=True,
+        )
+        log(
+            f"{paths.MAP}/start",
+            rr.GeoPoints(
+                lat_lon=[[start_lat, start_lon]], colors=colors.START_COLOR, radii=rr.Radius.ui_points(6.0)
+            ),
+            static=True,
+        )
+        log(
+            f"{paths.LOCAL_ENU}/start",
+            rr.Points2D(
+                [[0.0, 0.0]], colors=colors.START_COLOR, labels=["start"], radii=rr.Radius.ui_points(6.0)
+            ),
+            static=True,
+        )
         return frame
 
     @staticmethod
@@ -298,36 +363,59 @@ class RecorderBase:
         along = np.linspace(lons.min() - 1.0, lons.max() + 1.0, 50)
         return np.c_[np.full_like(along, scenario.goal.at_deg), along]
 
-    def _log_field(self, name: str, lat_grid: np.ndarray, lon_grid: np.ndarray, values: np.ndarray,
-                   value_range: tuple[float, float] | None, **time: Any) -> np.ndarray:
+    def _log_field(
+        self,
+        name: str,
+        lat_grid: np.ndarray,
+        lon_grid: np.ndarray,
+        values: np.ndarray,
+        value_range: tuple[float, float] | None,
+        **time: Any,
+    ) -> np.ndarray:
         lat = np.asarray(lat_grid, dtype=np.float64)
         lon = np.asarray(lon_grid, dtype=np.float64)
         vals = np.asarray(values, dtype=np.float64)
         if lat.ndim != 1 or lon.ndim != 1 or vals.shape != (len(lat), len(lon)):
-            raise ValueError(f"field '{name}': values must have shape (len(lat_grid), len(lon_grid)) = "
-                             f"({len(lat)}, {len(lon)}) for 1-D grids, got {vals.shape}")
+            raise ValueError(
+                f"field '{name}': values must have shape (len(lat_grid), len(lon_grid)) = "
+                f"({len(lat)}, {len(lon)}) for 1-D grids, got {vals.shape}"
+            )
         # An image's row 0 is drawn at the top: rows run north to south, columns west to east.
         rows = np.argsort(-lat, kind="stable")
         cols = np.argsort(lon, kind="stable")
         image = vals[rows][:, cols]
         finite = image[np.isfinite(image)]
-        lo, hi = value_range if value_range is not None else (
-            (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0))
+        lo, hi = (
+            value_range
+            if value_range is not None
+            else ((float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0))
+        )
         if not hi > lo:  # a constant field still needs a non-empty colour range
             hi = lo + 1.0
-        if self._forward("_log_field", name, lat, lon, vals, value_range, **time):  # checked here, drawn there
+        if self._forward(
+            "_log_field", name, lat, lon, vals, value_range, **time
+        ):  # checked here, drawn there
             return image
         self._set_time(**time)
-        self._stream.log(paths.field_image(name),
-                         rr.DepthImage(image.astype(np.float32), colormap=colors.FIELD_COLORMAP,
-                                       depth_range=(lo, hi)),
-                         rr.AnyValues(north_lat_deg=float(lat.max()), south_lat_deg=float(lat.min()),
-                                      west_lon_deg=float(lon.min()), east_lon_deg=float(lon.max())))
+        self._stream.log(
+            paths.field_image(name),
+            rr.DepthImage(image.astype(np.float32), colormap=colors.FIELD_COLORMAP, depth_range=(lo, hi)),
+            rr.AnyValues(
+                north_lat_deg=float(lat.max()),
+                south_lat_deg=float(lat.min()),
+                west_lon_deg=float(lon.min()),
+                east_lon_deg=float(lon.max()),
+            ),
+        )
         grid_lat, grid_lon = np.meshgrid(lat[rows], lon[cols], indexing="ij")
-        self._stream.log(paths.field_points(name),
-                         rr.GeoPoints(lat_lon=np.c_[grid_lat.ravel(), grid_lon.ravel()],
-                                      colors=colors.colormap(image.ravel(), (lo, hi)),
-                                      radii=rr.Radius.ui_points(4.0)))
+        self._stream.log(
+            paths.field_points(name),
+            rr.GeoPoints(
+                lat_lon=np.c_[grid_lat.ravel(), grid_lon.ravel()],
+                colors=colors.colormap(image.ravel(), (lo, hi)),
+                radii=rr.Radius.ui_points(4.0),
+            ),
+        )
         return image
 
 

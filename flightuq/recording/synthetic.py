@@ -14,8 +14,9 @@ from flightuq.scenario import Scenario
 _GEOD = pyproj.Geod(ellps="WGS84")
 
 
-def synthetic_episode(scenario: Scenario, n_steps: int, *, seed: int = 0, threshold: float = 0.6,
-                      step_m: float | None = None) -> EpisodeTrace:
+def synthetic_episode(
+    scenario: Scenario, n_steps: int, *, seed: int = 0, threshold: float = 0.6, step_m: float | None = None
+) -> EpisodeTrace:
     """`n_steps` decisions flying roughly toward the goal, with random heading wobble and a smooth u_e."""
     rng = np.random.default_rng(seed)
     dt = scenario.timing.decision_interval_s
@@ -26,31 +27,52 @@ def synthetic_episode(scenario: Scenario, n_steps: int, *, seed: int = 0, thresh
     lat[0], lon[0] = float(np.mean(scenario.start.lat_deg)), float(np.mean(scenario.start.lon_deg))
     heading[0] = scenario.goal.heading_deg + rng.uniform(-30.0, 30.0)
     for i in range(1, n_steps):
-        heading[i] = (heading[i - 1] + rng.uniform(-1.0, 1.0) * 0.25 * scenario.action.max_heading_change_deg
-                      + 180.0) % 360.0 - 180.0
+        heading[i] = (
+            heading[i - 1] + rng.uniform(-1.0, 1.0) * 0.25 * scenario.action.max_heading_change_deg + 180.0
+        ) % 360.0 - 180.0
         lon[i], lat[i], _ = _GEOD.fwd(lon[i - 1], lat[i - 1], heading[i - 1], step_m)
     p_d = np.zeros(n_steps)
     for d in scenario.detectors:
         dist = geodesic_distance_m(lat, lon, np.full(n_steps, d.lat_deg), np.full(n_steps, d.lon_deg))
         p_d = np.maximum(p_d, np.exp(-((dist / d.range_m) ** 2)))
     phase = rng.uniform(0, 2 * np.pi)
-    u_e_norm = np.clip(0.5 + 0.45 * np.sin(np.arange(n_steps) / 15.0 + phase)
-                       + rng.normal(0, 0.03, n_steps), 0.0, 1.0)
+    u_e_norm = np.clip(
+        0.5 + 0.45 * np.sin(np.arange(n_steps) / 15.0 + phase) + rng.normal(0, 0.03, n_steps), 0.0, 1.0
+    )
     u_a_norm = np.clip(0.3 + 0.6 * p_d + rng.normal(0, 0.03, n_steps), 0.0, 1.0)
     mode = np.where(u_e_norm > threshold, "heuristic", "policy")
-    reward = np.exp(-(((heading - scenario.goal.heading_deg + 180.0) % 360.0 - 180.0)
-                      / scenario.reward.heading_scale_deg) ** 2)
+    reward = np.exp(
+        -(
+            (
+                ((heading - scenario.goal.heading_deg + 180.0) % 360.0 - 180.0)
+                / scenario.reward.heading_scale_deg
+            )
+            ** 2
+        )
+    )
     return EpisodeTrace(
-        step=np.arange(n_steps), sim_time_s=np.arange(n_steps) * dt, lat_deg=lat, lon_deg=lon,
-        heading_deg=heading, altitude_m=scenario.aircraft.altitude_m + rng.normal(0, 2.0, n_steps),
-        airspeed_mps=scenario.aircraft.airspeed_mps + rng.normal(0, 0.3, n_steps), p_d=p_d, reward=reward,
-        mode=mode, u_e=u_e_norm * 0.8, u_a=u_a_norm * 2.5, u_e_norm=u_e_norm, u_a_norm=u_a_norm,
-        threshold=np.full(n_steps, threshold), outcome="truncated",
+        step=np.arange(n_steps),
+        sim_time_s=np.arange(n_steps) * dt,
+        lat_deg=lat,
+        lon_deg=lon,
+        heading_deg=heading,
+        altitude_m=scenario.aircraft.altitude_m + rng.normal(0, 2.0, n_steps),
+        airspeed_mps=scenario.aircraft.airspeed_mps + rng.normal(0, 0.3, n_steps),
+        p_d=p_d,
+        reward=reward,
+        mode=mode,
+        u_e=u_e_norm * 0.8,
+        u_a=u_a_norm * 2.5,
+        u_e_norm=u_e_norm,
+        u_a_norm=u_a_norm,
+        threshold=np.full(n_steps, threshold),
+        outcome="truncated",
     )
 
 
-def synthetic_field(scenario: Scenario, shape: tuple[int, int] = (24, 40), *,
-                    seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def synthetic_field(
+    scenario: Scenario, shape: tuple[int, int] = (24, 40), *, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(lat_grid, lon_grid, values): a bump around the first detector plus a north-south gradient, so
     a flipped image is visibly wrong."""
     rng = np.random.default_rng(seed)

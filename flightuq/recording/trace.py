@@ -11,8 +11,18 @@ from typing import Any
 import numpy as np
 
 # Per-decision arrays every trace has, then the ones only uncertainty-aware runs have.
-REQUIRED_SERIES = ("step", "sim_time_s", "lat_deg", "lon_deg", "heading_deg", "altitude_m",
-                   "airspeed_mps", "p_d", "reward", "mode")
+REQUIRED_SERIES = (
+    "step",
+    "sim_time_s",
+    "lat_deg",
+    "lon_deg",
+    "heading_deg",
+    "altitude_m",
+    "airspeed_mps",
+    "p_d",
+    "reward",
+    "mode",
+)
 OPTIONAL_SERIES = ("u_e", "u_a", "u_e_norm", "u_a_norm", "threshold")
 
 
@@ -89,15 +99,30 @@ class EpisodeTrace:
         changed = np.flatnonzero(self.mode[1:] != self.mode[:-1]) + 1
         events = []
         for i in changed:
-            values = {name: float(getattr(self, name)[i]) for name in OPTIONAL_SERIES
-                      if getattr(self, name) is not None}
-            events.append(SwitchEvent(int(self.step[i]), float(self.sim_time_s[i]),
-                                      str(self.mode[i - 1]), str(self.mode[i]), values))
+            values = {
+                name: float(getattr(self, name)[i])
+                for name in OPTIONAL_SERIES
+                if getattr(self, name) is not None
+            }
+            events.append(
+                SwitchEvent(
+                    int(self.step[i]),
+                    float(self.sim_time_s[i]),
+                    str(self.mode[i - 1]),
+                    str(self.mode[i]),
+                    values,
+                )
+            )
         return events
 
     @classmethod
-    def from_rows(cls, rows: list[dict[str, Any]], *, outcome: str | None = None,
-                  switches: list[SwitchEvent] | None = None) -> EpisodeTrace:
+    def from_rows(
+        cls,
+        rows: list[dict[str, Any]],
+        *,
+        outcome: str | None = None,
+        switches: list[SwitchEvent] | None = None,
+    ) -> EpisodeTrace:
         """Build a trace from per-step dicts (the keys of `REQUIRED_SERIES`, optional ones where present)."""
         if not rows:
             raise ValueError("EpisodeTrace.from_rows: no rows")

@@ -25,11 +25,28 @@ class TrainingRecorder(RecorderBase):
     time while streaming to a viewer (so it follows along), and on close.
     """
 
-    def __init__(self, path: str | Path | None, *, recording_id: str, scenario: Scenario | None = None,
-                 application_id: str = "flightuq", connect: str | None = None, spawn: bool = False,
-                 spawn_port: int = 9876, flush_every: int = 100, flush_interval_s: float = 2.0) -> None:
-        super().__init__(path, recording_id=recording_id, application_id=application_id,
-                         blueprint=training_blueprint(), connect=connect, spawn=spawn, spawn_port=spawn_port)
+    def __init__(
+        self,
+        path: str | Path | None,
+        *,
+        recording_id: str,
+        scenario: Scenario | None = None,
+        application_id: str = "flightuq",
+        connect: str | None = None,
+        spawn: bool = False,
+        spawn_port: int = 9876,
+        flush_every: int = 100,
+        flush_interval_s: float = 2.0,
+    ) -> None:
+        super().__init__(
+            path,
+            recording_id=recording_id,
+            application_id=application_id,
+            blueprint=training_blueprint(),
+            connect=connect,
+            spawn=spawn,
+            spawn_port=spawn_port,
+        )
         self.frame = self._log_scene(scenario) if scenario is not None else None
         self._flush_every = max(1, int(flush_every))
         self._pending: dict[str, tuple[list[int], list[float]]] = {}
@@ -37,8 +54,9 @@ class TrainingRecorder(RecorderBase):
         self._flush_interval_s = flush_interval_s
         self._last_flush = time.monotonic()
 
-    def log_metrics(self, train_step: int, metrics: Mapping[str, float | None] | None = None,
-                    **more: float | None) -> None:
+    def log_metrics(
+        self, train_step: int, metrics: Mapping[str, float | None] | None = None, **more: float | None
+    ) -> None:
         """Metric values at one training step; None values are left out (a metric not measured then)."""
         for name, value in {**(metrics or {}), **more}.items():
             if value is None:
@@ -48,11 +66,20 @@ class TrainingRecorder(RecorderBase):
             values.append(float(value))
         self._calls += 1
         if self._calls % self._flush_every == 0 or (
-                self.streaming and time.monotonic() - self._last_flush >= self._flush_interval_s):
+            self.streaming and time.monotonic() - self._last_flush >= self._flush_interval_s
+        ):
             self._flush_buffers()
 
-    def log_field(self, name: str, lat_grid: np.ndarray, lon_grid: np.ndarray, values: np.ndarray, *,
-                  train_step: int, value_range: tuple[float, float] | None = None) -> np.ndarray:
+    def log_field(
+        self,
+        name: str,
+        lat_grid: np.ndarray,
+        lon_grid: np.ndarray,
+        values: np.ndarray,
+        *,
+        train_step: int,
+        value_range: tuple[float, float] | None = None,
+    ) -> np.ndarray:
         """A field snapshot at `train_step`; see `FlightRecorder.log_field`."""
         return self._log_field(name, lat_grid, lon_grid, values, value_range, train_step=train_step)
 
@@ -64,5 +91,8 @@ class TrainingRecorder(RecorderBase):
         self._last_flush = time.monotonic()
         pending, self._pending = self._pending, {}
         for name, (steps, values) in pending.items():
-            self._stream.send_columns(paths.train_metric(name), self._times(train_step=np.array(steps)),
-                                      fast.scalars(np.array(values)))
+            self._stream.send_columns(
+                paths.train_metric(name),
+                self._times(train_step=np.array(steps)),
+                fast.scalars(np.array(values)),
+            )
