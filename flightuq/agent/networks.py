@@ -3,8 +3,8 @@
 The ensemble keeps each layer's weights of all N members in one stacked tensor (N, in, out) and evaluates
 all members with one `torch.baddbmm` per layer. Measured with `python tools/bench_agent.py --loop` on the
 2-core Xeon this project targets (1 torch thread, N = 5, 256x256, critic forward + backward on 512 rows):
-the batched form ran 1.4-1.7x faster than a Python loop over N `nn.Sequential` critics (one matmul kernel
-and one autograd node per layer instead of N), so the loop is not used.
+the batched form ran 1.2-1.7x faster (over several runs) than a Python loop over N `nn.Sequential`
+critics (one matmul kernel and one autograd node per layer instead of N), so the loop is not used.
 """
 
 from __future__ import annotations
