@@ -54,7 +54,7 @@ class ReplayBuffer:
         self.size = min(self.size + k, self.capacity)
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
-        """A uniform batch (with replacement, indices drawn in one call): obs, act, rew, next_obs, terminated."""
+        """A uniform batch (with replacement, indices in one call): obs, act, rew, next_obs, terminated."""
         idx = rng.integers(0, self.size, size=batch_size)
         return tuple(getattr(self, f)[idx] for f in _FIELDS)
 

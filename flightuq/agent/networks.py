@@ -164,7 +164,7 @@ class SquashedGaussianActor(nn.Module):
         mean, log_std = self.distribution(obs)
         u = mean + log_std.exp() * noise
         action = torch.tanh(u)
-        # log N(u; m, std) - sum log(1 - tanh(u)^2); the second term in the stable form 2(log 2 - u - softplus(-2u)).
+        # log N(u; m, std) - sum log(1 - tanh(u)^2), the latter as 2(log 2 - u - softplus(-2u)) (stable).
         log_prob = (-0.5 * noise.square() - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
         log_prob = log_prob - (2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))).sum(-1)
         return action, log_prob

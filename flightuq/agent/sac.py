@@ -7,7 +7,7 @@ One gradient step, in the order of the code below (B = batch, N = critics, alpha
  3. u_e = Var_i mu_i(s, a), u_a = mean_i sigma_i(s, a)^2 from that same pass (detached).
  4. Shaped reward r~ = r + lambda_e(t) u_e - lambda_a u_a.
  5. Target members on (s', a') -> (mu', sigma') by the target rule (losses.next_state_return);
-    y_mean = r~ + gamma (1 - terminated)(mu' - alpha log pi(a'|s')), y_sample the same with z' ~ N(mu', sigma'^2).
+    y_mean = r~ + gamma (1 - terminated)(mu' - alpha log pi(a'|s')); y_sample: z' ~ N(mu', sigma'^2) for mu'.
  6. Critic loss: DSAC-T (losses.dsac_critic_loss) or Gaussian NLL, on the (s, a) half.
     Actor loss:  mean_B [ alpha log pi(a~|s) - mean_i CVaR_cvar_alpha(Z_i(s, a~)) ] on the (s, a~) half; the
                  critic weights only receive gradient from the first half (networks._EnsembleLinear),

@@ -366,7 +366,8 @@ def _progress(cfg: TrainConfig, initial: int):
 def _postfix(rec: dict[str, Any]) -> str:
     succ = "-" if rec["success_rate"] is None else f"{100 * rec['success_rate']:.0f}%"
     ue = "-" if rec["u_e"] is None else f"{rec['u_e']:.3g}"
-    return f"{rec['env_steps_per_s']:.0f} env/s {rec['grad_steps_per_s']:.0f} upd/s ep={rec['episodes']} succ={succ} u_e={ue}"
+    rates = f"{rec['env_steps_per_s']:.0f} env/s {rec['grad_steps_per_s']:.0f} upd/s"
+    return f"{rates} ep={rec['episodes']} succ={succ} u_e={ue}"
 
 
 def train(config: TrainConfig, out: str | Path, *, resume: bool = False) -> dict[str, Any]:
