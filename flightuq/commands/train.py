@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
+from flightuq.commands.fly import add_recording_options, connect_url
 from flightuq.errors import ConfigError
 
 
@@ -91,6 +95,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="continue RUN from its last checkpoint (its saved config; --steps may extend it)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_recording_options(p, default=False)
+    p.add_argument(
+        "--field-every",
+        type=int,
+        default=25_000,
+        help="env steps between u_e/u_a field snapshots in the recording (0: none; default 25000)",
+    )
     p.set_defaults(func=run)
 
 
@@ -154,7 +165,8 @@ def run(args: argparse.Namespace) -> int:
     if args.resume is not None:
         print(f"resuming {out} from {trainer.resumed_from.name} (step {trainer.step})", file=sys.stderr)
     try:
-        last = trainer.run()
+        with _training_stream(args, trainer, out) as on_log:
+            last = trainer.run(on_log=on_log)
     except TrainingDiverged as e:
         print(f"flightuq train: {e}", file=sys.stderr)
         return 3
@@ -164,3 +176,32 @@ def run(args: argparse.Namespace) -> int:
         f"success rate (last 100) {'-' if succ is None else f'{100 * succ:.0f} %'}; model in {out}"
     )
     return 0
+
+
+@contextlib.contextmanager
+def _training_stream(args: argparse.Namespace, trainer: Any, out: Path) -> Iterator[Any]:
+    """With --record / --rerun-connect / --rerun-spawn: the trainer's metrics and fields go to Rerun."""
+    if not (args.record or args.rerun_connect is not None or args.rerun_spawn):
+        yield None
+        return
+    from flightuq.recording import TrainingRecorder
+    from flightuq.train_recording import TrainingStream
+
+    agent = trainer.agent
+    recorder = TrainingRecorder(
+        out / "training.rrd" if args.record else None,
+        recording_id=f"train-{out.name}-step{trainer.step}",
+        scenario=trainer.scenario,
+        connect=connect_url(args),
+        spawn=args.rerun_spawn,
+    )
+    try:
+        yield TrainingStream(
+            recorder,
+            trainer.scenario,
+            lambda obs: agent.act(obs, deterministic=True),
+            agent.uncertainty,
+            args.field_every,
+        )
+    finally:
+        recorder.close()
