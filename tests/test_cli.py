@@ -59,3 +59,30 @@ def test_demo_trains_evaluates_and_records_uncertainty(tmp_path):
         entities = Recording(out / name).entities()
         assert "/series/u_e/ep0000" in entities and "/series/u_a/ep0000" in entities
         assert "/fields/u_e" in entities and "/fields/u_a" in entities
+
+
+def test_evaluate_records_its_first_episodes_by_default(tmp_path):
+    run = tmp_path / "run"
+    train = [
+        "train",
+        "--steps",
+        "1500",
+        "--ensemble",
+        "2",
+        "--hidden",
+        "16",
+        "--learning-starts",
+        "500",
+        "--no-progress",
+        "--out",
+        str(run),
+    ]
+    assert main(train) == 0
+    assert main(["evaluate", str(run), "--episodes", "3", "--record-episodes", "2", "--seed", "7"]) == 0
+    recording = run / "evaluate" / "kinematic-seed7" / "episodes.rrd"
+    from flightuq.recording.readback import Recording
+
+    entities = Recording(recording).entities()
+    assert "/series/u_e/ep0001" in entities and "/series/u_e/ep0002" not in entities
+    res = _cli("evaluate", str(run), "--record-episodes", "0")
+    assert res.returncode == 2 and "--record-episodes: must be >= 1, or --no-record (got 0)" in res.stderr

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
+
+from flightuq.commands.fly import add_recording_options
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -20,6 +23,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--scenario", default=None, help="scenario to fly (default: the run's own)")
     p.add_argument("--seed", type=int, default=12345, help="seed of the start conditions")
     p.add_argument("--output", type=Path, default=None, help="also write the JSON to this file")
+    add_recording_options(p, default=True)
+    p.add_argument(
+        "--record-episodes",
+        type=int,
+        default=5,
+        help="episodes to record (the first ones, same starts as the evaluation; default 5), into "
+        "RUN/evaluate/<backend>-seed<seed>/episodes.rrd",
+    )
     p.set_defaults(func=run)
 
 
@@ -31,6 +42,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.episodes < 1:
         raise ConfigError(f"--episodes: must be >= 1 (got {args.episodes})")
+    if args.record and args.record_episodes < 1:
+        raise ConfigError(f"--record-episodes: must be >= 1, or --no-record (got {args.record_episodes})")
     if args.backend not in ("kinematic", "jsbsim"):
         raise ConfigError(f"--backend: must be one of kinematic, jsbsim (got {args.backend!r})")
     if not args.run.is_dir():
@@ -60,8 +73,29 @@ def run(args: argparse.Namespace) -> int:
         "backend": args.backend,
         **result,
     }
+    if args.record or args.rerun_connect is not None or args.rerun_spawn:
+        if args.record_episodes < 1:
+            raise ConfigError(
+                f"--record-episodes {args.record_episodes}: must be at least 1 (or --no-record)"
+            )
+        result["recording"] = str(_record_episodes(args, scenario))
     text = json.dumps(result, indent=2)
     print(text)
     if args.output is not None:
         atomic_write_text(args.output, text + "\n")
     return 0
+
+
+def _record_episodes(args: argparse.Namespace, scenario: str) -> Path:
+    """Fly the evaluation's first starts again one by one (sub-env i of the vector env is seeded seed + i,
+    as a single env seeded so), recorded with the agent's per-decision uncertainty and its fields."""
+    from flightuq.commands.fly import fly_and_record, run_folder
+    from flightuq.scenario import load_scenario
+
+    folder = run_folder(args.run / "evaluate" / f"{args.backend}-seed{args.seed}", "evaluate")
+    flights = argparse.Namespace(
+        **{**vars(args), "controller": str(args.run), "episodes": args.record_episodes}
+    )
+    fly_and_record(load_scenario(scenario), flights, folder, label="evaluate")
+    print(f"recorded {args.record_episodes} episodes: rerun {folder / 'episodes.rrd'}", file=sys.stderr)
+    return folder / "episodes.rrd"
