@@ -25,8 +25,12 @@ lint: $(BIN)/flightuq
 	$(BIN)/ruff check flightuq tests tools
 	$(BIN)/ruff format --check flightuq tests tools
 
+# Speed figures as ratios measured in one run each (see README, Benchmarks).
 bench: $(BIN)/flightuq
 	$(BIN)/python tools/bench_env.py
+	$(BIN)/python tools/bench_jsbsim.py
+	$(BIN)/python tools/bench_recorder.py
+	$(BIN)/python tools/bench_agent.py
 
 clean:
 	rm -rf $(VENV) build dist *.egg-info
