@@ -215,3 +215,13 @@ def test_two_detectors_and_a_start_box():
         outcomes += list(info["outcome"][(te | tr) & ~done])
         done |= te | tr
     assert outcomes.count("success") >= 34
+
+
+def test_reset_options_set_the_start_and_unknown_ones_are_refused():
+    env = gym.make(KIN)
+    _, info = env.reset(seed=0, options={"lat_deg": 0.25, "lon_deg": 2.0, "heading_deg": 45.0})
+    assert (info["lat_deg"], info["lon_deg"], info["heading_deg"]) == (0.25, 2.0, 45.0)
+    with pytest.raises(
+        flightuq.errors.ConfigError, match=r"reset options \['speed'\]: unknown; allowed: lat_deg"
+    ):
+        env.reset(options={"speed": 3})

@@ -41,6 +41,7 @@ import numpy as np
 from flightuq.dynamics.kinematic import KinematicDynamics
 from flightuq.dynamics.state import AircraftState, Dynamics
 from flightuq.envs.uniforms import UniformStream
+from flightuq.errors import ConfigError
 from flightuq.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
 from flightuq.task.observation import observation_space
 from flightuq.task.task import OUTCOMES, RUNNING, Task, TaskStep
@@ -62,6 +63,8 @@ def start_values(scenario: Scenario, uniforms: np.ndarray) -> np.ndarray:
 
 
 class HeadingEnv(gym.Env[np.ndarray, np.ndarray]):
+    """The heading task over any `Dynamics` backend; the module docstring above is its specification."""
+
     metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012 (gymnasium convention)
 
     def __init__(
@@ -95,6 +98,8 @@ class HeadingEnv(gym.Env[np.ndarray, np.ndarray]):
             self._stream = UniformStream(self.np_random)
         draws = self._stream.take(RESET_DRAWS)
         start = start_values(self.scenario, np.array([draws[:3]]))[0].tolist()
+        if options and (unknown := set(options) - set(START_KEYS)):
+            raise ConfigError(f"reset options {sorted(unknown)}: unknown; allowed: {', '.join(START_KEYS)}")
         for i, key in enumerate(START_KEYS):
             if options and key in options:
                 start[i] = float(options[key])
