@@ -6,13 +6,12 @@ Actions are stored in the agent's normalised space [-1, 1]^act_dim. `save` write
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from flightuq.errors import ConfigError
+from flightuq.fileio import atomic_open
 
 _FIELDS = ("observations", "actions", "rewards", "next_observations", "terminated")
 
@@ -67,17 +66,8 @@ class ReplayBuffer:
         path = Path(path)
         arrays = {f: self.stored(f) for f in _FIELDS}
         meta = np.array([self.capacity, self.obs_dim, self.act_dim, self.position, self.size], dtype=np.int64)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            os.fchmod(fd, 0o644)  # mkstemp's 0600 would hide run files from other users
-            with os.fdopen(fd, "wb") as f:
-                np.savez(f, meta=meta, **arrays)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with atomic_open(path) as f:
+            np.savez(f, meta=meta, **arrays)
 
     @classmethod
     def load(cls, path: str | Path, capacity: int | None = None) -> ReplayBuffer:

@@ -8,8 +8,6 @@ the previous file or the new one. Loading never executes code (safetensors holds
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -19,27 +17,9 @@ from safetensors.torch import load as load_bytes
 from safetensors.torch import save as save_bytes
 
 from flightuq.errors import ConfigError
+from flightuq.fileio import atomic_write
 
 _META_KEY = "flightuq"
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write `data` to `path` via a temp file in the same folder and os.replace."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        os.fchmod(fd, 0o644)  # mkstemp's 0600 would hide run files from other users
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    atomic_write_bytes(path, text.encode())
 
 
 def save_checkpoint(path: str | Path, tensors: dict[str, torch.Tensor], metadata: dict[str, Any]) -> None:
@@ -47,7 +27,7 @@ def save_checkpoint(path: str | Path, tensors: dict[str, torch.Tensor], metadata
     data = save_bytes(
         {k: v.contiguous() for k, v in tensors.items()}, metadata={_META_KEY: json.dumps(metadata)}
     )
-    atomic_write_bytes(Path(path), data)
+    atomic_write(path, data)
 
 
 def load_checkpoint(path: str | Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:

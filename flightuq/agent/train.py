@@ -27,12 +27,13 @@ import numpy as np
 import torch
 
 from flightuq.agent.buffer import ReplayBuffer
-from flightuq.agent.checkpoint import atomic_write_text, load_checkpoint, save_checkpoint
+from flightuq.agent.checkpoint import load_checkpoint, save_checkpoint
 from flightuq.agent.config import TrainConfig
 from flightuq.agent.envs import check_spaces, make_vector_env, to_env_action
 from flightuq.agent.sac import UPDATE_STATS, Batch, Diverged, EnsembleSAC
 from flightuq.agent.schedules import scheduled_value
 from flightuq.errors import ConfigError, FlightUQError
+from flightuq.fileio import atomic_write
 
 CHECKPOINT_DIR = "checkpoints"
 MODEL_FILE = "model.safetensors"
@@ -120,9 +121,9 @@ class Trainer:
                 f"--out {self.out}: a run already exists there (use --resume {self.out} or a new --out)"
             )
         (self.out / CHECKPOINT_DIR).mkdir(parents=True, exist_ok=True)
-        atomic_write_text(self.out / "config.json", json.dumps(self.config.to_dict(), indent=2))
+        atomic_write(self.out / "config.json", json.dumps(self.config.to_dict(), indent=2))
         if self.scenario is not None:
-            atomic_write_text(self.out / "scenario.json", json.dumps(self.scenario.to_dict(), indent=2))
+            atomic_write(self.out / "scenario.json", json.dumps(self.scenario.to_dict(), indent=2))
         for name in ("metrics.jsonl", "evals.jsonl"):
             (self.out / name).write_text("")
 
@@ -143,9 +144,9 @@ class Trainer:
             path = self.out / name
             lines = path.read_text().splitlines() if path.exists() else []
             kept = [ln for ln in lines if ln.strip() and json.loads(ln)["step"] <= step]
-            atomic_write_text(path, "".join(ln + "\n" for ln in kept))
+            atomic_write(path, "".join(ln + "\n" for ln in kept))
         # The resumed run's config (total_steps may have been extended) is the run's config from now on.
-        atomic_write_text(self.out / "config.json", json.dumps(self.config.to_dict(), indent=2))
+        atomic_write(self.out / "config.json", json.dumps(self.config.to_dict(), indent=2))
         self.resumed_from = ckpt
 
     def _metadata(self) -> dict[str, Any]:
@@ -189,7 +190,7 @@ class Trainer:
         found = checkpoint_paths(self.out)
         last = str(found[0][1]) if found else "none (no checkpoint was written yet)"
         record = {"step": self.step, "update": self.agent.updates, "what": what, "last_good_checkpoint": last}
-        atomic_write_text(self.out / "diverged.json", json.dumps(record, indent=2))
+        atomic_write(self.out / "diverged.json", json.dumps(record, indent=2))
         raise TrainingDiverged(
             f"training diverged at step {self.step} (gradient step {self.agent.updates}): {what}; "
             f"last good checkpoint: {last}"

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from flightuq.commands.fly import add_recording_options
+from flightuq.fileio import atomic_write
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -35,7 +36,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from flightuq.agent.checkpoint import atomic_write_text
     from flightuq.agent.evaluate import evaluate_policy
     from flightuq.agent.trained import load_agent
     from flightuq.errors import ConfigError
@@ -82,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
     text = json.dumps(result, indent=2)
     print(text)
     if args.output is not None:
-        atomic_write_text(args.output, text + "\n")
+        atomic_write(args.output, text + "\n")
     return 0
 
 
