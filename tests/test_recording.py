@@ -24,26 +24,11 @@ from flightuq.recording import (
 from flightuq.recording.geometry import LocalFrame
 from flightuq.recording.readback import Recording, has_footer, same_content, verify
 from flightuq.recording.synthetic import synthetic_episode, synthetic_field
+from flightuq.recording.trace import ALL_SERIES
 from flightuq.scenario import load_scenario
 
 GEOD = pyproj.Geod(ellps="WGS84")
-STEP_COLUMNS = (
-    "step",
-    "sim_time_s",
-    "lat_deg",
-    "lon_deg",
-    "heading_deg",
-    "altitude_m",
-    "airspeed_mps",
-    "p_d",
-    "reward",
-    "mode",
-    "u_e",
-    "u_a",
-    "u_e_norm",
-    "u_a_norm",
-    "threshold",
-)
+STEP_COLUMNS = ALL_SERIES  # every per-decision array a trace can carry
 
 
 @pytest.fixture(scope="module")

@@ -17,7 +17,7 @@ from flightuq.recording import columns as fast
 from flightuq.recording.blueprint import flight_blueprint
 from flightuq.recording.geometry import LocalFrame, geodesic_distance_m
 from flightuq.recording.recorder import RecorderBase, _values, default_offload, offload_possible, scene_frame
-from flightuq.recording.trace import OPTIONAL_SERIES, REQUIRED_SERIES, EpisodeTrace, SwitchEvent
+from flightuq.recording.trace import ALL_SERIES, EpisodeTrace, SwitchEvent
 from flightuq.scenario import Scenario
 
 
@@ -37,7 +37,7 @@ class EpisodeBuffer:
         self._color = color
         self._flush_every = flush_every
         self._auto_switch_events = auto_switch_events
-        self._columns: dict[str, list[Any]] = {name: [] for name in (*REQUIRED_SERIES, *OPTIONAL_SERIES)}
+        self._columns: dict[str, list[Any]] = {name: [] for name in ALL_SERIES}
         self._sent = 0
         self._last_mode: str | None = None
         self._last_time: tuple[int, float] | None = None

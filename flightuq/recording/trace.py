@@ -24,6 +24,7 @@ REQUIRED_SERIES = (
     "mode",
 )
 OPTIONAL_SERIES = ("u_e", "u_a", "u_e_norm", "u_a_norm", "threshold")
+ALL_SERIES = (*REQUIRED_SERIES, *OPTIONAL_SERIES)
 
 
 @dataclass(frozen=True)
@@ -70,7 +71,7 @@ class EpisodeTrace:
     switches: list[SwitchEvent] | None = None
 
     def __post_init__(self) -> None:
-        for name in (*REQUIRED_SERIES, *OPTIONAL_SERIES):
+        for name in ALL_SERIES:
             value = getattr(self, name)
             if value is None:
                 continue
@@ -84,7 +85,7 @@ class EpisodeTrace:
                 raise ValueError(f"EpisodeTrace.{name}: expected a 1-D array, got shape {arr.shape}")
             object.__setattr__(self, name, arr)
         n = len(self.step)
-        for name in (*REQUIRED_SERIES, *OPTIONAL_SERIES):
+        for name in ALL_SERIES:
             value = getattr(self, name)
             if value is not None and len(value) != n:
                 raise ValueError(f"EpisodeTrace.{name}: length {len(value)}, expected {n} (len(step))")
