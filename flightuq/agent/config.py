@@ -22,7 +22,12 @@ class AgentConfig:
     ensemble_size: int = 5  # N Gaussian critics
     hidden_sizes: tuple[int, ...] = (256, 256)  # actor and each critic
     gamma: float = 0.99
-    tau: float = 0.005  # Polyak rate of the target critics
+    # Polyak rate of the target critics. The targets' time constant in environment steps is
+    # 1 / (tau * updates_per_step): SB3/CleanRL's 0.005 at one update per step gives 200; at our 0.25
+    # updates per step 0.005 gave 800, and Q still rose at 100 k steps (one value-scale time constant
+    # 1 / (tau (1 - gamma)) = 20 k updates) while 2 of 6 runs dipped below 90 % success; 0.02 restores
+    # the 200 and those runs held >= 97 % (tools/learning_curve.py, README).
+    tau: float = 0.02
     batch_size: int = 256
     actor_lr: float = 3e-4
     critic_lr: float = 3e-4

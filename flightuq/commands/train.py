@@ -38,7 +38,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--batch-size", type=int, default=256)
     p.add_argument("--gamma", type=float, default=0.99)
-    p.add_argument("--tau", type=float, default=0.005)
+    p.add_argument("--tau", type=float, default=0.02, help="Polyak rate of the target critics (default 0.02)")
     p.add_argument("--lr", type=float, default=3e-4, help="learning rate of actor, critics and entropy")
     p.add_argument("--entropy-coef", type=float, default=1.0, help="initial SAC entropy coefficient")
     p.add_argument(
