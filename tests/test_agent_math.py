@@ -129,7 +129,8 @@ def test_critic_loss_falls_and_sigma_learns_the_target_spread(kind):
 
 
 def test_weight_gradient_from_first_rows_only():
-    """The fused forward gives critic weights the gradient of the first rows alone, inputs all rows'."""
+    """The fused forward gives critic weights the gradient of the first rows alone, and the actions of the
+    other rows their ordinary gradient (the first rows' actions none)."""
     critic = make_critic()
     gen = torch.Generator().manual_seed(2)
     obs = torch.randn(16, OBS, generator=gen)
@@ -149,7 +150,8 @@ def test_weight_gradient_from_first_rows_only():
     a2 = act.detach().clone().requires_grad_(True)
     mu, sigma = critic(obs, a2)
     (mu.square().sum() + sigma.sum()).backward()
-    torch.testing.assert_close(fused_a, a2.grad)
+    torch.testing.assert_close(fused_a[8:], a2.grad[8:])
+    assert bool((fused_a[:8] == 0).all()) and bool((a2.grad[:8] != 0).any())
 
 
 def test_epistemic_uncertainty_grows_away_from_the_training_data():

@@ -345,6 +345,7 @@ def test_evaluate_on_the_jsbsim_backend(trained_run, tmp_path, capsys):
 
 def test_sb3_sac_runs_on_the_kinematic_env_unchanged():
     from stable_baselines3 import SAC
+    from stable_baselines3.common.logger import Logger
 
     import flightuq  # noqa: F401
 
@@ -358,6 +359,7 @@ def test_sb3_sac_runs_on_the_kinematic_env_unchanged():
         seed=0,
         device="cpu",
     )
+    model.set_logger(Logger(None, []))  # SB3's default logger makes a folder in /tmp per learn()
     model.learn(total_timesteps=300)
     assert model.num_timesteps == 300
     action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)

@@ -59,6 +59,7 @@ def flightuq_step(args, buf):
 def sb3_step(args):
     import gymnasium as gym
     from stable_baselines3 import SAC
+    from stable_baselines3.common.logger import Logger
 
     import flightuq  # noqa: F401
 
@@ -72,6 +73,7 @@ def sb3_step(args):
         seed=0,
         policy_kwargs={"net_arch": [args.hidden, args.hidden]},
     )
+    model.set_logger(Logger(None, []))  # SB3's default logger makes a folder in /tmp per learn()
     model.learn(total_timesteps=2000)  # fills the buffer; no gradient step before learning_starts
     return lambda: model.train(gradient_steps=1, batch_size=args.batch)
 

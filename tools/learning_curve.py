@@ -85,6 +85,7 @@ def run_sb3(args: argparse.Namespace, seed: int) -> dict:
     import torch
     from stable_baselines3 import SAC
     from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.logger import Logger
 
     import flightuq  # noqa: F401
     from flightuq.agent.evaluate import evaluate_policy
@@ -119,6 +120,7 @@ def run_sb3(args: argparse.Namespace, seed: int) -> dict:
 
     env = gym.make("flightuq/HeadingKinematic-v0", scenario=args.scenario)
     model = SAC("MlpPolicy", env, seed=seed, device="cpu", verbose=0)
+    model.set_logger(Logger(None, []))  # SB3's default logger makes a folder in /tmp per learn()
     callback = Evaluate()
     model.learn(total_timesteps=args.sb3_steps or args.steps, callback=callback)
     wall = time.perf_counter() - callback.t_start - callback.eval_s

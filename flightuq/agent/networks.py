@@ -31,22 +31,34 @@ def _uniform_init_(t: torch.Tensor, fan_in: int, generator: torch.Generator) -> 
 
 class _EnsembleLinear(torch.autograd.Function):
     """y = x @ W + b for every member at once (optionally followed by an in-place ReLU), with the weight and
-    bias gradients taken from the first `rows` rows of the batch only; the input gradient covers every row.
+    bias gradients taken from the first `rows` rows of the batch only.
 
     The row split lets one forward pass carry the critic-loss batch (s, a) and the actor-loss batch
     (s, pi(s)) together: the actor's gradient flows through the critics into the action without touching
     the critics' parameter gradients (SAC's actor step treats the critics as fixed). Doing the ReLU here,
     in place, saves one activation-sized tensor per layer (these layers are memory-bound on CPU besides
     the matmuls themselves).
+
+    `input_grad_from = (r, c)` limits the input gradient to rows >= r and columns >= c (zero elsewhere):
+    on the first layer only the actor rows' action columns need one, which saves a (N, 2B, in) matmul.
+    None: every row and column.
     """
 
     @staticmethod
-    def forward(ctx, x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor, rows: int, relu: bool):
+    def forward(
+        ctx,
+        x: torch.Tensor,
+        weight: torch.Tensor,
+        bias: torch.Tensor,
+        rows: int,
+        relu: bool,
+        input_grad_from: tuple[int, int] | None = None,
+    ):
         y = torch.baddbmm(bias, x, weight)
         if relu:
             y.relu_()
         ctx.save_for_backward(x, weight, y if relu else None)
-        ctx.rows, ctx.relu = rows, relu
+        ctx.rows, ctx.relu, ctx.input_grad_from = rows, relu, input_grad_from
         return y
 
     @staticmethod
@@ -57,12 +69,17 @@ class _EnsembleLinear(torch.autograd.Function):
             grad_out = torch.ops.aten.threshold_backward(grad_out, y, 0.0)
         grad_x = grad_w = grad_b = None
         if ctx.needs_input_grad[0]:
-            grad_x = torch.bmm(grad_out, weight.transpose(1, 2))
+            if ctx.input_grad_from is None:
+                grad_x = torch.bmm(grad_out, weight.transpose(1, 2))
+            else:
+                r, c = ctx.input_grad_from
+                grad_x = torch.zeros_like(x)
+                grad_x[:, r:, c:] = torch.bmm(grad_out[:, r:], weight[:, c:].transpose(1, 2))
         if ctx.needs_input_grad[1]:
             grad_w = torch.bmm(x[:, :rows].transpose(1, 2), grad_out[:, :rows])
         if ctx.needs_input_grad[2]:
             grad_b = grad_out[:, :rows].sum(dim=1, keepdim=True)
-        return grad_x, grad_w, grad_b, None, None
+        return grad_x, grad_w, grad_b, None, None, None
 
 
 class GaussianCriticEnsemble(nn.Module):
@@ -103,8 +120,9 @@ class GaussianCriticEnsemble(nn.Module):
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Every member on the batch: returns (mu, sigma), each of shape (N, B).
 
-        With `weight_grad_rows=k`, parameter gradients come only from the first k rows of the batch
-        (see `_EnsembleLinear`); the default lets all rows contribute, as an ordinary module.
+        With `weight_grad_rows=k` (SAC's fused critic and actor pass, see `_EnsembleLinear`), parameter
+        gradients come only from the first k rows and the input gradient only reaches the actions of the
+        other rows (observations come from the buffer and need none); the default is an ordinary module.
         """
         x = torch.cat([obs, act], dim=-1).expand(self.ensemble_size, -1, -1)
         return self.forward_members(x, self.weights, self.biases, weight_grad_rows)
@@ -120,9 +138,10 @@ class GaussianCriticEnsemble(nn.Module):
         e.g. a random pair of target members)."""
         last = len(weights) - 1
         rows = x.shape[1] if weight_grad_rows is None else weight_grad_rows
+        first_input_grad = None if weight_grad_rows is None else (rows, self.obs_dim)
         for k, (w, b) in enumerate(zip(weights, biases, strict=True)):
             if torch.is_grad_enabled():
-                x = _EnsembleLinear.apply(x, w, b, rows, k < last)
+                x = _EnsembleLinear.apply(x, w, b, rows, k < last, first_input_grad if k == 0 else None)
             else:  # targets and acting: no autograd bookkeeping
                 x = torch.baddbmm(b, x, w)
                 if k < last:
