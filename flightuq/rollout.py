@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -11,6 +11,14 @@ import gymnasium as gym
 import numpy as np
 
 Controller = Callable[[np.ndarray], np.ndarray]  # observation (size,) -> action (1,)
+
+# The summaries' rate of each episode outcome (task.Task's outcome names).
+RATE_KEYS = {
+    "success": "success_rate",
+    "detected": "detection_rate",
+    "truncated": "truncation_rate",
+    "failure": "failure_rate",
+}
 
 # Per-decision values kept from `info` (the position is where the aircraft was when it decided).
 TRACE_KEYS = (
@@ -107,20 +115,33 @@ def fly_episode(
     )
 
 
-def outcome_rates(results: list[EpisodeResult]) -> dict[str, float]:
-    n = max(len(results), 1)
+def outcome_summary(
+    outcomes: Sequence[str], returns: Sequence[float], decisions: Sequence[int], closest_m: Sequence[float]
+) -> dict[str, Any]:
+    """Outcome rates and per-episode means: the one summary of `fly`, `compare`, `evaluate` and the
+    training evaluations. A closest approach is None where a scenario has no detector (inf)."""
+    n = len(outcomes)
+    returns, closest = np.asarray(returns, dtype=float), np.asarray(closest_m, dtype=float)
+    finite = n > 0 and bool(np.isfinite(closest).all())
     return {
-        "episodes": len(results),
-        "success_rate": sum(r.outcome == "success" for r in results) / n,
-        "detection_rate": sum(r.outcome == "detected" for r in results) / n,
-        "truncation_rate": sum(r.outcome == "truncated" for r in results) / n,
-        "failure_rate": sum(r.outcome == "failure" for r in results) / n,
-        "mean_return": float(np.mean([r.episode_return for r in results])) if results else 0.0,
-        "mean_closest_approach_m": float(np.mean([r.closest_approach_m for r in results]))
-        if results
-        else 0.0,
-        "mean_decisions": float(np.mean([r.decisions for r in results])) if results else 0.0,
+        "episodes": n,
+        **{key: sum(o == name for o in outcomes) / max(n, 1) for name, key in RATE_KEYS.items()},
+        "mean_return": float(returns.mean()) if n else 0.0,
+        "std_return": float(returns.std()) if n else 0.0,
+        "mean_decisions": float(np.mean(decisions)) if n else 0.0,
+        "mean_closest_approach_m": float(closest.mean()) if finite else None,
+        "min_closest_approach_m": float(closest.min()) if finite else None,
     }
+
+
+def outcome_rates(results: list[EpisodeResult]) -> dict[str, Any]:
+    """`outcome_summary` of flown episodes."""
+    return outcome_summary(
+        [r.outcome for r in results],
+        [r.episode_return for r in results],
+        [r.decisions for r in results],
+        [r.closest_approach_m for r in results],
+    )
 
 
 def outcome_table(results: list[EpisodeResult]) -> str:

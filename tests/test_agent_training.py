@@ -340,7 +340,7 @@ def test_evaluate_on_the_jsbsim_backend(trained_run, tmp_path, capsys):
         "failure_rate"
     ] == pytest.approx(1.0)
     # The closest approach counts the start, 1.4 deg of the equator (155.9 km) from the detector.
-    assert result["mean_length"] >= 1 and 0 < result["mean_closest_approach_m"] <= 155_900
+    assert result["mean_decisions"] >= 1 and 0 < result["mean_closest_approach_m"] <= 155_900
 
 
 def test_sb3_sac_runs_on_the_kinematic_env_unchanged():

@@ -14,6 +14,7 @@ import gymnasium as gym
 import numpy as np
 
 from flightuq.agent.envs import JSBSIM_ID, KINEMATIC_ID, make_vector_env
+from flightuq.rollout import outcome_summary
 
 Policy = Callable[[np.ndarray], np.ndarray]  # batch of observations -> batch of env actions
 Uncertainty = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -132,22 +133,14 @@ def _outcome(info: dict[str, Any], i: int, terminated: bool) -> str:
 
 
 def _summary(rows: list[dict], wall_s: float, env: str) -> dict[str, Any]:
-    outcomes = [r["outcome"] for r in rows]
-    returns = np.array([r["return"] for r in rows], dtype=float)
-    closest = np.array([r["closest_m"] for r in rows], dtype=float)
-    n = len(rows)
     out: dict[str, Any] = {
         "env": env,
-        "episodes": n,
-        "success_rate": outcomes.count("success") / n,
-        "detection_rate": outcomes.count("detected") / n,
-        "truncation_rate": outcomes.count("truncated") / n,
-        "failure_rate": outcomes.count("failure") / n,
-        "mean_return": float(returns.mean()),
-        "std_return": float(returns.std()),
-        "mean_length": float(np.mean([r["length"] for r in rows])),
-        "mean_closest_approach_m": float(closest.mean()) if np.isfinite(closest).all() else None,
-        "min_closest_approach_m": float(closest.min()) if np.isfinite(closest).all() else None,
+        **outcome_summary(
+            [r["outcome"] for r in rows],
+            [r["return"] for r in rows],
+            [r["length"] for r in rows],
+            [r["closest_m"] for r in rows],
+        ),
     }
     if rows and rows[0]["u_e"] is not None:
         lengths = np.array([r["length"] for r in rows], dtype=float)
