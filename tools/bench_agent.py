@@ -111,7 +111,8 @@ def flops_per_step(args, obs_dim: int, act_dim: int = 1, target_members: int = 2
     critic = [(obs_dim + act_dim) * h, h * h, h * 2]  # in*out per layer
     actor = [obs_dim * h, h * h, h * 2 * act_dim]
     fused = 2 * n * (2 * b) * sum(critic)  # forward on [(s, a); (s, a~)]
-    fused += 2 * n * (2 * b) * sum(critic)  # input gradients, all rows
+    fused += 2 * n * (2 * b) * sum(critic[1:])  # input gradients of the upper layers, all rows
+    fused += 2 * n * b * act_dim * h  # first layer: the actor rows' action columns only
     fused += 2 * n * b * sum(critic)  # weight gradients, the (s, a) rows
     target = 2 * target_members * b * sum(critic)
     actor_flops = 2 * b * sum(actor) * 2 + 2 * b * sum(actor) + 2 * b * sum(actor[1:])  # 2 fwd, dW, dx
