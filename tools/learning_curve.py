@@ -14,15 +14,19 @@ per env step) on the same env with the same evaluation, and compares the trainin
     nice python tools/learning_curve.py --steps 200000 --seeds 0 1 2 --lambda-e 0 1e-3 [--sb3]
     nice python tools/learning_curve.py --steps 50000 --seeds 0 --lambda-e 0      # a short first look
 
-Any further `flightuq train` option can follow `--` (e.g. `-- --cvar-alpha 0.5`).
+Any further `flightuq train` option can follow `--` (e.g. `-- --cvar-alpha 0.5`). Runs already finished
+in --out are summarised, not retrained (so separate invocations can share one --out); `--jobs 2` trains two
+runs at once.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 REACH, STAY = 0.95, 0.90
@@ -118,18 +122,33 @@ def run_sb3(args: argparse.Namespace, seed: int) -> dict:
                 )
             return True
 
+    out = args.out / f"sb3-seed{seed}"
+    if (out / "result.json").exists():  # done in an earlier invocation: summarise it again
+        return json.loads((out / "result.json").read_text())
     env = gym.make("flightuq/HeadingKinematic-v0", scenario=args.scenario)
     model = SAC("MlpPolicy", env, seed=seed, device="cpu", verbose=0)
     model.set_logger(Logger(None, []))  # SB3's default logger makes a folder in /tmp per learn()
     callback = Evaluate()
     model.learn(total_timesteps=args.sb3_steps or args.steps, callback=callback)
     wall = time.perf_counter() - callback.t_start - callback.eval_s
-    return {
-        "run": "sb3",
+    result = {
+        "run": str(out),
         "evals": [(e["step"], e["success_rate"]) for e in evals],
         "train_wall_s": wall,
         **floor_verdict(evals, args.reach_by),
     }
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "evals.jsonl").write_text("".join(json.dumps(e) + "\n" for e in evals))
+    (out / "result.json").write_text(json.dumps(result, indent=2))
+    return result
+
+
+def run_one(args: argparse.Namespace, job: tuple, extra: list[str]) -> dict:
+    """One run of the experiment: ("flightuq", lambda_e, seed) or ("sb3-sac", None, seed)."""
+    agent, lam, seed = job
+    if agent == "sb3-sac":
+        return {"agent": agent, "lambda_e": None, "seed": seed, **run_sb3(args, seed)}
+    return {"agent": agent, "lambda_e": lam, "seed": seed, **run_flightuq(args, lam, seed, extra)}
 
 
 def main() -> int:
@@ -147,21 +166,28 @@ def main() -> int:
     p.add_argument("--sb3", action="store_true", help="also train SB3 SAC with the same budget")
     p.add_argument("--sb3-steps", type=int, default=None, help="SB3's budget if not --steps")
     p.add_argument("--sb3-seeds", type=int, nargs="+", default=None, help="SB3's seeds if not --seeds")
+    p.add_argument("--sb3-only", action="store_true", help="train only SB3 SAC (implies --sb3)")
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="runs trained at once, one process each (default 1; wall times then share the machine)",
+    )
     p.add_argument("--out", type=Path, default=Path("runs/learning-curve"))
     args = p.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
 
-    results = []
-    for lam in args.lambda_e:
-        for seed in args.seeds:
-            r = {"agent": "flightuq", "lambda_e": lam, "seed": seed, **run_flightuq(args, lam, seed, extra)}
-            results.append(r)
-            print(json.dumps({k: v for k, v in r.items() if k != "evals"}), flush=True)
-    if args.sb3:
-        for seed in args.sb3_seeds or args.seeds:
-            r = {"agent": "sb3-sac", "lambda_e": None, "seed": seed, **run_sb3(args, seed)}
-            results.append(r)
-            print(json.dumps({k: v for k, v in r.items() if k != "evals"}), flush=True)
+    # Finished runs in --out are summarised again rather than retrained; unfinished ones resume.
+    jobs = [] if args.sb3_only else [("flightuq", lam, seed) for lam in args.lambda_e for seed in args.seeds]
+    if args.sb3 or args.sb3_only:
+        jobs += [("sb3-sac", None, seed) for seed in args.sb3_seeds or args.seeds]
+    if args.jobs > 1:
+        with ProcessPoolExecutor(args.jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+            results = list(pool.map(run_one, [args] * len(jobs), jobs, [extra] * len(jobs)))
+    else:
+        results = [run_one(args, job, extra) for job in jobs]
+    for r in results:
+        print(json.dumps({k: v for k, v in r.items() if k != "evals"}), flush=True)
 
     print(
         f"\nfloor: >= {REACH:.0%} by {args.reach_by} steps, then >= {STAY:.0%} at every evaluation to {args.steps}"
