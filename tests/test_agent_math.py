@@ -222,3 +222,29 @@ def test_update_is_deterministic_for_a_seed():
         rng = np.random.default_rng(0)
         stats.append([agent.update(_batch(rng), 1e-3, 0.0) for _ in range(5)])
     assert stats[0] == stats[1]
+
+
+def test_bfloat16_hidden_matmuls_match_float32_to_bfloat16_precision():
+    """Mixed precision changes the hidden layer's matmul inputs only: outputs and every gradient stay
+    float32 and agree with the float32 pass to about bfloat16's 3 significant digits."""
+    gen = torch.Generator().manual_seed(3)
+    obs = torch.randn(32, OBS, generator=gen)
+    act = torch.rand(32, ACT, generator=gen) * 2 - 1
+    results = []
+    for dtype in (None, torch.bfloat16):
+        critic = make_critic(seed=4)
+        critic.hidden_matmul_dtype = dtype
+        a = act.clone().requires_grad_(True)
+        mu, sigma = critic(obs, a, weight_grad_rows=16)
+        (mu.square().sum() + sigma.sum()).backward()
+        with torch.no_grad():
+            mu_ng, _ = critic(obs, act)
+        results.append((mu, [w.grad for w in critic.weights], a.grad, mu_ng))
+    (mu32, gw32, ga32, ng32), (mu16, gw16, ga16, ng16) = results
+    assert mu16.dtype == torch.float32 and all(g.dtype == torch.float32 for g in gw16)
+    assert not torch.equal(mu16, mu32)  # the bfloat16 path did run
+    torch.testing.assert_close(mu16, mu32, rtol=2e-2, atol=2e-2)
+    torch.testing.assert_close(ng16, ng32, rtol=2e-2, atol=2e-2)
+    torch.testing.assert_close(ga16, ga32, rtol=5e-2, atol=5e-2)
+    for g16, g32 in zip(gw16, gw32, strict=True):
+        assert (g16 - g32).norm() < 3e-2 * g32.norm()

@@ -269,6 +269,7 @@ def test_train_command_reports_divergence_with_exit_3(tmp_path, capsys):
         (["--cvar-alpha", "0"], "--cvar-alpha: must be in (0, 1] (got 0.0)"),
         (["--cvar-alpha", "1.5"], "--cvar-alpha: must be in (0, 1] (got 1.5)"),
         (["--scenario", "nowhere"], "nowhere: unknown scenario"),
+        (["--matmul-precision", "fp8"], "--matmul-precision: must be one of float32, bfloat16 (got 'fp8')"),
         (
             ["--lambda-e-schedule", "cosine"],
             "--lambda-e-schedule: must be one of constant, linear, exp, step",

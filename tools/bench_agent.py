@@ -7,7 +7,7 @@ and the matmul FLOPs one flightuq step performs, as GFLOP/s against the best fp3
 measured in the same run (one bmm of the ensemble's own hidden-layer shape). With --loop it also times the
 critic ensemble's forward + backward as one batched computation vs a Python loop over N nn.Sequential.
 
-    nice python tools/bench_agent.py                # N = 5, 256x256, batch 256, 1 thread
+    nice python tools/bench_agent.py                # N = 5, 256x256, batch 256, 1 thread, fp32 and bf16
     nice python tools/bench_agent.py --loop --steps 100
 """
 
@@ -40,12 +40,15 @@ def fill_buffer(n: int, seed: int = 0):
     return buf
 
 
-def flightuq_step(args, buf):
+def flightuq_step(args, buf, matmul_precision: str = "float32"):
     from flightuq.agent.config import AgentConfig
     from flightuq.agent.sac import Batch, EnsembleSAC
 
     cfg = AgentConfig(
-        ensemble_size=args.ensemble, hidden_sizes=(args.hidden, args.hidden), batch_size=args.batch
+        ensemble_size=args.ensemble,
+        hidden_sizes=(args.hidden, args.hidden),
+        batch_size=args.batch,
+        matmul_precision=matmul_precision,
     )
     agent = EnsembleSAC(buf.obs_dim, buf.act_dim, cfg.validate())
     rng = np.random.default_rng(0)
@@ -98,25 +101,28 @@ def interleaved_best(fns: dict, steps: dict, repeats: int) -> dict:
     return best
 
 
-def matmul_kernel(args):
-    """One fp32 bmm of the hidden layer's shape over the fused batch, (N, 2B, h) x (N, h, h), and its FLOPs."""
-    x = torch.randn(args.ensemble, 2 * args.batch, args.hidden)
-    w = torch.randn(args.ensemble, args.hidden, args.hidden)
+def matmul_kernel(args, dtype=torch.float32):
+    """One bmm of the hidden layer's shape over the fused batch, (N, 2B, h) x (N, h, h), and its FLOPs."""
+    x = torch.randn(args.ensemble, 2 * args.batch, args.hidden, dtype=dtype)
+    w = torch.randn(args.ensemble, args.hidden, args.hidden, dtype=dtype)
     return (lambda: torch.bmm(x, w)), 2 * args.ensemble * 2 * args.batch * args.hidden * args.hidden
 
 
-def flops_per_step(args, obs_dim: int, act_dim: int = 1, target_members: int = 2) -> float:
-    """Matmul FLOPs of one EnsembleSAC.update (see sac.py's steps), counted from the layer shapes."""
+def flops_per_step(args, obs_dim: int, act_dim: int = 1, target_members: int = 2) -> tuple[float, float]:
+    """Matmul FLOPs of one EnsembleSAC.update (see sac.py's steps), counted from the layer shapes, as
+    (critics' hidden-to-hidden layers, everything else): --matmul-precision bfloat16 runs the first part
+    in bfloat16."""
     h, b, n = args.hidden, args.batch, args.ensemble
     critic = [(obs_dim + act_dim) * h, h * h, h * 2]  # in*out per layer
     actor = [obs_dim * h, h * h, h * 2 * act_dim]
-    fused = 2 * n * (2 * b) * sum(critic)  # forward on [(s, a); (s, a~)]
-    fused += 2 * n * (2 * b) * sum(critic[1:])  # input gradients of the upper layers, all rows
-    fused += 2 * n * b * act_dim * h  # first layer: the actor rows' action columns only
-    fused += 2 * n * b * sum(critic)  # weight gradients, the (s, a) rows
-    target = 2 * target_members * b * sum(critic)
-    actor_flops = 2 * b * sum(actor) * 2 + 2 * b * sum(actor) + 2 * b * sum(actor[1:])  # 2 fwd, dW, dx
-    return float(fused + target + actor_flops)
+    # Per critic layer, in units of in*out: forward on [(s, a); (s, a~)] (2B rows), input gradients of the
+    # upper layers on all rows, weight gradients on the (s, a) rows, the target pair's forward on s'.
+    per_layer = 2 * n * (2 * b) + 2 * n * b + 2 * target_members * b
+    hidden = (per_layer + 2 * n * (2 * b)) * sum(critic[1:-1])
+    other = per_layer * (critic[0] + critic[-1]) + 2 * n * (2 * b) * critic[-1]
+    other += 2 * n * b * act_dim * h  # first layer: the actor rows' action columns only
+    other += 2 * b * sum(actor) * 2 + 2 * b * sum(actor) + 2 * b * sum(actor[1:])  # 2 fwd, dW, dx
+    return float(hidden), float(other)
 
 
 def sb3_flops_per_step(args, obs_dim: int, act_dim: int = 1) -> float:
@@ -175,20 +181,26 @@ def main() -> int:
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--loop", action="store_true", help="also time batched vs Python-loop critics")
     p.add_argument("--no-sb3", action="store_true")
+    p.add_argument("--no-bf16", action="store_true", help="skip the --matmul-precision bfloat16 rows")
     args = p.parse_args()
     from flightuq.agent.train import configure_runtime
 
     configure_runtime(args.threads)
     buf = fill_buffer(20_000)
     kernel, kernel_flops = matmul_kernel(args)
+    kernel16, _ = matmul_kernel(args, torch.bfloat16)
     fns = {"flightuq": flightuq_step(args, buf), "matmul": kernel}
+    steps = {"flightuq": args.steps, "matmul": 4 * args.steps, "sb3": args.steps}
+    if not args.no_bf16:
+        fns["flightuq-bf16"] = flightuq_step(args, buf, "bfloat16")
+        fns["matmul-bf16"] = kernel16
+        steps.update({"flightuq-bf16": args.steps, "matmul-bf16": 8 * args.steps})
     if not args.no_sb3:
         fns["sb3"] = sb3_step(args)
-    best = interleaved_best(
-        fns, {"flightuq": args.steps, "matmul": 4 * args.steps, "sb3": args.steps}, args.repeats
-    )
+    best = interleaved_best(fns, steps, args.repeats)
     ours, ceiling = best["flightuq"], best["matmul"] * kernel_flops / 1e9
-    flops = flops_per_step(args, buf.obs_dim)
+    hidden, other = flops_per_step(args, buf.obs_dim)
+    flops = hidden + other
     print(
         f"config: N={args.ensemble} critics, {args.hidden}x{args.hidden}, batch {args.batch}, "
         f"{torch.get_num_threads()} torch thread(s), torch {torch.__version__}"
@@ -198,6 +210,15 @@ def main() -> int:
         f"matmul ceiling: {ceiling:.1f} GFLOP/s; flightuq achieves {ours * flops / 1e9:.1f} GFLOP/s "
         f"= {100 * ours * flops / 1e9 / ceiling:.0f} % of it (goal >= 70 %)"
     )
+    if not args.no_bf16:
+        ours16, ceiling16 = best["flightuq-bf16"], best["matmul-bf16"] * kernel_flops / 1e9
+        # The mixed step's ideal time: its hidden-layer FLOPs at the bfloat16 rate, the rest at float32's.
+        ideal_s = hidden / 1e9 / ceiling16 + other / 1e9 / ceiling
+        print(
+            f"flightuq --matmul-precision bfloat16: {ours16:.1f} gradient steps/s = {ours16 / ours:.2f}x float32; "
+            f"bfloat16 matmul ceiling {ceiling16:.0f} GFLOP/s; ideal step {1e3 * ideal_s:.2f} ms -> "
+            f"{100 * ideal_s * ours16:.0f} % of the mixed ceiling"
+        )
     if not args.no_sb3:
         sb3 = best["sb3"]
         sb3_flops = sb3_flops_per_step(args, buf.obs_dim)
@@ -208,6 +229,8 @@ def main() -> int:
         print(
             f"SB3 SAC (2 critics): {sb3:.1f} gradient steps/s -> flightuq/SB3 = {ours / sb3:.2f}x (goal >= 1.0x)"
         )
+        if not args.no_bf16:
+            print(f"  with --matmul-precision bfloat16: flightuq/SB3 = {best['flightuq-bf16'] / sb3:.2f}x")
     if args.loop:
         bench_loop(args)
     return 0

@@ -14,6 +14,8 @@ from flightuq.agent.losses import CRITIC_LOSSES, TARGET_RULES
 from flightuq.agent.schedules import SCHEDULES
 from flightuq.errors import ConfigError
 
+MATMUL_PRECISIONS = ("float32", "bfloat16")
+
 
 @dataclass
 class AgentConfig:
@@ -55,6 +57,10 @@ class AgentConfig:
     learning_starts: int = 2_000  # environment steps of uniform random actions before updates begin
     updates_per_step: float = 0.25  # gradient steps per environment step (update-to-data ratio)
     device: str = "cpu"  # cpu | cuda | auto
+    # Matmul inputs of the critics' hidden-to-hidden layers: "float32", or "bfloat16" (mixed precision:
+    # float32 accumulation, parameters, bias, activations and losses). bfloat16 pays where the hardware
+    # has it (AMX on recent Xeons: 6x the float32 matmul rate measured here; CUDA GPUs from Ampere on).
+    matmul_precision: str = "float32"
     torch_threads: int = 1
     seed: int = 0
 
@@ -138,6 +144,12 @@ class AgentConfig:
             self.device in ("cpu", "cuda", "auto"), "--device", "must be one of cpu, cuda, auto", self.device
         )
         _check(self.torch_threads >= 1, "--threads", "must be >= 1", self.torch_threads)
+        _check(
+            self.matmul_precision in MATMUL_PRECISIONS,
+            "--matmul-precision",
+            "must be one of " + ", ".join(MATMUL_PRECISIONS),
+            self.matmul_precision,
+        )
         return self
 
 

@@ -42,6 +42,10 @@ class _EnsembleLinear(torch.autograd.Function):
     `input_grad_from = (r, c)` limits the input gradient to rows >= r and columns >= c (zero elsewhere):
     on the first layer only the actor rows' action columns need one, which saves a (N, 2B, in) matmul.
     None: every row and column.
+
+    `matmul_dtype` (e.g. torch.bfloat16) runs the three matmuls with inputs in that type and float32
+    accumulation, everything else (bias, ReLU, gradients handed on, parameters) in float32: mixed
+    precision for the hidden layers, where nearly all the FLOPs are. None: float32 throughout.
     """
 
     @staticmethod
@@ -53,12 +57,18 @@ class _EnsembleLinear(torch.autograd.Function):
         rows: int,
         relu: bool,
         input_grad_from: tuple[int, int] | None = None,
+        matmul_dtype: torch.dtype | None = None,
     ):
-        y = torch.baddbmm(bias, x, weight)
+        if matmul_dtype is None:
+            y = torch.baddbmm(bias, x, weight)
+        else:
+            x, weight = x.to(matmul_dtype), weight.to(matmul_dtype)
+            y = torch.bmm(x, weight).float().add_(bias)
         if relu:
             y.relu_()
         ctx.save_for_backward(x, weight, y if relu else None)
         ctx.rows, ctx.relu, ctx.input_grad_from = rows, relu, input_grad_from
+        ctx.matmul_dtype = matmul_dtype
         return y
 
     @staticmethod
@@ -68,18 +78,19 @@ class _EnsembleLinear(torch.autograd.Function):
         if ctx.relu:
             grad_out = torch.ops.aten.threshold_backward(grad_out, y, 0.0)
         grad_x = grad_w = grad_b = None
-        if ctx.needs_input_grad[0]:
-            if ctx.input_grad_from is None:
-                grad_x = torch.bmm(grad_out, weight.transpose(1, 2))
-            else:
-                r, c = ctx.input_grad_from
-                grad_x = torch.zeros_like(x)
-                grad_x[:, r:, c:] = torch.bmm(grad_out[:, r:], weight[:, c:].transpose(1, 2))
-        if ctx.needs_input_grad[1]:
-            grad_w = torch.bmm(x[:, :rows].transpose(1, 2), grad_out[:, :rows])
         if ctx.needs_input_grad[2]:
             grad_b = grad_out[:, :rows].sum(dim=1, keepdim=True)
-        return grad_x, grad_w, grad_b, None, None, None
+        g = grad_out if ctx.matmul_dtype is None else grad_out.to(ctx.matmul_dtype)
+        if ctx.needs_input_grad[0]:
+            if ctx.input_grad_from is None:
+                grad_x = torch.bmm(g, weight.transpose(1, 2)).float()
+            else:
+                r, c = ctx.input_grad_from
+                grad_x = torch.zeros(x.shape, dtype=torch.float32, device=x.device)
+                grad_x[:, r:, c:] = torch.bmm(g[:, r:], weight[:, c:].transpose(1, 2))
+        if ctx.needs_input_grad[1]:
+            grad_w = torch.bmm(x[:, :rows].transpose(1, 2), g[:, :rows]).float()
+        return grad_x, grad_w, grad_b, None, None, None, None
 
 
 class GaussianCriticEnsemble(nn.Module):
@@ -99,9 +110,12 @@ class GaussianCriticEnsemble(nn.Module):
         sigma_min: float,
         sigma_max: float | None,
         generator: torch.Generator,
+        hidden_matmul_dtype: torch.dtype | None = None,
     ) -> None:
         super().__init__()
         self.obs_dim, self.act_dim, self.ensemble_size = obs_dim, act_dim, ensemble_size
+        # Matmul input type of the hidden-to-hidden layers (None: float32); see `_EnsembleLinear`.
+        self.hidden_matmul_dtype = hidden_matmul_dtype
         self.sigma_min = float(sigma_min)
         self.sigma_max = None if sigma_max is None else float(sigma_max)
         sizes = [obs_dim + act_dim, *hidden_sizes, 2]
@@ -140,10 +154,17 @@ class GaussianCriticEnsemble(nn.Module):
         rows = x.shape[1] if weight_grad_rows is None else weight_grad_rows
         first_input_grad = None if weight_grad_rows is None else (rows, self.obs_dim)
         for k, (w, b) in enumerate(zip(weights, biases, strict=True)):
+            dtype = self.hidden_matmul_dtype if 0 < k < last else None
             if torch.is_grad_enabled():
-                x = _EnsembleLinear.apply(x, w, b, rows, k < last, first_input_grad if k == 0 else None)
+                x = _EnsembleLinear.apply(
+                    x, w, b, rows, k < last, first_input_grad if k == 0 else None, dtype
+                )
             else:  # targets and acting: no autograd bookkeeping
-                x = torch.baddbmm(b, x, w)
+                x = (
+                    torch.baddbmm(b, x, w)
+                    if dtype is None
+                    else torch.bmm(x.to(dtype), w.to(dtype)).float().add_(b)
+                )
                 if k < last:
                     x.relu_()
         mu = x[..., 0]

@@ -97,6 +97,7 @@ class EnsembleSAC:
             sigma_min=config.sigma_min,
             sigma_max=config.sigma_max,
             generator=init,
+            hidden_matmul_dtype=None if config.matmul_precision == "float32" else torch.bfloat16,
         ).to(self.device)
         self.target_critic = copy.deepcopy(self.critic).requires_grad_(False)
         self.log_entropy_coef = torch.tensor(

@@ -86,6 +86,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu", help="cpu (default), cuda or auto")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    p.add_argument(
+        "--matmul-precision",
+        default="float32",
+        help="critic hidden-layer matmul inputs: float32 (default) or bfloat16 (mixed precision)",
+    )
     p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<scenario>-seed<seed>)")
     p.add_argument(
         "--resume",
@@ -146,6 +151,7 @@ def run(args: argparse.Namespace) -> int:
             updates_per_step=args.updates_per_step,
             device=args.device,
             torch_threads=args.threads,
+            matmul_precision=args.matmul_precision,
             seed=args.seed,
         )
         config = TrainConfig(
