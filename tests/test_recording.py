@@ -423,7 +423,7 @@ def test_fast_columns_equal_the_sdk_conversion():
         (fast.scalars(lat_lon[:, 0]), rr.Scalars.columns(scalars=lat_lon[:, 0])),
     ]
     for ours, sdk in pairs:
-        ours, sdk = list(ours), list(sdk)
+        ours, sdk = fast.component_columns(ours), list(sdk)
         assert [str(c.descriptor) for c in ours] == [str(c.descriptor) for c in sdk]
         for a, b in zip(ours, sdk, strict=True):
             assert a.as_arrow_array().type == b.as_arrow_array().type, str(a.descriptor)
@@ -505,3 +505,86 @@ def test_closed_recorders_leave_no_child_processes(tmp_path, scenario, trace):
     assert not [p for p in multiprocessing.active_children() if p.name.startswith("flightuq-recorder")]
     for rec in recorders:
         assert rec._remote is not None and rec._remote.process.exitcode == 0
+
+
+@pytest.mark.parametrize("ref", [(0.0, 3.0), (10.0, 20.0), (-47.5, 170.0), (64.0, -20.0)])
+def test_local_frame_is_geodesic_distance_and_azimuth(ref):
+    """East/north = d (sin az, cos az) of the WGS84 geodesic from the reference, as PROJ's aeqd draws it."""
+    rng = np.random.default_rng(7)
+    lat = ref[0] + rng.uniform(-2.5, 2.5, 200)
+    lon = ref[1] + rng.uniform(-2.5, 2.5, 200)
+    local = LocalFrame(*ref).to_local(lat, lon)
+    az, _, dist = GEOD.inv(np.full(200, ref[1]), np.full(200, ref[0]), lon, lat)
+    np.testing.assert_allclose(np.hypot(local[:, 0], local[:, 1]), dist, rtol=1e-12, atol=1e-6)
+    np.testing.assert_allclose(np.degrees(np.arctan2(local[:, 0], local[:, 1])), az, atol=1e-9)
+    aeqd = pyproj.Transformer.from_crs(
+        "EPSG:4326",
+        pyproj.CRS.from_proj4(f"+proj=aeqd +lat_0={ref[0]} +lon_0={ref[1]} +datum=WGS84 +units=m"),
+        always_xy=True,
+    )
+    np.testing.assert_allclose(local, np.column_stack(aeqd.transform(lon, lat)), atol=1e-6)
+    np.testing.assert_allclose(LocalFrame(*ref).to_geo(local[:, 0], local[:, 1]), np.c_[lat, lon], atol=1e-9)
+
+
+def no_null_rows(path):
+    """Every row of every chunk holds a value for each of its components (Rerun keeps null cells as rows)."""
+    r = Recording(path)
+    for chunk in r._chunks:
+        batch = chunk.to_record_batch()
+        for name in batch.schema.names:
+            assert batch.column(name).null_count == 0, (chunk.entity_path, name)
+
+
+def test_block_batches_read_back_as_the_trace_on_every_entity(tmp_path, scenario, trace):
+    """Blocks of 7 decisions: each entity has exactly its rows (none empty), across block boundaries."""
+    path = tmp_path / "blocks.rrd"
+    with FlightRecorder(path, recording_id="blocks", scenario=scenario, map_track_every=10) as rec:
+        with rec.episode(0, flush_every=7) as ep:
+            for row in rows_of(trace):
+                ep.add_step(**row)
+            ep.finish("success")
+        rec.log_episode(1, trace, label="one-go")
+    no_null_rows(path)
+    r = Recording(path)
+    for key in ("ep0000", "one-go/ep0001"):
+        for quantity in ("u_e", "u_a", "u_e_norm", "u_a_norm", "threshold", "p_d", "reward", "heading_deg"):
+            steps, values = r.scalars(f"/series/{quantity}/{key}")
+            np.testing.assert_array_equal(steps, trace.step)
+            np.testing.assert_array_equal(values, getattr(trace, quantity), err_msg=f"{key} {quantity}")
+        sim_t, _ = r.points(f"/local/enu/aircraft/{key}", "Points2D:positions", timeline="sim_time")
+        np.testing.assert_array_equal(sim_t, np.trunc(trace.sim_time_s * 1e9) / 1e9)
+        seg_steps, _ = r.rows(f"/local/enu/tracks/{key}", "LineStrips2D:strips")
+        np.testing.assert_array_equal(seg_steps, trace.step[1:])
+        state_steps, _ = r.rows(f"/controller/{key}", "StateChange:state")
+        assert list(state_steps) == [0] + [e.step for e in trace.switch_events()]
+        track_steps, tracks = r.strips(f"/map/tracks/{key}")
+        assert list(track_steps) == [*range(10, len(trace), 10), len(trace) - 1]
+        # Each row is the flight up to its step, one strip per controller run, joined where they change.
+        for step, strips in zip(track_steps, tracks, strict=True):
+            joined = np.vstack([strips[0]] + [s[1:] for s in strips[1:]])
+            np.testing.assert_array_equal(joined, np.c_[trace.lat_deg, trace.lon_deg][: step + 1])
+            runs = 1 + int(np.count_nonzero(trace.mode[1 : step + 1] != trace.mode[:step]))
+            assert len(strips) == runs
+    logs = r.text_logs("/events/ep0000")
+    assert [e["step"] for e in logs if e["event"] == "switch"] == [e.step for e in trace.switch_events()]
+    assert logs[-1]["outcome"] == "success" and logs[-1]["step"] == trace.step[-1]
+
+
+def test_row_batch_refuses_columns_of_another_length():
+    from flightuq.recording import columns as fast
+
+    batch = fast.RowBatch({"step": fast.sequence_index([0, 1, 2])})
+    batch.add("/a", fast.scalars(np.zeros(3)))
+    with pytest.raises(ValueError, match=r"RowBatch: /b:Scalars:scalars has 2 rows, the batch 3"):
+        batch.add("/b", fast.scalars(np.zeros(2)))
+    assert not fast.RowBatch(None)  # an empty batch sends nothing
+    assert fast.RowBatch(None).chunks() == []
+
+
+def test_any_values_are_typed_as_the_sdk_types_them():
+    import pyarrow as pa
+
+    from flightuq.recording import columns as fast
+
+    for values in (["a", "b"], [0.5, 1.0], [True], [3], [1, 2.5], ["x", None]):
+        assert fast.any_values(values).type == pa.array(values).type, values

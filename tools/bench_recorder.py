@@ -10,7 +10,15 @@
    inside recorder methods, construction and close() included (what offloading takes off its path).
 2. The same against JSBSim: the JSBSim env if present, otherwise JSBSim's c172p stepped at the scenario's
    FDM rate for one decision interval (the FDM cost alone, a lower bound on a JSBSim decision).
-3. `send_columns` (the recorder) against per-row `rr.log` of the same content.
+3. Marginal and fixed cost: K = 5 and K = 40 episodes, bare and recorded (in-process, `log_episode`),
+   paired per repeat. The slope over K gives the recorder's cost per episode, the intercept its fixed cost
+   per recorder (construction, scene, layout, close), each as a % of a bare episode. Once with the
+   baseline controller (the cheapest episode there is) and once with a policy-like controller that runs
+   a small MLP forward (8 -> 256 -> 256 -> 2, one torch thread) per decision, as recorded evaluation and
+   deployment episodes fly a policy.
+4. The recorder's columnar sends against per-row `rr.log` of the same content.
+
+The machine's other load changes absolute times; compare the ratios within one run, and repeat.
 
     nice python tools/bench_recorder.py [--episodes 20] [--repeats 5] [--jsbsim-decisions 20]
 """
@@ -21,6 +29,7 @@ import argparse
 import statistics
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -48,8 +57,32 @@ class Clock:
         return out
 
 
+class PolicyLikeController:
+    """The baseline controller's actions after one forward pass of a small MLP per decision, so episodes
+    keep their length and cost what flying a trained policy (an actor of this size) costs."""
+
+    def __init__(self, scenario: Scenario, obs_size: int = 8) -> None:
+        import torch
+
+        torch.set_num_threads(1)
+        self._torch = torch
+        self._net = torch.nn.Sequential(
+            torch.nn.Linear(obs_size, 256),
+            torch.nn.ReLU(),
+            torch.nn.Linear(256, 256),
+            torch.nn.ReLU(),
+            torch.nn.Linear(256, 2),
+        )
+        self._baseline = BaselineController(scenario)
+
+    def __call__(self, obs: np.ndarray) -> Any:
+        with self._torch.no_grad():
+            self._net(self._torch.as_tensor(obs, dtype=self._torch.float32)[None])
+        return self._baseline(obs)
+
+
 def fly(
-    env: Any, controller: BaselineController, seed: int, episode: Any = None, clock: Clock | None = None
+    env: Any, controller: Callable[[Any], Any], seed: int, episode: Any = None, clock: Clock | None = None
 ) -> tuple[int, list[dict[str, Any]]]:
     """One episode; rows are what a command would record (state at each decision, reward for it)."""
     obs, info = env.reset(seed=seed)
@@ -81,7 +114,7 @@ def fly(
     return i, rows
 
 
-def fly_bare(env: Any, controller: BaselineController, episodes: int) -> tuple[float, int]:
+def fly_bare(env: Any, controller: Callable[[Any], Any], episodes: int) -> tuple[float, int]:
     """Wall time of K episodes with the traces built (what `fly` does without recording), and decisions."""
     t = time.perf_counter()
     decisions = 0
@@ -94,7 +127,7 @@ def fly_bare(env: Any, controller: BaselineController, episodes: int) -> tuple[f
 
 def fly_recorded(
     env: Any,
-    controller: BaselineController,
+    controller: Callable[[Any], Any],
     episodes: int,
     path: Path,
     scenario: Scenario,
@@ -147,6 +180,39 @@ def bench_episodes(scenario: Scenario, episodes: int, repeats: int, out: Path) -
         "spread": {way: (min(v), max(v)) for way, v in ways.items()},
         "close_s": {way: statistics.median(v) for way, v in closes.items()},
         "in_calls": {way: statistics.median(v) for way, v in in_calls.items()},
+    }
+
+
+def bench_slope(
+    scenario: Scenario, controller: Callable[[Any], Any], counts: tuple[int, int], repeats: int, out: Path
+) -> dict[str, float]:
+    """Marginal recorder cost per episode and fixed cost per recorder, from bare and recorded runs of
+    `counts[0]` and `counts[1]` episodes, paired per repeat (medians of the per-repeat estimates)."""
+    env = HeadingKinematicEnv(scenario)
+    fly(env, controller, 0)  # warm-up
+    low, high = counts
+    per_episode, marginal, fixed, overhead = [], [], [], {k: [] for k in counts}
+    for r in range(repeats):
+        bare, rec = {}, {}
+        for k in counts:
+            bare[k] = fly_bare(env, controller, k)[0]
+            rec[k] = fly_recorded(
+                env, controller, k, out / f"s{r}_{k}.rrd", scenario, offload=False, step_by_step=False
+            )[0]
+            overhead[k].append(rec[k] / bare[k] - 1.0)
+        bare_ep = (bare[high] - bare[low]) / (high - low)
+        extra_ep = (rec[high] - rec[low]) / (high - low) - bare_ep
+        per_episode.append(bare_ep)
+        marginal.append(extra_ep)
+        fixed.append(rec[low] - bare[low] - low * extra_ep)
+    bare_ep = statistics.median(per_episode)
+    return {
+        "bare_episode_s": bare_ep,
+        "marginal_s": statistics.median(marginal),
+        "marginal": statistics.median([m / b for m, b in zip(marginal, per_episode, strict=True)]),
+        "fixed_s": statistics.median(fixed),
+        "fixed": statistics.median([f / b for f, b in zip(fixed, per_episode, strict=True)]),
+        **{f"overhead_{k}": statistics.median(v) for k, v in overhead.items()},
     }
 
 
@@ -276,6 +342,22 @@ def main() -> None:
                 f"close() {1e3 * ep['close_s'][(offload, steps)]:.1f} ms; "
                 f"in recorder calls {100 * ep['in_calls'][(offload, steps)]:.1f} %"
             )
+        counts = (5, 40)
+        for name, controller in (
+            ("baseline controller", BaselineController(scenario)),
+            ("policy-like controller (MLP 8-256-256-2 forward per decision)", PolicyLikeController(scenario)),
+        ):
+            sl = bench_slope(scenario, controller, counts, args.repeats, out)
+            print(
+                f"kinematic env, {name}: bare episode {1e3 * sl['bare_episode_s']:.1f} ms; recorder "
+                f"in-process (log_episode), slope over {counts[0]} vs {counts[1]} episodes, median of "
+                f"{args.repeats}:\n"
+                f"  per episode {1e3 * sl['marginal_s']:.2f} ms = {100 * sl['marginal']:.1f} % of a bare "
+                f"episode (target <= 5 %); fixed per recorder {1e3 * sl['fixed_s']:.1f} ms = "
+                f"{100 * sl['fixed']:.0f} % of one bare episode; end to end "
+                f"{100 * sl[f'overhead_{counts[0]}']:.1f} % at {counts[0]} episodes, "
+                f"{100 * sl[f'overhead_{counts[1]}']:.1f} % at {counts[1]}"
+            )
         us = in_process_us_per_decision(scenario, args.episodes, out)
         per_decision_s, source = jsbsim_decision_s(scenario, args.jsbsim_decisions)
         print(
@@ -289,7 +371,7 @@ def main() -> None:
         trace = EpisodeTrace.from_rows(rows)
         cr = bench_columns_vs_rows(scenario, trace, out, args.repeats)
         print(
-            f"one {len(trace)}-decision episode: send_columns {1e3 * cr['columns_s']:.1f} ms, "
+            f"one {len(trace)}-decision episode: the recorder's columnar sends {1e3 * cr['columns_s']:.1f} ms, "
             f"per-row rr.log {1e3 * cr['rows_s']:.1f} ms -> per-row is {cr['ratio']:.0f}x slower"
         )
 

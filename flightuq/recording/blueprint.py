@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import rerun as rr
 import rerun.blueprint as rrb
 
@@ -53,6 +55,8 @@ def _scene_views() -> rrb.Container:
     )
 
 
+# Built once per process (~1 ms each); a Blueprint is only read when a recorder stores it.
+@functools.cache
 def flight_blueprint(*, compare: bool = False) -> rrb.Blueprint:
     """Episodes: scene, controller state timeline and events on the left, time series on the right.
 
@@ -87,6 +91,7 @@ def flight_blueprint(*, compare: bool = False) -> rrb.Blueprint:
     )
 
 
+@functools.cache
 def training_blueprint() -> rrb.Blueprint:
     """Training: metric groups against `train_step`, field snapshots as images and on the map."""
 

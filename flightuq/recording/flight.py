@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
-import itertools
+import functools
 from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
 from typing import Any, Self
 
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
@@ -16,9 +18,84 @@ from flightuq.recording import colors, paths
 from flightuq.recording import columns as fast
 from flightuq.recording.blueprint import flight_blueprint
 from flightuq.recording.geometry import LocalFrame, geodesic_distance_m
-from flightuq.recording.recorder import RecorderBase, _values, default_offload, offload_possible, scene_frame
+from flightuq.recording.recorder import RecorderBase, default_offload, offload_possible, scene_frame
 from flightuq.recording.trace import ALL_SERIES, EpisodeTrace, SwitchEvent
 from flightuq.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class LogEvent:
+    """One TextLog row of an episode's events; `values` are extra components (for readback)."""
+
+    step: int
+    sim_time_s: float
+    text: str
+    level: str
+    values: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def switch(cls, event: SwitchEvent) -> LogEvent:
+        values = {k: float(v) for k, v in event.values.items()}
+        return cls(
+            event.step,
+            event.sim_time_s,
+            f"switch {event.describe()}",
+            "INFO",
+            {"event": "switch", "from_mode": event.from_mode, "to_mode": event.to_mode, **values},
+        )
+
+    @classmethod
+    def outcome(cls, outcome: str, step: int, sim_time_s: float) -> LogEvent:
+        level = "INFO" if outcome == "success" else "WARN"
+        text = f"outcome: {outcome} at step {step}"
+        return cls(step, sim_time_s, text, level, {"event": "outcome", "outcome": outcome})
+
+
+class _History:
+    """An episode's positions, modes and their colours sent so far (its map track is re-sent from them)."""
+
+    def __init__(self) -> None:
+        self.lat_lon = np.zeros((0, 2))
+        self.mode = np.zeros(0, dtype=str)
+        self.colors = np.zeros((0, 4), dtype=np.uint8)
+        self.last_local = np.zeros(2)
+
+    @property
+    def size(self) -> int:
+        return len(self.mode)
+
+    def extend(self, lat_lon: np.ndarray, mode: np.ndarray, rgba: np.ndarray, last_local: np.ndarray) -> None:
+        if self.size:
+            lat_lon, mode, rgba = (
+                np.concatenate(p) for p in ((self.lat_lon, lat_lon), (self.mode, mode), (self.colors, rgba))
+            )
+        self.lat_lon, self.mode, self.colors, self.last_local = lat_lon, mode, rgba, last_local
+
+
+def _fill(color: colors.RGBA, n: int) -> np.ndarray:
+    return np.tile(np.array(color, dtype=np.uint8), (n, 1))
+
+
+@functools.cache
+def _style_colors(quantity: str) -> fast.Column:
+    color = pa.array(fast.pack_colors(np.array(colors.SERIES_COLORS[quantity])))
+    return fast.Column(rr.SeriesLines.descriptor_colors(), color, np.array([1]))
+
+
+def _series_style(quantity: str, name: str) -> list[fast.Column]:
+    """`rr.SeriesLines(colors=<the quantity's colour>, names=name)` as one static row."""
+    names = fast.Column(rr.SeriesLines.descriptor_names(), pa.array([name], pa.string()), np.array([1]))
+    return [_style_colors(quantity), names]
+
+
+@functools.cache
+def _lane_config(names: tuple[str, ...]) -> tuple[fast.Column, ...]:
+    """`rr.StateConfiguration(values=names, colors=<controller colours>)` as one static row."""
+    return tuple(
+        fast.as_row(
+            rr.StateConfiguration(values=list(names), colors=[colors.controller_color(m) for m in names])
+        )
+    )
 
 
 class EpisodeBuffer:
@@ -41,6 +118,7 @@ class EpisodeBuffer:
         self._sent = 0
         self._last_mode: str | None = None
         self._last_time: tuple[int, float] | None = None
+        self._events: list[LogEvent] = []  # automatic switch events, sent with their block
         self.finished = False
 
     def __enter__(self) -> Self:
@@ -84,7 +162,7 @@ class EpisodeBuffer:
                 )
                 if v is not None
             }
-            self.log_switch(SwitchEvent(step, sim_time_s, self._last_mode, mode, values))
+            self._events.append(LogEvent.switch(SwitchEvent(step, sim_time_s, self._last_mode, mode, values)))
         c = self._columns
         c["step"].append(step)
         c["sim_time_s"].append(sim_time_s)
@@ -109,7 +187,7 @@ class EpisodeBuffer:
     def log_switch(self, event: SwitchEvent) -> None:
         self._recorder.log_switch(self.key, event)
 
-    def flush(self, *, final: bool = False) -> None:
+    def flush(self, *, final: bool = False, outcome: str | None = None) -> None:
         if not self._columns["step"]:
             return
         columns = {}
@@ -121,7 +199,12 @@ class EpisodeBuffer:
                 raise ValueError(f"episode {self.key}: '{name}' is given on some steps only")
         self._columns = {name: [] for name in self._columns}
         trace = EpisodeTrace(**columns)
-        self._recorder._send_steps(self.key, trace, self._color, first=self._sent == 0, final=final)
+        events, self._events = self._events, []
+        if outcome is not None and self._last_time is not None:
+            events.append(LogEvent.outcome(outcome, *self._last_time))
+        self._recorder._send_steps(
+            self.key, trace, self._color, first=self._sent == 0, final=final, events=events
+        )
         self._sent += len(trace)
 
     def finish(self, outcome: str | None) -> None:
@@ -130,12 +213,14 @@ class EpisodeBuffer:
             return
         self.finished = True
         if self._columns["step"]:
-            self.flush(final=True)
+            self.flush(final=True, outcome=outcome)
         elif self._last_time is not None:  # everything was sent already; add the whole-flight track
             self._recorder._log_final_track(self.key, self._color, *self._last_time)
-        if self._last_time is not None and outcome is not None:
-            step, sim_time_s = self._last_time
-            self._recorder.log_outcome(self.key, outcome, step=step, sim_time_s=sim_time_s)
+            events, self._events = self._events, []
+            if outcome is not None:
+                events.append(LogEvent.outcome(outcome, *self._last_time))
+            if events:
+                self._recorder._log_events(self.key, events)
         self._recorder._open_episodes.discard(self)
 
 
@@ -219,13 +304,13 @@ class FlightRecorder(RecorderBase):
         key = paths.episode_key(episode_index, label)
         if self._forward("log_episode", episode_index, trace, label=label, color=color):
             return key
-        self._send_steps(key, trace, color, first=True, final=True)
-        for event in trace.switch_events():
-            self.log_switch(key, event)
+        events = [LogEvent.switch(e) for e in trace.switch_events()]
         if len(trace) and trace.outcome is not None:
-            self.log_outcome(
-                key, trace.outcome, step=int(trace.step[-1]), sim_time_s=float(trace.sim_time_s[-1])
-            )
+            events.append(LogEvent.outcome(trace.outcome, int(trace.step[-1]), float(trace.sim_time_s[-1])))
+        if len(trace):
+            self._send_steps(key, trace, color, first=True, final=True, events=events)
+        elif events:
+            self._log_events(key, events)
         return key
 
     def episode(
@@ -242,7 +327,7 @@ class FlightRecorder(RecorderBase):
         Rows are sent in columns every `flush_every` steps (default: 25 when streaming to a viewer, so it
         follows along; 1000 when only writing a file, where fewer, larger sends cost less). With
         `auto_switch_events`, a change of `mode` between steps logs a switch event with that step's
-        uncertainties; otherwise call `log_switch` yourself.
+        uncertainties (sent with the block of steps it happened in); otherwise call `log_switch` yourself.
         """
         if flush_every is None:
             flush_every = 25 if self.streaming else 1000
@@ -254,42 +339,21 @@ class FlightRecorder(RecorderBase):
 
     def log_switch(self, key: str | int, event: SwitchEvent) -> None:
         """A controller switch as a TextLog, its values attached as components (for readback)."""
-        key = paths.episode_key(key) if isinstance(key, int) else key
-        if self._forward("log_switch", key, event):
-            return
-        self._set_time(step=event.step, sim_time_s=event.sim_time_s)
-        self._stream.log(
-            paths.events(key),
-            rr.TextLog(f"switch {event.describe()}", level="INFO"),
-            _values(
-                event="switch",
-                from_mode=event.from_mode,
-                to_mode=event.to_mode,
-                **{k: float(v) for k, v in event.values.items()},
-            ),
-        )
+        self._log_events(key, [LogEvent.switch(event)])
 
     def log_outcome(self, key: str | int, outcome: str, *, step: int, sim_time_s: float) -> None:
-        key = paths.episode_key(key) if isinstance(key, int) else key
-        if self._forward("log_outcome", key, outcome, step=step, sim_time_s=sim_time_s):
-            return
-        level = "INFO" if outcome == "success" else "WARN"
-        self._set_time(step=step, sim_time_s=sim_time_s)
-        self._stream.log(
-            paths.events(key),
-            rr.TextLog(f"outcome: {outcome} at step {step}", level=level),
-            _values(event="outcome", outcome=outcome),
-        )
+        self._log_events(key, [LogEvent.outcome(outcome, step, sim_time_s)])
 
     def log_event(
         self, key: str | int, text: str, *, step: int, sim_time_s: float, level: str = "INFO"
     ) -> None:
         """Any other rare event of an episode (a failure message, a note from deployment)."""
+        self._log_events(key, [LogEvent(step, sim_time_s, text, level, {"event": "note"})])
+
+    def _log_events(self, key: str | int, events: list[LogEvent]) -> None:
         key = paths.episode_key(key) if isinstance(key, int) else key
-        if self._forward("log_event", key, text, step=step, sim_time_s=sim_time_s, level=level):
-            return
-        self._set_time(step=step, sim_time_s=sim_time_s)
-        self._stream.log(paths.events(key), rr.TextLog(text, level=level), _values(event="note"))
+        if not self._forward("_log_events", key, events):
+            fast.send(self._stream, *self._event_batches(key, events))
 
     def log_field(
         self,
@@ -321,152 +385,176 @@ class FlightRecorder(RecorderBase):
     # -- columns ---------------------------------------------------------------------------------------
 
     def _send_steps(
-        self, key: str, trace: EpisodeTrace, color: colors.RGBA | None, *, first: bool, final: bool = False
+        self,
+        key: str,
+        trace: EpisodeTrace,
+        color: colors.RGBA | None,
+        *,
+        first: bool,
+        final: bool = False,
+        events: list[LogEvent] | None = None,
     ) -> None:
-        """Send a block of consecutive decisions of episode `key` (`first`: its first block)."""
-        if len(trace) == 0 or self._forward("_send_steps", key, trace, color, first=first, final=final):
+        """Send a block of consecutive decisions of episode `key` (`first`: its first block) and the
+        episode's `events` that happened in it, all in one send."""
+        if len(trace) == 0 or self._forward(
+            "_send_steps", key, trace, color, first=first, final=final, events=events
+        ):
             return
         if first:
-            self._histories[key] = {"lat_deg": [], "lon_deg": [], "mode": []}
+            self._histories[key] = _History()
         history = self._histories[key] if not final else self._histories.pop(key)
-        self._send_block(key, trace, history, color, first=first, final=final)
+        self._send_block(key, trace, history, color, first=first, final=final, events=events or [])
 
     def _send_block(
         self,
         key: str,
         trace: EpisodeTrace,
-        history: dict[str, list[Any]],
+        history: _History,
         color: colors.RGBA | None,
         *,
         first: bool,
         final: bool,
+        events: list[LogEvent],
     ) -> None:
         """`history` holds the episode's earlier positions and modes; this block is added to it."""
         n = len(trace)
-        send = self._stream.send_columns
-        times = self._times(trace.step, trace.sim_time_s)
+        index = {"step": fast.sequence_index(trace.step), "sim_time": fast.duration_index(trace.sim_time_s)}
         lat_lon = np.column_stack([trace.lat_deg, trace.lon_deg])
         local = self.frame.to_local(trace.lat_deg, trace.lon_deg)
-        point_colors = (
-            np.tile(np.array(color, dtype=np.uint8), (n, 1))
-            if color is not None
-            else colors.controller_colors(trace.mode)
-        )
-        send(paths.map_aircraft(key), times, fast.geo_points(lat_lon, point_colors))
-        send(paths.local_aircraft(key), times, fast.points2d(local, point_colors))
-
-        # Track segment i joins decision i-1 to i and is coloured by who flew it (the controller at i-1).
-        prev_lat = history["lat_deg"][-1] if history["lat_deg"] else None
-        all_local = (
-            local
-            if prev_lat is None
-            else np.r_[self.frame.to_local(np.array([prev_lat]), np.array([history["lon_deg"][-1]])), local]
-        )
-        all_modes = trace.mode if prev_lat is None else np.r_[np.array([history["mode"][-1]]), trace.mode]
-        if len(all_local) > 1:
-            segments = np.stack([all_local[:-1], all_local[1:]], axis=1)
-            seg_colors = (
-                np.tile(np.array(color, dtype=np.uint8), (len(segments), 1))
-                if color is not None
-                else colors.controller_colors(all_modes[:-1])
-            )
-            offset = 0 if prev_lat is not None else 1
-            seg_times = self._times(trace.step[offset:], trace.sim_time_s[offset:])
-            send(paths.local_track(key), seg_times, fast.segments2d(segments, seg_colors))
-
+        point_colors = _fill(color, n) if color is not None else colors.controller_colors(trace.mode)
+        static = fast.RowBatch(None)
+        # Every entity with a value at each decision of the block goes into one batch.
+        rows = fast.RowBatch(index)
+        rows.add(paths.map_aircraft(key), fast.geo_points(lat_lon, point_colors))
+        rows.add(paths.local_aircraft(key), fast.points2d(local, point_colors))
         for attr, quantity in paths.FLIGHT_SERIES.items():
             values = getattr(trace, attr)
             if values is not None:
                 if first and quantity in paths.MIXED_VIEW_SERIES:
-                    self._stream.log(
-                        paths.series(quantity, key),
-                        rr.SeriesLines(colors=colors.SERIES_COLORS[quantity], names=f"{quantity} {key}"),
-                        static=True,
-                    )
-                send(paths.series(quantity, key), times, fast.scalars(values))
+                    static.add(paths.series(quantity, key), _series_style(quantity, f"{quantity} {key}"))
+                rows.add(paths.series(quantity, key), fast.scalars(values))
+
+        # Track segment i joins decision i-1 to i and is coloured by who flew it (the controller at i-1).
+        # The first block has no segment at its first decision: those n-1 rows are a batch of their own.
+        track = rows
+        if history.size:
+            all_local = np.r_[history.last_local[None, :], local]
+            all_colors = np.r_[history.colors[-1:], point_colors]
+        else:
+            all_local, all_colors = local, point_colors
+            track = fast.RowBatch({name: values.slice(1) for name, values in index.items()})
+        if len(all_local) > 1:
+            segments = np.stack([all_local[:-1], all_local[1:]], axis=1)
+            track.add(paths.local_track(key), fast.segments2d(segments, all_colors[:-1]))
 
         # Controller state: one row where the mode changes (and at the episode's first decision).
-        prev_mode = history["mode"][-1] if history["mode"] else None
-        changed = np.r_[trace.mode[0] != prev_mode, trace.mode[1:] != trace.mode[:-1]]
-        if first or prev_mode is None:
-            changed[0] = True
+        controller = None
+        changed = np.r_[
+            not history.size or trace.mode[0] != history.mode[-1], trace.mode[1:] != trace.mode[:-1]
+        ]
         if changed.any():
-            self._configure_controller_lane(key, set(trace.mode.tolist()))
-            idx = np.flatnonzero(changed)
-            send(
-                paths.controller(key),
-                self._times(trace.step[idx], trace.sim_time_s[idx]),
-                rr.StateChange.columns(state=trace.mode[idx].tolist()),
+            self._configure_controller_lane(key, set(trace.mode.tolist()), static)
+            idx = pa.array(np.flatnonzero(changed))
+            controller = fast.RowBatch({name: values.take(idx) for name, values in index.items()})
+            controller.add(
+                paths.controller(key), fast.text(rr.StateChange.descriptor_state(), trace.mode[changed])
             )
 
         # The map view shows only the latest row of an entity, so the track there is the whole flight
         # so far, re-sent every `map_track_every` decisions (a few dozen rows per episode).
-        start = len(history["lat_deg"])
-        history["lat_deg"].extend(trace.lat_deg.tolist())
-        history["lon_deg"].extend(trace.lon_deg.tolist())
-        history["mode"].extend(trace.mode.tolist())
-        rows = [i for i in range(n) if (start + i) % self._map_track_every == 0 and start + i > 0]
-        if final and (not rows or rows[-1] != n - 1):
-            rows.append(n - 1)  # the whole flight, at its last decision
-        if rows:
-            self._send_map_tracks(
-                key, history, color, [start + i + 1 for i in rows], trace.step[rows], trace.sim_time_s[rows]
-            )
+        start = history.size
+        history.extend(lat_lon, trace.mode, point_colors, local[-1])
+        ends = np.arange(start + 1, start + n + 1)
+        pick = (ends - 1) % self._map_track_every == 0
+        pick &= ends > 1
+        if final:
+            pick[-1] = True  # the whole flight, at its last decision
+        tracks = None
+        if pick.any():
+            idx = pa.array(np.flatnonzero(pick))
+            tracks = fast.RowBatch({name: values.take(idx) for name, values in index.items()})
+            tracks.add(paths.map_track(key), self._map_track_columns(history, ends[pick]))
+        fast.send(
+            self._stream,
+            static,
+            rows,
+            track if track is not rows else None,
+            controller,
+            tracks,
+            *self._event_batches(key, events),
+        )
 
-    def _configure_controller_lane(self, key: str, modes: set[str]) -> None:
+    def _configure_controller_lane(self, key: str, modes: set[str], static: fast.RowBatch) -> None:
         """Static colours for the episode's state lane; re-sent only when a new controller name appears."""
         known = self._lane_modes.get(key)
         if known is not None and modes <= known:
             return
         names = sorted(set(colors.CONTROLLER_COLORS) | (known or set()) | modes)
         self._lane_modes[key] = set(names)
-        self._stream.log(
-            paths.controller(key),
-            rr.StateConfiguration(values=names, colors=[colors.controller_color(m) for m in names]),
-            static=True,
+        static.add(paths.controller(key), _lane_config(tuple(names)))
+
+    def _map_track_columns(self, history: _History, ends: np.ndarray) -> list[fast.Column]:
+        """One map-track row per entry of `ends`: the first `end` positions, one strip per controller run.
+
+        Strips share their joining point, so the line is unbroken where the controller changes. All rows'
+        strips are gathered from the history with one index array.
+        """
+        modes = history.mode
+        run_starts = np.r_[0, np.flatnonzero(modes[1:] != modes[:-1]) + 1]
+        # Row r holds the runs that start before its end; strip j runs to the next run's start (inclusive).
+        per_row = np.searchsorted(run_starts, ends, side="left")
+        row_of_strip = np.repeat(np.arange(len(ends)), per_row)
+        strip_in_row = np.arange(len(row_of_strip)) - np.repeat(np.cumsum(per_row) - per_row, per_row)
+        a = run_starts[strip_in_row]
+        nxt = np.r_[run_starts[1:], len(modes)][strip_in_row] + 1
+        b = np.minimum(nxt, ends[row_of_strip])
+        lengths = b - a
+        gather = np.repeat(a - (np.cumsum(lengths) - lengths), lengths) + np.arange(lengths.sum())
+        return fast.geo_line_strings_flat(
+            history.lat_lon[gather], lengths, history.colors[a], rr.Radius.ui_points(2.5), per_row
         )
 
-    def _send_map_tracks(
-        self,
-        key: str,
-        history: dict[str, list[Any]],
-        color: colors.RGBA | None,
-        ends: list[int],
-        steps: np.ndarray,
-        sim_times: np.ndarray,
-    ) -> None:
-        """One map-track row per entry of `ends`: the first `end` positions, one strip per controller run."""
-        lat_lon = np.column_stack([history["lat_deg"], history["lon_deg"]])
-        modes = np.asarray(history["mode"])
-        strips, strip_colors, per_row = [], [], []
-        for upto in ends:
-            # Strips share their joining point, so the line is unbroken where the controller changes.
-            breaks = np.r_[0, np.flatnonzero(modes[1:upto] != modes[: upto - 1]) + 1, upto]
-            for a, b in itertools.pairwise(breaks):
-                end = min(b + 1, upto)
-                strips.append(lat_lon[a:end])
-                strip_colors.append(color if color is not None else colors.controller_color(str(modes[a])))
-            per_row.append(len(breaks) - 1)
-        self._stream.send_columns(
-            paths.map_track(key),
-            self._times(steps, sim_times),
-            fast.geo_line_strings(
-                strips, np.array(strip_colors, dtype=np.uint8), rr.Radius.ui_points(2.5), per_row
-            ),
-        )
+    def _event_batches(self, key: str, events: list[LogEvent]) -> list[fast.RowBatch]:
+        """TextLog rows of one episode, one batch per set of extra components (rows that share them)."""
+        groups: dict[tuple[str, ...], list[LogEvent]] = {}
+        for event in events:
+            groups.setdefault(tuple(event.values), []).append(event)
+        out = []
+        for names, group in groups.items():
+            batch = fast.RowBatch(
+                {
+                    "step": fast.sequence_index([int(e.step) for e in group]),
+                    "sim_time": fast.duration_index([float(e.sim_time_s) for e in group], rounded=True),
+                }
+            )
+            columns = [
+                fast.Column(rr.TextLog.descriptor_text(), pa.array([e.text for e in group], pa.string())),
+                fast.Column(rr.TextLog.descriptor_level(), pa.array([e.level for e in group], pa.string())),
+            ]
+            columns += [
+                fast.Column(fast.any_value_descriptor(name), fast.any_values([e.values[name] for e in group]))
+                for name in names
+            ]
+            out.append(batch.add(paths.events(key), columns))
+        return out
 
     def _log_final_track(self, key: str, color: colors.RGBA | None, step: int, sim_time_s: float) -> None:
         if self._forward("_log_final_track", key, color, step, sim_time_s):
             return
         history = self._histories.pop(key)
-        self._send_map_tracks(
-            key, history, color, [len(history["lat_deg"])], np.array([step]), np.array([sim_time_s])
+        batch = fast.RowBatch(
+            {"step": fast.sequence_index([step]), "sim_time": fast.duration_index([sim_time_s])}
         )
+        batch.add(paths.map_track(key), self._map_track_columns(history, np.array([history.size])))
+        fast.send(self._stream, batch)
 
     def _send_series(self, entity: str, step: np.ndarray, sim_time_s: np.ndarray, values: np.ndarray) -> None:
         """One scalar per decision on `entity`."""
         if not self._forward("_send_series", entity, step, sim_time_s, values):
-            self._stream.send_columns(entity, self._times(step, sim_time_s), fast.scalars(values))
+            batch = fast.RowBatch(
+                {"step": fast.sequence_index(step), "sim_time": fast.duration_index(sim_time_s)}
+            )
+            fast.send(self._stream, batch.add(entity, fast.scalars(values)))
 
 
 class CompareRecorder(FlightRecorder):

@@ -7,32 +7,45 @@ from the reference are exact and the scene (a few hundred km) is drawn without m
 from __future__ import annotations
 
 import numpy as np
-import pyproj
 
-_GEOD = pyproj.Geod(ellps="WGS84")
+from flightuq import geodesy
+
+_GEOD = geodesy.WGS84
 
 
 class LocalFrame:
-    """East/north metres relative to (`ref_lat_deg`, `ref_lon_deg`)."""
+    """East/north metres relative to (`ref_lat_deg`, `ref_lon_deg`): azimuthal equidistant on WGS84.
+
+    A point at geodesic distance d and azimuth az from the reference is (d sin az, d cos az), which is what
+    PROJ's ellipsoidal `+proj=aeqd` computes too; solving the geodesics directly costs nothing to set up,
+    where building a pyproj Transformer for the projection took ~10 ms per recorder.
+    """
 
     def __init__(self, ref_lat_deg: float, ref_lon_deg: float) -> None:
         self.ref_lat_deg = float(ref_lat_deg)
         self.ref_lon_deg = float(ref_lon_deg)
-        crs = pyproj.CRS.from_proj4(
-            f"+proj=aeqd +lat_0={self.ref_lat_deg} +lon_0={self.ref_lon_deg} +datum=WGS84 +units=m"
-        )
-        self._to_local = pyproj.Transformer.from_crs("EPSG:4326", crs, always_xy=True)
-        self._to_geo = pyproj.Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
 
     def to_local(self, lat_deg: np.ndarray, lon_deg: np.ndarray) -> np.ndarray:
         """(n, 2) array of (east_m, north_m)."""
-        east, north = self._to_local.transform(np.asarray(lon_deg, float), np.asarray(lat_deg, float))
-        return np.column_stack([np.atleast_1d(east), np.atleast_1d(north)])
+        lat = np.atleast_1d(np.asarray(lat_deg, dtype=np.float64))
+        lon = np.atleast_1d(np.asarray(lon_deg, dtype=np.float64))
+        dist, az = geodesy.inverse(
+            np.full(lat.shape, self.ref_lat_deg), np.full(lat.shape, self.ref_lon_deg), lat, lon
+        )
+        az = np.radians(az)
+        return np.column_stack([dist * np.sin(az), dist * np.cos(az)])
 
     def to_geo(self, east_m: np.ndarray, north_m: np.ndarray) -> np.ndarray:
         """(n, 2) array of (lat_deg, lon_deg)."""
-        lon, lat = self._to_geo.transform(np.asarray(east_m, float), np.asarray(north_m, float))
-        return np.column_stack([np.atleast_1d(lat), np.atleast_1d(lon)])
+        east = np.atleast_1d(np.asarray(east_m, dtype=np.float64))
+        north = np.atleast_1d(np.asarray(north_m, dtype=np.float64))
+        lat, lon, _ = geodesy.forward(
+            np.full(east.shape, self.ref_lat_deg),
+            np.full(east.shape, self.ref_lon_deg),
+            np.degrees(np.arctan2(east, north)),
+            np.hypot(east, north),
+        )
+        return np.column_stack([lat, lon])
 
 
 def geodesic_circle(lat_deg: float, lon_deg: float, radius_m: float, n: int = 121) -> np.ndarray:

@@ -14,8 +14,9 @@ process killed outright (SIGKILL, power loss) while it holds the stream leaves t
 which Rerun and `readback.Recording` read as it is and `readback.repair` completes; with an offloaded
 recorder that is the child process, and a killed parent leaves a complete file.
 
-Per-decision values are buffered and sent in columns (`send_columns`); rare events (switches, outcomes)
-are logged as they happen. A recorder that only writes a file can do its logging in a child process
+Per-decision values are buffered and sent in columns, every entity of a block of decisions in one
+record batch (`columns.RowBatch`); rare events (switches, outcomes) go with the block they happened in
+or are sent as they happen. A recorder that only writes a file can do its logging in a child process
 (`offload=True`, see `offload`), so an episode loop waits for none of it as long as a core is free for the
 child; a SIGKILLed parent then still leaves a complete file.
 """
@@ -39,6 +40,7 @@ import rerun.blueprint as rrb
 
 from flightuq.errors import ConfigError
 from flightuq.recording import colors, paths
+from flightuq.recording import columns as fast
 from flightuq.recording.geometry import LocalFrame, geodesic_circle
 from flightuq.recording.offload import Interruption, RecorderProcess, describe
 from flightuq.scenario import Scenario
@@ -66,11 +68,6 @@ def check_connect_url(url: str) -> str:
             f"(also rerun:// or rerun+https://), HOST:PORT or PORT (default {DEFAULT_CONNECT_URL})"
         )
     return url
-
-
-def _values(**values: Any) -> rr.AnyValues:
-    """Extra components for a row; one-element lists convert ~7x faster than bare scalars in rerun 0.41."""
-    return rr.AnyValues(**{k: [v] for k, v in values.items()})
 
 
 def _not_listening(url: str) -> str | None:
@@ -270,98 +267,17 @@ class RecorderBase:
     def _log_scene(self, scenario: Scenario) -> LocalFrame:
         """Static scene: detectors with range rings, goal line and start, on the map and in local metres."""
         frame = scene_frame(scenario)
-        start_lat, start_lon = frame.ref_lat_deg, frame.ref_lon_deg
-        log = self._stream.log
-        self._stream.send_property("local_frame", rr.AnyValues(ref_lat_deg=start_lat, ref_lon_deg=start_lon))
+        self._stream.send_property(
+            "local_frame", rr.AnyValues(ref_lat_deg=frame.ref_lat_deg, ref_lon_deg=frame.ref_lon_deg)
+        )
         self._stream.send_property(
             "scenario", rr.AnyValues(name=scenario.name, resolved=json.dumps(scenario.to_dict()))
         )
-        # Rerun's 2D views draw +y downwards; flipping y here keeps the data in (east, north) with north up.
-        log(paths.LOCAL_ENU, rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
-
-        det_lat = np.array([d.lat_deg for d in scenario.detectors])
-        det_lon = np.array([d.lon_deg for d in scenario.detectors])
-        labels = [f"detector {i} (range {d.range_m / 1000:g} km)" for i, d in enumerate(scenario.detectors)]
-        log(
-            f"{paths.MAP}/detectors",
-            rr.GeoPoints(
-                lat_lon=np.c_[det_lat, det_lon], radii=rr.Radius.ui_points(8.0), colors=colors.DETECTOR_COLOR
-            ),
-            static=True,
-        )
-        log(
-            f"{paths.LOCAL_ENU}/detectors",
-            rr.Points2D(
-                frame.to_local(det_lat, det_lon),
-                labels=labels,
-                radii=rr.Radius.ui_points(8.0),
-                colors=colors.DETECTOR_COLOR,
-            ),
-            static=True,
-        )
-        # Rings where p_d = exp(-(d / range)^2) is 37 % (d = range) and 1.8 % (d = 2 range).
-        rings, ring_colors = [], []
-        for d in scenario.detectors:
-            for k, color in zip((1.0, 2.0), colors.RANGE_RING_COLORS, strict=True):
-                rings.append(geodesic_circle(d.lat_deg, d.lon_deg, k * d.range_m))
-                ring_colors.append(color)
-        log(
-            f"{paths.MAP}/detectors/rings",
-            rr.GeoLineStrings(lat_lon=rings, colors=ring_colors, radii=rr.Radius.ui_points(1.5)),
-            static=True,
-        )
-        log(
-            f"{paths.LOCAL_ENU}/detectors/rings",
-            rr.LineStrips2D(
-                [frame.to_local(r[:, 0], r[:, 1]) for r in rings],
-                colors=ring_colors,
-                radii=rr.Radius.ui_points(1.5),
-            ),
-            static=True,
-        )
-
-        goal = self._goal_line(scenario, det_lat, det_lon)
-        log(
-            f"{paths.MAP}/goal",
-            rr.GeoLineStrings(lat_lon=[goal], colors=colors.GOAL_COLOR, radii=rr.Radius.ui_points(3.0)),
-            static=True,
-        )
-        log(
-            f"{paths.LOCAL_ENU}/goal",
-            rr.LineStrips2D(
-                [frame.to_local(goal[:, 0], goal[:, 1])],
-                colors=colors.GOAL_COLOR,
-                labels=["goal"],
-                radii=rr.Radius.ui_points(3.0),
-            ),
-            static=True,
-        )
-        log(
-            f"{paths.MAP}/start",
-            rr.GeoPoints(
-                lat_lon=[[start_lat, start_lon]], colors=colors.START_COLOR, radii=rr.Radius.ui_points(6.0)
-            ),
-            static=True,
-        )
-        log(
-            f"{paths.LOCAL_ENU}/start",
-            rr.Points2D(
-                [[0.0, 0.0]], colors=colors.START_COLOR, labels=["start"], radii=rr.Radius.ui_points(6.0)
-            ),
-            static=True,
-        )
+        batch = fast.RowBatch(None)
+        for entity, columns in _scene_rows(scenario, frame):
+            batch.add(entity, columns)
+        fast.send(self._stream, batch)
         return frame
-
-    @staticmethod
-    def _goal_line(scenario: Scenario, det_lat: np.ndarray, det_lon: np.ndarray) -> np.ndarray:
-        """(n, 2) lat/lon samples along the goal line, spanning the scene with a 1 deg margin."""
-        lats = np.r_[det_lat, scenario.start.lat_deg]
-        lons = np.r_[det_lon, scenario.start.lon_deg]
-        if scenario.goal.line == "meridian":
-            along = np.linspace(lats.min() - 1.0, lats.max() + 1.0, 50)
-            return np.c_[along, np.full_like(along, scenario.goal.at_deg)]
-        along = np.linspace(lons.min() - 1.0, lons.max() + 1.0, 50)
-        return np.c_[np.full_like(along, scenario.goal.at_deg), along]
 
     def _log_field(
         self,
@@ -417,6 +333,99 @@ class RecorderBase:
             ),
         )
         return image
+
+
+def _goal_line(scenario: Scenario, det_lat: np.ndarray, det_lon: np.ndarray) -> np.ndarray:
+    """(n, 2) lat/lon samples along the goal line, spanning the scene with a 1 deg margin."""
+    lats = np.r_[det_lat, scenario.start.lat_deg]
+    lons = np.r_[det_lon, scenario.start.lon_deg]
+    if scenario.goal.line == "meridian":
+        along = np.linspace(lats.min() - 1.0, lats.max() + 1.0, 50)
+        return np.c_[along, np.full_like(along, scenario.goal.at_deg)]
+    along = np.linspace(lons.min() - 1.0, lons.max() + 1.0, 50)
+    return np.c_[np.full_like(along, scenario.goal.at_deg), along]
+
+
+# The scene's static rows per scenario (its resolved JSON), converted by the SDK once per process.
+_SCENES: dict[str, list[tuple[str, list[fast.Column]]]] = {}
+
+
+def _scene_rows(scenario: Scenario, frame: LocalFrame) -> list[tuple[str, list[fast.Column]]]:
+    key = json.dumps(scenario.to_dict(), sort_keys=True)
+    if key not in _SCENES:
+        _SCENES[key] = [(entity, fast.as_row(row)) for entity, row in _scene(scenario, frame)]
+    return _SCENES[key]
+
+
+def _scene(scenario: Scenario, frame: LocalFrame) -> list[tuple[str, Any]]:
+    """(entity, archetype) of every static scene element."""
+    start_lat, start_lon = frame.ref_lat_deg, frame.ref_lon_deg
+    det_lat = np.array([d.lat_deg for d in scenario.detectors])
+    det_lon = np.array([d.lon_deg for d in scenario.detectors])
+    labels = [f"detector {i} (range {d.range_m / 1000:g} km)" for i, d in enumerate(scenario.detectors)]
+    # Rings where p_d = exp(-(d / range)^2) is 37 % (d = range) and 1.8 % (d = 2 range).
+    rings, ring_colors = [], []
+    for d in scenario.detectors:
+        for k, color in zip((1.0, 2.0), colors.RANGE_RING_COLORS, strict=True):
+            rings.append(geodesic_circle(d.lat_deg, d.lon_deg, k * d.range_m))
+            ring_colors.append(color)
+    goal = _goal_line(scenario, det_lat, det_lon)
+    return [
+        # Rerun's 2D views draw +y downwards; flipping y keeps the data in (east, north) with north up.
+        (paths.LOCAL_ENU, rr.Transform3D(scale=[1.0, -1.0, 1.0])),
+        (
+            f"{paths.MAP}/detectors",
+            rr.GeoPoints(
+                lat_lon=np.c_[det_lat, det_lon], radii=rr.Radius.ui_points(8.0), colors=colors.DETECTOR_COLOR
+            ),
+        ),
+        (
+            f"{paths.LOCAL_ENU}/detectors",
+            rr.Points2D(
+                frame.to_local(det_lat, det_lon),
+                labels=labels,
+                radii=rr.Radius.ui_points(8.0),
+                colors=colors.DETECTOR_COLOR,
+            ),
+        ),
+        (
+            f"{paths.MAP}/detectors/rings",
+            rr.GeoLineStrings(lat_lon=rings, colors=ring_colors, radii=rr.Radius.ui_points(1.5)),
+        ),
+        (
+            f"{paths.LOCAL_ENU}/detectors/rings",
+            rr.LineStrips2D(
+                [frame.to_local(r[:, 0], r[:, 1]) for r in rings],
+                colors=ring_colors,
+                radii=rr.Radius.ui_points(1.5),
+            ),
+        ),
+        (
+            f"{paths.MAP}/goal",
+            rr.GeoLineStrings(lat_lon=[goal], colors=colors.GOAL_COLOR, radii=rr.Radius.ui_points(3.0)),
+        ),
+        (
+            f"{paths.LOCAL_ENU}/goal",
+            rr.LineStrips2D(
+                [frame.to_local(goal[:, 0], goal[:, 1])],
+                colors=colors.GOAL_COLOR,
+                labels=["goal"],
+                radii=rr.Radius.ui_points(3.0),
+            ),
+        ),
+        (
+            f"{paths.MAP}/start",
+            rr.GeoPoints(
+                lat_lon=[[start_lat, start_lon]], colors=colors.START_COLOR, radii=rr.Radius.ui_points(6.0)
+            ),
+        ),
+        (
+            f"{paths.LOCAL_ENU}/start",
+            rr.Points2D(
+                [[0.0, 0.0]], colors=colors.START_COLOR, labels=["start"], radii=rr.Radius.ui_points(6.0)
+            ),
+        ),
+    ]
 
 
 @atexit.register

@@ -90,9 +90,11 @@ class TrainingRecorder(RecorderBase):
     def _flush_buffers(self) -> None:
         self._last_flush = time.monotonic()
         pending, self._pending = self._pending, {}
+        # Metrics measured at the same steps share one batch; all batches go in one send.
+        batches: dict[tuple[int, ...], fast.RowBatch] = {}
         for name, (steps, values) in pending.items():
-            self._stream.send_columns(
-                paths.train_metric(name),
-                self._times(train_step=np.array(steps)),
-                fast.scalars(np.array(values)),
-            )
+            batch = batches.get(tuple(steps))
+            if batch is None:
+                batch = batches[tuple(steps)] = fast.RowBatch({"train_step": fast.sequence_index(steps)})
+            batch.add(paths.train_metric(name), fast.scalars(np.array(values)))
+        fast.send(self._stream, *batches.values())
