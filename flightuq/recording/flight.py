@@ -215,7 +215,7 @@ class EpisodeBuffer:
         if self._columns["step"]:
             self.flush(final=True, outcome=outcome)
         elif self._last_time is not None:  # everything was sent already; add the whole-flight track
-            self._recorder._log_final_track(self.key, self._color, *self._last_time)
+            self._recorder._log_final_track(self.key, *self._last_time)
             events, self._events = self._events, []
             if outcome is not None:
                 events.append(LogEvent.outcome(outcome, *self._last_time))
@@ -538,8 +538,9 @@ class FlightRecorder(RecorderBase):
             out.append(batch.add(paths.events(key), columns))
         return out
 
-    def _log_final_track(self, key: str, color: colors.RGBA | None, step: int, sim_time_s: float) -> None:
-        if self._forward("_log_final_track", key, color, step, sim_time_s):
+    def _log_final_track(self, key: str, step: int, sim_time_s: float) -> None:
+        """The whole-flight map track of an episode whose rows were all sent already."""
+        if self._forward("_log_final_track", key, step, sim_time_s):
             return
         history = self._histories.pop(key)
         batch = fast.RowBatch(
