@@ -588,3 +588,29 @@ def test_any_values_are_typed_as_the_sdk_types_them():
 
     for values in (["a", "b"], [0.5, 1.0], [True], [3], [1, 2.5], ["x", None]):
         assert fast.any_values(values).type == pa.array(values).type, values
+
+
+def test_column_builders_copy_numpy_memory_into_arrow_owned_buffers():
+    """Sent arrays must not wrap numpy memory (Rerun's threads would take the GIL to free it): changing
+    the numpy source after building leaves every built column as it was, values and types exact."""
+    import pyarrow as pa
+
+    from flightuq.recording import columns
+
+    lat_lon = np.array([[0.0, 3.0], [0.1, 2.9], [0.2, 2.8]])
+    rgba = np.array([[1, 2, 3, 255], [4, 5, 6, 255], [7, 8, 9, 255]], dtype=np.uint8)
+    values = np.array([0.5, 1.5, 2.5])
+    steps = np.array([0, 1, 2])
+    seconds = np.array([0.0, 1.0, 2.5])
+    built = [
+        *(c.values for c in columns.geo_points(lat_lon, rgba)),
+        *(c.values for c in columns.scalars(values)),
+        columns.sequence_index(steps),
+        columns.duration_index(seconds),
+    ]
+    before = [a.to_pylist() for a in built]
+    for source in (lat_lon, rgba, values, steps, seconds):
+        source[...] = 0
+    assert [a.to_pylist() for a in built] == before
+    assert before[2] == [0.5, 1.5, 2.5] and before[3] == [0, 1, 2]
+    assert built[3].type == pa.int64() and built[4].type == pa.duration("ns")

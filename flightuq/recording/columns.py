@@ -68,6 +68,20 @@ def component_columns(columns: Iterable[Column]) -> list[rr.ComponentColumn]:
     return [c.component_column() for c in columns]
 
 
+def owned(values: np.ndarray, kind: pa.DataType | None = None) -> pa.Array:
+    """A numeric Arrow array holding a copy of `values` in Arrow's own memory.
+
+    `pa.array(ndarray)` wraps numpy's memory instead, and freeing such a buffer takes the GIL. Rerun frees
+    sent chunks on its own threads, which then keep taking the GIL from the caller: measured, an episode
+    loop that recorded each episode ran ~40 % slower outside the recorder's calls than without a
+    recorder. Buffers from Arrow's pool are freed without the GIL (tests/test_recording.py checks both).
+    """
+    a = np.ascontiguousarray(values).reshape(-1)
+    buffer = pa.allocate_buffer(a.nbytes)
+    np.frombuffer(buffer, dtype=a.dtype)[:] = a
+    return pa.Array.from_buffers(kind or pa.from_numpy_dtype(a.dtype), len(a), [None, buffer])
+
+
 def pack_colors(rgba: np.ndarray) -> np.ndarray:
     """(n, 4) uint8 RGBA -> (n,) uint32 0xRRGGBBAA, Rerun's colour encoding."""
     c = np.asarray(rgba, dtype=np.uint32).reshape(-1, 4)
@@ -75,26 +89,26 @@ def pack_colors(rgba: np.ndarray) -> np.ndarray:
 
 
 def _vec2(values: np.ndarray, kind: pa.DataType, dtype: type) -> pa.Array:
-    flat = pa.array(np.ascontiguousarray(values, dtype=dtype).reshape(-1))
+    flat = owned(np.asarray(values, dtype=dtype))
     return pa.FixedSizeListArray.from_arrays(flat, type=kind)
 
 
 def _offsets(lengths: np.ndarray) -> pa.Array:
     out = np.zeros(len(lengths) + 1, dtype=np.int32)
     np.cumsum(lengths, out=out[1:])
-    return pa.array(out)
+    return owned(out)
 
 
 @functools.lru_cache(maxsize=64)
 def _one_per_row(n: int) -> pa.Array:
-    return pa.array(np.arange(n + 1, dtype=np.int32))
+    return owned(np.arange(n + 1, dtype=np.int32))
 
 
 def geo_points(lat_lon: np.ndarray, colors: np.ndarray) -> list[Column]:
     """One point per row: GeoPoints positions (n, 2) and colours (n, 4) uint8."""
     return [
         Column(rr.GeoPoints.descriptor_positions(), _vec2(lat_lon, _VEC2_F64, np.float64)),
-        Column(rr.GeoPoints.descriptor_colors(), pa.array(pack_colors(colors))),
+        Column(rr.GeoPoints.descriptor_colors(), owned(pack_colors(colors))),
     ]
 
 
@@ -102,7 +116,7 @@ def points2d(positions: np.ndarray, colors: np.ndarray) -> list[Column]:
     """One point per row: Points2D positions (n, 2) and colours (n, 4) uint8."""
     return [
         Column(rr.Points2D.descriptor_positions(), _vec2(positions, _VEC2_F32, np.float32)),
-        Column(rr.Points2D.descriptor_colors(), pa.array(pack_colors(colors))),
+        Column(rr.Points2D.descriptor_colors(), owned(pack_colors(colors))),
     ]
 
 
@@ -111,11 +125,11 @@ def segments2d(segments: np.ndarray, colors: np.ndarray) -> list[Column]:
     segments = np.asarray(segments)
     points = _vec2(segments.reshape(-1, 2), _VEC2_F32, np.float32)
     strips = pa.ListArray.from_arrays(
-        pa.array(np.arange(0, 2 * len(segments) + 1, 2, dtype=np.int32)), points, type=_STRIP_F32
+        owned(np.arange(0, 2 * len(segments) + 1, 2, dtype=np.int32)), points, type=_STRIP_F32
     )
     return [
         Column(rr.LineStrips2D.descriptor_strips(), strips),
-        Column(rr.LineStrips2D.descriptor_colors(), pa.array(pack_colors(colors))),
+        Column(rr.LineStrips2D.descriptor_colors(), owned(pack_colors(colors))),
     ]
 
 
@@ -132,11 +146,11 @@ def geo_line_strings_flat(
     strips = pa.ListArray.from_arrays(
         _offsets(np.asarray(strip_lengths)), _vec2(points, _VEC2_F64, np.float64), type=_STRIP_F64
     )
-    radii = pa.array(np.full(len(strip_lengths), radius, dtype=np.float32))
+    radii = owned(np.full(len(strip_lengths), radius, dtype=np.float32))
     return [
         Column(rr.GeoLineStrings.descriptor_line_strings(), strips, lengths),
         Column(rr.GeoLineStrings.descriptor_radii(), radii, lengths),
-        Column(rr.GeoLineStrings.descriptor_colors(), pa.array(pack_colors(colors)), lengths),
+        Column(rr.GeoLineStrings.descriptor_colors(), owned(pack_colors(colors)), lengths),
     ]
 
 
@@ -150,7 +164,7 @@ def geo_line_strings(
 
 def scalars(values: np.ndarray) -> list[Column]:
     """One scalar per row."""
-    return [Column(rr.Scalars.descriptor_scalars(), pa.array(np.asarray(values, dtype=np.float64)))]
+    return [Column(rr.Scalars.descriptor_scalars(), owned(np.asarray(values, dtype=np.float64)))]
 
 
 def as_row(components: Any) -> list[Column]:
@@ -186,14 +200,14 @@ def any_values(values: Sequence[Any]) -> pa.Array:
 
 def sequence_index(values: np.ndarray | Sequence[int]) -> pa.Array:
     """A sequence timeline's values (int64), as `rr.TimeColumn(sequence=...)` and `set_time` give them."""
-    return pa.array(np.asarray(values, dtype=np.int64))
+    return owned(np.asarray(values, dtype=np.int64))
 
 
 def duration_index(seconds: np.ndarray | Sequence[float], *, rounded: bool = False) -> pa.Array:
     """A duration timeline in ns from seconds: truncated as `rr.TimeColumn(duration=...)` does, or
     `rounded` as `set_time(duration=...)` does (rows that used to be logged with `rr.log`)."""
     ns = np.asarray(seconds, dtype=np.float64) * 1e9
-    return pa.array((np.round(ns) if rounded else ns).astype(np.int64), _DURATION_NS)
+    return owned((np.round(ns) if rounded else ns).astype(np.int64), _DURATION_NS)
 
 
 @functools.lru_cache(maxsize=256)

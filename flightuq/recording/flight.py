@@ -78,7 +78,7 @@ def _fill(color: colors.RGBA, n: int) -> np.ndarray:
 
 @functools.cache
 def _style_colors(quantity: str) -> fast.Column:
-    color = pa.array(fast.pack_colors(np.array(colors.SERIES_COLORS[quantity])))
+    color = fast.owned(fast.pack_colors(np.array(colors.SERIES_COLORS[quantity])))
     return fast.Column(rr.SeriesLines.descriptor_colors(), color, np.array([1]))
 
 

@@ -238,21 +238,6 @@ class RecorderBase:
 
     # -- shared content --------------------------------------------------------------------------------
 
-    def _times(
-        self,
-        step: np.ndarray | None = None,
-        sim_time_s: np.ndarray | None = None,
-        train_step: np.ndarray | None = None,
-    ) -> list[rr.TimeColumn]:
-        out = []
-        if step is not None:
-            out.append(rr.TimeColumn("step", sequence=np.asarray(step, dtype=np.int64)))
-        if sim_time_s is not None:
-            out.append(rr.TimeColumn("sim_time", duration=np.asarray(sim_time_s, dtype=np.float64)))
-        if train_step is not None:
-            out.append(rr.TimeColumn("train_step", sequence=np.asarray(train_step, dtype=np.int64)))
-        return out
-
     def _set_time(
         self, *, step: int | None = None, sim_time_s: float | None = None, train_step: int | None = None
     ) -> None:
