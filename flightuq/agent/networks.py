@@ -29,6 +29,13 @@ def _uniform_init_(t: torch.Tensor, fan_in: int, generator: torch.Generator) -> 
         return t.uniform_(-bound, bound, generator=generator)
 
 
+def _affine(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+    """x @ W + b per member, in float32; x and W float32, or both already in a lower matmul type."""
+    if x.dtype == torch.float32:
+        return torch.baddbmm(bias, x, weight)
+    return torch.bmm(x, weight).float().add_(bias)
+
+
 class _EnsembleLinear(torch.autograd.Function):
     """y = x @ W + b for every member at once (optionally followed by an in-place ReLU), with the weight and
     bias gradients taken from the first `rows` rows of the batch only.
@@ -59,11 +66,9 @@ class _EnsembleLinear(torch.autograd.Function):
         input_grad_from: tuple[int, int] | None = None,
         matmul_dtype: torch.dtype | None = None,
     ):
-        if matmul_dtype is None:
-            y = torch.baddbmm(bias, x, weight)
-        else:
+        if matmul_dtype is not None:
             x, weight = x.to(matmul_dtype), weight.to(matmul_dtype)
-            y = torch.bmm(x, weight).float().add_(bias)
+        y = _affine(x, weight, bias)
         if relu:
             y.relu_()
         ctx.save_for_backward(x, weight, y if relu else None)
@@ -160,11 +165,7 @@ class GaussianCriticEnsemble(nn.Module):
                     x, w, b, rows, k < last, first_input_grad if k == 0 else None, dtype
                 )
             else:  # targets and acting: no autograd bookkeeping
-                x = (
-                    torch.baddbmm(b, x, w)
-                    if dtype is None
-                    else torch.bmm(x.to(dtype), w.to(dtype)).float().add_(b)
-                )
+                x = _affine(x, w, b) if dtype is None else _affine(x.to(dtype), w.to(dtype), b)
                 if k < last:
                     x.relu_()
         mu = x[..., 0]
