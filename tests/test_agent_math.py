@@ -154,6 +154,36 @@ def test_weight_gradient_from_first_rows_only():
     assert bool((fused_a[:8] == 0).all()) and bool((a2.grad[:8] != 0).any())
 
 
+@pytest.mark.parametrize("hidden", [(H, H), (H, H, H)])
+def test_hand_written_backward_matches_plain_autograd(hidden):
+    """Every parameter's and the actions' gradient equal those of the same ensemble written with plain
+    torch ops (autograd's own baddbmm and relu backward), one and two hidden-to-hidden layers."""
+    critic = GaussianCriticEnsemble(
+        OBS, ACT, N, hidden, sigma_min=0.1, sigma_max=None, generator=torch.Generator().manual_seed(6)
+    )
+    gen = torch.Generator().manual_seed(7)
+    obs = torch.randn(24, OBS, generator=gen)
+    act = (torch.rand(24, ACT, generator=gen) * 2 - 1).requires_grad_(True)
+    mu, sigma = critic(obs, act)
+    (mu.square().sum() + sigma.sum()).backward()
+
+    ref_w = [w.detach().clone().requires_grad_(True) for w in critic.weights]
+    ref_b = [b.detach().clone().requires_grad_(True) for b in critic.biases]
+    ref_a = act.detach().clone().requires_grad_(True)
+    h = torch.cat([obs, ref_a], dim=-1).expand(N, -1, -1)
+    for k, (w, b) in enumerate(zip(ref_w, ref_b, strict=True)):
+        h = torch.baddbmm(b, h, w)
+        if k < len(ref_w) - 1:
+            h = torch.relu(h)
+    ref_sigma = torch.nn.functional.softplus(h[..., 1]) + 0.1
+    (h[..., 0].square().sum() + ref_sigma.sum()).backward()
+
+    torch.testing.assert_close(mu, h[..., 0])
+    for ours, ref in zip([*critic.weights, *critic.biases], [*ref_w, *ref_b], strict=True):
+        torch.testing.assert_close(ours.grad, ref.grad)
+    torch.testing.assert_close(act.grad, ref_a.grad)
+
+
 def test_epistemic_uncertainty_grows_away_from_the_training_data():
     """Fit the ensemble on a narrow box of states; u_e far outside it exceeds u_e on it."""
     critic = make_critic(seed=5)

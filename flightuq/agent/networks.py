@@ -29,11 +29,27 @@ def _uniform_init_(t: torch.Tensor, fan_in: int, generator: torch.Generator) -> 
         return t.uniform_(-bound, bound, generator=generator)
 
 
+# Output widths up to this use the transposed product (W^T x^T)^T: MKL's batched GEMM with a 2-column
+# output ran 2.4x slower (203 us against 86 us for the critic's mu/sigma head, N = 5, 512 rows) than
+# with those 2 as rows.
+_NARROW_OUTPUT = 8
+
+
 def _affine(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
     """x @ W + b per member, in float32; x and W float32, or both already in a lower matmul type."""
-    if x.dtype == torch.float32:
-        return torch.baddbmm(bias, x, weight)
-    return torch.bmm(x, weight).float().add_(bias)
+    if x.dtype != torch.float32:
+        return torch.bmm(x, weight).float().add_(bias)
+    if weight.shape[2] <= _NARROW_OUTPUT:
+        wt = weight.transpose(1, 2).contiguous()
+        return torch.baddbmm(bias.transpose(1, 2), wt, x.transpose(1, 2)).transpose(1, 2)
+    return torch.baddbmm(bias, x, weight)
+
+
+def _weight_grad(x: torch.Tensor, grad_out: torch.Tensor) -> torch.Tensor:
+    """x^T @ grad_out per member (float32); transposed for narrow outputs, as in `_affine`."""
+    if grad_out.shape[2] <= _NARROW_OUTPUT:
+        return torch.bmm(grad_out.transpose(1, 2), x).transpose(1, 2).float().contiguous()
+    return torch.bmm(x.transpose(1, 2), grad_out).float()
 
 
 class _EnsembleLinear(torch.autograd.Function):
@@ -42,9 +58,13 @@ class _EnsembleLinear(torch.autograd.Function):
 
     The row split lets one forward pass carry the critic-loss batch (s, a) and the actor-loss batch
     (s, pi(s)) together: the actor's gradient flows through the critics into the action without touching
-    the critics' parameter gradients (SAC's actor step treats the critics as fixed). Doing the ReLU here,
-    in place, saves one activation-sized tensor per layer (these layers are memory-bound on CPU besides
-    the matmuls themselves).
+    the critics' parameter gradients (SAC's actor step treats the critics as fixed).
+
+    ReLUs are done in place and their backward by the layer that consumes them: with `input_is_relu`,
+    x is a ReLU's output used by this layer alone, and the input gradient this layer returns is already
+    the gradient at that ReLU's input, masked in place by (x > 0) on the tensor this layer just made. So
+    the producing layer (`relu=True`) neither saves its output a second time nor allocates a masked copy
+    of its incoming gradient (these layers are memory-bound on CPU besides the matmuls themselves).
 
     `input_grad_from = (r, c)` limits the input gradient to rows >= r and columns >= c (zero elsewhere):
     on the first layer only the actor rows' action columns need one, which saves a (N, 2B, in) matmul.
@@ -52,7 +72,8 @@ class _EnsembleLinear(torch.autograd.Function):
 
     `matmul_dtype` (e.g. torch.bfloat16) runs the three matmuls with inputs in that type and float32
     accumulation, everything else (bias, ReLU, gradients handed on, parameters) in float32: mixed
-    precision for the hidden layers, where nearly all the FLOPs are. None: float32 throughout.
+    precision for the hidden layers, where nearly all the FLOPs are. None: float32 throughout. (The ReLU
+    mask is then read from the bfloat16 copy of x, which rounds only positives below ~1e-40 to 0.)
     """
 
     @staticmethod
@@ -63,6 +84,7 @@ class _EnsembleLinear(torch.autograd.Function):
         bias: torch.Tensor,
         rows: int,
         relu: bool,
+        input_is_relu: bool = False,
         input_grad_from: tuple[int, int] | None = None,
         matmul_dtype: torch.dtype | None = None,
     ):
@@ -71,17 +93,17 @@ class _EnsembleLinear(torch.autograd.Function):
         y = _affine(x, weight, bias)
         if relu:
             y.relu_()
-        ctx.save_for_backward(x, weight, y if relu else None)
-        ctx.rows, ctx.relu, ctx.input_grad_from = rows, relu, input_grad_from
+        ctx.save_for_backward(x, weight)
+        ctx.rows, ctx.input_is_relu, ctx.input_grad_from = rows, input_is_relu, input_grad_from
         ctx.matmul_dtype = matmul_dtype
         return y
 
     @staticmethod
     def backward(ctx, grad_out: torch.Tensor):
-        x, weight, y = ctx.saved_tensors
+        # grad_out is the gradient at this layer's pre-activation: a ReLU on the output was undone by
+        # the consumer (class docstring).
+        x, weight = ctx.saved_tensors
         rows = ctx.rows
-        if ctx.relu:
-            grad_out = torch.ops.aten.threshold_backward(grad_out, y, 0.0)
         grad_x = grad_w = grad_b = None
         if ctx.needs_input_grad[2]:
             grad_b = grad_out[:, :rows].sum(dim=1, keepdim=True)
@@ -89,13 +111,18 @@ class _EnsembleLinear(torch.autograd.Function):
         if ctx.needs_input_grad[0]:
             if ctx.input_grad_from is None:
                 grad_x = torch.bmm(g, weight.transpose(1, 2)).float()
+                if ctx.input_is_relu:
+                    torch.ops.aten.threshold_backward.grad_input(grad_x, x, 0.0, grad_input=grad_x)
             else:
                 r, c = ctx.input_grad_from
                 grad_x = torch.zeros(x.shape, dtype=torch.float32, device=x.device)
                 grad_x[:, r:, c:] = torch.bmm(g[:, r:], weight[:, c:].transpose(1, 2))
+                if ctx.input_is_relu:
+                    part = grad_x[:, r:, c:]
+                    torch.ops.aten.threshold_backward.grad_input(part, x[:, r:, c:], 0.0, grad_input=part)
         if ctx.needs_input_grad[1]:
-            grad_w = torch.bmm(x[:, :rows].transpose(1, 2), g[:, :rows]).float()
-        return grad_x, grad_w, grad_b, None, None, None, None
+            grad_w = _weight_grad(x[:, :rows], g[:, :rows])
+        return grad_x, grad_w, grad_b, None, None, None, None, None
 
 
 class GaussianCriticEnsemble(nn.Module):
@@ -162,7 +189,7 @@ class GaussianCriticEnsemble(nn.Module):
             dtype = self.hidden_matmul_dtype if 0 < k < last else None
             if torch.is_grad_enabled():
                 x = _EnsembleLinear.apply(
-                    x, w, b, rows, k < last, first_input_grad if k == 0 else None, dtype
+                    x, w, b, rows, k < last, k > 0, first_input_grad if k == 0 else None, dtype
                 )
             else:  # targets and acting: no autograd bookkeeping
                 x = _affine(x, w, b) if dtype is None else _affine(x.to(dtype), w.to(dtype), b)
