@@ -465,10 +465,35 @@ def test_offloading_is_asked_for_and_only_for_file_recorders(tmp_path, scenario)
         child = rec.recorder_pid
         assert child is not None and child != os.getpid()
         assert rec.frame.ref_lat_deg == LocalFrame(0.0, 3.0).ref_lat_deg
-    with FlightRecorder(tmp_path / "b.rrd", recording_id="b", scenario=scenario) as rec:
-        assert rec.recorder_pid is None  # recorder.OFFLOAD_BY_DEFAULT
+    with FlightRecorder(tmp_path / "b.rrd", recording_id="b", scenario=scenario, offload=False) as rec:
+        assert rec.recorder_pid is None
     with pytest.raises(ValueError, match="offload=True needs a file path and no live viewer"):
         FlightRecorder(tmp_path / "c.rrd", recording_id="c", scenario=scenario, offload=True, connect="9876")
+
+
+def test_default_offload_follows_the_environment_and_the_free_cores(tmp_path, monkeypatch):
+    from flightuq.recording import recorder
+
+    path = tmp_path / "x.rrd"
+    for value, expected in (("on", True), ("1", True), ("off", False), ("0", False)):
+        monkeypatch.setenv(recorder.OFFLOAD_ENV, value)
+        assert recorder.default_offload(path, None, False) is expected
+        assert recorder.default_offload(None, None, True) is False  # a live viewer: never
+    monkeypatch.setenv(recorder.OFFLOAD_ENV, "sometimes")
+    with pytest.raises(
+        ConfigError, match=r"FLIGHTUQ_RECORDER_PROCESS='sometimes': allowed values are auto, on, off"
+    ):
+        recorder.default_offload(path, None, False)
+    monkeypatch.setenv(recorder.OFFLOAD_ENV, "auto")
+    for free, expected in ((True, True), (False, False)):
+        monkeypatch.setattr(recorder, "_core_free", lambda free=free: free)
+        assert recorder.default_offload(path, None, False) is expected
+    # 2 cores: idle but for this busy process -> 1 free; another busy process -> none; load that is
+    # only this process's own start-up (own share above the load average) -> 1 free.
+    assert recorder.free_cores(2, 1.0, 1.0) == pytest.approx(1.0)
+    assert recorder.free_cores(2, 2.1, 1.0) == pytest.approx(-0.1)
+    assert recorder.free_cores(2, 0.2, 0.9) == pytest.approx(1.0)
+    assert recorder.free_cores(4, 1.5, 0.5) == pytest.approx(2.0)
 
 
 def test_error_in_the_recorder_process_is_raised_in_the_caller_as_one_line(tmp_path, scenario, trace):

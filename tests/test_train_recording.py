@@ -43,4 +43,8 @@ def test_train_record_holds_the_metrics_and_field_snapshots(tmp_path):
     alpha_steps, _ = rec.scalars("/train/alpha/alpha", timeline="train_step")
     assert len(alpha_steps) == len(logged)  # entropy_coef is logged as α
     snapshots = rec.images("/fields/u_e", timeline="train_step")
-    assert [int(s) for s in snapshots[0]] == [2000, 4000]
+    # A snapshot at the first logged step at or past each multiple of 2000 (steps that reset an aircraft
+    # are not counted, so a logged step can be a few past its interval's end).
+    log_steps = [r["step"] for r in rows]
+    expected = [min(s for s in log_steps if s >= k) for k in (2000, 4000)]
+    assert [int(s) for s in snapshots[0]] == expected

@@ -10,8 +10,8 @@
    inside recorder methods, construction and close() included (what offloading takes off its path).
 2. The same against JSBSim: the JSBSim env if present, otherwise JSBSim's c172p stepped at the scenario's
    FDM rate for one decision interval (the FDM cost alone, a lower bound on a JSBSim decision).
-3. Marginal and fixed cost: K = 5 and K = 40 episodes, bare and recorded (in-process, `log_episode`),
-   paired per repeat. The slope over K gives the recorder's cost per episode, the intercept its fixed cost
+3. Marginal and fixed cost: K = 5 and K = 40 episodes, bare and recorded (`log_episode`, in-process and
+   offloaded), paired per repeat. The slope over K gives the recorder's cost per episode, the intercept its fixed cost
    per recorder (construction, scene, layout, close), each as a % of a bare episode. Once with the
    baseline controller (the cheapest episode there is) and once with a policy-like controller that runs
    a small MLP forward (8 -> 256 -> 256 -> 2, one torch thread) per decision, as recorded evaluation and
@@ -26,6 +26,7 @@ The machine's other load changes absolute times; compare the ratios within one r
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import tempfile
 import time
@@ -38,7 +39,7 @@ import rerun as rr
 
 from flightuq.baseline import BaselineController
 from flightuq.envs.heading_env import HeadingKinematicEnv
-from flightuq.recording import EpisodeTrace, FlightRecorder, paths
+from flightuq.recording import EpisodeTrace, FlightRecorder, paths, recorder
 from flightuq.recording import colors as rec_colors
 from flightuq.recording.geometry import LocalFrame
 from flightuq.scenario import Scenario, load_scenario
@@ -184,7 +185,13 @@ def bench_episodes(scenario: Scenario, episodes: int, repeats: int, out: Path) -
 
 
 def bench_slope(
-    scenario: Scenario, controller: Callable[[Any], Any], counts: tuple[int, int], repeats: int, out: Path
+    scenario: Scenario,
+    controller: Callable[[Any], Any],
+    counts: tuple[int, int],
+    repeats: int,
+    out: Path,
+    *,
+    offload: bool = False,
 ) -> dict[str, float]:
     """Marginal recorder cost per episode and fixed cost per recorder, from bare and recorded runs of
     `counts[0]` and `counts[1]` episodes, paired per repeat (medians of the per-repeat estimates)."""
@@ -197,7 +204,7 @@ def bench_slope(
         for k in counts:
             bare[k] = fly_bare(env, controller, k)[0]
             rec[k] = fly_recorded(
-                env, controller, k, out / f"s{r}_{k}.rrd", scenario, offload=False, step_by_step=False
+                env, controller, k, out / f"s{r}_{k}.rrd", scenario, offload=offload, step_by_step=False
             )[0]
             overhead[k].append(rec[k] / bare[k] - 1.0)
         bare_ep = (bare[high] - bare[low]) / (high - low)
@@ -325,6 +332,11 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
     scenario = load_scenario("paper")
+    choice = "offload" if recorder.default_offload(Path("x.rrd"), None, False) else "log in-process"
+    print(
+        f"{recorder.OFFLOAD_ENV}={os.environ.get(recorder.OFFLOAD_ENV, 'auto')}: a file recorder made now "
+        f"would {choice} (1-min load average {os.getloadavg()[0]:.2f}, {os.cpu_count()} cores)"
+    )
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
         ep = bench_episodes(scenario, args.episodes, args.repeats, out)
@@ -347,17 +359,19 @@ def main() -> None:
             ("baseline controller", BaselineController(scenario)),
             ("policy-like controller (MLP 8-256-256-2 forward per decision)", PolicyLikeController(scenario)),
         ):
-            sl = bench_slope(scenario, controller, counts, args.repeats, out)
-            print(
-                f"kinematic env, {name}: bare episode {1e3 * sl['bare_episode_s']:.1f} ms; recorder "
-                f"in-process (log_episode), slope over {counts[0]} vs {counts[1]} episodes, median of "
-                f"{args.repeats}:\n"
-                f"  per episode {1e3 * sl['marginal_s']:.2f} ms = {100 * sl['marginal']:.1f} % of a bare "
-                f"episode (target <= 5 %); fixed per recorder {1e3 * sl['fixed_s']:.1f} ms = "
-                f"{100 * sl['fixed']:.0f} % of one bare episode; end to end "
-                f"{100 * sl[f'overhead_{counts[0]}']:.1f} % at {counts[0]} episodes, "
-                f"{100 * sl[f'overhead_{counts[1]}']:.1f} % at {counts[1]}"
-            )
+            for offload in (False, True):
+                sl = bench_slope(scenario, controller, counts, args.repeats, out, offload=offload)
+                where = "offloaded to a child process" if offload else "in-process"
+                print(
+                    f"kinematic env, {name}: bare episode {1e3 * sl['bare_episode_s']:.1f} ms; recorder "
+                    f"{where} (log_episode), slope over {counts[0]} vs {counts[1]} episodes, median of "
+                    f"{args.repeats}:\n"
+                    f"  per episode {1e3 * sl['marginal_s']:.2f} ms = {100 * sl['marginal']:.1f} % of a bare "
+                    f"episode (target <= 5 %); fixed per recorder {1e3 * sl['fixed_s']:.1f} ms = "
+                    f"{100 * sl['fixed']:.0f} % of one bare episode; end to end "
+                    f"{100 * sl[f'overhead_{counts[0]}']:.1f} % at {counts[0]} episodes, "
+                    f"{100 * sl[f'overhead_{counts[1]}']:.1f} % at {counts[1]}"
+                )
         us = in_process_us_per_decision(scenario, args.episodes, out)
         per_decision_s, source = jsbsim_decision_s(scenario, args.jsbsim_decisions)
         print(

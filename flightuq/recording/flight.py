@@ -230,7 +230,8 @@ class FlightRecorder(RecorderBase):
     `path` is the `.rrd` to write (None: stream only); `connect` a viewer URL to stream to (see
     `check_connect_url`); `spawn` starts a viewer and streams to it. Timelines: `step` (decision index
     within the episode) and `sim_time` (simulated time, a duration). `offload=True` does the logging in a
-    child process (file-only recorders; default `recorder.OFFLOAD_BY_DEFAULT`; see `offload`).
+    child process (file-only recorders; None: `recorder.default_offload`, i.e. when a core is free
+    for it, see `recorder.OFFLOAD_ENV`; see `offload`).
     """
 
     def __init__(

@@ -42,7 +42,7 @@ from flightuq.errors import ConfigError
 from flightuq.recording import colors, paths
 from flightuq.recording import columns as fast
 from flightuq.recording.geometry import LocalFrame, geodesic_circle
-from flightuq.recording.offload import Interruption, RecorderProcess, describe
+from flightuq.recording.offload import START_METHOD, Interruption, RecorderProcess, describe
 from flightuq.scenario import Scenario
 
 DEFAULT_CONNECT_URL = "rerun+http://127.0.0.1:9876/proxy"
@@ -81,17 +81,48 @@ def _not_listening(url: str) -> str | None:
     return None
 
 
-# Off by default: offloading pays only when a core is free for the child. On a busy 2-core machine
-# (tools/bench_recorder.py) the child competes with the episode loop and the run got slower, not faster.
-OFFLOAD_BY_DEFAULT = False
+# FLIGHTUQ_RECORDER_PROCESS=auto|on|off chooses where file-only recorders log when the caller does not
+# say (`offload=None`). "auto" (the default) offloads when a core is free for the child: with one, the
+# kinematic episode loop paid ~1 % per episode instead of ~14 % in-process (tools/bench_recorder.py);
+# without one, the child competes with the loop and the run got slower, not faster.
+OFFLOAD_ENV = "FLIGHTUQ_RECORDER_PROCESS"
+_OFFLOAD_CHOICES = {"auto": None, "on": True, "1": True, "off": False, "0": False}
+
+
+def free_cores(cores: int, load_1min: float, own_busy: float) -> float:
+    """Cores left idle by the other processes and by this one: the 1-minute load average less this
+    process's own share of it (`own_busy`, its CPU time over its lifetime, at most 1 busy core), then
+    less the core this process itself keeps busy."""
+    others = max(0.0, load_1min - min(own_busy, 1.0))
+    return cores - others - 1.0
+
+
+def _core_free() -> bool:
+    """A core is free for a recorder child right now (a forked one: a spawned child takes ~0.5 s to
+    start, more than it saves in a short run)."""
+    if START_METHOD != "fork" or not hasattr(os, "getloadavg"):
+        return False
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    t = os.times()
+    own_busy = (t.user + t.system) / max(t.elapsed - _STARTED_ELAPSED, 1e-3)
+    return free_cores(cores, os.getloadavg()[0], own_busy) >= 0.5
+
+
+_STARTED_ELAPSED = os.times().elapsed  # ~ when this process started, for its CPU share
 
 
 def default_offload(path: str | Path | None, connect: str | None, spawn: bool) -> bool:
-    """Whether to offload when not told; only file-only recorders can (a live viewer's connection errors
-    must reach the constructor)."""
-    if offload_possible(path, connect, spawn):
-        return OFFLOAD_BY_DEFAULT
-    return False
+    """Whether to offload when not told: only file-only recorders can (a live viewer's connection errors
+    must reach the constructor), then as FLIGHTUQ_RECORDER_PROCESS says (see OFFLOAD_ENV)."""
+    if not offload_possible(path, connect, spawn):
+        return False
+    value = os.environ.get(OFFLOAD_ENV, "auto").strip().lower()
+    if value not in _OFFLOAD_CHOICES:
+        raise ConfigError(
+            f"environment variable {OFFLOAD_ENV}={value!r}: allowed values are auto, on, off (or 1, 0)"
+        )
+    choice = _OFFLOAD_CHOICES[value]
+    return _core_free() if choice is None else choice
 
 
 def offload_possible(path: str | Path | None, connect: str | None, spawn: bool) -> bool:
