@@ -108,10 +108,13 @@ def matmul_kernel(args, dtype=torch.float32):
     return (lambda: torch.bmm(x, w)), 2 * args.ensemble * 2 * args.batch * args.hidden * args.hidden
 
 
-def flops_per_step(args, obs_dim: int, act_dim: int = 1, target_members: int = 2) -> tuple[float, float]:
+def flops_per_step(args, obs_dim: int, act_dim: int = 1) -> tuple[float, float]:
     """Matmul FLOPs of one EnsembleSAC.update (see sac.py's steps), counted from the layer shapes, as
     (critics' hidden-to-hidden layers, everything else): --matmul-precision bfloat16 runs the first part
-    in bfloat16."""
+    in bfloat16. The target evaluates 2 members under the pair_min rule, all N otherwise."""
+    from flightuq.agent.config import AgentConfig
+
+    target_members = 2 if AgentConfig().target_rule == "pair_min" else args.ensemble
     h, b, n = args.hidden, args.batch, args.ensemble
     critic = [(obs_dim + act_dim) * h, h * h, h * 2]  # in*out per layer
     actor = [obs_dim * h, h * h, h * 2 * act_dim]
