@@ -42,12 +42,12 @@ class AgentConfig:
     # detector; at 0.5 it keeps ~30-38 km away and held 98-100 % from 25 k steps on.
     cvar_alpha: float = 0.5
     critic_loss: str = "dsac"  # "dsac" (DSAC-T) or "nll" (Gaussian NLL)
-    # Next-state target (losses.next_state_return). "mean_minus_std" makes the target pessimistic where
-    # the ensemble disagrees. With "pair_min" 2 of 6 runs reached 95 % success by 10 k steps and then
-    # dipped once (to 44 % and 81 %) as the policy cut closer to the detector while the critics were
-    # still learning its risk; with the mean minus 1 std both held 100 % from 10 k steps to 60 k,
-    # keeping 35-70 km away (tools/learning_curve.py, README).
-    target_rule: str = "mean_minus_std"
+    # Next-state target (losses.next_state_return). Measured (tools/learning_curve.py, README): with
+    # "pair_min" 2 of 6 runs dipped once early (44 % at 20 k, 81 % at 30 k) and all held >= 93 % from
+    # 40 k to 200 k. "mean_minus_std" (k = 1) kept those two at 100 % to 60 k, but other seeds dipped
+    # later (3 % at 90 k; with lambda_a 0.01 or 0.03 added, 84 % at 90 k and 89 % at 70 k) as the
+    # policy crept to 15-22 km from the detector; so pair_min stays the default.
+    target_rule: str = "pair_min"
     target_std_k: float = 1.0  # k of "mean_minus_std"
     sigma_min: float = 0.1  # sigma = softplus(raw) + sigma_min
     sigma_max: float | None = None  # optional cap on sigma

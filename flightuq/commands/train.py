@@ -53,9 +53,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--critic-loss", default="dsac", help="dsac (DSAC-T, default) or nll (Gaussian NLL)")
     p.add_argument(
         "--target-rule",
-        default="mean_minus_std",
-        help="next-state target: mean_minus_std (ensemble mean - k std, default), "
-        "pair_min (lower-mean member of a random pair), mean",
+        default="pair_min",
+        help="next-state target: pair_min (lower-mean member of a random pair, default), "
+        "mean_minus_std (ensemble mean - k std), mean",
     )
     p.add_argument("--target-std-k", type=float, default=1.0, help="k of --target-rule mean_minus_std")
     p.add_argument("--sigma-min", type=float, default=0.1)
