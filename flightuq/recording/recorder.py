@@ -16,9 +16,9 @@ recorder that is the child process, and a killed parent leaves a complete file.
 
 Per-decision values are buffered and sent in columns, every entity of a block of decisions in one
 record batch (`columns.RowBatch`); rare events (switches, outcomes) go with the block they happened in
-or are sent as they happen. A recorder that only writes a file can do its logging in a child process
-(`offload=True`, see `offload`), so an episode loop waits for none of it as long as a core is free for the
-child; a SIGKILLed parent then still leaves a complete file.
+or are sent as they happen. A recorder that only writes a file does its logging in a child process when a
+core is free for it (`default_offload`; `offload=True` forces it, see `offload`), so an episode loop waits
+for almost none of it; a SIGKILLed parent then still leaves a complete file.
 """
 
 from __future__ import annotations
