@@ -43,10 +43,10 @@ class AgentConfig:
     cvar_alpha: float = 0.5
     critic_loss: str = "dsac"  # "dsac" (DSAC-T) or "nll" (Gaussian NLL)
     # Next-state target (losses.next_state_return). Measured (tools/learning_curve.py, README): with
-    # "pair_min" 2 of 6 runs dipped once early (44 % at 20 k, 81 % at 30 k) and all held >= 93 % from
-    # 40 k to 200 k. "mean_minus_std" (k = 1) kept those two at 100 % to 60 k, but other seeds dipped
-    # later (3 % at 90 k; with lambda_a 0.01 or 0.03 added, 84 % at 90 k and 89 % at 70 k) as the
-    # policy crept to 15-22 km from the detector; so pair_min stays the default.
+    # "pair_min" runs dip below 90 % now and then, early (44 % at 20 k) or late (72 % at 150 k), and
+    # recover. "mean_minus_std" (k = 1) kept two early-dipping seeds at 100 % to 60 k, but other seeds
+    # dipped later (3 % at 90 k; with lambda_a 0.01 or 0.03 added, 84 % at 90 k and 89 % at 70 k) and it
+    # evaluates all N target members (~8 % of a step), so pair_min stays the default.
     target_rule: str = "pair_min"
     target_std_k: float = 1.0  # k of "mean_minus_std"
     sigma_min: float = 0.1  # sigma = softplus(raw) + sigma_min
