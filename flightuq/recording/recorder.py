@@ -83,7 +83,7 @@ def _not_listening(url: str) -> str | None:
 
 # FLIGHTUQ_RECORDER_PROCESS=auto|on|off chooses where file-only recorders log when the caller does not
 # say (`offload=None`). "auto" (the default) offloads when a core is free for the child: with one, the
-# kinematic episode loop paid ~1 % per episode instead of ~14 % in-process (tools/bench_recorder.py);
+# kinematic episode loop paid 2-5 % per episode instead of 12-14 % in-process (tools/bench_recorder.py);
 # without one, the child competes with the loop and the run got slower, not faster.
 OFFLOAD_ENV = "FLIGHTUQ_RECORDER_PROCESS"
 _OFFLOAD_CHOICES = {"auto": None, "on": True, "1": True, "off": False, "0": False}
