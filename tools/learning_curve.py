@@ -24,7 +24,9 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing
+import os
 import sys
+import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -151,6 +153,18 @@ def run_one(args: argparse.Namespace, job: tuple, extra: list[str]) -> dict:
     return {"agent": agent, "lambda_e": lam, "seed": seed, **run_flightuq(args, lam, seed, extra)}
 
 
+def _exit_with_parent(parent_pid: int) -> None:
+    """Worker initializer: end this worker when the parent is gone (a killed parent otherwise leaves its
+    --jobs workers training on; the runs resume from their last checkpoint)."""
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
 def main() -> int:
     argv = sys.argv[1:]
     extra = argv[argv.index("--") + 1 :] if "--" in argv else []
@@ -182,7 +196,12 @@ def main() -> int:
     if args.sb3 or args.sb3_only:
         jobs += [("sb3-sac", None, seed) for seed in args.sb3_seeds or args.seeds]
     if args.jobs > 1:
-        with ProcessPoolExecutor(args.jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        with ProcessPoolExecutor(
+            args.jobs,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_exit_with_parent,
+            initargs=(os.getpid(),),
+        ) as pool:
             results = list(pool.map(run_one, [args] * len(jobs), jobs, [extra] * len(jobs)))
     else:
         results = [run_one(args, job, extra) for job in jobs]
