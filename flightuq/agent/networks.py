@@ -111,15 +111,12 @@ class _EnsembleLinear(torch.autograd.Function):
         if ctx.needs_input_grad[0]:
             if ctx.input_grad_from is None:
                 grad_x = torch.bmm(g, weight.transpose(1, 2)).float()
-                if ctx.input_is_relu:
-                    torch.ops.aten.threshold_backward.grad_input(grad_x, x, 0.0, grad_input=grad_x)
             else:
                 r, c = ctx.input_grad_from
                 grad_x = torch.zeros(x.shape, dtype=torch.float32, device=x.device)
                 grad_x[:, r:, c:] = torch.bmm(g[:, r:], weight[:, c:].transpose(1, 2))
-                if ctx.input_is_relu:
-                    part = grad_x[:, r:, c:]
-                    torch.ops.aten.threshold_backward.grad_input(part, x[:, r:, c:], 0.0, grad_input=part)
+            if ctx.input_is_relu:
+                torch.ops.aten.threshold_backward.grad_input(grad_x, x, 0.0, grad_input=grad_x)
         if ctx.needs_input_grad[1]:
             grad_w = _weight_grad(x[:, :rows], g[:, :rows])
         return grad_x, grad_w, grad_b, None, None, None, None, None
