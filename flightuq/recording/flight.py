@@ -72,6 +72,13 @@ class _History:
         self.lat_lon, self.mode, self.colors, self.last_local = lat_lon, mode, rgba, last_local
 
 
+def _decision_index(
+    step: np.ndarray | list[int], sim_time_s: np.ndarray | list[float], *, rounded: bool = False
+) -> dict[str, pa.Array]:
+    """The `step` and `sim_time` timelines of some decisions, as a `RowBatch` index."""
+    return {"step": fast.sequence_index(step), "sim_time": fast.duration_index(sim_time_s, rounded=rounded)}
+
+
 def _fill(color: colors.RGBA, n: int) -> np.ndarray:
     return np.tile(np.array(color, dtype=np.uint8), (n, 1))
 
@@ -199,13 +206,18 @@ class EpisodeBuffer:
                 raise ValueError(f"episode {self.key}: '{name}' is given on some steps only")
         self._columns = {name: [] for name in self._columns}
         trace = EpisodeTrace(**columns)
-        events, self._events = self._events, []
-        if outcome is not None and self._last_time is not None:
-            events.append(LogEvent.outcome(outcome, *self._last_time))
+        events = self._take_events(outcome)
         self._recorder._send_steps(
             self.key, trace, self._color, first=self._sent == 0, final=final, events=events
         )
         self._sent += len(trace)
+
+    def _take_events(self, outcome: str | None) -> list[LogEvent]:
+        """The pending switch events, and the outcome at the last decision if given; clears them."""
+        events, self._events = self._events, []
+        if outcome is not None and self._last_time is not None:
+            events.append(LogEvent.outcome(outcome, *self._last_time))
+        return events
 
     def finish(self, outcome: str | None) -> None:
         """Send what is buffered, the final track and the outcome."""
@@ -216,9 +228,7 @@ class EpisodeBuffer:
             self.flush(final=True, outcome=outcome)
         elif self._last_time is not None:  # everything was sent already; add the whole-flight track
             self._recorder._log_final_track(self.key, *self._last_time)
-            events, self._events = self._events, []
-            if outcome is not None:
-                events.append(LogEvent.outcome(outcome, *self._last_time))
+            events = self._take_events(outcome)
             if events:
                 self._recorder._log_events(self.key, events)
         self._recorder._open_episodes.discard(self)
@@ -419,7 +429,7 @@ class FlightRecorder(RecorderBase):
     ) -> None:
         """`history` holds the episode's earlier positions and modes; this block is added to it."""
         n = len(trace)
-        index = {"step": fast.sequence_index(trace.step), "sim_time": fast.duration_index(trace.sim_time_s)}
+        index = _decision_index(trace.step, trace.sim_time_s)
         lat_lon = np.column_stack([trace.lat_deg, trace.lon_deg])
         local = self.frame.to_local(trace.lat_deg, trace.lon_deg)
         point_colors = _fill(color, n) if color is not None else colors.controller_colors(trace.mode)
@@ -523,10 +533,9 @@ class FlightRecorder(RecorderBase):
         out = []
         for names, group in groups.items():
             batch = fast.RowBatch(
-                {
-                    "step": fast.sequence_index([int(e.step) for e in group]),
-                    "sim_time": fast.duration_index([float(e.sim_time_s) for e in group], rounded=True),
-                }
+                _decision_index(
+                    [int(e.step) for e in group], [float(e.sim_time_s) for e in group], rounded=True
+                )
             )
             columns = [
                 fast.Column(rr.TextLog.descriptor_text(), pa.array([e.text for e in group], pa.string())),
@@ -544,18 +553,14 @@ class FlightRecorder(RecorderBase):
         if self._forward("_log_final_track", key, step, sim_time_s):
             return
         history = self._histories.pop(key)
-        batch = fast.RowBatch(
-            {"step": fast.sequence_index([step]), "sim_time": fast.duration_index([sim_time_s])}
-        )
+        batch = fast.RowBatch(_decision_index([step], [sim_time_s]))
         batch.add(paths.map_track(key), self._map_track_columns(history, np.array([history.size])))
         fast.send(self._stream, batch)
 
     def _send_series(self, entity: str, step: np.ndarray, sim_time_s: np.ndarray, values: np.ndarray) -> None:
         """One scalar per decision on `entity`."""
         if not self._forward("_send_series", entity, step, sim_time_s, values):
-            batch = fast.RowBatch(
-                {"step": fast.sequence_index(step), "sim_time": fast.duration_index(sim_time_s)}
-            )
+            batch = fast.RowBatch(_decision_index(step, sim_time_s))
             fast.send(self._stream, batch.add(entity, fast.scalars(values)))
 
 

@@ -10,8 +10,6 @@ import numpy as np
 
 from flightuq import geodesy
 
-_GEOD = geodesy.WGS84
-
 
 class LocalFrame:
     """East/north metres relative to (`ref_lat_deg`, `ref_lon_deg`): azimuthal equidistant on WGS84.
@@ -51,13 +49,12 @@ class LocalFrame:
 def geodesic_circle(lat_deg: float, lon_deg: float, radius_m: float, n: int = 121) -> np.ndarray:
     """(n, 2) closed ring of (lat, lon) points at geodesic distance `radius_m` around a point."""
     azimuths = np.linspace(0.0, 360.0, n)
-    lon, lat, _ = _GEOD.fwd(np.full(n, lon_deg), np.full(n, lat_deg), azimuths, np.full(n, radius_m))
+    lat, lon, _ = geodesy.forward(np.full(n, lat_deg), np.full(n, lon_deg), azimuths, np.full(n, radius_m))
     return np.column_stack([lat, lon])
 
 
 def geodesic_distance_m(lat1: np.ndarray, lon1: np.ndarray, lat2: np.ndarray, lon2: np.ndarray) -> np.ndarray:
     """Element-wise WGS84 geodesic distance in metres."""
-    _, _, dist = _GEOD.inv(
-        np.asarray(lon1, float), np.asarray(lat1, float), np.asarray(lon2, float), np.asarray(lat2, float)
-    )
-    return np.atleast_1d(np.asarray(dist, dtype=np.float64))
+    points = (np.atleast_1d(np.asarray(a, dtype=np.float64)) for a in (lat1, lon1, lat2, lon2))
+    dist, _ = geodesy.inverse(*points)
+    return dist

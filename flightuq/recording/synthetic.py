@@ -5,13 +5,11 @@ controller when u_e crosses a threshold. Deterministic for a given seed."""
 from __future__ import annotations
 
 import numpy as np
-import pyproj
 
+from flightuq import geodesy
 from flightuq.recording.geometry import geodesic_distance_m
 from flightuq.recording.trace import EpisodeTrace
 from flightuq.scenario import Scenario
-
-_GEOD = pyproj.Geod(ellps="WGS84")
 
 
 def synthetic_episode(
@@ -30,7 +28,7 @@ def synthetic_episode(
         heading[i] = (
             heading[i - 1] + rng.uniform(-1.0, 1.0) * 0.25 * scenario.action.max_heading_change_deg + 180.0
         ) % 360.0 - 180.0
-        lon[i], lat[i], _ = _GEOD.fwd(lon[i - 1], lat[i - 1], heading[i - 1], step_m)
+        lat[i], lon[i], _ = geodesy.forward(lat[i - 1], lon[i - 1], heading[i - 1], step_m)
     p_d = np.zeros(n_steps)
     for d in scenario.detectors:
         dist = geodesic_distance_m(lat, lon, np.full(n_steps, d.lat_deg), np.full(n_steps, d.lon_deg))
