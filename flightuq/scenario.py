@@ -77,6 +77,7 @@ class Reward:
     heading_scale_deg: float
     success_bonus: float
     detection_penalty: float
+    detection_penalty_charge: str  # "on_detection" or "expected" (p_d x penalty every decision)
 
 
 @dataclass(frozen=True)
@@ -235,7 +236,16 @@ _SCHEMA: dict[str, tuple[Key, ...]] = {
             "r = exp(-(h / scale)^2), h = heading off the goal direction",
         ),
         Key("success_bonus", "float", 100.0, _range(0.0, None), "", "added once when the goal is crossed"),
-        Key("detection_penalty", "float", 100.0, _range(0.0, None), "", "subtracted once on detection"),
+        Key("detection_penalty", "float", 100.0, _range(0.0, None), "", "the cost of a detection"),
+        Key(
+            "detection_penalty_charge",
+            "str",
+            "on_detection",
+            _one_of("on_detection", "expected"),
+            "",
+            "on_detection: the penalty once, on the decision detected; expected: p_d x penalty every "
+            "decision (the same expected return, without the sampling noise)",
+        ),
     ),
     "observation": (
         Key(

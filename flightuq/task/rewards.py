@@ -54,3 +54,21 @@ class DetectionPenalty:
 
     def __call__(self, ctx: DecisionContext) -> Any:
         return ctx.detected * -self.penalty
+
+
+class ExpectedDetectionPenalty:
+    """The detection penalty's expectation, p_d x penalty, charged on every decision.
+
+    Detection at a decision is a Bernoulli(p_d) draw, so E[penalty x detected] = penalty x p_d: every policy
+    has the same expected return as with `DetectionPenalty`, but the critic learns the cost of flying near a
+    detector from each transition there instead of from the rare sampled detections. The detection itself
+    (ending the episode) stays sampled.
+    """
+
+    name = "detection_penalty"
+
+    def __init__(self, penalty: float) -> None:
+        self.penalty = penalty
+
+    def __call__(self, ctx: DecisionContext) -> Any:
+        return ctx.p_d * namespace(ctx.p_d).logical_not(ctx.failure) * -self.penalty

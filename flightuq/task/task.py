@@ -22,7 +22,13 @@ from flightuq.scenario import Scenario
 from flightuq.task.context import DecisionContext
 from flightuq.task.geometry import GeometryModel
 from flightuq.task.observation import Observer
-from flightuq.task.rewards import DetectionPenalty, HeadingReward, RewardTerm, SuccessBonus
+from flightuq.task.rewards import (
+    DetectionPenalty,
+    ExpectedDetectionPenalty,
+    HeadingReward,
+    RewardTerm,
+    SuccessBonus,
+)
 from flightuq.task.terminations import DetectionModel, goal_crossed, step_limit_reached
 
 # Outcome codes per aircraft; OUTCOMES[code] is the name reported in info["outcome"].
@@ -50,10 +56,15 @@ class Task:
         self.geometry = GeometryModel(scenario)
         self.observer = Observer(scenario, self.geometry)
         self.detection = DetectionModel(scenario.detectors)
+        penalty = (
+            ExpectedDetectionPenalty
+            if scenario.reward.detection_penalty_charge == "expected"
+            else DetectionPenalty
+        )
         self.reward_terms: tuple[RewardTerm, ...] = (
             HeadingReward(scenario.goal.heading_deg, scenario.reward.heading_scale_deg),
             SuccessBonus(scenario.reward.success_bonus),
-            DetectionPenalty(scenario.reward.detection_penalty),
+            penalty(scenario.reward.detection_penalty),
         )
         self.max_decisions = scenario.timing.max_decisions
         self.max_heading_change_deg = scenario.action.max_heading_change_deg
