@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -15,6 +16,12 @@ from flightuq.task.task import DETECTED, FAILURE, RUNNING, SUCCESS, TRUNCATED, T
 from flightuq.task.terminations import DetectionModel
 
 PAPER = load_scenario("paper")
+
+
+def _charged(scenario, charge):
+    return dataclasses.replace(
+        scenario, reward=dataclasses.replace(scenario.reward, detection_penalty_charge=charge)
+    )
 
 
 def _state(lat, lon, heading, model=None):
@@ -56,7 +63,7 @@ def test_p_d_uses_the_geodesic_distance_to_the_detector():
 
 
 def test_detection_success_truncation_and_their_rewards():
-    task = Task(PAPER)
+    task = Task(_charged(PAPER, "on_detection"))
     bonus, penalty = PAPER.reward.success_bonus, PAPER.reward.detection_penalty
     at_detector = task.evaluate(_state(0.0, 1.5, -90.0), 5, 0.999)  # p_d = 1 > u
     assert (at_detector.outcome, at_detector.terminated, at_detector.truncated) == (DETECTED, True, False)
@@ -73,6 +80,41 @@ def test_detection_success_truncation_and_their_rewards():
     failed.failure = ["nan"]
     step = task.evaluate(failed, 1, 0.0)
     assert (step.outcome, step.terminated, step.context.detected) == (FAILURE, True, False)
+
+
+@pytest.mark.parametrize("vector", [False, True])
+def test_expected_charge_is_p_d_times_penalty_on_every_decision(vector):
+    """Near the detector, undetected and detected alike pay p_d x penalty; a failed state pays nothing."""
+    task = Task(_charged(PAPER, "expected"))
+    penalty = PAPER.reward.detection_penalty
+    lat = 12_000.0 / 110_574.0  # ~12 km north of the detector
+    if vector:
+        state = _state(np.full(2, lat), np.full(2, 1.5), np.full(2, -90.0))
+        steps = [task.evaluate(state, np.ones(2, dtype=np.int64), np.array([u, u])) for u in (0.999, 0.0)]
+        (undetected, detected), p_d = [(s.reward[0], s.outcome[0]) for s in steps], steps[0].context.p_d[0]
+    else:
+        steps = [task.evaluate(_state(lat, 1.5, -90.0), 1, u) for u in (0.999, 0.0)]
+        (undetected, detected), p_d = [(s.reward, s.outcome) for s in steps], steps[0].context.p_d
+    assert 0.1 < p_d < 0.5
+    assert undetected == (pytest.approx(1.0 - penalty * p_d, rel=1e-12), RUNNING)
+    assert detected == (pytest.approx(1.0 - penalty * p_d, rel=1e-12), DETECTED)
+    failed = _state(lat, 1.5, -90.0)
+    failed.failure = ["nan"]
+    assert task.evaluate(failed, 1, 0.0).reward == pytest.approx(1.0, rel=1e-12)
+
+
+def test_expected_and_on_detection_charges_have_the_same_mean():
+    """Over many aircraft at one spot, the sampled penalty averages to the expected charge (4.5 sigma)."""
+    n = 20_000
+    lat = np.full(n, 9_000.0 / 110_574.0)
+    state = _state(lat, np.full(n, 1.5), np.full(n, -90.0))
+    u = np.random.default_rng(1).random(n)
+    decisions = np.ones(n, dtype=np.int64)
+    sampled = Task(_charged(PAPER, "on_detection")).evaluate(state, decisions, u)
+    expected = Task(_charged(PAPER, "expected")).evaluate(state, decisions, u)
+    assert np.ptp(expected.reward) == 0.0  # no sampling in the expected charge
+    sigma = sampled.reward.std() / math.sqrt(n)
+    assert abs(sampled.reward.mean() - expected.reward[0]) < 4.5 * sigma
 
 
 def test_empirical_detection_frequency_matches_p_d():
