@@ -213,14 +213,24 @@ def bench_slope(
         marginal.append(extra_ep)
         fixed.append(rec[low] - bare[low] - low * extra_ep)
     bare_ep = statistics.median(per_episode)
+    relative = [m / b for m, b in zip(marginal, per_episode, strict=True)]
     return {
         "bare_episode_s": bare_ep,
         "marginal_s": statistics.median(marginal),
-        "marginal": statistics.median([m / b for m, b in zip(marginal, per_episode, strict=True)]),
+        "marginal": statistics.median(relative),
+        # The per-repeat estimates' interquartile range: the slope of a noisy machine moves between repeats.
+        "marginal_iqr": _quartiles(relative),
         "fixed_s": statistics.median(fixed),
         "fixed": statistics.median([f / b for f, b in zip(fixed, per_episode, strict=True)]),
         **{f"overhead_{k}": statistics.median(v) for k, v in overhead.items()},
     }
+
+
+def _quartiles(values: list[float]) -> tuple[float, float]:
+    if len(values) < 2:
+        return values[0], values[0]
+    q1, _, q3 = statistics.quantiles(values, n=4, method="inclusive")
+    return q1, q3
 
 
 def in_process_us_per_decision(scenario: Scenario, episodes: int, out: Path) -> float:
@@ -367,7 +377,8 @@ def main() -> None:
                     f"{where} (log_episode), slope over {counts[0]} vs {counts[1]} episodes, median of "
                     f"{args.repeats}:\n"
                     f"  per episode {1e3 * sl['marginal_s']:.2f} ms = {100 * sl['marginal']:.1f} % of a bare "
-                    f"episode (target <= 5 %); fixed per recorder {1e3 * sl['fixed_s']:.1f} ms = "
+                    f"episode (quartiles {100 * sl['marginal_iqr'][0]:.1f} .. {100 * sl['marginal_iqr'][1]:.1f} %; "
+                    f"target <= 5 %); fixed per recorder {1e3 * sl['fixed_s']:.1f} ms = "
                     f"{100 * sl['fixed']:.0f} % of one bare episode; end to end "
                     f"{100 * sl[f'overhead_{counts[0]}']:.1f} % at {counts[0]} episodes, "
                     f"{100 * sl[f'overhead_{counts[1]}']:.1f} % at {counts[1]}"
