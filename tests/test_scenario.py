@@ -85,6 +85,10 @@ DET = "\n[[detectors]]\nlat_deg = 0.0\nlon_deg = 1.5\n"
             "key 'aircraft.airspeed_mps': must be a finite number (got nan)",
         ),
         ("[aircraft]\nmodel = 'spitfire'" + DET, "key 'aircraft.model': must be one of c172p"),
+        (
+            "[reward]\ndetection_penalty_charge = 'always'" + DET,
+            "key 'reward.detection_penalty_charge': must be one of on_detection, expected (got 'always')",
+        ),
         ("[start]\nlat_deg = 95.0" + DET, "key 'start.lat_deg': must be >= -89 and <= 89 (got (95.0, 95.0))"),
         (
             "[start]\nheading_deg = [10.0, -10.0]" + DET,
