@@ -42,11 +42,13 @@ class AgentConfig:
     # detector; at 0.5 it keeps ~30-38 km away and held 98-100 % from 25 k steps on.
     cvar_alpha: float = 0.5
     critic_loss: str = "dsac"  # "dsac" (DSAC-T) or "nll" (Gaussian NLL)
-    # Next-state target (losses.next_state_return). Measured (tools/learning_curve.py, README): with
-    # "pair_min" runs dip below 90 % now and then, early (44 % at 20 k) or late (72 % at 150 k), and
-    # recover. "mean_minus_std" (k = 1) kept two early-dipping seeds at 100 % to 60 k, but other seeds
-    # dipped later (3 % at 90 k; with lambda_a 0.01 or 0.03 added, 84 % at 90 k and 89 % at 70 k) and it
-    # evaluates all N target members (~8 % of a step), so pair_min stays the default.
+    # Next-state target (losses.next_state_return). Measured (tools/learning_curve.py, README) with the
+    # scenario's detection penalty charged on detection: with "pair_min" runs dipped below 90 % now and
+    # then, early (44 % at 20 k) or late (72 % at 150 k), and recovered. "mean_minus_std" (k = 1) kept two
+    # early-dipping seeds at 100 % to 60 k, but other seeds dipped later (3 % at 90 k; with lambda_a 0.01
+    # or 0.03 added, 84 % at 90 k and 89 % at 70 k) and it evaluates all N target members (~8 % of a
+    # step), so pair_min stays the default. With the penalty charged as its expectation (the bundled
+    # scenarios), all six pair_min runs held >= 95 %.
     target_rule: str = "pair_min"
     target_std_k: float = 1.0  # k of "mean_minus_std"
     sigma_min: float = 0.1  # sigma = softplus(raw) + sigma_min
