@@ -222,9 +222,14 @@ def verify(path: str | Path) -> tuple[bool, str]:
 
 
 def same_content(a: str | Path, b: str | Path) -> tuple[bool, str]:
-    """`rerun rrd compare A B`: whether two recordings hold the same data (row ids and times of logging
-    aside), and its output."""
-    result = _rerun_cli("rrd", "compare", str(a), str(b))
+    """`rerun rrd compare --unordered A B`: whether two recordings hold the same data (row ids and times of
+    logging aside), and its output.
+
+    Unordered, as Rerun advises for a semantic comparison: its pipelines are asynchronous, so the same
+    content can reach a file in another order. (Once, on a loaded machine, the ordered comparison of an
+    offloaded and an in-process recording of the same calls failed.)
+    """
+    result = _rerun_cli("rrd", "compare", "--unordered", str(a), str(b))
     return result.returncode == 0, (result.stdout + result.stderr).strip()
 
 
