@@ -15,7 +15,8 @@ distance and bearing, each detector's distance and relative bearing; distances /
 ## Rewards
 Sum of the scenario's terms: exp(-(h / heading_scale_deg)²) each decision, h = heading off the goal direction;
 plus `success_bonus` on crossing the goal line; minus `detection_penalty` on detection, or, with
-`detection_penalty_charge = "expected"` (the bundled scenarios), minus p_d · `detection_penalty` every decision.
+`detection_penalty_charge = "expected"` (bundled paper, paper-737, gauntlet), minus p_d · `detection_penalty`
+every decision.
 
 ## Starting state
 Latitude, longitude and heading uniform in the scenario's `[start]` ranges (paper: lat 0°, lon 3°, heading
