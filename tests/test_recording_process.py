@@ -24,7 +24,10 @@ REPO = Path(__file__).resolve().parents[1]
 # Logs episode 0 completely, then steps episode 1 until told to stop; prints READY and the recorder
 # process's id ("None" when in-process) once episode 0 and the first 40 steps of episode 1 are on disk.
 CHILD = textwrap.dedent("""
-    import sys, time
+    import signal, sys, time
+    # Ctrl-C as at a terminal: a shell that starts these tests as a background job (no job control) leaves
+    # SIGINT ignored, children inherit that, and the Ctrl-C test would wait for a child that never stops.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     from flightuq.recording import FlightRecorder
     from flightuq.recording.synthetic import synthetic_episode
     from flightuq.scenario import load_scenario
