@@ -82,22 +82,24 @@ def test_detection_success_truncation_and_their_rewards():
     assert (step.outcome, step.terminated, step.context.detected) == (FAILURE, True, False)
 
 
-@pytest.mark.parametrize("vector", [False, True])
-def test_expected_charge_is_p_d_times_penalty_on_every_decision(vector):
-    """Near the detector, undetected and detected alike pay p_d x penalty; a failed state pays nothing."""
+def test_expected_charge_is_p_d_times_penalty_on_every_decision():
+    """Near the detector, undetected and detected alike pay p_d x penalty, on the array and the scalar path;
+    a failed state pays nothing."""
     task = Task(_charged(PAPER, "expected"))
     penalty = PAPER.reward.detection_penalty
     lat = 12_000.0 / 110_574.0  # ~12 km north of the detector
-    if vector:
-        state = _state(np.full(2, lat), np.full(2, 1.5), np.full(2, -90.0))
-        steps = [task.evaluate(state, np.ones(2, dtype=np.int64), np.array([u, u])) for u in (0.999, 0.0)]
-        (undetected, detected), p_d = [(s.reward[0], s.outcome[0]) for s in steps], steps[0].context.p_d[0]
-    else:
-        steps = [task.evaluate(_state(lat, 1.5, -90.0), 1, u) for u in (0.999, 0.0)]
-        (undetected, detected), p_d = [(s.reward, s.outcome) for s in steps], steps[0].context.p_d
+    uniforms = (0.999, 0.0)  # the first aircraft goes undetected, the second is detected
+    vector = task.evaluate(
+        _state(np.full(2, lat), np.full(2, 1.5), np.full(2, -90.0)),
+        np.ones(2, dtype=np.int64),
+        np.array(uniforms),
+    )
+    scalar = [task.evaluate(_state(lat, 1.5, -90.0), 1, u) for u in uniforms]
+    p_d = float(vector.context.p_d[0])
     assert 0.1 < p_d < 0.5
-    assert undetected == (pytest.approx(1.0 - penalty * p_d, rel=1e-12), RUNNING)
-    assert detected == (pytest.approx(1.0 - penalty * p_d, rel=1e-12), DETECTED)
+    charged = pytest.approx(1.0 - penalty * p_d, rel=1e-12)
+    assert vector.outcome.tolist() == [RUNNING, DETECTED] == [s.outcome for s in scalar]
+    assert vector.reward.tolist() == [charged, charged] == [s.reward for s in scalar]
     failed = _state(lat, 1.5, -90.0)
     failed.failure = ["nan"]
     assert task.evaluate(failed, 1, 0.0).reward == pytest.approx(1.0, rel=1e-12)
