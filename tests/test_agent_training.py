@@ -19,7 +19,7 @@ import torch
 from flightuq.agent import load_agent
 from flightuq.agent.buffer import ReplayBuffer
 from flightuq.agent.checkpoint import load_checkpoint
-from flightuq.agent.config import AgentConfig, TrainConfig
+from flightuq.agent.config import AgentConfig, TrainConfig, auto_matmul_precision
 from flightuq.agent.sac import Batch, EnsembleSAC
 from flightuq.agent.train import Trainer, TrainingDiverged, checkpoint_paths
 from flightuq.cli import main
@@ -58,6 +58,8 @@ def trained_run(tmp_path_factory) -> Path:
 def test_run_folder_holds_config_metrics_checkpoints_model_and_buffer(trained_run):
     cfg = json.loads((trained_run / "config.json").read_text())
     assert cfg["agent"]["ensemble_size"] == 3
+    # The default "auto" precision is recorded as what it resolved to, so a resume keeps it.
+    assert cfg["agent"]["matmul_precision"] == auto_matmul_precision("cpu")
     assert json.loads((trained_run / "scenario.json").read_text())["name"] == "paper"
     records = read_jsonl(trained_run / "metrics.jsonl")
     steps = [r["step"] for r in records]
@@ -70,6 +72,18 @@ def test_run_folder_holds_config_metrics_checkpoints_model_and_buffer(trained_ru
         assert r["lambda_e"] == pytest.approx(1e-2 * max(0.0, 1.0 - r["step"] / 1000))
     assert [s for s, _, _ in checkpoint_paths(trained_run)] == [1500, 1000]  # keep_checkpoints = 2
     assert (trained_run / "model.safetensors").is_file() and (trained_run / "buffer.npz").is_file()
+
+
+@pytest.mark.parametrize(
+    ("amx", "device", "expected"),
+    [(True, "cpu", "bfloat16"), (False, "cpu", "float32"), (True, "cuda", "float32")],
+)
+def test_auto_matmul_precision_is_bfloat16_only_on_cpus_with_amx(monkeypatch, amx, device, expected):
+    monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: amx, raising=False)
+    assert AgentConfig(device=device).resolved().matmul_precision == expected
+    assert AgentConfig(device=device, matmul_precision="float32").resolved().matmul_precision == "float32"
+    monkeypatch.delattr(torch.cpu, "_is_amx_tile_supported")  # a torch without the probe: float32
+    assert AgentConfig().resolved().matmul_precision == "float32"
 
 
 def test_trainer_passes_the_scheduled_lambdas_to_every_update(tmp_path, monkeypatch):
@@ -269,7 +283,10 @@ def test_train_command_reports_divergence_with_exit_3(tmp_path, capsys):
         (["--cvar-alpha", "0"], "--cvar-alpha: must be in (0, 1] (got 0.0)"),
         (["--cvar-alpha", "1.5"], "--cvar-alpha: must be in (0, 1] (got 1.5)"),
         (["--scenario", "nowhere"], "nowhere: unknown scenario"),
-        (["--matmul-precision", "fp8"], "--matmul-precision: must be one of float32, bfloat16 (got 'fp8')"),
+        (
+            ["--matmul-precision", "fp8"],
+            "--matmul-precision: must be one of auto, float32, bfloat16 (got 'fp8')",
+        ),
         (
             ["--lambda-e-schedule", "cosine"],
             "--lambda-e-schedule: must be one of constant, linear, exp, step",

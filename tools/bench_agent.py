@@ -208,6 +208,9 @@ def main() -> int:
         f"config: N={args.ensemble} critics, {args.hidden}x{args.hidden}, batch {args.batch}, "
         f"{torch.get_num_threads()} torch thread(s), torch {torch.__version__}"
     )
+    from flightuq.agent.config import auto_matmul_precision
+
+    print(f"the default --matmul-precision auto is {auto_matmul_precision('cpu')} on this CPU")
     print(f"flightuq EnsembleSAC: {ours:.1f} gradient steps/s ({flops / 1e9:.3f} GFLOP matmul per step)")
     print(
         f"matmul ceiling: {ceiling:.1f} GFLOP/s; flightuq achieves {ours * flops / 1e9:.1f} GFLOP/s "

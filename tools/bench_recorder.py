@@ -12,7 +12,8 @@
    FDM rate for one decision interval (the FDM cost alone, a lower bound on a JSBSim decision).
 3. Marginal and fixed cost: K = 5 and K = 40 episodes, bare and recorded (`log_episode`, in-process and
    offloaded), paired per repeat. The slope over K gives the recorder's cost per episode, the intercept its fixed cost
-   per recorder (construction, scene, layout, close), each as a % of a bare episode. Once with the
+   per recorder (construction, scene, layout, close), each as a % of a bare episode: the median of the
+   per-repeat slopes, and the slope of each run's fastest repeat (the least disturbed). Once with the
    baseline controller (the cheapest episode there is) and once with a policy-like controller that runs
    a small MLP forward (8 -> 256 -> 256 -> 2, one torch thread) per decision, as recorded evaluation and
    deployment episodes fly a policy.
@@ -26,6 +27,7 @@ The machine's other load changes absolute times; compare the ratios within one r
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import statistics
 import tempfile
@@ -199,6 +201,7 @@ def bench_slope(
     fly(env, controller, 0)  # warm-up
     low, high = counts
     per_episode, marginal, fixed, overhead = [], [], [], {k: [] for k in counts}
+    fastest = {(way, k): math.inf for way in ("bare", "rec") for k in counts}
     for r in range(repeats):
         bare, rec = {}, {}
         for k in counts:
@@ -207,6 +210,8 @@ def bench_slope(
                 env, controller, k, out / f"s{r}_{k}.rrd", scenario, offload=offload, step_by_step=False
             )[0]
             overhead[k].append(rec[k] / bare[k] - 1.0)
+            fastest["bare", k] = min(fastest["bare", k], bare[k])
+            fastest["rec", k] = min(fastest["rec", k], rec[k])
         bare_ep = (bare[high] - bare[low]) / (high - low)
         extra_ep = (rec[high] - rec[low]) / (high - low) - bare_ep
         per_episode.append(bare_ep)
@@ -214,7 +219,12 @@ def bench_slope(
         fixed.append(rec[low] - bare[low] - low * extra_ep)
     bare_ep = statistics.median(per_episode)
     relative = [m / b for m, b in zip(marginal, per_episode, strict=True)]
+    # The least disturbed estimate: the same slope from each run's fastest repeat (load only adds time,
+    # as bench_agent's best-of rounds assume).
+    fastest_bare_ep = (fastest["bare", high] - fastest["bare", low]) / (high - low)
+    fastest_extra_ep = (fastest["rec", high] - fastest["rec", low]) / (high - low) - fastest_bare_ep
     return {
+        "marginal_fastest": fastest_extra_ep / fastest_bare_ep,
         "bare_episode_s": bare_ep,
         "marginal_s": statistics.median(marginal),
         "marginal": statistics.median(relative),
@@ -378,7 +388,8 @@ def main() -> None:
                     f"{args.repeats}:\n"
                     f"  per episode {1e3 * sl['marginal_s']:.2f} ms = {100 * sl['marginal']:.1f} % of a bare "
                     f"episode (quartiles {100 * sl['marginal_iqr'][0]:.1f} .. {100 * sl['marginal_iqr'][1]:.1f} %; "
-                    f"target <= 5 %); fixed per recorder {1e3 * sl['fixed_s']:.1f} ms = "
+                    f"target <= 5 %); from the fastest of each run: {100 * sl['marginal_fastest']:.1f} %; "
+                    f"fixed per recorder {1e3 * sl['fixed_s']:.1f} ms = "
                     f"{100 * sl['fixed']:.0f} % of one bare episode; end to end "
                     f"{100 * sl[f'overhead_{counts[0]}']:.1f} % at {counts[0]} episodes, "
                     f"{100 * sl[f'overhead_{counts[1]}']:.1f} % at {counts[1]}"

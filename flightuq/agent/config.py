@@ -14,7 +14,7 @@ from flightuq.agent.losses import CRITIC_LOSSES, TARGET_RULES
 from flightuq.agent.schedules import SCHEDULES
 from flightuq.errors import ConfigError
 
-MATMUL_PRECISIONS = ("float32", "bfloat16")
+MATMUL_PRECISIONS = ("auto", "float32", "bfloat16")
 
 
 @dataclass
@@ -65,11 +65,18 @@ class AgentConfig:
     updates_per_step: float = 0.25  # gradient steps per environment step (update-to-data ratio)
     device: str = "cpu"  # cpu | cuda | auto
     # Matmul inputs of the critics' hidden-to-hidden layers: "float32", or "bfloat16" (mixed precision:
-    # float32 accumulation, parameters, bias, activations and losses). bfloat16 pays where the hardware
-    # has it (AMX on recent Xeons: 6x the float32 matmul rate measured here; CUDA GPUs from Ampere on).
-    matmul_precision: str = "float32"
+    # float32 accumulation, parameters, bias, activations and losses). "auto" is bfloat16 on a CPU with
+    # AMX tiles (7x the float32 matmul rate measured here), float32 elsewhere; a run records the precision
+    # it resolved to (`resolved`), so a resumed or reloaded run keeps it.
+    matmul_precision: str = "auto"
     torch_threads: int = 1
     seed: int = 0
+
+    def resolved(self) -> AgentConfig:
+        """This config with "auto" settings replaced by what they pick on this machine."""
+        if self.matmul_precision != "auto":
+            return self
+        return dataclasses.replace(self, matmul_precision=auto_matmul_precision(self.device))
 
     def validate(self) -> AgentConfig:
         """Raise ConfigError on the first bad value; returns self."""
@@ -208,6 +215,18 @@ class TrainConfig:
         for k in data:
             _check(k in known_train, f"config {k}", "unknown key", k)
         return cls(**{**data, "agent": AgentConfig(**agent)})
+
+
+def auto_matmul_precision(device: str) -> str:
+    """bfloat16 where its matmuls were measured to pay: CPUs with AMX tiles (Sapphire Rapids and later
+    Xeons), whose bfloat16 bmm ran 7x float32's here. Elsewhere float32: without AMX, bfloat16 matmuls on a
+    CPU are emulated or at most ~2x, and on CUDA the mixed path has not been measured."""
+    import torch
+
+    if device == "cuda" or (device == "auto" and torch.cuda.is_available()):
+        return "float32"
+    has_amx = getattr(torch.cpu, "_is_amx_tile_supported", None)  # private torch API; absent: no AMX
+    return "bfloat16" if has_amx is not None and has_amx() else "float32"
 
 
 def _check(ok: bool, option: str, allowed: str, value: Any) -> None:

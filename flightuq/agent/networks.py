@@ -38,7 +38,7 @@ _NARROW_OUTPUT = 8
 def _affine(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
     """x @ W + b per member, in float32; x and W float32, or both already in a lower matmul type."""
     if x.dtype != torch.float32:
-        return torch.bmm(x, weight).float().add_(bias)
+        return torch.add(torch.bmm(x, weight), bias)  # float32 by type promotion, in one pass
     if weight.shape[2] <= _NARROW_OUTPUT:
         wt = weight.transpose(1, 2).contiguous()
         return torch.baddbmm(bias.transpose(1, 2), wt, x.transpose(1, 2)).transpose(1, 2)
@@ -110,13 +110,16 @@ class _EnsembleLinear(torch.autograd.Function):
         g = grad_out if ctx.matmul_dtype is None else grad_out.to(ctx.matmul_dtype)
         if ctx.needs_input_grad[0]:
             if ctx.input_grad_from is None:
-                grad_x = torch.bmm(g, weight.transpose(1, 2)).float()
+                grad_x = torch.bmm(g, weight.transpose(1, 2))
             else:
                 r, c = ctx.input_grad_from
-                grad_x = torch.zeros(x.shape, dtype=torch.float32, device=x.device)
+                grad_x = torch.zeros(x.shape, dtype=g.dtype, device=x.device)
                 grad_x[:, r:, c:] = torch.bmm(g[:, r:], weight[:, c:].transpose(1, 2))
             if ctx.input_is_relu:
+                # In the matmul's type, then widened: masking commutes with widening, and the narrow
+                # copy is half the memory traffic.
                 torch.ops.aten.threshold_backward.grad_input(grad_x, x, 0.0, grad_input=grad_x)
+            grad_x = grad_x.float()
         if ctx.needs_input_grad[1]:
             grad_w = _weight_grad(x[:, :rows], g[:, :rows])
         return grad_x, grad_w, grad_b, None, None, None, None, None

@@ -83,6 +83,7 @@ class EnsembleSAC:
     """The agent: networks, optimiser, and the update of the module docstring."""
 
     def __init__(self, obs_dim: int, act_dim: int, config: AgentConfig) -> None:
+        config = config.resolved()
         self.config = config
         self.obs_dim, self.act_dim = obs_dim, act_dim
         self.device = resolve_device(config.device)

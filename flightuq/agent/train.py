@@ -14,6 +14,7 @@ autoreset are not transitions and are not stored).
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import json
 import math
 import platform
@@ -87,9 +88,10 @@ class Trainer:
     def __init__(
         self, config: TrainConfig, out: str | Path, *, resume: bool = False, env: Any = None
     ) -> None:
-        self.config = config.validate()
+        # "auto" settings are resolved once, so config.json names the precision the run trains in.
+        self.config = dataclasses.replace(config, agent=config.agent.resolved()).validate()
         self.out = Path(out)
-        cfg, acfg = config, config.agent
+        cfg, acfg = self.config, self.config.agent
         configure_runtime(acfg.torch_threads)
         self.scenario = None
         if cfg.env_id.startswith("flightuq/"):

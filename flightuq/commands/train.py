@@ -88,8 +88,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     p.add_argument(
         "--matmul-precision",
-        default="float32",
-        help="critic hidden-layer matmul inputs: float32 (default) or bfloat16 (mixed precision)",
+        default="auto",
+        help="critic hidden-layer matmul inputs: auto (default: bfloat16 on CPUs with AMX, else float32), "
+        "float32, or bfloat16 (mixed precision)",
     )
     p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<scenario>-seed<seed>)")
     p.add_argument(
