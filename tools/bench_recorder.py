@@ -200,8 +200,14 @@ def bench_slope(
     env = HeadingKinematicEnv(scenario)
     fly(env, controller, 0)  # warm-up
     low, high = counts
+
+    def slope(bare: dict[int, float], rec: dict[int, float]) -> tuple[float, float]:
+        """(bare seconds per episode, recorder's extra seconds per episode) between the two counts."""
+        bare_ep = (bare[high] - bare[low]) / (high - low)
+        return bare_ep, (rec[high] - rec[low]) / (high - low) - bare_ep
+
     per_episode, marginal, fixed, overhead = [], [], [], {k: [] for k in counts}
-    fastest = {(way, k): math.inf for way in ("bare", "rec") for k in counts}
+    fastest_bare, fastest_rec = dict.fromkeys(counts, math.inf), dict.fromkeys(counts, math.inf)
     for r in range(repeats):
         bare, rec = {}, {}
         for k in counts:
@@ -210,10 +216,9 @@ def bench_slope(
                 env, controller, k, out / f"s{r}_{k}.rrd", scenario, offload=offload, step_by_step=False
             )[0]
             overhead[k].append(rec[k] / bare[k] - 1.0)
-            fastest["bare", k] = min(fastest["bare", k], bare[k])
-            fastest["rec", k] = min(fastest["rec", k], rec[k])
-        bare_ep = (bare[high] - bare[low]) / (high - low)
-        extra_ep = (rec[high] - rec[low]) / (high - low) - bare_ep
+            fastest_bare[k] = min(fastest_bare[k], bare[k])
+            fastest_rec[k] = min(fastest_rec[k], rec[k])
+        bare_ep, extra_ep = slope(bare, rec)
         per_episode.append(bare_ep)
         marginal.append(extra_ep)
         fixed.append(rec[low] - bare[low] - low * extra_ep)
@@ -221,8 +226,7 @@ def bench_slope(
     relative = [m / b for m, b in zip(marginal, per_episode, strict=True)]
     # The least disturbed estimate: the same slope from each run's fastest repeat (load only adds time,
     # as bench_agent's best-of rounds assume).
-    fastest_bare_ep = (fastest["bare", high] - fastest["bare", low]) / (high - low)
-    fastest_extra_ep = (fastest["rec", high] - fastest["rec", low]) / (high - low) - fastest_bare_ep
+    fastest_bare_ep, fastest_extra_ep = slope(fastest_bare, fastest_rec)
     return {
         "marginal_fastest": fastest_extra_ep / fastest_bare_ep,
         "bare_episode_s": bare_ep,
