@@ -22,6 +22,7 @@ from flightuq.recording import (
     partial_path,
 )
 from flightuq.recording.geometry import LocalFrame
+from flightuq.recording.offload import _EXITING, CHILD_NICE, _reap
 from flightuq.recording.readback import Recording, has_footer, same_content, verify
 from flightuq.recording.synthetic import synthetic_episode, synthetic_field
 from flightuq.recording.trace import ALL_SERIES
@@ -225,6 +226,22 @@ def test_buffered_steps_match_the_trace_across_flushes(tmp_path, scenario, trace
     assert list(state_steps) == [0] + [e.step for e in expected]
 
 
+def test_a_series_given_on_some_steps_only_is_one_clear_error(tmp_path, scenario, trace):
+    path = tmp_path / "gaps.rrd"
+    rows = rows_of(trace)
+    with FlightRecorder(path, recording_id="gaps", scenario=scenario, offload=False) as rec:
+        ep = rec.episode(3)
+        for i, row in enumerate(rows[:10]):
+            ep.add_step(**(row | {"u_e": None} if i == 4 else row))
+        with pytest.raises(ValueError, match=r"^episode ep0003: 'u_e' is given on some steps only$"):
+            ep.flush()
+        for row in rows[10:20]:  # the block in error is dropped; the episode goes on
+            ep.add_step(**row)
+        ep.finish("success")
+    steps, _ = Recording(path).points("/map/aircraft/ep0003")
+    np.testing.assert_array_equal(steps, trace.step[10:20])
+
+
 @pytest.mark.parametrize("lat_order", ["south_to_north", "north_to_south"])
 def test_field_image_is_north_up(tmp_path, scenario, lat_order):
     lat, lon, values = synthetic_field(scenario, (9, 13))
@@ -378,14 +395,18 @@ def test_connect_urls(tmp_path, scenario):
         FlightRecorder(None, recording_id="x", scenario=scenario)
 
 
-def test_connecting_to_no_viewer_is_one_clear_error(tmp_path, scenario):
+@pytest.mark.parametrize("offload", [False, True])
+def test_connecting_to_no_viewer_is_one_clear_error(tmp_path, scenario, offload):
     with socket.socket() as s:  # a port nothing listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     with pytest.raises(
         ConfigError, match=rf"^--rerun-connect: no Rerun viewer at rerun\+http://127.0.0.1:{port}/proxy"
     ):
-        FlightRecorder(tmp_path / "x.rrd", recording_id="x", scenario=scenario, connect=str(port))
+        FlightRecorder(
+            tmp_path / "x.rrd", recording_id="x", scenario=scenario, connect=str(port), offload=offload
+        )
+    assert not list(tmp_path.glob("*.rrd"))  # checked before anything is written or started
 
 
 def test_same_inputs_give_the_same_recording(tmp_path, scenario, trace):
@@ -467,8 +488,10 @@ def test_offloading_is_asked_for_and_only_for_file_recorders(tmp_path, scenario)
         assert rec.frame.ref_lat_deg == LocalFrame(0.0, 3.0).ref_lat_deg
     with FlightRecorder(tmp_path / "b.rrd", recording_id="b", scenario=scenario, offload=False) as rec:
         assert rec.recorder_pid is None
-    with pytest.raises(ValueError, match="offload=True needs a file path and no live viewer"):
-        FlightRecorder(tmp_path / "c.rrd", recording_id="c", scenario=scenario, offload=True, connect="9876")
+    with pytest.raises(ValueError, match="offload=True streams to one live viewer at most"):
+        FlightRecorder(
+            tmp_path / "c.rrd", recording_id="c", scenario=scenario, offload=True, connect="9876", spawn=True
+        )
 
 
 def test_default_offload_follows_the_environment_and_the_free_cores(tmp_path, monkeypatch):
@@ -478,7 +501,8 @@ def test_default_offload_follows_the_environment_and_the_free_cores(tmp_path, mo
     for value, expected in (("on", True), ("1", True), ("off", False), ("0", False)):
         monkeypatch.setenv(recorder.OFFLOAD_ENV, value)
         assert recorder.default_offload(path, None, False) is expected
-        assert recorder.default_offload(None, None, True) is False  # a live viewer: never
+        assert recorder.default_offload(None, "9876", False) is expected  # streaming only
+        assert recorder.default_offload(path, "9876", True) is False  # two live viewers: never
     monkeypatch.setenv(recorder.OFFLOAD_ENV, "sometimes")
     with pytest.raises(
         ConfigError, match=r"FLIGHTUQ_RECORDER_PROCESS='sometimes': allowed values are auto, on, off"
@@ -525,11 +549,18 @@ def test_closed_recorders_leave_no_child_processes(tmp_path, scenario, trace):
     ]
     for rec in recorders:
         rec.log_episode(0, trace)
+    recorders[0].flush()  # the child is up and has lowered its priority
+    assert os.getpriority(os.PRIO_PROCESS, recorders[0].recorder_pid) == min(19, os.nice(0) + CHILD_NICE)
     for rec in recorders:
         rec.close()
+        assert has_footer(rec.path) and not partial_path(rec.path).exists()  # complete on return
+    children = [rec._remote.process for rec in recorders if rec._remote is not None]
+    for child in children:  # each exits on its own after its file is complete
+        child.join(timeout=30)
+    assert [child.exitcode for child in children] == [0, 0, 0]
+    _reap()
+    assert not _EXITING
     assert not [p for p in multiprocessing.active_children() if p.name.startswith("flightuq-recorder")]
-    for rec in recorders:
-        assert rec._remote is not None and rec._remote.process.exitcode == 0
 
 
 @pytest.mark.parametrize("ref", [(0.0, 3.0), (10.0, 20.0), (-47.5, 170.0), (64.0, -20.0)])

@@ -191,7 +191,8 @@ def wait_for_port(port: int, timeout: float) -> None:
     raise AssertionError(f"no Rerun server on port {port} after {timeout} s")
 
 
-def test_streams_to_a_running_viewer_while_saving(tmp_path):
+@pytest.mark.parametrize("offload", [False, True])
+def test_streams_to_a_running_viewer_while_saving(tmp_path, offload):
     """`rerun --port P --save live.rrd` stands in for a viewer: it stores what it receives."""
     from flightuq.recording import FlightRecorder
 
@@ -208,7 +209,10 @@ def test_streams_to_a_running_viewer_while_saving(tmp_path):
         scenario = load_scenario("paper")
         trace = synthetic_episode(scenario, 60, seed=1)
         saved = tmp_path / "saved.rrd"
-        with FlightRecorder(saved, recording_id="live", scenario=scenario, connect=str(port)) as rec:
+        with FlightRecorder(
+            saved, recording_id="live", scenario=scenario, connect=str(port), offload=offload
+        ) as rec:
+            assert (rec.recorder_pid is not None) is offload
             rec.log_episode(0, trace)
         deadline = time.monotonic() + 20
         while time.monotonic() < deadline:  # the server writes what arrives; wait until the track is in

@@ -10,7 +10,7 @@
    inside recorder methods, construction and close() included (what offloading takes off its path).
 2. The same against JSBSim: the JSBSim env if present, otherwise JSBSim's c172p stepped at the scenario's
    FDM rate for one decision interval (the FDM cost alone, a lower bound on a JSBSim decision).
-3. Marginal and fixed cost: K = 5 and K = 40 episodes, bare and recorded (`log_episode`, in-process and
+3. Marginal and fixed cost: K = 5 and K = 80 episodes (`--counts`), bare and recorded (`log_episode`, in-process and
    offloaded), paired per repeat. The slope over K gives the recorder's cost per episode, the intercept its fixed cost
    per recorder (construction, scene, layout, close), each as a % of a bare episode: the median of the
    per-repeat slopes, and the slope of each run's fastest repeat (the least disturbed). Once with the
@@ -21,7 +21,7 @@
 
 The machine's other load changes absolute times; compare the ratios within one run, and repeat.
 
-    nice python tools/bench_recorder.py [--episodes 20] [--repeats 5] [--jsbsim-decisions 20]
+    nice python tools/bench_recorder.py [--episodes 20] [--repeats 5] [--counts 5 80] [--jsbsim-decisions 20]
 """
 
 from __future__ import annotations
@@ -354,6 +354,14 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--jsbsim-decisions", type=int, default=20)
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument(
+        "--counts",
+        type=int,
+        nargs=2,
+        default=(5, 80),
+        metavar=("LOW", "HIGH"),
+        help="episode counts of the slope runs; a wider gap divides the machine's noise by more episodes",
+    )
     args = parser.parse_args()
     scenario = load_scenario("paper")
     choice = "offload" if recorder.default_offload(Path("x.rrd"), None, False) else "log in-process"
@@ -378,7 +386,7 @@ def main() -> None:
                 f"close() {1e3 * ep['close_s'][(offload, steps)]:.1f} ms; "
                 f"in recorder calls {100 * ep['in_calls'][(offload, steps)]:.1f} %"
             )
-        counts = (5, 40)
+        counts = tuple(sorted(args.counts))
         for name, controller in (
             ("baseline controller", BaselineController(scenario)),
             ("policy-like controller (MLP 8-256-256-2 forward per decision)", PolicyLikeController(scenario)),

@@ -9,8 +9,9 @@ flightuq calls it:
 `FlightRecorder.log_episode(k, EpisodeTrace(...))` records a finished episode in one go and `log_field`
 an uncertainty field; `TrainingRecorder` logs training metrics and field snapshots, `CompareRecorder` two
 backends side by side, `readback.Recording` reads any of them back. Entity paths: `paths`. Flight
-recorders that only write a file log in a child process, off the episode loop, when a core is free for it
-(`recorder.default_offload`; `offload=True|False` or FLIGHTUQ_RECORDER_PROCESS=on|off force it).
+recorders log in a child process, off the episode loop, when a core is free for it (to the file and to a
+live viewer alike; `recorder.default_offload`; `offload=True|False` or FLIGHTUQ_RECORDER_PROCESS=on|off
+force it).
 """
 
 from flightuq.recording.flight import CompareRecorder, FlightRecorder

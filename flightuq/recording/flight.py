@@ -121,10 +121,12 @@ class EpisodeBuffer:
         self._color = color
         self._flush_every = flush_every
         self._auto_switch_events = auto_switch_events
-        self._columns: dict[str, list[Any]] = {name: [] for name in ALL_SERIES}
+        # One tuple per decision, its values in `ALL_SERIES` order: one append per step costs less than
+        # one per series (the loop calls add_step every decision); flush() turns them into columns.
+        self._rows: list[tuple[Any, ...]] = []
         self._sent = 0
         self._last_mode: str | None = None
-        self._last_time: tuple[int, float] | None = None
+        self._last_time: tuple[int, float] | None = None  # of the last decision sent
         self._events: list[LogEvent] = []  # automatic switch events, sent with their block
         self.finished = False
 
@@ -170,41 +172,44 @@ class EpisodeBuffer:
                 if v is not None
             }
             self._events.append(LogEvent.switch(SwitchEvent(step, sim_time_s, self._last_mode, mode, values)))
-        c = self._columns
-        c["step"].append(step)
-        c["sim_time_s"].append(sim_time_s)
-        c["lat_deg"].append(lat_deg)
-        c["lon_deg"].append(lon_deg)
-        c["heading_deg"].append(heading_deg)
-        c["altitude_m"].append(altitude_m)
-        c["airspeed_mps"].append(airspeed_mps)
-        c["p_d"].append(p_d)
-        c["reward"].append(reward)
-        c["mode"].append(mode)
-        c["u_e"].append(u_e)
-        c["u_a"].append(u_a)
-        c["u_e_norm"].append(u_e_norm)
-        c["u_a_norm"].append(u_a_norm)
-        c["threshold"].append(threshold)
+        self._rows.append(
+            (
+                step,
+                sim_time_s,
+                lat_deg,
+                lon_deg,
+                heading_deg,
+                altitude_m,
+                airspeed_mps,
+                p_d,
+                reward,
+                mode,
+                u_e,
+                u_a,
+                u_e_norm,
+                u_a_norm,
+                threshold,
+            )
+        )
         self._last_mode = mode
-        self._last_time = (step, sim_time_s)
-        if len(c["step"]) >= self._flush_every:
+        if len(self._rows) >= self._flush_every:
             self.flush()
 
     def log_switch(self, event: SwitchEvent) -> None:
         self._recorder.log_switch(self.key, event)
 
     def flush(self, *, final: bool = False, outcome: str | None = None) -> None:
-        if not self._columns["step"]:
+        if not self._rows:
             return
+        rows, self._rows = self._rows, []
         columns = {}
-        for name, values in self._columns.items():
+        for name, values in zip(ALL_SERIES, zip(*rows, strict=True), strict=True):
             missing = values.count(None)
             if missing == 0:
                 columns[name] = values
             elif missing < len(values):
                 raise ValueError(f"episode {self.key}: '{name}' is given on some steps only")
-        self._columns = {name: [] for name in self._columns}
+        self._last_time = (rows[-1][0], rows[-1][1])
         trace = EpisodeTrace(**columns)
         events = self._take_events(outcome)
         self._recorder._send_steps(
@@ -224,7 +229,7 @@ class EpisodeBuffer:
         if self.finished:
             return
         self.finished = True
-        if self._columns["step"]:
+        if self._rows:
             self.flush(final=True, outcome=outcome)
         elif self._last_time is not None:  # everything was sent already; add the whole-flight track
             self._recorder._log_final_track(self.key, *self._last_time)
@@ -240,8 +245,8 @@ class FlightRecorder(RecorderBase):
     `path` is the `.rrd` to write (None: stream only); `connect` a viewer URL to stream to (see
     `check_connect_url`); `spawn` starts a viewer and streams to it. Timelines: `step` (decision index
     within the episode) and `sim_time` (simulated time, a duration). `offload=True` does the logging in a
-    child process (file-only recorders; None: `recorder.default_offload`, i.e. when a core is free
-    for it, see `recorder.OFFLOAD_ENV`; see `offload`).
+    child process (to the file and one live viewer at most; None: `recorder.default_offload`, i.e. when
+    a core is free for it, see `recorder.OFFLOAD_ENV`; see `offload`).
     """
 
     def __init__(
@@ -260,7 +265,9 @@ class FlightRecorder(RecorderBase):
         if offload is None:
             offload = default_offload(path, connect, spawn)
         elif offload and not offload_possible(path, connect, spawn):
-            raise ValueError("offload=True needs a file path and no live viewer (connect=None, spawn=False)")
+            raise ValueError(
+                "offload=True streams to one live viewer at most: give connect or spawn, not both"
+            )
         remote = dict(
             path=path,
             recording_id=recording_id,

@@ -7,22 +7,33 @@ the parent's next call (or by `flush`/`close`). The child ignores Ctrl-C and fin
 parent closes it or when the pipe closes (a parent killed outright still leaves a complete file).
 
 The child is forked where the OS allows it (a few ms, and Rerun cleans up inherited streams after a fork:
-`rr.cleanup_if_forked_child`); a spawned child would first spend ~0.5 s importing Rerun.
+`rr.cleanup_if_forked_child`); a spawned child would first spend ~0.5 s importing Rerun. It runs at the
+lowest CPU priority (`CHILD_NICE`), so its threads take only CPU the episode loop leaves idle; when the
+parent waits for it (`flush`, `close`) the parent's own core is idle. `close` returns once the file is
+complete; the child's exit is reaped later (`_reap`), off the caller's path.
 """
 
 from __future__ import annotations
 
+import atexit
 import multiprocessing
 import multiprocessing.connection
+import os
 import pickle
+import select
 import signal
 from typing import Any
 
 START_METHOD = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
 CLOSE_TIMEOUT_S = 120.0
+# Measured (tools/bench_recorder.py): a child at nice 0 slowed the kinematic episode loop by ~2 % outside
+# the recorder's calls, its threads landing on the loop's core now and then; at 19, ~1 %.
+CHILD_NICE = 19
 # Parent ends of every open pipe; a forked child closes the ones it inherited, so that EOF on its own
 # pipe really means its parent is gone.
 _PARENT_ENDS: set[multiprocessing.connection.Connection] = set()
+# Children that reported their file complete and are exiting (a few ms of teardown), joined later.
+_EXITING: list[multiprocessing.process.BaseProcess] = []
 
 
 class RecorderProcessError(RuntimeError):
@@ -53,6 +64,8 @@ def _serve(
     inherited: list[multiprocessing.connection.Connection],
 ) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; it then closes us
+    if hasattr(os, "nice"):
+        os.nice(CHILD_NICE)  # before the recorder starts Rerun's threads, which inherit it
     for other in inherited:
         other.close()
     try:
@@ -95,6 +108,7 @@ class RecorderProcess:
     """The parent's handle on a recorder child: `call` is one-way, `flush` and `close` wait for it."""
 
     def __init__(self, cls: type, kwargs: dict[str, Any]) -> None:
+        _reap()
         context = multiprocessing.get_context(START_METHOD)
         self._conn, child_end = context.Pipe()
         self.process = context.Process(
@@ -106,6 +120,9 @@ class RecorderProcess:
         child_end.close()
         _PARENT_ENDS.add(self._conn)
         self._error: BaseException | None = None
+        # One poll object for the pipe: `Connection.poll()` builds a selector per call (~30 us, per call).
+        self._replies = select.poll()
+        self._replies.register(self._conn.fileno(), select.POLLIN)
 
     def call(self, name: str, *args: Any, **kwargs: Any) -> None:
         self._raise_reported()
@@ -118,17 +135,20 @@ class RecorderProcess:
         self._raise_reported()
 
     def close(self, interrupted: str | None) -> None:
-        """Finish the file and reap the child; raises what the child reported and was not raised yet."""
+        """Finish the file (complete when this returns) and let the child exit; raises what the child
+        reported and was not raised yet."""
+        finished = False
         try:
             self._send(("close", interrupted))
             self._wait_for("closed", timeout_s=CLOSE_TIMEOUT_S)
+            finished = True
         finally:
             _PARENT_ENDS.discard(self._conn)
             self._conn.close()
-            self.process.join(timeout=CLOSE_TIMEOUT_S)
-            if self.process.is_alive():  # hung: do not leave it behind (the .partial.rrd remains)
-                self.process.kill()
-                self.process.join()
+            if finished:
+                _EXITING.append(self.process)
+            else:  # it died or hung: do not leave it behind (the .partial.rrd remains)
+                _stop(self.process)
         self._raise_reported()
 
     def _send(self, message: tuple[Any, ...]) -> None:
@@ -152,7 +172,7 @@ class RecorderProcess:
                 return
 
     def _raise_reported(self) -> None:
-        while self._error is None and not self._conn.closed and self._conn.poll():
+        while self._error is None and not self._conn.closed and self._replies.poll(0):
             try:
                 kind, value = self._conn.recv()
             except (EOFError, ConnectionResetError):
@@ -172,3 +192,23 @@ class RecorderProcess:
             f"the recorder process ended unexpectedly (exit code {self.process.exitcode}); "
             "its .partial.rrd holds what it had written"
         )
+
+
+def _stop(process: multiprocessing.process.BaseProcess, timeout_s: float = CLOSE_TIMEOUT_S) -> None:
+    process.join(timeout=timeout_s)
+    if process.is_alive():
+        process.kill()
+        process.join()
+
+
+def _reap() -> None:
+    """Join the children that have exited since their recorders closed."""
+    for process in list(_EXITING):
+        if not process.is_alive():  # is_alive() reaps an exited child
+            _EXITING.remove(process)
+
+
+@atexit.register  # runs after recorder.py's handler that closes open recorders (registered later)
+def _reap_all() -> None:
+    while _EXITING:
+        _stop(_EXITING.pop())

@@ -16,9 +16,10 @@ recorder that is the child process, and a killed parent leaves a complete file.
 
 Per-decision values are buffered and sent in columns, every entity of a block of decisions in one
 record batch (`columns.RowBatch`); rare events (switches, outcomes) go with the block they happened in
-or are sent as they happen. A recorder that only writes a file does its logging in a child process when a
-core is free for it (`default_offload`; `offload=True` forces it, see `offload`), so an episode loop waits
-for almost none of it; a SIGKILLed parent then still leaves a complete file.
+or are sent as they happen. A flight recorder does its logging in a child process when a core is free for
+it (`default_offload`; `offload=True` forces it, see `offload`), so an episode loop waits for almost none
+of it; a SIGKILLed parent then still leaves a complete file. A live viewer is started and checked in the
+caller's process either way, so its errors reach the constructor.
 """
 
 from __future__ import annotations
@@ -70,6 +71,35 @@ def check_connect_url(url: str) -> str:
     return url
 
 
+def live_viewers(connect: str | None, spawn: bool, spawn_port: int) -> list[str]:
+    """The URLs of the live viewers to stream to: the one spawned (started here) and the one to connect to.
+
+    Raises ConfigError, naming the option, when the viewer does not start or nothing listens at the URL."""
+    urls = []
+    if spawn:
+        url = f"rerun+http://127.0.0.1:{spawn_port}/proxy"
+        try:
+            # The SDK spawns only for an enabled stream; this one starts the viewer and is dropped.
+            rr.RecordingStream("flightuq-viewer-launcher").spawn(port=spawn_port, connect=False)
+            failed = _not_listening(url)
+        except Exception as e:  # the viewer binary is missing
+            failed = str(e)
+        if failed:
+            raise ConfigError(
+                f"--rerun-spawn: the Rerun viewer did not start on port {spawn_port} "
+                f"({failed}; no display?); use --rerun-connect URL or open the .rrd later"
+            )
+        urls.append(url)
+    if connect is not None and (url := check_connect_url(connect)) not in urls:
+        if (failed := _not_listening(url)) is not None:
+            raise ConfigError(
+                f"--rerun-connect: no Rerun viewer at {url} ({failed}); start one with "
+                "`rerun` first, or use --rerun-spawn"
+            )
+        urls.append(url)
+    return urls
+
+
 def _not_listening(url: str) -> str | None:
     """Why nothing accepts connections at a viewer URL, or None when something does."""
     address = urlsplit(url.replace("rerun://", "rerun+https://", 1))
@@ -81,9 +111,9 @@ def _not_listening(url: str) -> str | None:
     return None
 
 
-# FLIGHTUQ_RECORDER_PROCESS=auto|on|off chooses where file-only recorders log when the caller does not
+# FLIGHTUQ_RECORDER_PROCESS=auto|on|off chooses where flight recorders log when the caller does not
 # say (`offload=None`). "auto" (the default) offloads when a core is free for the child: with one, the
-# kinematic episode loop paid 2-5 % per episode instead of 12-14 % in-process (tools/bench_recorder.py);
+# kinematic episode loop paid ~4 % per episode instead of ~13 % in-process (tools/bench_recorder.py);
 # without one, the child competes with the loop and the run got slower, not faster.
 OFFLOAD_ENV = "FLIGHTUQ_RECORDER_PROCESS"
 _OFFLOAD_CHOICES = {"auto": None, "on": True, "1": True, "off": False, "0": False}
@@ -112,8 +142,8 @@ _STARTED_ELAPSED = os.times().elapsed  # ~ when this process started, for its CP
 
 
 def default_offload(path: str | Path | None, connect: str | None, spawn: bool) -> bool:
-    """Whether to offload when not told: only file-only recorders can (a live viewer's connection errors
-    must reach the constructor), then as FLIGHTUQ_RECORDER_PROCESS says (see OFFLOAD_ENV)."""
+    """Whether to offload when not told: as FLIGHTUQ_RECORDER_PROCESS says (see OFFLOAD_ENV), where
+    `offload_possible`."""
     if not offload_possible(path, connect, spawn):
         return False
     value = os.environ.get(OFFLOAD_ENV, "auto").strip().lower()
@@ -126,7 +156,8 @@ def default_offload(path: str | Path | None, connect: str | None, spawn: bool) -
 
 
 def offload_possible(path: str | Path | None, connect: str | None, spawn: bool) -> bool:
-    return path is not None and connect is None and not spawn
+    """A child streams to one live viewer at most: the one spawned, or the one to connect to."""
+    return not (spawn and connect is not None)
 
 
 def scene_frame(scenario: Scenario) -> LocalFrame:
@@ -162,42 +193,22 @@ class RecorderBase:
         self._pid = os.getpid()
         self._closed = False
         self._remote: RecorderProcess | None = None
+        if self.path is not None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        # The viewer is started and checked here, also for a child, so that its errors reach the caller.
+        viewers = live_viewers(connect, spawn, spawn_port)
         if remote is not None:
-            if self.path is not None:
-                self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._remote = RecorderProcess(type(self), {**remote, "offload": False})
+            viewer = {"connect": viewers[0] if viewers else None, "spawn": False}  # at most one: offload_possible
+            self._remote = RecorderProcess(type(self), {**remote, **viewer, "offload": False})
             _OPEN_RECORDERS.add(self)
             return
         self._stream = rr.RecordingStream(application_id, recording_id=recording_id)
         # Wall-clock timelines would make two runs with the same seed differ; we log on our own timelines.
         self._stream.set_log_time_enabled(False)
         self._stream.set_log_tick_enabled(False)
-        sinks: list[Any] = []
+        sinks: list[Any] = [rr.GrpcSink(url) for url in viewers]
         if self.path is not None:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            sinks.append(rr.FileSink(str(partial_path(self.path))))
-        spawned_url = None
-        if spawn:
-            url = spawned_url = f"rerun+http://127.0.0.1:{spawn_port}/proxy"
-            try:
-                self._stream.spawn(port=spawn_port, connect=False)
-                failed = _not_listening(url)
-            except Exception as e:  # the viewer binary is missing
-                failed = str(e)
-            if failed:
-                raise ConfigError(
-                    f"--rerun-spawn: the Rerun viewer did not start on port {spawn_port} "
-                    f"({failed}; no display?); use --rerun-connect URL or open the .rrd later"
-                )
-            sinks.append(rr.GrpcSink(url))
-        if connect is not None and check_connect_url(connect) != spawned_url:
-            url = check_connect_url(connect)
-            if (failed := _not_listening(url)) is not None:
-                raise ConfigError(
-                    f"--rerun-connect: no Rerun viewer at {url} ({failed}); start one with "
-                    "`rerun` first, or use --rerun-spawn"
-                )
-            sinks.append(rr.GrpcSink(url))
+            sinks.insert(0, rr.FileSink(str(partial_path(self.path))))
         self._stream.set_sinks(*sinks, default_blueprint=blueprint)
         _OPEN_RECORDERS.add(self)
 
