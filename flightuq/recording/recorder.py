@@ -198,7 +198,8 @@ class RecorderBase:
         # The viewer is started and checked here, also for a child, so that its errors reach the caller.
         viewers = live_viewers(connect, spawn, spawn_port)
         if remote is not None:
-            viewer = {"connect": viewers[0] if viewers else None, "spawn": False}  # at most one: offload_possible
+            # The child connects to the viewer started here (at most one: see offload_possible).
+            viewer = {"connect": viewers[0] if viewers else None, "spawn": False}
             self._remote = RecorderProcess(type(self), {**remote, **viewer, "offload": False})
             _OPEN_RECORDERS.add(self)
             return
