@@ -246,8 +246,13 @@ def test_spawn_without_a_display_is_one_clear_error(tmp_path, monkeypatch):
 
     for var in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET"):
         monkeypatch.delenv(var, raising=False)
+    monkeypatch.setenv("PATH", str(tmp_path))  # the viewer is found beside this Python, not on PATH
     port = free_port()
-    with pytest.raises(ConfigError, match=rf"^--rerun-spawn: the Rerun viewer did not start on port {port} "):
+    with pytest.raises(
+        ConfigError, match=rf"^--rerun-spawn: the Rerun viewer did not start on port {port} "
+    ) as e:
         FlightRecorder(
             tmp_path / "s.rrd", recording_id="s", scenario=load_scenario("paper"), spawn=True, spawn_port=port
         )
+    assert "\n" not in str(e.value)
+    assert "Failed to find Rerun Viewer executable" not in str(e.value)

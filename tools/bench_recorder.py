@@ -6,8 +6,9 @@
    constructing the recorder to `close()` returning (the child's start-up and the wait for it to finish
    the file included), so overhead = recorded / bare - 1 (target <= 5 %). Bare and recorded runs
    alternate, `--repeats` times, each way with the recorder offloaded to a child process (`offload=True`)
-   and in-process (the default); medians are reported. "in recorder calls" is the time the caller spent
-   inside recorder methods, construction and close() included (what offloading takes off its path).
+   and in-process; medians are reported. "in recorder calls" is the time the caller spent
+   inside recorder methods, construction and close() included (what offloading takes off its path); "the
+   loop outside them" is how much slower the rest of the episode loop ran than the bare run.
 2. The same against JSBSim: the JSBSim env if present, otherwise JSBSim's c172p stepped at the scenario's
    FDM rate for one decision interval (the FDM cost alone, a lower bound on a JSBSim decision).
 3. Marginal and fixed cost: K = 5 and K = 80 episodes (`--counts`), bare and recorded (`log_episode`, in-process and
@@ -164,6 +165,7 @@ def bench_episodes(scenario: Scenario, episodes: int, repeats: int, out: Path) -
     ways = {(offload, steps): [] for offload in (True, False) for steps in (False, True)}
     closes: dict[tuple[bool, bool], list[float]] = {way: [] for way in ways}
     in_calls: dict[tuple[bool, bool], list[float]] = {way: [] for way in ways}
+    outside: dict[tuple[bool, bool], list[float]] = {way: [] for way in ways}
     bare_s, decisions = [], 0
     for r in range(repeats):
         for way in ways:
@@ -174,6 +176,7 @@ def bench_episodes(scenario: Scenario, episodes: int, repeats: int, out: Path) -
             ways[way].append(recorded / bare - 1.0)
             closes[way].append(close_s)
             in_calls[way].append(calls_s / bare)
+            outside[way].append((recorded - calls_s) / bare - 1.0)
             bare_s.append(bare)
     return {
         "episodes": episodes,
@@ -183,6 +186,8 @@ def bench_episodes(scenario: Scenario, episodes: int, repeats: int, out: Path) -
         "spread": {way: (min(v), max(v)) for way, v in ways.items()},
         "close_s": {way: statistics.median(v) for way, v in closes.items()},
         "in_calls": {way: statistics.median(v) for way, v in in_calls.items()},
+        # The episode loop's own time, outside the recorder's calls, against the bare run's.
+        "outside": {way: statistics.median(v) for way, v in outside.items()},
     }
 
 
@@ -384,7 +389,8 @@ def main() -> None:
             print(
                 f"  {where:28s} {how:34s} {100 * overhead:5.1f} % ({100 * lo:.1f} .. {100 * hi:.1f}); "
                 f"close() {1e3 * ep['close_s'][(offload, steps)]:.1f} ms; "
-                f"in recorder calls {100 * ep['in_calls'][(offload, steps)]:.1f} %"
+                f"in recorder calls {100 * ep['in_calls'][(offload, steps)]:.1f} %, "
+                f"the loop outside them {100 * ep['outside'][(offload, steps)]:+.1f} %"
             )
         counts = tuple(sorted(args.counts))
         for name, controller in (

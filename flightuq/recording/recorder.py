@@ -79,11 +79,16 @@ def live_viewers(connect: str | None, spawn: bool, spawn_port: int) -> list[str]
     if spawn:
         url = f"rerun+http://127.0.0.1:{spawn_port}/proxy"
         try:
-            # The SDK spawns only for an enabled stream; this one starts the viewer and is dropped.
-            rr.RecordingStream("flightuq-viewer-launcher").spawn(port=spawn_port, connect=False)
+            rr.spawn(
+                port=spawn_port,
+                connect=False,
+                executable_path=_viewer_beside_python(),
+                # The SDK spawns only for an enabled stream; this one starts the viewer and is dropped.
+                recording=rr.RecordingStream("flightuq-viewer-launcher"),
+            )
             failed = _not_listening(url)
         except Exception as e:  # the viewer binary is missing
-            failed = str(e)
+            failed = str(e).strip().splitlines()[0]  # the SDK's message goes on with install advice
         if failed:
             raise ConfigError(
                 f"--rerun-spawn: the Rerun viewer did not start on port {spawn_port} "
@@ -98,6 +103,13 @@ def live_viewers(connect: str | None, spawn: bool, spawn_port: int) -> list[str]
             )
         urls.append(url)
     return urls
+
+
+def _viewer_beside_python() -> str | None:
+    """The `rerun` viewer that rerun-sdk installed next to this Python (a virtualenv's bin/, which need
+    not be on PATH), or None to let the SDK search PATH."""
+    viewer = Path(sys.executable).with_name("rerun.exe" if os.name == "nt" else "rerun")
+    return str(viewer) if viewer.is_file() else None
 
 
 def _not_listening(url: str) -> str | None:
