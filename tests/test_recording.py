@@ -481,7 +481,7 @@ def test_offloaded_and_in_process_recordings_are_identical(tmp_path, scenario, t
     assert same_content(*compared)[0]
 
 
-def test_offloading_is_asked_for_and_only_for_file_recorders(tmp_path, scenario):
+def test_offloading_is_asked_for_and_streams_to_one_viewer_at_most(tmp_path, scenario):
     with FlightRecorder(tmp_path / "a.rrd", recording_id="a", scenario=scenario, offload=True) as rec:
         child = rec.recorder_pid
         assert child is not None and child != os.getpid()

@@ -11,13 +11,13 @@
    loop outside them" is how much slower the rest of the episode loop ran than the bare run.
 2. The same against JSBSim: the JSBSim env if present, otherwise JSBSim's c172p stepped at the scenario's
    FDM rate for one decision interval (the FDM cost alone, a lower bound on a JSBSim decision).
-3. Marginal and fixed cost: K = 5 and K = 80 episodes (`--counts`), bare and recorded (`log_episode`, in-process and
-   offloaded), paired per repeat. The slope over K gives the recorder's cost per episode, the intercept its fixed cost
-   per recorder (construction, scene, layout, close), each as a % of a bare episode: the median of the
-   per-repeat slopes, and the slope of each run's fastest repeat (the least disturbed). Once with the
-   baseline controller (the cheapest episode there is) and once with a policy-like controller that runs
-   a small MLP forward (8 -> 256 -> 256 -> 2, one torch thread) per decision, as recorded evaluation and
-   deployment episodes fly a policy.
+3. Marginal and fixed cost: K = 5 and K = 80 episodes (`--counts`), bare and recorded (`log_episode`,
+   in-process and offloaded), paired per repeat. The slope over K gives the recorder's cost per episode, the
+   intercept its fixed cost per recorder (construction, scene, layout, close), each as a % of a bare
+   episode: the median of the per-repeat slopes, and the slope of each run's fastest repeat (the least
+   disturbed). Once with the baseline controller (the cheapest episode there is) and once with a
+   policy-like controller that runs a small MLP forward (8 -> 256 -> 256 -> 2, one torch thread) per
+   decision, as recorded evaluation and deployment episodes fly a policy.
 4. The recorder's columnar sends against per-row `rr.log` of the same content.
 
 The machine's other load changes absolute times; compare the ratios within one run, and repeat.
