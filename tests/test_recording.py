@@ -22,7 +22,7 @@ from flightuq.recording import (
     partial_path,
 )
 from flightuq.recording.geometry import LocalFrame
-from flightuq.recording.offload import _EXITING, CHILD_NICE, _reap
+from flightuq.recording.offload import _EXITING, _reap
 from flightuq.recording.readback import Recording, has_footer, same_content, verify
 from flightuq.recording.synthetic import synthetic_episode, synthetic_field
 from flightuq.recording.trace import ALL_SERIES
@@ -549,8 +549,6 @@ def test_closed_recorders_leave_no_child_processes(tmp_path, scenario, trace):
     ]
     for rec in recorders:
         rec.log_episode(0, trace)
-    recorders[0].flush()  # the child is up and has lowered its priority
-    assert os.getpriority(os.PRIO_PROCESS, recorders[0].recorder_pid) == min(19, os.nice(0) + CHILD_NICE)
     for rec in recorders:
         rec.close()
         assert has_footer(rec.path) and not partial_path(rec.path).exists()  # complete on return

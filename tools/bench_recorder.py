@@ -19,10 +19,13 @@
    policy-like controller that runs a small MLP forward (8 -> 256 -> 256 -> 2, one torch thread) per
    decision, as recorded evaluation and deployment episodes fly a policy.
 4. The recorder's columnar sends against per-row `rr.log` of the same content.
+5. With `--busy N`: N CPU-bound processes beside the run (no core free), K episodes bare, recorded by a
+   child and recorded in-process, alternating; why the default logs in-process when no core is free.
 
 The machine's other load changes absolute times; compare the ratios within one run, and repeat.
 
     nice python tools/bench_recorder.py [--episodes 20] [--repeats 5] [--counts 5 80] [--jsbsim-decisions 20]
+        [--busy N]
 """
 
 from __future__ import annotations
@@ -31,6 +34,8 @@ import argparse
 import math
 import os
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -354,6 +359,32 @@ def bench_columns_vs_rows(
     return {"columns_s": min(columns_s), "rows_s": min(rows_s), "ratio": min(rows_s) / min(columns_s)}
 
 
+def bench_busy_machine(
+    scenario: Scenario, episodes: int, repeats: int, busy: int, out: Path
+) -> dict[str, float]:
+    """Median wall time of K episodes bare, recorded by a child, and recorded in-process, with `busy`
+    CPU-bound processes running beside them."""
+    env = HeadingKinematicEnv(scenario)
+    controller = BaselineController(scenario)
+    fly(env, controller, 0)  # warm-up
+    loops = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(busy)]
+    try:
+        times: dict[str, list[float]] = {"bare": [], "child": [], "in-process": []}
+        for r in range(repeats):
+            times["bare"].append(fly_bare(env, controller, episodes)[0])
+            for way, offload in (("child", True), ("in-process", False)):
+                path = out / f"busy{r}_{way}.rrd"
+                wall = fly_recorded(
+                    env, controller, episodes, path, scenario, offload=offload, step_by_step=False
+                )[0]
+                times[way].append(wall)
+    finally:
+        for loop in loops:
+            loop.kill()
+            loop.wait()
+    return {way: statistics.median(v) for way, v in times.items()}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=20)
@@ -366,6 +397,9 @@ def main() -> None:
         default=(5, 80),
         metavar=("LOW", "HIGH"),
         help="episode counts of the slope runs; a wider gap divides the machine's noise by more episodes",
+    )
+    parser.add_argument(
+        "--busy", type=int, default=0, metavar="N", help="also run with N CPU-bound processes beside it"
     )
     args = parser.parse_args()
     scenario = load_scenario("paper")
@@ -428,6 +462,14 @@ def main() -> None:
             f"one {len(trace)}-decision episode: the recorder's columnar sends {1e3 * cr['columns_s']:.1f} ms, "
             f"per-row rr.log {1e3 * cr['rows_s']:.1f} ms -> per-row is {cr['ratio']:.0f}x slower"
         )
+        if args.busy:
+            busy = bench_busy_machine(scenario, args.episodes, args.repeats, args.busy, out)
+            print(
+                f"with {args.busy} CPU-bound processes beside it: {args.episodes} episodes bare "
+                f"{busy['bare']:.2f} s; recorded by a child {busy['child']:.2f} s "
+                f"({100 * (busy['child'] / busy['bare'] - 1):+.0f} %), in-process {busy['in-process']:.2f} s "
+                f"({100 * (busy['in-process'] / busy['bare'] - 1):+.0f} %)"
+            )
 
 
 if __name__ == "__main__":

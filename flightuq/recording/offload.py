@@ -7,10 +7,10 @@ the parent's next call (or by `flush`/`close`). The child ignores Ctrl-C and fin
 parent closes it or when the pipe closes (a parent killed outright still leaves a complete file).
 
 The child is forked where the OS allows it (a few ms, and Rerun cleans up inherited streams after a fork:
-`rr.cleanup_if_forked_child`); a spawned child would first spend ~0.5 s importing Rerun. It runs at the
-lowest CPU priority (`CHILD_NICE`), so its threads take only CPU the episode loop leaves idle; when the
-parent waits for it (`flush`, `close`) the parent's own core is idle. `close` returns once the file is
-complete; the child's exit is reaped later (`_reap`), off the caller's path.
+`rr.cleanup_if_forked_child`); a spawned child would first spend ~0.5 s importing Rerun. It keeps the
+parent's CPU priority: at nice 19 it starved behind other busy processes, and the parent, waiting on a
+full pipe, with it (tools/bench_recorder.py, README). `close` returns once the file is complete; the
+child's exit is reaped later (`_reap`), off the caller's path.
 """
 
 from __future__ import annotations
@@ -18,7 +18,6 @@ from __future__ import annotations
 import atexit
 import multiprocessing
 import multiprocessing.connection
-import os
 import pickle
 import select
 import signal
@@ -26,9 +25,6 @@ from typing import Any
 
 START_METHOD = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
 CLOSE_TIMEOUT_S = 120.0
-# Measured (tools/bench_recorder.py): a child at nice 0 slowed the kinematic episode loop by ~2 % outside
-# the recorder's calls, its threads landing on the loop's core now and then; at 19, ~1 %.
-CHILD_NICE = 19
 # Parent ends of every open pipe; a forked child closes the ones it inherited, so that EOF on its own
 # pipe really means its parent is gone.
 _PARENT_ENDS: set[multiprocessing.connection.Connection] = set()
@@ -64,8 +60,6 @@ def _serve(
     inherited: list[multiprocessing.connection.Connection],
 ) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; it then closes us
-    if hasattr(os, "nice"):
-        os.nice(CHILD_NICE)  # before the recorder starts Rerun's threads, which inherit it
     for other in inherited:
         other.close()
     try:
