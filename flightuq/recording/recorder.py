@@ -88,7 +88,8 @@ def live_viewers(connect: str | None, spawn: bool, spawn_port: int) -> list[str]
             )
             failed = _not_listening(url)
         except Exception as e:  # the viewer binary is missing
-            failed = str(e).strip().splitlines()[0]  # the SDK's message goes on with install advice
+            # The SDK's message goes on for lines with install advice: its first line says what failed.
+            failed = (str(e).strip().splitlines() or [type(e).__name__])[0]
         if failed:
             raise ConfigError(
                 f"--rerun-spawn: the Rerun viewer did not start on port {spawn_port} "
