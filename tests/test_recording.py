@@ -494,24 +494,23 @@ def test_offloading_is_asked_for_and_streams_to_one_viewer_at_most(tmp_path, sce
         )
 
 
-def test_default_offload_follows_the_environment_and_the_free_cores(tmp_path, monkeypatch):
+def test_default_offload_follows_the_environment_and_the_free_cores(monkeypatch):
     from flightuq.recording import recorder
 
-    path = tmp_path / "x.rrd"
     for value, expected in (("on", True), ("1", True), ("off", False), ("0", False)):
         monkeypatch.setenv(recorder.OFFLOAD_ENV, value)
-        assert recorder.default_offload(path, None, False) is expected
-        assert recorder.default_offload(None, "9876", False) is expected  # streaming only
-        assert recorder.default_offload(path, "9876", True) is False  # two live viewers: never
+        assert recorder.default_offload(None, False) is expected
+        assert recorder.default_offload("9876", False) is expected  # streaming to a viewer
+        assert recorder.default_offload("9876", True) is False  # two live viewers: never
     monkeypatch.setenv(recorder.OFFLOAD_ENV, "sometimes")
     with pytest.raises(
         ConfigError, match=r"FLIGHTUQ_RECORDER_PROCESS='sometimes': allowed values are auto, on, off"
     ):
-        recorder.default_offload(path, None, False)
+        recorder.default_offload(None, False)
     monkeypatch.setenv(recorder.OFFLOAD_ENV, "auto")
     for free, expected in ((True, True), (False, False)):
         monkeypatch.setattr(recorder, "_core_free", lambda free=free: free)
-        assert recorder.default_offload(path, None, False) is expected
+        assert recorder.default_offload(None, False) is expected
     # 2 cores: idle but for this busy process -> 1 free; another busy process -> none; load that is
     # only this process's own start-up (own share above the load average) -> 1 free.
     assert recorder.free_cores(2, 1.0, 1.0) == pytest.approx(1.0)

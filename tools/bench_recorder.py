@@ -403,7 +403,7 @@ def main() -> None:
     )
     args = parser.parse_args()
     scenario = load_scenario("paper")
-    choice = "offload" if recorder.default_offload(Path("x.rrd"), None, False) else "log in-process"
+    choice = "offload" if recorder.default_offload(None, False) else "log in-process"
     print(
         f"{recorder.OFFLOAD_ENV}={os.environ.get(recorder.OFFLOAD_ENV, 'auto')}: a file recorder made now "
         f"would {choice} (1-min load average {os.getloadavg()[0]:.2f}, {os.cpu_count()} cores)"

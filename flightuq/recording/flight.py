@@ -263,8 +263,8 @@ class FlightRecorder(RecorderBase):
         offload: bool | None = None,
     ) -> None:
         if offload is None:
-            offload = default_offload(path, connect, spawn)
-        elif offload and not offload_possible(path, connect, spawn):
+            offload = default_offload(connect, spawn)
+        elif offload and not offload_possible(connect, spawn):
             raise ValueError(
                 "offload=True streams to one live viewer at most: give connect or spawn, not both"
             )

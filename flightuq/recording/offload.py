@@ -188,8 +188,8 @@ class RecorderProcess:
         )
 
 
-def _stop(process: multiprocessing.process.BaseProcess, timeout_s: float = CLOSE_TIMEOUT_S) -> None:
-    process.join(timeout=timeout_s)
+def _stop(process: multiprocessing.process.BaseProcess) -> None:
+    process.join(timeout=CLOSE_TIMEOUT_S)
     if process.is_alive():
         process.kill()
         process.join()

@@ -127,7 +127,8 @@ def _not_listening(url: str) -> str | None:
 # FLIGHTUQ_RECORDER_PROCESS=auto|on|off chooses where flight recorders log when the caller does not
 # say (`offload=None`). "auto" (the default) offloads when a core is free for the child: with one, the
 # kinematic episode loop paid ~4 % per episode instead of ~13 % in-process (tools/bench_recorder.py);
-# without one, the child competes with the loop and the run got slower, not faster.
+# without one, the child's work can only take the loop's cores (an earlier run got slower with it; the
+# `--busy 2` run found no difference beyond the noise), so such runs stay in-process.
 OFFLOAD_ENV = "FLIGHTUQ_RECORDER_PROCESS"
 _OFFLOAD_CHOICES = {"auto": None, "on": True, "1": True, "off": False, "0": False}
 
@@ -154,10 +155,10 @@ def _core_free() -> bool:
 _STARTED_ELAPSED = os.times().elapsed  # ~ when this process started, for its CPU share
 
 
-def default_offload(path: str | Path | None, connect: str | None, spawn: bool) -> bool:
+def default_offload(connect: str | None, spawn: bool) -> bool:
     """Whether to offload when not told: as FLIGHTUQ_RECORDER_PROCESS says (see OFFLOAD_ENV), where
     `offload_possible`."""
-    if not offload_possible(path, connect, spawn):
+    if not offload_possible(connect, spawn):
         return False
     value = os.environ.get(OFFLOAD_ENV, "auto").strip().lower()
     if value not in _OFFLOAD_CHOICES:
@@ -168,7 +169,7 @@ def default_offload(path: str | Path | None, connect: str | None, spawn: bool) -
     return _core_free() if choice is None else choice
 
 
-def offload_possible(path: str | Path | None, connect: str | None, spawn: bool) -> bool:
+def offload_possible(connect: str | None, spawn: bool) -> bool:
     """A child streams to one live viewer at most: the one spawned, or the one to connect to."""
     return not (spawn and connect is not None)
 
