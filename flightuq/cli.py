@@ -10,7 +10,7 @@ import importlib
 import sys
 
 # Module per subcommand; each defines register(subparsers) which adds a parser with set_defaults(func=...).
-_COMMANDS = ("demo", "fly", "scenario", "train", "evaluate", "compare")
+_COMMANDS = ("demo", "fly", "scenario", "train", "evaluate", "compare", "recording")
 
 
 def build_parser() -> argparse.ArgumentParser:

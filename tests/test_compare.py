@@ -11,8 +11,15 @@ import numpy as np
 import pytest
 
 from flightuq.cli import main
-from flightuq.compare import EpisodeComparison, build_report, divergence, markdown_report, run_comparison
-from flightuq.rollout import EpisodeResult
+from flightuq.episodes.compare import (
+    EpisodeComparison,
+    build_report,
+    divergence,
+    markdown_report,
+    run_comparison,
+)
+from flightuq.controllers.base import FunctionController
+from flightuq.episodes.episode import Episode
 from flightuq.scenario import load_scenario, parse_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -36,30 +43,30 @@ def tiny_scenario_file(tmp_path: Path, max_decisions: int = 52) -> Path:
     return path
 
 
-def result_with(lat, lon, heading, outcome="truncated") -> EpisodeResult:
+def result_with(lat, lon, heading, outcome="truncated") -> Episode:
     n = len(lat)
-    trace = {
-        "lat_deg": np.array(lat, float),
-        "lon_deg": np.array(lon, float),
-        "heading_deg": np.array(heading, float),
-    }
-    return EpisodeResult(
-        index=0,
-        seed=0,
-        start_heading_deg=heading[0],
+    zeros = np.zeros(n)
+    return Episode(
+        step=np.arange(n),
+        sim_time_s=20.0 * np.arange(n),
+        lat_deg=lat,
+        lon_deg=lon,
+        heading_deg=heading,
+        altitude_m=zeros,
+        airspeed_mps=zeros,
+        p_d=zeros,
+        reward=zeros,
+        controller=np.full(n, "baseline"),
+        action=np.zeros(n),
+        nearest_detector_m=np.full(n, 1e5),
         outcome=outcome,
-        decisions=n - 1,
-        episode_return=0.0,
-        closest_approach_m=0.0,
         wall_s=0.1 * (n - 1),
-        trace=trace,
-        actions=np.zeros(n - 1, np.float32),
     )
 
 
 def test_divergence_is_the_geodesic_distance_and_wrapped_heading_difference():
     a = result_with([0.0, 0.0, 0.0], [3.0, 2.99, 2.98], [-90.0, -90.0, 179.0])
-    b = result_with([0.0, 0.01, 0.0], [3.0, 2.99, 2.98, 2.97], [-90.0, -90.0, -179.0, 0.0])
+    b = result_with([0.0, 0.01, 0.0, 0.0], [3.0, 2.99, 2.98, 2.97], [-90.0, -90.0, -179.0, 0.0])
     dist, heading = divergence(a, b)
     assert len(dist) == 3  # the decisions both reached
     # 0.01 deg of latitude at the equator: WGS84 meridian radius of curvature a(1 - e^2) = 6335439 m.
@@ -83,16 +90,16 @@ def test_report_percentages_follow_the_distance_flown():
     assert at50["position_m"] == pytest.approx(expected_m, rel=1e-5)
     assert at50["percent_of_distance"] == pytest.approx(100 * expected_m / (50 * leg), rel=1e-5)
     assert report["calibration"]["percent_of_distance"] == at50["percent_of_distance"]
-    assert report["calibration"]["within_floor"] is True
+    assert report["calibration"]["within_limit"] is True
     assert report["open_loop"]["outcome_agreement"] == 0.0
     assert report["backends"]["kinematic"]["success_rate"] == 1.0
     assert report["backends"]["jsbsim"]["detection_rate"] == 1.0
     assert report["backends"]["kinematic"]["wall_s_per_decision"] == pytest.approx(0.1)
     text = markdown_report(report)
-    assert f"{at50['percent_of_distance']:.2f} % of the distance flown (within the 5 % floor)" in text
+    assert f"{at50['percent_of_distance']:.2f} % of the distance flown (within the 5 % limit)" in text
 
 
-def test_open_loop_replays_the_kinematic_actions_and_any_callable_is_a_policy(tmp_path):
+def test_open_loop_replays_the_kinematic_actions_of_any_controller(tmp_path):
     scenario = parse_scenario(tomllib.loads(tiny_scenario_file(tmp_path, max_decisions=6).read_text()))
     calls = []
 
@@ -100,13 +107,16 @@ def test_open_loop_replays_the_kinematic_actions_and_any_callable_is_a_policy(tm
         calls.append(obs)
         return np.array([0.8 if len(calls) % 2 else -0.8], dtype=np.float32)
 
-    (c,) = run_comparison(scenario, weave, episodes=1, seed=4)
+    (c,) = run_comparison(scenario, FunctionController(weave, name="weave"), episodes=1, seed=4)
     assert c.kinematic.decisions == c.jsbsim.decisions == c.jsbsim_open_loop.decisions == 6
     np.testing.assert_array_equal(c.jsbsim_open_loop.actions, c.kinematic.actions)
     assert len(calls) == 12  # asked on the kinematic and on the closed-loop JSBSim flight, not on the replay
+    assert set(c.jsbsim_open_loop.controller) == {"replay"} and set(c.jsbsim.controller) == {"weave"}
     # Same reset seed: same start on both backends.
     for key in ("lat_deg", "lon_deg", "heading_deg"):
-        assert c.kinematic.trace[key][0] == c.jsbsim.trace[key][0] == c.jsbsim_open_loop.trace[key][0]
+        assert (
+            getattr(c.kinematic, key)[0] == getattr(c.jsbsim, key)[0] == getattr(c.jsbsim_open_loop, key)[0]
+        )
     position, _ = c.open_loop_divergence()
     assert position[0] == 0.0 and 0.0 < position[-1] < 0.05 * 6 * 250.0
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from flightuq.fields import scenario_grid, uncertainty_field
+from flightuq.episodes.fields import scenario_grid, uncertainty_field
 from flightuq.scenario import load_scenario
 from flightuq.task.observation import Observer
 

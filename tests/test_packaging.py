@@ -1,4 +1,4 @@
-"""A plain (non-editable) install finds the bundled scenarios and aircraft by name; the README's references
+"""A plain (non-editable) install finds the bundled scenarios and aircraft by name; the documented references
 are the ones the code generates."""
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ def test_installed_package_loads_bundled_scenario_by_name(wheel, tmp_path):
     assert package.startswith(str(site)) and source.startswith(str(site)) and aircraft.startswith(str(site))
 
 
-def test_readme_reference_tables_match_the_code():
-    readme = (ROOT / "README.md").read_text()
-    assert scenario_reference() in readme
-    assert observation_reference() in readme
+def test_reference_tables_in_the_docs_match_the_code():
+    reference = (ROOT / "docs" / "scenarios.md").read_text()
+    assert scenario_reference() in reference
+    assert observation_reference() in reference

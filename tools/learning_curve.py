@@ -94,7 +94,7 @@ def run_sb3(args: argparse.Namespace, seed: int) -> dict:
     from stable_baselines3.common.logger import Logger
 
     import flightuq  # noqa: F401
-    from flightuq.agent.evaluate import evaluate_policy
+    from flightuq.episodes.evaluation import evaluate_policy
 
     torch.set_num_threads(1)
     evals: list[dict] = []

@@ -1,4 +1,4 @@
-"""Building the environments the agent trains and evaluates on."""
+"""The agent's view of an env: its flat Box spaces, and mapping [-1, 1] actions onto them."""
 
 from __future__ import annotations
 
@@ -6,24 +6,7 @@ import gymnasium as gym
 import numpy as np
 
 from flightuq.errors import ConfigError
-
-KINEMATIC_ID = "flightuq/HeadingKinematic-v0"
-JSBSIM_ID = "flightuq/HeadingJSBSim-v0"
-
-
-def make_vector_env(env_id: str, num_envs: int, scenario: str) -> gym.vector.VectorEnv:
-    """flightuq ids use their native vector env (scenario passed through); any other Gymnasium id is wrapped
-    in a SyncVectorEnv (next-step autoreset either way)."""
-    import flightuq  # noqa: F401  (registers the flightuq ids)
-
-    try:
-        if env_id.startswith("flightuq/"):
-            return gym.make_vec(
-                env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", scenario=scenario
-            )
-        return gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="sync")
-    except gym.error.Error as e:
-        raise ConfigError(f"--env {env_id}: cannot make this environment ({e})") from None
+from flightuq.registration import make_vector_env
 
 
 def check_spaces(env: gym.vector.VectorEnv) -> tuple[int, int, np.ndarray, np.ndarray]:
@@ -44,3 +27,11 @@ def check_spaces(env: gym.vector.VectorEnv) -> tuple[int, int, np.ndarray, np.nd
 def to_env_action(action: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
     """Map the agent's [-1, 1] actions onto the env's Box [low, high]."""
     return (low + 0.5 * (action + 1.0) * (high - low)).astype(np.float32)
+
+
+__all__ = ["check_spaces", "make_vector_env", "to_agent_action", "to_env_action"]
+
+
+def to_agent_action(action: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """The inverse of `to_env_action`: the env's Box [low, high] onto the agent's [-1, 1]."""
+    return (2.0 * (np.asarray(action, np.float32) - low) / (high - low) - 1.0).astype(np.float32)

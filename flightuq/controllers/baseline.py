@@ -10,18 +10,21 @@ from __future__ import annotations
 
 import numpy as np
 
+from flightuq.controllers.base import StatelessController
 from flightuq.scenario import Scenario
 
 
-class BaselineController:
+class BaselineController(StatelessController):
     """obs (n, size) or (size,) -> action in [-1, 1] of shape (n, 1) or (1,)."""
+
+    name = "baseline"
 
     def __init__(self, scenario: Scenario, clearance_ranges: float = 3.0) -> None:
         self.scale = scenario.observation.distance_scale_m
         self.max_change = scenario.action.max_heading_change_deg
         self.clearance_m = np.array([d.range_m * clearance_ranges for d in scenario.detectors])
 
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
+    def act(self, obs: np.ndarray) -> np.ndarray:
         batch = np.atleast_2d(np.asarray(obs, dtype=np.float64))
         aim = np.arctan2(batch[:, 3], batch[:, 4])  # goal direction relative to heading (rad)
         for j, clearance in enumerate(self.clearance_m):

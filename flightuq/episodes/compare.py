@@ -18,15 +18,20 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from flightuq.controllers.base import Controller
+from flightuq.episodes.episode import Episode
+from flightuq.episodes.loop import fly_episode
+from flightuq.episodes.summary import summarize
 from flightuq.geodesy import inverse, wrap_deg
 from flightuq.registration import JSBSIM_ID, KINEMATIC_ID
-from flightuq.rollout import EpisodeResult, fly_episode, outcome_rates
 from flightuq.scenario import Scenario, load_scenario
 
-Policy = Callable[[np.ndarray], np.ndarray]
 BACKENDS = ("kinematic", "jsbsim")
 REPORT_DECISIONS = (1, 5, 10, 25, 50, 100, 200, 400)
-CALIBRATION_DECISION = 50  # the issue's calibration floor: median divergence here <= 5 % of distance flown
+# The kinematic model counts as calibrated when the median open-loop divergence after this many decisions is
+# at most CALIBRATION_PERCENT of the distance flown (docs/performance.md).
+CALIBRATION_DECISION = 50
+CALIBRATION_PERCENT = 5.0
 
 
 @dataclass
@@ -36,9 +41,9 @@ class EpisodeComparison:
 
     index: int
     seed: int
-    kinematic: EpisodeResult
-    jsbsim: EpisodeResult
-    jsbsim_open_loop: EpisodeResult
+    kinematic: Episode
+    jsbsim: Episode
+    jsbsim_open_loop: Episode
 
     def open_loop_divergence(self) -> tuple[np.ndarray, np.ndarray]:
         """(position m, heading deg) per decision, over the replayed actions only."""
@@ -48,25 +53,22 @@ class EpisodeComparison:
         return divergence(self.kinematic, self.jsbsim)
 
 
-def divergence(a: EpisodeResult, b: EpisodeResult, limit: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+def divergence(a: Episode, b: Episode, limit: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Geodesic distance (m) and absolute heading difference (deg) at each decision both flights reached."""
-    n = min(len(a.trace["lat_deg"]), len(b.trace["lat_deg"]), limit or 1 << 30)
-    ta, tb = a.trace, b.trace
-    dist, _ = inverse(
-        ta["lat_deg"][:n].copy(), ta["lon_deg"][:n].copy(), tb["lat_deg"][:n].copy(), tb["lon_deg"][:n].copy()
-    )
-    return np.asarray(dist), np.abs(wrap_deg(ta["heading_deg"][:n] - tb["heading_deg"][:n]))
+    n = min(len(a), len(b), limit or 1 << 30)
+    dist, _ = inverse(a.lat_deg[:n].copy(), a.lon_deg[:n].copy(), b.lat_deg[:n].copy(), b.lon_deg[:n].copy())
+    return np.asarray(dist), np.abs(wrap_deg(a.heading_deg[:n] - b.heading_deg[:n]))
 
 
 def run_comparison(
     scenario: str | Scenario,
-    policy: Policy,
+    controller: Controller,
     *,
     episodes: int,
     seed: int,
     on_episode: Callable[[EpisodeComparison], None] | None = None,
 ) -> list[EpisodeComparison]:
-    """Fly `episodes` comparisons; `policy` maps an observation (size,) to an action (1,)."""
+    """Fly `episodes` comparisons with `controller` (reset before each flight)."""
     scenario = load_scenario(scenario)
     envs = {
         "kinematic": gym.make(KINEMATIC_ID, scenario=scenario),
@@ -76,9 +78,9 @@ def run_comparison(
     try:
         for k in range(episodes):
             s = seed + k
-            kin = fly_episode(envs["kinematic"], policy, index=k, seed=s)
-            jsb = fly_episode(envs["jsbsim"], policy, index=k, seed=s)
-            replay = fly_episode(envs["jsbsim"], policy, index=k, seed=s, actions=kin.actions)
+            kin = fly_episode(envs["kinematic"], controller, index=k, seed=s)
+            jsb = fly_episode(envs["jsbsim"], controller, index=k, seed=s)
+            replay = fly_episode(envs["jsbsim"], controller, index=k, seed=s, actions=kin.actions)
             comparison = EpisodeComparison(k, s, kin, jsb, replay)
             out.append(comparison)
             if on_episode is not None:
@@ -150,15 +152,15 @@ def build_report(
         "decision": CALIBRATION_DECISION,
         "median_position_divergence_m": None if cal is None else cal["position_m"],
         "percent_of_distance": None if cal is None else cal["percent_of_distance"],
-        "floor_percent": 5.0,
-        "within_floor": None if cal is None else cal["percent_of_distance"] <= 5.0,
+        "limit_percent": CALIBRATION_PERCENT,
+        "within_limit": None if cal is None else cal["percent_of_distance"] <= CALIBRATION_PERCENT,
     }
     report["backends"] = {}
     for name in BACKENDS:
         flights = [getattr(c, name) for c in comparisons]
         decisions = sum(f.decisions for f in flights)
         report["backends"][name] = {
-            **outcome_rates(flights),
+            **summarize(flights),
             "wall_s_per_decision": sum(f.wall_s for f in flights) / max(decisions, 1),
             "failures": [f.failure for f in flights if f.failure is not None],
         }
@@ -213,30 +215,30 @@ def markdown_report(report: dict[str, Any]) -> str:
                 f"{v['heading_deg']:.2f}° | {v['episodes']} |"
             )
     cal = report["calibration"]
-    lines += ["", "## Calibration floor", ""]
+    lines += ["", "## Calibration", ""]
     if cal["percent_of_distance"] is None:
         lines.append(f"No episode reached decision {cal['decision']}: not measured.")
     else:
-        verdict = "within" if cal["within_floor"] else "OUTSIDE"
+        verdict = "within" if cal["within_limit"] else "OUTSIDE"
         lines.append(
             f"Open loop, median position divergence after {cal['decision']} decisions: "
             f"{cal['median_position_divergence_m']:.0f} m = {cal['percent_of_distance']:.2f} % of the "
-            f"distance flown ({verdict} the {cal['floor_percent']:.0f} % floor)."
+            f"distance flown ({verdict} the {cal['limit_percent']:.0f} % limit)."
         )
     return "\n".join(lines) + "\n"
 
 
 def timed_comparison(
     scenario: Scenario,
-    policy: Policy,
+    controller: Controller,
     *,
-    controller: str,
+    label: str,
     episodes: int,
     seed: int,
     on_episode: Callable[[EpisodeComparison], None] | None = None,
 ) -> tuple[list[EpisodeComparison], dict[str, Any]]:
     """`run_comparison` plus its report."""
     t0 = time.perf_counter()
-    comparisons = run_comparison(scenario, policy, episodes=episodes, seed=seed, on_episode=on_episode)
-    report = build_report(scenario, controller, comparisons, seed=seed, wall_s=time.perf_counter() - t0)
+    comparisons = run_comparison(scenario, controller, episodes=episodes, seed=seed, on_episode=on_episode)
+    report = build_report(scenario, label, comparisons, seed=seed, wall_s=time.perf_counter() - t0)
     return comparisons, report

@@ -1,0 +1,1 @@
+"""Episodes: the `Episode` record, the loops that fly them, their summaries, comparisons and fields."""

@@ -1,0 +1,68 @@
+"""Pieces every workflow shares: run folders, recording options, and opening a flight recorder."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from flightuq.errors import ConfigError
+from flightuq.registration import BACKENDS
+
+
+@dataclass
+class RecordingOptions:
+    """`record`: write an .rrd into the run folder; `connect`: also stream to a running viewer at this URL
+    ("default" for the default address); `spawn`: start a viewer and stream to it."""
+
+    record: bool = True
+    connect: str | None = None
+    spawn: bool = False
+
+    @property
+    def wanted(self) -> bool:
+        return self.record or self.connect is not None or self.spawn
+
+    def connect_url(self) -> str | None:
+        if self.connect is None:
+            return None
+        from flightuq.recording import DEFAULT_CONNECT_URL, check_connect_url
+
+        return DEFAULT_CONNECT_URL if self.connect == "default" else check_connect_url(self.connect)
+
+
+def run_folder(out: Path | None, command: str) -> Path:
+    """`out`, or runs/<command>-<time>; created."""
+    folder = out if out is not None else Path("runs") / f"{command}-{time.strftime('%Y%m%d-%H%M%S')}"
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
+def check_backend(backend: str) -> str:
+    if backend not in BACKENDS:
+        raise ConfigError(f"--backend {backend}: must be one of {', '.join(sorted(BACKENDS))}")
+    return BACKENDS[backend]
+
+
+def check_episodes(episodes: int, option: str = "--episodes") -> None:
+    if episodes < 1:
+        raise ConfigError(f"{option} {episodes}: must be at least 1")
+
+
+def open_recorder(
+    kind: str, recording: RecordingOptions, folder: Path, file_name: str, *, label: str, scenario: Any
+) -> Any:
+    """A `FlightRecorder` or `CompareRecorder` (kind "flight" | "compare") as the options ask, or None."""
+    if not recording.wanted:
+        return None
+    from flightuq.recording import CompareRecorder, FlightRecorder
+
+    cls = CompareRecorder if kind == "compare" else FlightRecorder
+    return cls(
+        folder / file_name if recording.record else None,
+        recording_id=f"{label}-{folder.name}",
+        scenario=scenario,
+        connect=recording.connect_url(),
+        spawn=recording.spawn,
+    )

@@ -1,0 +1,120 @@
+"""The main job on the default scenario, end to end in a few minutes on 2 cores.
+
+1. train a small uncertainty-aware agent (ensemble distributional SAC, λ_e annealed) on the kinematic model;
+2. evaluate it over 100 episodes with random start headings (success / detection rates, mean u_e, u_a);
+3. fly a few episodes with it on the kinematic model and one on JSBSim, recorded for Rerun with the critics'
+   u_e and u_a at every decision.
+
+`controller` "train" (the default) trains; a run folder uses a run trained earlier; "baseline" flies the
+built-in baseline instead.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from flightuq.controllers import load_controller
+from flightuq.episodes.summary import outcome_table
+from flightuq.fileio import atomic_write
+from flightuq.scenario import DEFAULT_SCENARIO, load_scenario
+from flightuq.workflows.common import RecordingOptions, check_episodes, run_folder
+from flightuq.workflows.fly import fly_and_record
+
+SHOWN = (
+    "success_rate",
+    "detection_rate",
+    "truncation_rate",
+    "mean_return",
+    "mean_closest_approach_m",
+    "mean_u_e",
+    "mean_u_a",
+)
+
+
+@dataclass
+class DemoOptions:
+    scenario: str = DEFAULT_SCENARIO
+    controller: str = "train"
+    episodes: int = 3
+    seed: int = 0
+    out: Path | None = None
+    steps: int = 40_000
+    lambda_e: float = 1e-3
+    eval_episodes: int = 100
+    jsbsim: bool = True
+    recording: RecordingOptions = field(default_factory=RecordingOptions)
+
+
+def demo(options: DemoOptions, say: Callable[[str], None] = print) -> Path:
+    """Run the demo; returns its folder."""
+    check_episodes(options.episodes)
+    scenario = load_scenario(options.scenario)
+    folder = run_folder(options.out, "demo")
+    spec = options.controller
+    trained = spec == "train"
+    if trained:
+        spec = str(train_and_evaluate(options, folder, say))
+    else:
+        say(f"flying {spec} (no training)")
+    controller = load_controller(spec, scenario)
+    say(f"\n{'[3/3] ' if trained else ''}{options.episodes} recorded episodes on the kinematic model\n")
+    episodes, first = fly_and_record(
+        scenario, controller, "kinematic", options.episodes, options.seed, folder, options.recording, "demo"
+    )
+    say(outcome_table(episodes))
+    recordings = [first]
+    if options.jsbsim:
+        say("\nand one on JSBSim (c172p flight dynamics with flightuq's autopilot)\n")
+        jsb, path = fly_and_record(
+            scenario,
+            controller,
+            "jsbsim",
+            1,
+            options.seed,
+            folder,
+            options.recording,
+            "demo-jsbsim",
+            "episodes-jsbsim.rrd",
+        )
+        say(outcome_table(jsb))
+        recordings.append(path)
+    say(f"\nrun folder: {folder}")
+    if options.recording.record:
+        say("open the recordings: " + "  ".join(f".venv/bin/rerun {p}" for p in recordings if p))
+    return folder
+
+
+def train_and_evaluate(options: DemoOptions, folder: Path, say: Callable[[str], None] = print) -> Path:
+    """Train the demo agent into folder/agent and evaluate it; returns the run folder."""
+    from flightuq.agent import AgentConfig, TrainConfig, load_agent
+    from flightuq.agent.train import train
+    from flightuq.episodes.evaluation import evaluate_policy
+
+    run_dir = folder / "agent"
+    config = TrainConfig(
+        scenario=options.scenario,
+        total_steps=options.steps,
+        agent=AgentConfig(seed=options.seed, lambda_e=options.lambda_e),
+    )
+    config.validate()
+    say(
+        f"[1/3] training the ensemble distributional SAC agent for {options.steps} steps "
+        f"(λ_e = {options.lambda_e:g}, annealed) -> {run_dir}\n"
+    )
+    train(config, run_dir)
+    agent = load_agent(run_dir)
+    say(f"\n[2/3] evaluating over {options.eval_episodes} episodes with random start headings\n")
+    result = evaluate_policy(
+        agent.act,
+        config.env_id,
+        options.scenario,
+        options.eval_episodes,
+        seed=10_000 + options.seed,
+        uncertainty=agent.uncertainty,
+    )
+    atomic_write(folder / "evaluation.json", json.dumps(result, indent=2) + "\n")
+    say("\n".join(f"  {k:24s} {result[k]:.4g}" for k in SHOWN if result.get(k) is not None))
+    return run_dir

@@ -1,0 +1,89 @@
+"""Evaluate a trained run: fly its deterministic policy, summarise outcomes and uncertainty, record some."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from flightuq.errors import ConfigError
+from flightuq.fileio import atomic_write
+from flightuq.workflows.common import RecordingOptions, check_backend, check_episodes, run_folder
+
+
+@dataclass
+class EvaluateOptions:
+    run: Path
+    episodes: int = 100
+    backend: str = "kinematic"
+    scenario: str | None = None  # None: the run's own
+    seed: int = 12345
+    output: Path | None = None
+    record_episodes: int = 5
+    recording: RecordingOptions = field(default_factory=RecordingOptions)
+
+
+def evaluate(options: EvaluateOptions, say: Callable[[str], None] = print) -> dict[str, Any]:
+    """The evaluation summary (also printed as JSON, and written to `options.output` if given).
+
+    The first `record_episodes` starts are flown again one by one and recorded (sub-env i of the vector env
+    is seeded seed + i, as a single env seeded so), with the agent's per-decision uncertainty and its fields.
+    """
+    from flightuq.agent.trained import load_agent
+    from flightuq.controllers.trained import AgentController
+    from flightuq.episodes.evaluation import evaluate_policy
+    from flightuq.scenario import load_scenario
+    from flightuq.workflows.fly import fly_and_record
+
+    check_episodes(options.episodes)
+    check_backend(options.backend)
+    if options.recording.record:
+        check_episodes(options.record_episodes, "--record-episodes")
+    if not Path(options.run).is_dir():
+        raise ConfigError(f"{options.run}: no such run folder")
+    agent = load_agent(options.run)
+    scenario = options.scenario or agent.config.scenario
+    if options.scenario is not None:
+        load_scenario(scenario)  # a bad name fails here with one line
+    env_id = agent.config.env_id
+    if options.backend == "jsbsim" and not env_id.startswith("flightuq/"):
+        raise ConfigError(f"--backend jsbsim: the run was trained on {env_id}, not a flightuq task")
+    result = evaluate_policy(
+        agent.act,
+        env_id,
+        scenario,
+        options.episodes,
+        seed=options.seed,
+        backend="jsbsim" if options.backend == "jsbsim" else "vector",
+        uncertainty=agent.uncertainty,
+    )
+    result = {
+        "run": str(options.run),
+        "step": agent.step,
+        "scenario": scenario,
+        "backend": options.backend,
+        **result,
+    }
+    if options.recording.wanted:
+        folder = run_folder(
+            Path(options.run) / "evaluate" / f"{options.backend}-seed{options.seed}", "evaluate"
+        )
+        _, recording = fly_and_record(
+            load_scenario(scenario),
+            AgentController(agent),
+            options.backend,
+            options.record_episodes,
+            options.seed,
+            folder,
+            options.recording,
+            "evaluate",
+        )
+        if recording is not None:
+            result["recording"] = str(recording)
+    text = json.dumps(result, indent=2)
+    say(text)
+    if options.output is not None:
+        atomic_write(options.output, text + "\n")
+    return result
