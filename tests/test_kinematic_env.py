@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import warnings
 
@@ -11,7 +12,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import flightuq
-from flightuq.baseline import BaselineController
+from flightuq.controllers import BaselineController
 from flightuq.dynamics.kinematic import KinematicModel
 from flightuq.geodesy import inverse
 from flightuq.scenario import load_scenario, parse_scenario
@@ -129,39 +130,75 @@ def test_same_seed_same_episode_other_seed_other_start():
     assert not np.array_equal(a[0], c[0])
 
 
+def _row(info: dict, i: int, keys) -> dict:
+    """Aircraft i's values of a vector env's info, under the single env's keys (nested dicts too)."""
+    return {
+        k: _row(info[k], i, [n for n in info[k] if not n.startswith("_")])
+        if isinstance(info[k], dict)
+        else info[k][i].item()
+        for k in keys
+    }
+
+
 def test_vector_env_equals_single_envs_with_autoreset():
-    """M aircraft in one vector env == M single envs seeded seed+i, bit for bit, across episode ends."""
+    """M aircraft in one vector env == M single envs seeded seed+i, bit for bit, across episode ends:
+    observations, rewards, and every per-decision key of the single env's info (reward_terms too)."""
     m, steps, seed = 6, 700, 100
     ctl = BaselineController(PAPER)
     rng = np.random.default_rng(5)
     venv = gym.make_vec(KIN, num_envs=m, vectorization_mode="vector_entry_point")
     assert isinstance(venv.unwrapped, flightuq.envs.vector_env.KinematicVectorEnv)
-    obs, _ = venv.reset(seed=seed)
-    v_obs, v_rew, v_done, actions = [obs], [], [], []
+    obs, info = venv.reset(seed=seed)
+    v_obs, v_rew, v_done, v_info, actions = [obs], [], [], [info], []
     for _ in range(steps):
         # mostly the baseline (episodes end: success or detection), with noise so trajectories differ
         act = np.clip(ctl(obs) + rng.normal(0, 0.3, (m, 1)), -1, 1).astype(np.float32)
-        obs, r, te, tr, _ = venv.step(act)
+        obs, r, te, tr, info = venv.step(act)
         actions.append(act)
         v_obs.append(obs)
         v_rew.append(r)
         v_done.append(te | tr)
+        v_info.append(info)
     assert np.array(v_done).sum() >= m  # every aircraft finished at least one episode
     for i in range(m):
         env = gym.make(KIN)
-        obs, _ = env.reset(seed=seed + i)
+        obs, info = env.reset(seed=seed + i)
+        keys = [k for k in info if k not in ("outcome", "failure")]
+        assert {"sim_time_s", "altitude_m", "airspeed_mps", "bank_deg", "reward_terms"} <= set(keys)
         np.testing.assert_array_equal(obs, v_obs[0][i])
+        assert _row(v_info[0], i, keys) == {k: info[k] for k in keys}
         done = False
         for t in range(steps):
             if done:
-                obs, _ = env.reset()
+                obs, info = env.reset()
                 reward, done = 0.0, False
             else:
-                obs, reward, te, tr, _ = env.step(actions[t][i])
+                obs, reward, te, tr, info = env.step(actions[t][i])
                 done = te or tr
                 assert done == v_done[t][i]
             np.testing.assert_array_equal(obs, v_obs[t + 1][i])
             assert reward == v_rew[t][i]
+            assert _row(v_info[t + 1], i, keys) == {k: info[k] for k in keys}
+
+
+def test_vector_info_arrays_are_never_reused_by_later_steps():
+    """An info kept (as a batched loop keeps every step's) is not written by later steps and resets: no
+    array of one step's info shares memory with another step's."""
+    venv = gym.make_vec(KIN, num_envs=64, vectorization_mode="vector_entry_point")
+    infos = [venv.reset(seed=0)[1]]
+    for t in range(400):  # long enough for aircraft to end episodes and be reset
+        infos.append(venv.step(np.full((64, 1), 0.3 if t % 50 < 25 else -0.3, np.float32))[4])
+    assert infos[-1]["_outcome"].any() or any(i["_outcome"].any() for i in infos[1:])
+    for a, b in itertools.pairwise(infos):
+        for key, value in a.items():
+            if isinstance(value, np.ndarray) and value.dtype == np.float64:
+                assert not np.shares_memory(value, b[key]), key
+    np.testing.assert_array_equal(infos[3]["sim_time_s"], 3 * PAPER.timing.decision_interval_s)
+
+
+def test_vector_env_refuses_a_render_mode():
+    with pytest.raises(flightuq.errors.ConfigError, match="native vector env does not render; allowed: None"):
+        gym.make_vec(KIN, num_envs=2, vectorization_mode="vector_entry_point", render_mode="rgb_array")
 
 
 def test_vector_info_reports_outcomes_with_masks():

@@ -29,8 +29,26 @@ p_j = exp(-(d_j / range_j)²)), on crossing the goal line, or on a backend failu
 
 ## Info
 `p_d`, `nearest_detector_m`, `detected`, `success`, `decision`, the aircraft state (`lat_deg`, `lon_deg`,
-`heading_deg`, `altitude_m`, `airspeed_mps`, `bank_deg`, `sim_time_s`); on the last step `outcome`
-("success" | "detected" | "truncated" | "failure") and, for a failure, `failure` (the reason).
+`heading_deg`, `altitude_m`, `airspeed_mps`, `bank_deg`, `sim_time_s`), and `reward_terms`: the reward split
+by term, `{"heading": …, "success_bonus": …, "detection_penalty": …}` (the `name`s of
+`flightuq.task.rewards`; the penalty is ≤ 0), adding up in that order to the step's reward exactly, all 0.0
+after `reset`. On the last step `outcome` ("success" | "detected" | "truncated" | "failure") and, for a
+failure, `failure` (the reason).
+
+## Rendering
+`gym.make(id, render_mode=…, render_options={…})`; `metadata["render_fps"]` = 30 (one frame per decision).
+- `"rgb_array"`: `render()` returns a top-down frame, (height, width, 3) uint8, north up: detectors with
+  their 1x and 2x range rings, the goal line, the start, the track flown this episode and the aircraft with
+  its heading (`flightuq.envs.render`: the projection, the fixed view and its clipping). Options `width`,
+  `height` (pixels, default 400 x 400). Works with `gymnasium.wrappers.RecordVideo`; `"rgb_array_list"`
+  through `gymnasium.make`'s own wrapper.
+- `"rerun"`: every state (the start, then each decision's) streamed to a Rerun recording as the env steps,
+  episode k of the env as the recording's episode k; `render()` returns None (`flightuq.envs.live`).
+  Options `path` (an .rrd to write), `connect` (viewer URL), `spawn` (start a viewer; the default when
+  neither `path` nor `connect` is given), `recording_id`, `controller` (the name the track is coloured by,
+  default "policy"). The recording opens at the first step; `close()` completes it.
+A mode ignores the other's options. An unknown mode or option, or a bad value, raises
+`flightuq.errors.ConfigError` (see `flightuq.envs.render_modes`).
 """
 
 from __future__ import annotations
@@ -42,6 +60,7 @@ import numpy as np
 
 from flightuq.dynamics.kinematic import KinematicDynamics
 from flightuq.dynamics.state import AircraftState, Dynamics
+from flightuq.envs.render_modes import RENDER_FPS, RENDER_MODES, open_view
 from flightuq.envs.uniforms import UniformStream
 from flightuq.errors import ConfigError
 from flightuq.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
@@ -67,17 +86,19 @@ def start_values(scenario: Scenario, uniforms: np.ndarray) -> np.ndarray:
 class HeadingEnv(gym.Env[np.ndarray, np.ndarray]):
     """The heading task over any `Dynamics` backend; the module docstring above is its specification."""
 
-    metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012 (gymnasium convention)
+    metadata: dict[str, Any] = {"render_modes": list(RENDER_MODES), "render_fps": RENDER_FPS}  # noqa: RUF012
 
     def __init__(
         self,
         scenario: str | Scenario = DEFAULT_SCENARIO,
         dynamics: Dynamics | None = None,
         render_mode: str | None = None,
+        render_options: dict[str, Any] | None = None,
     ) -> None:
         self.scenario = load_scenario(scenario)
+        self._view = open_view(render_mode, render_options, self.scenario)  # first: a bad option fails fast
         self.task = Task(self.scenario)
-        self.dynamics = dynamics if dynamics is not None else KinematicDynamics(self.scenario)
+        self.dynamics = dynamics if dynamics is not None else self.make_dynamics(self.scenario)
         self.observation_space = observation_space(self.scenario)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
         self.render_mode = render_mode
@@ -85,6 +106,11 @@ class HeadingEnv(gym.Env[np.ndarray, np.ndarray]):
         self._state: AircraftState | None = None
         self._decisions = 0
         self._interval = self.scenario.timing.decision_interval_s
+
+    @staticmethod
+    def make_dynamics(scenario: Scenario) -> Dynamics:
+        """The backend flown when none is given: the kinematic model here, another in a subclass."""
+        return KinematicDynamics(scenario)
 
     @property
     def state(self) -> AircraftState:
@@ -108,7 +134,10 @@ class HeadingEnv(gym.Env[np.ndarray, np.ndarray]):
         self._state = self.dynamics.reset(*start, seed=backend_seed(draws[3]))
         self._decisions = 0
         obs, p_d, nearest = self.task.start(self._state)
-        return self._single(obs), self._info(p_d, nearest, None)
+        info = self._info(p_d, nearest, None)
+        if self._view is not None:
+            self._view.reset(info)
+        return self._single(obs), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         assert self._stream is not None, "reset() first"
@@ -117,13 +146,27 @@ class HeadingEnv(gym.Env[np.ndarray, np.ndarray]):
         self._decisions += 1
         result = self.task.evaluate(self._state, self._decisions, self._stream.take(1)[0])
         ctx = result.context
+        reward = _first(result.reward)
+        info = self._info(ctx.p_d, ctx.geometry.nearest_detector_m, result)
+        if self._view is not None:
+            self._view.step(info, reward)
         return (
             self._single(result.observation),
-            _first(result.reward),
+            reward,
             bool(_first(result.terminated)),
             bool(_first(result.truncated)),
-            self._info(ctx.p_d, ctx.geometry.nearest_detector_m, result),
+            info,
         )
+
+    def render(self) -> np.ndarray | None:
+        """The frame of the current state in "rgb_array" mode; None otherwise (see Rendering above)."""
+        return None if self._view is None else self._view.render()
+
+    def close(self) -> None:
+        """Completes a "rerun" recording; safe to call twice."""
+        if self._view is not None:
+            self._view.close()
+        super().close()
 
     @staticmethod
     def _single(obs: np.ndarray) -> np.ndarray:
@@ -139,6 +182,7 @@ class HeadingEnv(gym.Env[np.ndarray, np.ndarray]):
             "success": result is not None and bool(_first(result.context.success)),
             "decision": self._decisions,
             "sim_time_s": self._decisions * self._interval,
+            "reward_terms": self.task.zero_terms() if result is None else _floats(result),
         }
         for name in STATE_KEYS:
             info[name] = s.scalar(name)
@@ -154,8 +198,12 @@ def _first(x: Any) -> Any:
     return x.item(0) if isinstance(x, np.ndarray) else x
 
 
+def _floats(result: TaskStep) -> dict[str, float]:
+    """The terms as floats: the task's own dict where they are already (the kinematic float path)."""
+    if isinstance(result.reward, np.ndarray):  # so are the terms it adds up
+        return {name: _first(value) for name, value in result.reward_terms.items()}
+    return result.reward_terms
+
+
 class HeadingKinematicEnv(HeadingEnv):
     """`flightuq/HeadingKinematic-v0`: the heading task on the fast kinematic model."""
-
-    def __init__(self, scenario: str | Scenario = DEFAULT_SCENARIO, render_mode: str | None = None) -> None:
-        super().__init__(scenario, None, render_mode)

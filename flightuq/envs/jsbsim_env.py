@@ -1,9 +1,9 @@
 """`flightuq/HeadingJSBSim-v0`: the heading task of `HeadingEnv` on JSBSim flight dynamics.
 
-Observation, action, reward, detection, termination and `info` are the shared task's (see
-`flightuq.envs.heading_env`); only the dynamics differ: a stock JSBSim aircraft (the scenario's
-`aircraft.model`) flown by flightuq's autopilot, which turns to current heading + a·max_heading_change_deg
-and holds the scenario's altitude and airspeed. A backend failure (non-finite state, extreme attitude,
+Observation, action, reward, detection, termination, `info` (with `reward_terms`) and the render modes
+("rgb_array", "rerun", with the same options) are the shared task's (see `flightuq.envs.heading_env`); only
+the dynamics differ: a stock JSBSim aircraft (the scenario's `aircraft.model`) flown by flightuq's autopilot,
+which turns to current heading + a·max_heading_change_deg and holds the scenario's altitude and airspeed. A backend failure (non-finite state, extreme attitude,
 altitude loss, overload) terminates the episode with `info["outcome"] == "failure"` and `info["failure"]`
 naming the reason. One JSBSim FDM per env, reused across resets; under `AsyncVectorEnv` each worker
 process builds its own.
@@ -12,13 +12,14 @@ process builds its own.
 from __future__ import annotations
 
 from flightuq.dynamics.jsbsim_fdm import JSBSimDynamics
+from flightuq.dynamics.state import Dynamics
 from flightuq.envs.heading_env import HeadingEnv
-from flightuq.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
+from flightuq.scenario import Scenario
 
 
 class HeadingJSBSimEnv(HeadingEnv):
     """The heading task on `JSBSimDynamics` (n = 1)."""
 
-    def __init__(self, scenario: str | Scenario = DEFAULT_SCENARIO, render_mode: str | None = None) -> None:
-        resolved = load_scenario(scenario)
-        super().__init__(resolved, JSBSimDynamics(resolved), render_mode)
+    @staticmethod
+    def make_dynamics(scenario: Scenario) -> Dynamics:
+        return JSBSimDynamics(scenario)

@@ -6,9 +6,13 @@ step after an aircraft's episode ends resets it, returns its first observation w
 action. Sub-env i seeded with seed + i consumes exactly the random draws of `HeadingKinematicEnv` seeded so, so
 with the same seeds and actions both produce the same trajectories.
 
-Info holds arrays over aircraft (each key with its `_key` mask): `p_d`, `nearest_detector_m`, `detected`,
-`success`, `decision`, `lat_deg`, `lon_deg`, `heading_deg`, and `outcome` (names, masked to aircraft whose
-episode ended this step).
+Info holds arrays over aircraft (each key with its `_key` mask), the single env's keys as Gymnasium's own
+vector envs would batch them: `p_d`, `nearest_detector_m`, `detected`, `success`, `decision`, `sim_time_s`,
+`lat_deg`, `lon_deg`, `heading_deg`, `altitude_m`, `airspeed_mps`, `bank_deg`; `reward_terms`, a dict of
+arrays by term name (`heading`, `success_bonus`, `detection_penalty`, each with its mask inside, as
+Gymnasium nests dicts) that add up in that order to the reward exactly (0 for an aircraft being reset);
+and `outcome` (names, masked to aircraft whose episode ended this step). The values equal the single env's
+for the same seeds and actions. It does not render: `render_mode` must be None (render a single env).
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from flightuq.dynamics.kinematic import KinematicModel
 from flightuq.dynamics.state import AircraftState
 from flightuq.envs.heading_env import RESET_DRAWS, start_values
 from flightuq.envs.uniforms import UniformStreams
+from flightuq.errors import ConfigError
 from flightuq.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
 from flightuq.task.observation import observation_space
 from flightuq.task.task import OUTCOMES, RUNNING, Task
@@ -46,7 +51,13 @@ class KinematicVectorEnv(VectorEnv):
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
+        if render_mode is not None:
+            raise ConfigError(
+                f"render_mode {render_mode!r}: the native vector env does not render; allowed: None "
+                "(render a single env: gymnasium.make(id, render_mode=...))"
+            )
         self.render_mode = render_mode
+        self._interval = self.scenario.timing.decision_interval_s
         self._all = np.arange(num_envs)
         self._streams: UniformStreams | None = None
         self._state: AircraftState | None = None
@@ -102,6 +113,8 @@ class KinematicVectorEnv(VectorEnv):
         result = self.task.evaluate(state, self._decisions, uniforms)
         if restarting.size:
             result.reward[restarting] = 0.0
+            for value in result.reward_terms.values():
+                value[restarting] = 0.0
             result.terminated[restarting] = False
             result.truncated[restarting] = False
             result.outcome[restarting] = RUNNING
@@ -122,13 +135,21 @@ class KinematicVectorEnv(VectorEnv):
             "detected": np.zeros(n, bool) if result is None else result.context.detected,
             "success": np.zeros(n, bool) if result is None else result.context.success,
             "decision": self._decisions.copy(),
+            "sim_time_s": self._decisions * self._interval,
             "lat_deg": s.lat_deg,
             "lon_deg": s.lon_deg,
             "heading_deg": s.heading_deg,
+            "bank_deg": s.bank_deg,
+            # Copies: the model hands these two on from step to step, and resets write into them.
+            "altitude_m": s.altitude_m.copy(),
+            "airspeed_mps": s.airspeed_mps.copy(),
         }
         mask = np.ones(n, dtype=bool)
         for key in list(info):
             info["_" + key] = mask
+        terms = {k: np.zeros(n) for k in self.task.zero_terms()} if result is None else result.reward_terms
+        info["reward_terms"] = {**terms, **{"_" + k: mask for k in terms}}
+        info["_reward_terms"] = mask
         if result is not None:
             ended = result.outcome != RUNNING
             info["outcome"] = np.where(ended, _OUTCOME_NAMES[result.outcome], None)

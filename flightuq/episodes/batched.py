@@ -56,7 +56,10 @@ def fly_batch(
         rows.append(_state_rows(info, n))
         rewards.append(np.asarray(reward, dtype=np.float64))
         actions.append(action[:, 0])
-        terms.append({k: np.asarray(v, dtype=np.float64) for k, v in info.get("reward_terms", {}).items()})
+        step_terms = info.get("reward_terms", {})  # with Gymnasium's `_name` masks beside the terms
+        terms.append(
+            {k: np.asarray(v, dtype=np.float64) for k, v in step_terms.items() if not k.startswith("_")}
+        )
         length[running] += 1
         ended = running & (np.asarray(terminated) | np.asarray(truncated))
         for i in np.flatnonzero(ended):

@@ -10,20 +10,11 @@ import gymnasium as gym
 import numpy as np
 
 from flightuq.controllers.base import Controller
+from flightuq.envs.heading_env import STATE_KEYS as AIRCRAFT_STATE_KEYS
 from flightuq.episodes.episode import Episode, SwitchEvent
 
 # Per-state values kept from `info` (the position is where the aircraft was when it decided).
-STATE_KEYS = (
-    "sim_time_s",
-    "lat_deg",
-    "lon_deg",
-    "heading_deg",
-    "altitude_m",
-    "airspeed_mps",
-    "bank_deg",
-    "p_d",
-    "nearest_detector_m",
-)
+STATE_KEYS = ("sim_time_s", *AIRCRAFT_STATE_KEYS, "p_d", "nearest_detector_m")
 TELEMETRY_KEYS = ("u_e", "u_a", "u_e_norm", "u_a_norm", "threshold")
 REPLAY = "replay"  # the controller name of actions replayed open loop
 

@@ -53,7 +53,8 @@ class DetectionPenalty:
         self.penalty = penalty
 
     def __call__(self, ctx: DecisionContext) -> Any:
-        return ctx.detected * -self.penalty
+        # 0.0 - x, not x * -penalty: an undetected step (nearly all of them) reports 0.0, not -0.0.
+        return 0.0 - ctx.detected * self.penalty
 
 
 class ExpectedDetectionPenalty:

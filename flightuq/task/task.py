@@ -11,6 +11,8 @@ limit without any of these is truncated.
 
 from __future__ import annotations
 
+import functools
+import operator
 from dataclasses import dataclass
 from typing import Any
 
@@ -42,6 +44,7 @@ class TaskStep:
 
     observation: np.ndarray  # (n, obs_size) float32, or (obs_size,) for one aircraft
     reward: Any
+    reward_terms: dict[str, Any]  # each term's value by its `name`, in the task's order; they sum to `reward`
     terminated: Any
     truncated: Any
     outcome: Any  # int codes, RUNNING while the episode goes on
@@ -66,6 +69,8 @@ class Task:
             SuccessBonus(scenario.reward.success_bonus),
             penalty(scenario.reward.detection_penalty),
         )
+        names = [term.name for term in self.reward_terms]
+        assert len(set(names)) == len(names), f"reward term names must be unique: {names}"
         self.max_decisions = scenario.timing.max_decisions
         self.max_heading_change_deg = scenario.action.max_heading_change_deg
 
@@ -103,9 +108,9 @@ class Task:
         )
         ctx = DecisionContext(state, geometry, decisions, p_d, detected, success, failure)
 
-        reward = self.reward_terms[0](ctx)
-        for term in self.reward_terms[1:]:
-            reward = reward + term(ctx)
+        terms = {term.name: term(ctx) for term in self.reward_terms}
+        # Added in the terms' order, so adding up `reward_terms` in that order gives the reward to the bit.
+        reward = functools.reduce(operator.add, terms.values())
         terminated = xp.logical_or(failure, xp.logical_or(detected, success))
         truncated = xp.logical_and(
             step_limit_reached(decisions, self.max_decisions), xp.logical_not(terminated)
@@ -117,4 +122,8 @@ class Task:
             where(detected, DETECTED, where(success, SUCCESS, where(truncated, TRUNCATED, RUNNING))),
         )
         obs = self.observer.from_geometry(geometry, state.heading_deg)
-        return TaskStep(obs, reward, terminated, truncated, outcome, ctx)
+        return TaskStep(obs, reward, terms, terminated, truncated, outcome, ctx)
+
+    def zero_terms(self) -> dict[str, float]:
+        """Every term at 0.0: the `reward_terms` of a state reached by no decision (an episode's start)."""
+        return dict.fromkeys((term.name for term in self.reward_terms), 0.0)
