@@ -1,17 +1,22 @@
-"""A training run streamed to Rerun: every log interval's metrics, and u_e/u_a field snapshots as it learns.
+"""A training run streamed to Rerun: every log interval's metrics, and u_e/u_a field snapshots as it
+learns.
 
-`TrainingStream` is the trainer's `on_log` callback. Metric names are the trainer's; two are renamed to the
-names the training layout groups by (α, throughput). Every `field_every` environment steps it evaluates the
-agent's uncertainty field over the scenario (the paper's Figure 3: the same heatmap at 100 k, 200 k, ... steps).
+`TrainingStream` is the trainer's `on_log` callback, writing to a `flightuq.recording.TrainingRecorder`.
+Metric names are the trainer's; two are renamed to the names the training layout groups by (α,
+throughput). Every `field_every` environment steps it evaluates the agent's uncertainty field over the
+scenario (the paper's Figure 3: the same heatmap at 100 k, 200 k, ... steps).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from flightuq.fields import Policy, Uncertainty, scenario_grid, uncertainty_field
+from flightuq.episodes.fields import Policy, Uncertainty, scenario_grid, uncertainty_field
 from flightuq.scenario import Scenario
+
+if TYPE_CHECKING:
+    from flightuq.recording import TrainingRecorder
 
 RENAMED = {"entropy_coef": "alpha", "env_steps_per_s": "steps_per_s"}
 NOT_METRICS = ("step",)
@@ -20,7 +25,7 @@ NOT_METRICS = ("step",)
 class TrainingStream:
     def __init__(
         self,
-        recorder: Any,
+        recorder: TrainingRecorder,
         scenario: Scenario | None,
         policy: Policy,
         uncertainty: Uncertainty,

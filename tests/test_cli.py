@@ -23,7 +23,7 @@ def test_fly_prints_table_and_writes_outcomes_and_recording(tmp_path):
     report = json.loads((out / "outcomes.json").read_text())
     assert report["episodes"] == 2 and report["success_rate"] == 1.0
     assert [e["seed"] for e in report["episodes_detail"]] == [3, 4]
-    from flightuq.recording.readback import Recording
+    from support.readback import Recording
 
     rec = Recording(out / "episodes.rrd")
     assert any("track" in e for e in rec.entities())
@@ -34,7 +34,7 @@ def test_fly_prints_table_and_writes_outcomes_and_recording(tmp_path):
     [
         (["fly", "--scenario", "nowhere"], "nowhere: unknown scenario; bundled ones are"),
         (["fly", "--episodes", "0"], "--episodes 0: must be at least 1"),
-        (["fly", "--controller", "no/such/run"], "--controller no/such/run: not 'baseline' and no such run"),
+        (["fly", "--controller", "no/such/run"], "--controller no/such/run: not one of baseline, hold-heading and no such run folder or checkpoint"),
         (["scenario", "check", "missing.toml"], "missing.toml: no such scenario file"),
     ],
 )
@@ -53,7 +53,7 @@ def test_demo_trains_evaluates_and_records_uncertainty(tmp_path):
     assert (out / "agent" / "model.safetensors").is_file() and (out / "agent" / "buffer.npz").is_file()
     evaluation = json.loads((out / "evaluation.json").read_text())
     assert evaluation["episodes"] == 4
-    from flightuq.recording.readback import Recording
+    from support.readback import Recording
 
     for name in ("episodes.rrd", "episodes-jsbsim.rrd"):
         entities = Recording(out / name).entities()
@@ -80,7 +80,7 @@ def test_evaluate_records_its_first_episodes_by_default(tmp_path):
     assert main(train) == 0
     assert main(["evaluate", str(run), "--episodes", "3", "--record-episodes", "2", "--seed", "7"]) == 0
     recording = run / "evaluate" / "kinematic-seed7" / "episodes.rrd"
-    from flightuq.recording.readback import Recording
+    from support.readback import Recording
 
     entities = Recording(recording).entities()
     assert "/series/u_e/ep0001" in entities and "/series/u_e/ep0002" not in entities

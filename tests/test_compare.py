@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from flightuq.cli import main
+from flightuq.controllers.base import FunctionController
 from flightuq.episodes.compare import (
     EpisodeComparison,
     build_report,
@@ -18,7 +19,6 @@ from flightuq.episodes.compare import (
     markdown_report,
     run_comparison,
 )
-from flightuq.controllers.base import FunctionController
 from flightuq.episodes.episode import Episode
 from flightuq.scenario import load_scenario, parse_scenario
 
@@ -174,7 +174,7 @@ def test_compare_command_writes_markdown_and_json_with_every_field(tmp_path, cap
 
 
 def test_compare_command_records_both_tracks_and_their_divergence(tmp_path):
-    from flightuq.recording.readback import Recording
+    from support.readback import Recording
 
     out = tmp_path / "run"
     code = main(

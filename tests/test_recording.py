@@ -1,7 +1,8 @@
-"""Recordings read back with rerun.chunk.RrdReader (via flightuq.recording.readback) and `rerun rrd verify`."""
+"""Recordings read back with rerun.chunk.RrdReader (via tests/support/readback.py) and `rerun rrd verify`."""
 
 from __future__ import annotations
 
+import dataclasses
 import multiprocessing
 import os
 import socket
@@ -9,27 +10,28 @@ import socket
 import numpy as np
 import pyproj
 import pytest
+from support.readback import Recording, same_content
+from support.synthetic import synthetic_episode, synthetic_field
 
+from flightuq.episodes.episode import ALL_SERIES, Episode, SwitchEvent
 from flightuq.errors import ConfigError
 from flightuq.recording import (
     CompareRecorder,
-    EpisodeTrace,
     FlightRecorder,
-    SwitchEvent,
     TrainingRecorder,
     check_connect_url,
-    colors,
+    has_footer,
     partial_path,
+    verify,
 )
-from flightuq.recording.geometry import LocalFrame
-from flightuq.recording.offload import _EXITING, _reap
-from flightuq.recording.readback import Recording, has_footer, same_content, verify
-from flightuq.recording.synthetic import synthetic_episode, synthetic_field
-from flightuq.recording.trace import ALL_SERIES
+from flightuq.recording.content import colors
+from flightuq.recording.content.geometry import LocalFrame
+from flightuq.recording.transport import placement
+from flightuq.recording.transport.child import _EXITING, _reap
 from flightuq.scenario import load_scenario
 
 GEOD = pyproj.Geod(ellps="WGS84")
-STEP_COLUMNS = ALL_SERIES  # every per-decision array a trace can carry
+STEP_COLUMNS = ALL_SERIES  # every per-state array an episode can carry
 
 
 @pytest.fixture(scope="module")
@@ -44,8 +46,13 @@ def trace(scenario):
     return tr
 
 
-def rows_of(trace: EpisodeTrace) -> list[dict]:
-    return [{k: getattr(trace, k)[i].item() for k in STEP_COLUMNS} for i in range(len(trace))]
+def rows_of(trace: Episode) -> list[dict]:
+    """The episode as `add_step` keyword arguments, one dict per state."""
+    return [
+        {k: getattr(trace, k)[i].item() for k in STEP_COLUMNS}
+        | {"reward_terms": {name: float(v[i]) for name, v in trace.reward_terms.items()}}
+        for i in range(len(trace))
+    ]
 
 
 def assert_verifies(path):
@@ -68,28 +75,23 @@ def test_episode_track_series_and_state_read_back(tmp_path, scenario, trace):
     np.testing.assert_array_equal(np.vstack(points), np.c_[trace.lat_deg, trace.lon_deg])
     _, colors_logged = r.rows("/map/aircraft/ep0002", "GeoPoints:colors")
     green = np.uint32(int.from_bytes(bytes(colors.CONTROLLER_COLORS["policy"]), "big"))
-    assert [c[0] == green for c in colors_logged] == list(trace.mode == "policy")
+    assert [c[0] == green for c in colors_logged] == list(trace.controller == "policy")
 
     # Simulated time is a duration timeline in seconds.
     sim_t, u_e = r.scalars("/series/u_e/ep0002", timeline="sim_time")
     np.testing.assert_allclose(sim_t, trace.sim_time_s)
     np.testing.assert_array_equal(u_e, trace.u_e)
+    # Every numeric per-state series of the episode is drawn.
     for quantity in (
-        "u_a",
-        "u_e_norm",
-        "u_a_norm",
-        "threshold",
-        "p_d",
-        "reward",
-        "heading_deg",
-        "altitude_m",
-        "airspeed_mps",
+        q for q in ALL_SERIES if q not in {"step", "sim_time_s", "lat_deg", "lon_deg", "controller"}
     ):
         _, values = r.scalars(f"/series/{quantity}/ep0002")
         np.testing.assert_array_equal(values, getattr(trace, quantity), err_msg=quantity)
         _, names = r.rows(f"/series/{quantity}/ep0002", "SeriesLines:names", timeline=None)
         assert names == (
-            [[f"{quantity} ep0002"]] if quantity in {"u_a", "u_e_norm", "u_a_norm", "threshold"} else []
+            [[f"{quantity} ep0002"]]
+            if quantity in {"u_e", "u_a", "u_e_norm", "u_a_norm", "threshold"}
+            else []
         )  # one-quantity views colour their lines in the blueprint
 
     # Local metres: the same positions projected around the start; the last map track is the whole flight.
@@ -104,16 +106,64 @@ def test_episode_track_series_and_state_read_back(tmp_path, scenario, trace):
     np.testing.assert_array_equal(joined, np.c_[trace.lat_deg, trace.lon_deg])
     assert len(final) == len(trace.switch_events()) + 1
     _, strip_colors = r.rows("/map/tracks/ep0002", "GeoLineStrings:colors")
-    first_modes = [trace.mode[0]] + [e.to_mode for e in trace.switch_events()]
-    assert strip_colors[-1] == [int.from_bytes(bytes(colors.controller_color(m)), "big") for m in first_modes]
+    first_controllers = [trace.controller[0]] + [e.to_controller for e in trace.switch_events()]
+    assert strip_colors[-1] == [
+        int.from_bytes(bytes(colors.controller_color(m)), "big") for m in first_controllers
+    ]
 
     # Controller state timeline: one row per change, coloured lanes configured.
     state_steps, states = r.rows("/controller/ep0002", "StateChange:state")
     changes = [0] + [e.step for e in trace.switch_events()]
     assert list(state_steps) == changes
-    assert [s[0] for s in states] == [str(trace.mode[i]) for i in changes]
+    assert [s[0] for s in states] == [str(trace.controller[i]) for i in changes]
     _, config = r.rows("/controller/ep0002", "StateConfiguration:values", timeline=None)
-    assert set(config[-1]) >= {"policy", "heuristic"}
+    assert config[-1] == ["heuristic", "policy"]  # the names that occur
+
+
+def test_reward_terms_are_plotted_beside_the_reward(tmp_path, scenario, trace):
+    terms = dict(trace.reward_terms)
+    np.testing.assert_allclose(sum(terms.values()), trace.reward)  # the synthetic terms add up
+    path = tmp_path / "terms.rrd"
+    with FlightRecorder(path, recording_id="terms", scenario=scenario) as rec:
+        rec.log_episode(0, trace)
+    r = Recording(path)
+    for term, values in terms.items():
+        steps, logged = r.scalars(f"/series/reward_terms/{term}/ep0000", timeline="sim_time")
+        np.testing.assert_allclose(steps, trace.sim_time_s)
+        np.testing.assert_array_equal(logged, values, err_msg=term)
+        _, line_colors = r.rows(f"/series/reward_terms/{term}/ep0000", "SeriesLines:colors", timeline=None)
+        assert line_colors == [[int.from_bytes(bytes(colors.reward_term_color(term)), "big")]]
+    assert colors.reward_term_color("heading") != colors.reward_term_color("detection_penalty")
+    views = {v.name: v for v in r.views()}
+    assert views["Reward per term"].kind == "TimeSeries" and "Reward" in views
+
+
+def test_track_and_lane_are_coloured_by_controller_name(tmp_path, scenario, trace):
+    names = np.array(
+        ["policy"] * 40 + ["descend-uncertainty"] * 40 + ["baseline"] * 50 + ["hold-heading"] * 50
+    )
+    episode = dataclasses.replace(trace, controller=names, events=None)
+    path = tmp_path / "controllers.rrd"
+    with FlightRecorder(path, recording_id="controllers", scenario=scenario) as rec:
+        rec.log_episode(0, episode)
+    r = Recording(path)
+    _, logged = r.rows("/map/aircraft/ep0000", "GeoPoints:colors")
+    by_name = {str(n): int(c[0]) for n, c in zip(names, logged, strict=True)}
+
+    def packed(rgba):
+        return int.from_bytes(bytes(rgba), "big")
+
+    assert by_name["policy"] == packed(colors.POLICY_COLOR)
+    assert by_name["baseline"] == packed(colors.BASELINE_COLOR)
+    contingencies = {by_name["descend-uncertainty"], by_name["hold-heading"]}
+    assert contingencies <= {packed(c) for c in colors.CONTINGENCY_COLORS}
+    assert packed(colors.controller_color("heuristic")) == packed((150, 70, 200, 255))  # the usual purple
+    _, config = r.rows("/controller/ep0000", "StateConfiguration:values", timeline=None)
+    _, config_colors = r.rows("/controller/ep0000", "StateConfiguration:colors", timeline=None)
+    assert config[-1] == ["baseline", "descend-uncertainty", "hold-heading", "policy"]  # the names that occur
+    assert config_colors[-1] == [by_name[n] for n in config[-1]]
+    _, states = r.rows("/controller/ep0000", "StateChange:state")
+    assert [s[0] for s in states] == ["policy", "descend-uncertainty", "baseline", "hold-heading"]
 
 
 def test_static_scene_detector_rings_goal_and_start(tmp_path, scenario):
@@ -171,24 +221,33 @@ def test_local_frame_is_east_north_metres():
 
 def test_switch_events_passed_in_are_logged_with_their_values(tmp_path, scenario, trace):
     events = [
-        SwitchEvent(5, 100.0, "policy", "heuristic", {"u_e": 0.91, "threshold": 0.6}),
+        SwitchEvent(5, 100.0, "policy", "heuristic", {"u_e": 0.91, "threshold": 0.6}, 0.25, 2.5, "u_e high"),
         SwitchEvent(42, 840.0, "heuristic", "policy", {"u_e": 0.12, "threshold": 0.6}),
     ]
-    explicit = EpisodeTrace(
-        **{k: getattr(trace, k) for k in STEP_COLUMNS}, outcome="detected", switches=events
+    explicit = Episode(
+        **{k: getattr(trace, k) for k in STEP_COLUMNS},
+        outcome="detected",
+        events=events,
+        failure="JSBSim diverged",
     )
     path = tmp_path / "switches.rrd"
     with FlightRecorder(path, recording_id="run-b", scenario=scenario) as rec:
         rec.log_episode(0, explicit)
     logs = Recording(path).text_logs("/events/ep0000")
     switches = [e for e in logs if e["event"] == "switch"]
-    assert [(e["step"], e["from_mode"], e["to_mode"], e["u_e"], e["threshold"]) for e in switches] == [
-        (5, "policy", "heuristic", 0.91, 0.6),
-        (42, "heuristic", "policy", 0.12, 0.6),
-    ]
-    assert switches[0]["text"] == "switch step 5: policy -> heuristic (u_e=0.91, threshold=0.6)"
+    assert [
+        (e["step"], e["from_controller"], e["to_controller"], e["u_e"], e["threshold"]) for e in switches
+    ] == [(5, "policy", "heuristic", 0.91, 0.6), (42, "heuristic", "policy", 0.12, 0.6)]
+    assert switches[0]["text"] == (
+        "switch decision 5 at 0.250°, 2.500°: policy -> heuristic (u_e=0.91, threshold=0.6) — u_e high"
+    )
+    assert (switches[0]["lat_deg"], switches[0]["lon_deg"], switches[0]["reason"]) == (0.25, 2.5, "u_e high")
+    assert switches[1]["text"] == "switch decision 42: heuristic -> policy (u_e=0.12, threshold=0.6)"
+    assert "reason" not in switches[1] and "lat_deg" not in switches[1]
     outcome = [e for e in logs if e["event"] == "outcome"]
     assert [(e["step"], e["outcome"], e["level"]) for e in outcome] == [(179, "detected", "WARN")]
+    notes = [(e["step"], e["text"], e["level"]) for e in logs if e["event"] == "note"]
+    assert notes == [(179, "failure: JSBSim diverged", "ERROR")]
 
 
 def test_buffered_steps_match_the_trace_across_flushes(tmp_path, scenario, trace):
@@ -205,6 +264,12 @@ def test_buffered_steps_match_the_trace_across_flushes(tmp_path, scenario, trace
     np.testing.assert_array_equal(np.vstack(points), np.c_[trace.lat_deg, trace.lon_deg])
     _, reward = r.scalars("/series/reward/ep0001")
     np.testing.assert_array_equal(reward, trace.reward)
+    for term, values in trace.reward_terms.items():
+        steps, logged = r.scalars(f"/series/reward_terms/{term}/ep0001")
+        np.testing.assert_array_equal(steps, trace.step)
+        np.testing.assert_array_equal(logged, values, err_msg=term)
+        _, names = r.rows(f"/series/reward_terms/{term}/ep0001", "SeriesLines:names", timeline=None)
+        assert names == [[f"{term} ep0001"]]  # styled once, in the first block
     # Segments join consecutive decisions, also where a flush split the episode.
     seg_steps, segments = r.rows("/local/enu/tracks/ep0001", "LineStrips2D:strips")
     np.testing.assert_array_equal(seg_steps, trace.step[1:])
@@ -213,14 +278,17 @@ def test_buffered_steps_match_the_trace_across_flushes(tmp_path, scenario, trace
     ends = np.array([s[0][1] for s in segments])
     np.testing.assert_allclose(starts, local[:-1], atol=0.05)
     np.testing.assert_allclose(ends, local[1:], atol=0.05)
-    # Switches found from mode changes while stepping, with that step's values; the outcome last.
+    # Switches found from controller changes while stepping, with that step's values and position (the
+    # same text as the episode's own events); the outcome last.
     logs = r.text_logs("/events/ep0001")
     expected = trace.switch_events()
     switches = [e for e in logs if e["event"] == "switch"]
-    assert [(e["step"], e["from_mode"], e["to_mode"]) for e in switches] == [
-        (e.step, e.from_mode, e.to_mode) for e in expected
+    assert [(e["step"], e["from_controller"], e["to_controller"]) for e in switches] == [
+        (e.step, e.from_controller, e.to_controller) for e in expected
     ]
     assert [e["u_e_norm"] for e in switches] == [e.values["u_e_norm"] for e in expected]
+    assert [e["text"] for e in switches] == [f"switch {e.describe()}" for e in expected]
+    assert [(e["lat_deg"], e["lon_deg"]) for e in switches] == [(e.lat_deg, e.lon_deg) for e in expected]
     assert logs[-1]["outcome"] == "success"
     state_steps, _ = r.rows("/controller/ep0001", "StateChange:state")
     assert list(state_steps) == [0] + [e.step for e in expected]
@@ -378,13 +446,6 @@ def test_exception_inside_the_recorder_still_finalises_the_file(tmp_path, scenar
     ]
 
 
-def test_trace_rejects_mismatched_arrays(trace):
-    fields = {k: getattr(trace, k) for k in STEP_COLUMNS}
-    fields["p_d"] = fields["p_d"][:-1]
-    with pytest.raises(ValueError, match=r"EpisodeTrace.p_d: length 179, expected 180 \(len\(step\)\)"):
-        EpisodeTrace(**fields)
-
-
 def test_connect_urls(tmp_path, scenario):
     assert check_connect_url("9877") == "rerun+http://127.0.0.1:9877/proxy"
     assert check_connect_url("viewer.local:9000") == "rerun+http://viewer.local:9000/proxy"
@@ -425,7 +486,7 @@ def test_same_inputs_give_the_same_recording(tmp_path, scenario, trace):
 def test_fast_columns_equal_the_sdk_conversion():
     import rerun as rr
 
-    from flightuq.recording import columns as fast
+    from flightuq.recording.transport import columns as fast
 
     rng = np.random.default_rng(1)
     lat_lon, rgba = rng.random((7, 2)) * 90, rng.integers(0, 256, (7, 4)).astype(np.uint8)
@@ -453,15 +514,25 @@ def test_fast_columns_equal_the_sdk_conversion():
 
 def record_everything(path, scenario, trace, *, offload):
     """Every kind of content, through the public API."""
+    names = np.where(trace.controller == "heuristic", "descend-uncertainty", "baseline")
+    others = dataclasses.replace(trace, controller=names, events=None, failure="env failed")
     with FlightRecorder(path, recording_id="same", scenario=scenario, offload=offload) as rec:
         rec.log_episode(0, trace)
         with rec.episode(1, flush_every=50) as ep:
             for row in rows_of(trace):
                 ep.add_step(**row)
             ep.finish("success")
-        rec.log_switch(1, SwitchEvent(5, 100.0, "policy", "heuristic", {"u_e": 0.5}))
+        rec.log_switch(1, SwitchEvent(5, 100.0, "policy", "heuristic", {"u_e": 0.5}, 0.1, 2.9, "u_e high"))
         rec.log_event(1, "a note", step=7, sim_time_s=140.0)
+        rec.log_outcome(1, "success", step=179, sim_time_s=3580.0)
         rec.log_field("u_e", *synthetic_field(scenario, (4, 5)), step=3)
+        rec.log_episode(2, others, label="others", color=colors.BACKEND_COLORS[1])
+        ep = rec.episode(3, flush_every=30)
+        for row in rows_of(others)[:100]:
+            ep.add_step(**row)
+        ep.log_switch(SwitchEvent(50, 1000.0, "baseline", "hold-heading", reason="operator"))
+        ep.flush()
+        ep.finish("timeout")  # everything was drawn already: the final track and outcome on their own
     return path
 
 
@@ -481,42 +552,34 @@ def test_offloaded_and_in_process_recordings_are_identical(tmp_path, scenario, t
     assert same_content(*compared)[0]
 
 
-def test_offloading_is_asked_for_and_streams_to_one_viewer_at_most(tmp_path, scenario):
+def test_offloading_is_asked_for(tmp_path, scenario):
     with FlightRecorder(tmp_path / "a.rrd", recording_id="a", scenario=scenario, offload=True) as rec:
         child = rec.recorder_pid
         assert child is not None and child != os.getpid()
         assert rec.frame.ref_lat_deg == LocalFrame(0.0, 3.0).ref_lat_deg
     with FlightRecorder(tmp_path / "b.rrd", recording_id="b", scenario=scenario, offload=False) as rec:
         assert rec.recorder_pid is None
-    with pytest.raises(ValueError, match="offload=True streams to one live viewer at most"):
-        FlightRecorder(
-            tmp_path / "c.rrd", recording_id="c", scenario=scenario, offload=True, connect="9876", spawn=True
-        )
 
 
 def test_default_offload_follows_the_environment_and_the_free_cores(monkeypatch):
-    from flightuq.recording import recorder
-
     for value, expected in (("on", True), ("1", True), ("off", False), ("0", False)):
-        monkeypatch.setenv(recorder.OFFLOAD_ENV, value)
-        assert recorder.default_offload(None, False) is expected
-        assert recorder.default_offload("9876", False) is expected  # streaming to a viewer
-        assert recorder.default_offload("9876", True) is False  # two live viewers: never
-    monkeypatch.setenv(recorder.OFFLOAD_ENV, "sometimes")
+        monkeypatch.setenv(placement.OFFLOAD_ENV, value)
+        assert placement.default_offload() is expected
+    monkeypatch.setenv(placement.OFFLOAD_ENV, "sometimes")
     with pytest.raises(
         ConfigError, match=r"FLIGHTUQ_RECORDER_PROCESS='sometimes': allowed values are auto, on, off"
     ):
-        recorder.default_offload(None, False)
-    monkeypatch.setenv(recorder.OFFLOAD_ENV, "auto")
+        placement.default_offload()
+    monkeypatch.setenv(placement.OFFLOAD_ENV, "auto")
     for free, expected in ((True, True), (False, False)):
-        monkeypatch.setattr(recorder, "_core_free", lambda free=free: free)
-        assert recorder.default_offload(None, False) is expected
+        monkeypatch.setattr(placement, "_core_free", lambda free=free: free)
+        assert placement.default_offload() is expected
     # 2 cores: idle but for this busy process -> 1 free; another busy process -> none; load that is
     # only this process's own start-up (own share above the load average) -> 1 free.
-    assert recorder.free_cores(2, 1.0, 1.0) == pytest.approx(1.0)
-    assert recorder.free_cores(2, 2.1, 1.0) == pytest.approx(-0.1)
-    assert recorder.free_cores(2, 0.2, 0.9) == pytest.approx(1.0)
-    assert recorder.free_cores(4, 1.5, 0.5) == pytest.approx(2.0)
+    assert placement.free_cores(2, 1.0, 1.0) == pytest.approx(1.0)
+    assert placement.free_cores(2, 2.1, 1.0) == pytest.approx(-0.1)
+    assert placement.free_cores(2, 0.2, 0.9) == pytest.approx(1.0)
+    assert placement.free_cores(4, 1.5, 0.5) == pytest.approx(2.0)
 
 
 def test_error_in_the_recorder_process_is_raised_in_the_caller_as_one_line(tmp_path, scenario, trace):
@@ -551,7 +614,7 @@ def test_closed_recorders_leave_no_child_processes(tmp_path, scenario, trace):
     for rec in recorders:
         rec.close()
         assert has_footer(rec.path) and not partial_path(rec.path).exists()  # complete on return
-    children = [rec._remote.process for rec in recorders if rec._remote is not None]
+    children = [rec._writer.process for rec in recorders]
     for child in children:  # each exits on its own after its file is complete
         child.join(timeout=30)
     assert [child.exitcode for child in children] == [0, 0, 0]
@@ -616,7 +679,7 @@ def test_block_batches_read_back_as_the_trace_on_every_entity(tmp_path, scenario
         for step, strips in zip(track_steps, tracks, strict=True):
             joined = np.vstack([strips[0]] + [s[1:] for s in strips[1:]])
             np.testing.assert_array_equal(joined, np.c_[trace.lat_deg, trace.lon_deg][: step + 1])
-            runs = 1 + int(np.count_nonzero(trace.mode[1 : step + 1] != trace.mode[:step]))
+            runs = 1 + int(np.count_nonzero(trace.controller[1 : step + 1] != trace.controller[:step]))
             assert len(strips) == runs
     logs = r.text_logs("/events/ep0000")
     assert [e["step"] for e in logs if e["event"] == "switch"] == [e.step for e in trace.switch_events()]
@@ -624,7 +687,7 @@ def test_block_batches_read_back_as_the_trace_on_every_entity(tmp_path, scenario
 
 
 def test_row_batch_refuses_columns_of_another_length():
-    from flightuq.recording import columns as fast
+    from flightuq.recording.transport import columns as fast
 
     batch = fast.RowBatch({"step": fast.sequence_index([0, 1, 2])})
     batch.add("/a", fast.scalars(np.zeros(3)))
@@ -637,7 +700,7 @@ def test_row_batch_refuses_columns_of_another_length():
 def test_any_values_are_typed_as_the_sdk_types_them():
     import pyarrow as pa
 
-    from flightuq.recording import columns as fast
+    from flightuq.recording.transport import columns as fast
 
     for values in (["a", "b"], [0.5, 1.0], [True], [3], [1, 2.5], ["x", None]):
         assert fast.any_values(values).type == pa.array(values).type, values
@@ -648,7 +711,7 @@ def test_column_builders_copy_numpy_memory_into_arrow_owned_buffers():
     the numpy source after building leaves every built column as it was, values and types exact."""
     import pyarrow as pa
 
-    from flightuq.recording import columns
+    from flightuq.recording.transport import columns
 
     lat_lon = np.array([[0.0, 3.0], [0.1, 2.9], [0.2, 2.8]])
     rgba = np.array([[1, 2, 3, 255], [4, 5, 6, 255], [7, 8, 9, 255]], dtype=np.uint8)

@@ -13,13 +13,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from support.readback import Recording
+from support.synthetic import synthetic_episode
 
-from flightuq.recording import partial_path
-from flightuq.recording.readback import Recording, has_footer, repair, verify
-from flightuq.recording.synthetic import synthetic_episode
+from flightuq.cli import main
+from flightuq.errors import ConfigError
+from flightuq.recording import FlightRecorder, has_footer, partial_path, repair, verify
+from flightuq.recording.transport.files import rerun_executable
 from flightuq.scenario import load_scenario
 
-REPO = Path(__file__).resolve().parents[1]
+TESTS = Path(__file__).resolve().parent
+REPO = TESTS.parent
 
 # Logs episode 0 completely, then steps episode 1 until told to stop; prints READY and the recorder
 # process's id ("None" when in-process) once episode 0 and the first 40 steps of episode 1 are on disk.
@@ -28,21 +32,20 @@ CHILD = textwrap.dedent("""
     # Ctrl-C as at a terminal: a shell that starts these tests as a background job (no job control) leaves
     # SIGINT ignored, children inherit that, and the Ctrl-C test would wait for a child that never stops.
     signal.signal(signal.SIGINT, signal.default_int_handler)
+    from flightuq.episodes.episode import ALL_SERIES
     from flightuq.recording import FlightRecorder
-    from flightuq.recording.synthetic import synthetic_episode
     from flightuq.scenario import load_scenario
+    from support.synthetic import synthetic_episode
 
     scenario = load_scenario("paper")
     trace = synthetic_episode(scenario, 120, seed=7)
-    steps = ("step", "sim_time_s", "lat_deg", "lon_deg", "heading_deg", "altitude_m", "airspeed_mps",
-             "p_d", "reward", "mode", "u_e", "u_a", "u_e_norm", "u_a_norm", "threshold")
     with FlightRecorder(sys.argv[1], recording_id="child", scenario=scenario,
                         offload=sys.argv[2] == "offload") as rec:
         rec.log_episode(0, trace)
         ep = rec.episode(1, flush_every=10)
         for i in range(10**6):
             j = i % len(trace)
-            ep.add_step(**{k: getattr(trace, k)[j].item() for k in steps} | {"step": i})
+            ep.add_step(**{k: getattr(trace, k)[j].item() for k in ALL_SERIES} | {"step": i})
             if i == 39:
                 rec.flush()
                 print("READY", rec.recorder_pid, flush=True)
@@ -57,7 +60,7 @@ def start_child(
     """The script above, and its recorder process's id (None when it records in-process)."""
     script = tmp_path / "child.py"
     script.write_text(CHILD)
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join((str(REPO), str(TESTS)))}
     proc = subprocess.Popen(
         [sys.executable, str(script), str(target), "offload" if offload else "in-process"],
         stdout=subprocess.PIPE,
@@ -88,7 +91,7 @@ def expected_trace():
     return synthetic_episode(load_scenario("paper"), 120, seed=7)
 
 
-def test_killed_run_leaves_a_readable_file_that_repair_completes(tmp_path):
+def test_killed_run_leaves_a_readable_file_that_repair_completes(tmp_path, capsys):
     target = tmp_path / "killed.rrd"
     proc, _ = start_child(tmp_path, target, offload=False)
     proc.send_signal(signal.SIGKILL)
@@ -105,12 +108,17 @@ def test_killed_run_leaves_a_readable_file_that_repair_completes(tmp_path):
     steps, _ = r.points("/map/aircraft/ep0001")
     assert len(steps) >= 40 and list(steps[:40]) == list(range(40))
 
-    ok, output = verify(partial)
-    assert not ok and "footer" in output.lower()
-    fixed = repair(partial)
-    assert fixed == target and has_footer(fixed)
-    ok, output = verify(fixed)
-    assert ok, output
+    assert main(["recording", "verify", str(partial)]) == 1
+    assert capsys.readouterr().out == (
+        f"{partial}: not valid: Missing RRD footer / no RRD manifests; "
+        f"`flightuq recording repair {partial}` completes it\n"
+    )
+    assert main(["recording", "repair", str(partial)]) == 0
+    assert capsys.readouterr().out == f"repaired {partial} -> {target}\n"
+    fixed = target
+    assert has_footer(fixed)
+    assert main(["recording", "verify", str(fixed)]) == 0
+    assert capsys.readouterr().out == f"{fixed}: ok\n"
     fixed_rec = Recording(fixed)
     _, points = fixed_rec.points("/map/aircraft/ep0000")
     np.testing.assert_array_equal(np.vstack(points), np.c_[trace.lat_deg, trace.lon_deg])
@@ -147,7 +155,8 @@ def test_killed_recorder_process_leaves_the_partial_and_stops_the_caller(tmp_pat
         stderr.strip()
         .splitlines()[-1]
         .startswith(
-            "flightuq.recording.offload.RecorderProcessError: the recorder process ended unexpectedly (exit code -9)"
+            "flightuq.recording.transport.child.RecorderProcessError: "
+            "the recorder process ended unexpectedly (exit code -9)"
         )
     )
     assert not target.exists() and partial_path(target).exists()
@@ -194,12 +203,10 @@ def wait_for_port(port: int, timeout: float) -> None:
 @pytest.mark.parametrize("offload", [False, True])
 def test_streams_to_a_running_viewer_while_saving(tmp_path, offload):
     """`rerun --port P --save live.rrd` stands in for a viewer: it stores what it receives."""
-    from flightuq.recording import FlightRecorder
-
     port = free_port()
     received = tmp_path / "received.rrd"
     server = subprocess.Popen(
-        [sys.executable, "-m", "rerun", "--port", str(port), "--save", str(received)],
+        [*rerun_executable(), "--port", str(port), "--save", str(received)],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
@@ -241,9 +248,6 @@ def test_partial_name_keeps_rrd_suffix(tmp_path):
 
 
 def test_spawn_without_a_display_is_one_clear_error(tmp_path, monkeypatch):
-    from flightuq.errors import ConfigError
-    from flightuq.recording import FlightRecorder
-
     for var in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET"):
         monkeypatch.delenv(var, raising=False)
     monkeypatch.setenv("PATH", str(tmp_path))  # the viewer is found beside this Python, not on PATH
@@ -256,3 +260,50 @@ def test_spawn_without_a_display_is_one_clear_error(tmp_path, monkeypatch):
         )
     assert "\n" not in str(e.value)
     assert "Failed to find Rerun Viewer executable" not in str(e.value)
+
+
+def one_line_error(capsys) -> str:
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    return err.strip()
+
+
+def test_repair_command_refuses_bad_input_and_never_overwrites(tmp_path, capsys):
+    """A file still being written is what a killed run leaves: copied before the recorder closes it."""
+    scenario = load_scenario("paper")
+    with FlightRecorder(tmp_path / "run.rrd", recording_id="r", scenario=scenario, offload=False) as rec:
+        rec.log_episode(0, synthetic_episode(scenario, 30, seed=2))
+        rec.flush()
+        partial = tmp_path / "left.partial.rrd"
+        partial.write_bytes(partial_path(rec.path).read_bytes())
+    assert not has_footer(partial)
+
+    (tmp_path / "left.rrd").write_bytes(b"an earlier result")
+    assert main(["recording", "repair", str(partial)]) == 2
+    assert one_line_error(capsys) == (
+        f"flightuq recording: error: output {tmp_path / 'left.rrd'}: exists already; "
+        "give another FILE.rrd (--out) or overwrite it (--force)"
+    )
+    assert (tmp_path / "left.rrd").read_bytes() == b"an earlier result"
+
+    out = tmp_path / "fixed.rrd"
+    assert main(["recording", "repair", str(partial), "--out", str(out)]) == 0
+    assert has_footer(out) and partial.exists()
+    _, points = Recording(out).points("/map/aircraft/ep0000")
+    assert len(points) == 30
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary file left
+    assert main(["recording", "repair", str(partial), "--out", str(out), "--force"]) == 0
+    capsys.readouterr()
+
+    for args, message in (
+        ([str(tmp_path / "gone.partial.rrd")], f"recording {tmp_path / 'gone.partial.rrd'}: no such file; "),
+        ([str(tmp_path / "notes.txt")], f"recording {tmp_path / 'notes.txt'}: not a .rrd file; "),
+        ([str(partial), "--out", str(tmp_path / "x.json")], f"output {tmp_path / 'x.json'}: not a .rrd name"),
+    ):
+        assert main(["recording", "repair", *args]) == 2
+        assert one_line_error(capsys).startswith(f"flightuq recording: error: {message}")
+    (tmp_path / "junk.rrd").write_text("tiny\n")  # Rerun reads it as an empty recording
+    with pytest.raises(
+        ConfigError, match=r"junk.rrd: holds no Rerun recording; allowed: a .rrd Rerun wrote$"
+    ):
+        repair(tmp_path / "junk.rrd")

@@ -5,9 +5,9 @@ from __future__ import annotations
 import json
 
 import numpy as np
+from support.readback import Recording
 
 from flightuq.cli import main
-from flightuq.recording.readback import Recording
 
 
 def test_train_record_holds_the_metrics_and_field_snapshots(tmp_path):

@@ -45,11 +45,14 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
-from flightuq.baseline import BaselineController
+from flightuq.controllers import BaselineController
 from flightuq.envs.heading_env import HeadingKinematicEnv
-from flightuq.recording import EpisodeTrace, FlightRecorder, paths, recorder
-from flightuq.recording import colors as rec_colors
-from flightuq.recording.geometry import LocalFrame
+from flightuq.episodes.episode import Episode
+from flightuq.recording import FlightRecorder
+from flightuq.recording.content import colors as rec_colors
+from flightuq.recording.content import paths
+from flightuq.recording.content.geometry import LocalFrame
+from flightuq.recording.transport import placement
 from flightuq.scenario import Scenario, load_scenario
 
 
@@ -90,6 +93,11 @@ class PolicyLikeController:
         return self._baseline(obs)
 
 
+# With --core-series the episodes carry only the series every episode has, not the action, bank, nearest
+# detector and reward terms the env also reports (what a recording held before those were drawn).
+CORE_SERIES_ONLY = False
+
+
 def fly(
     env: Any, controller: Callable[[Any], Any], seed: int, episode: Any = None, clock: Clock | None = None
 ) -> tuple[int, list[dict[str, Any]]]:
@@ -98,7 +106,8 @@ def fly(
     rows: list[dict[str, Any]] = []
     i = 0
     while True:
-        obs_next, reward, terminated, truncated, info_next = env.step(controller(obs))
+        action = controller(obs)
+        obs_next, reward, terminated, truncated, info_next = env.step(action)
         row = dict(
             step=i,
             sim_time_s=info["sim_time_s"],
@@ -109,8 +118,15 @@ def fly(
             airspeed_mps=info["airspeed_mps"],
             p_d=info["p_d"],
             reward=reward,
-            mode="heuristic" if info["p_d"] > 1e-3 else "policy",
+            controller="heuristic" if info["p_d"] > 1e-3 else "policy",
         )
+        if not CORE_SERIES_ONLY:
+            row.update(
+                action=float(np.asarray(action).reshape(-1)[0]),
+                bank_deg=info["bank_deg"],
+                nearest_detector_m=info["nearest_detector_m"],
+                reward_terms=info_next["reward_terms"],
+            )
         if episode is not None and clock is not None:
             clock.call(episode.add_step, **row)
         else:
@@ -123,13 +139,22 @@ def fly(
     return i, rows
 
 
+def as_episode(rows: list[dict[str, Any]], outcome: str | None = None) -> Episode:
+    """The rows as the `Episode` a command builds, reward terms included."""
+    terms = [row.pop("reward_terms", None) or {} for row in rows]
+    names = dict.fromkeys(name for t in terms for name in t)
+    by_term = {name: np.array([t.get(name, 0.0) for t in terms]) for name in names}
+    return Episode.from_rows(rows, outcome=outcome, reward_terms=by_term)
+
+
 def fly_bare(env: Any, controller: Callable[[Any], Any], episodes: int) -> tuple[float, int]:
-    """Wall time of K episodes with the traces built (what `fly` does without recording), and decisions."""
+    """Wall time of K episodes with their `Episode`s built (what `fly` does without recording), and
+    decisions."""
     t = time.perf_counter()
     decisions = 0
     for k in range(episodes):
         n, rows = fly(env, controller, k)
-        EpisodeTrace.from_rows(rows, outcome="success")
+        as_episode(rows, outcome="success")
         decisions += n
     return time.perf_counter() - t, decisions
 
@@ -155,7 +180,7 @@ def fly_recorded(
             fly(env, controller, k, rec.episode(k), clock)
         else:
             _, rows = fly(env, controller, k)
-            clock.call(rec.log_episode, k, EpisodeTrace.from_rows(rows, outcome="success"))
+            clock.call(rec.log_episode, k, as_episode(rows, outcome="success"))
     t_close = time.perf_counter()
     rec.close()
     end = time.perf_counter()
@@ -306,11 +331,11 @@ def jsbsim_decision_s(scenario: Scenario, decisions: int) -> tuple[float, str]:
 
 
 def log_per_row(
-    rec: rr.RecordingStream, key: str, trace: EpisodeTrace, frame: LocalFrame, map_track_every: int = 25
+    rec: rr.RecordingStream, key: str, trace: Episode, frame: LocalFrame, map_track_every: int = 25
 ) -> None:
     """The same content as FlightRecorder.log_episode, one `rr.log` per entity and decision."""
     local = frame.to_local(trace.lat_deg, trace.lon_deg)
-    cols = rec_colors.controller_colors(trace.mode)
+    cols = rec_colors.controller_colors(trace.controller)
     for i in range(len(trace)):
         rec.set_time("step", sequence=int(trace.step[i]))
         rec.set_time("sim_time", duration=float(trace.sim_time_s[i]))
@@ -321,12 +346,14 @@ def log_per_row(
         rec.log(paths.local_aircraft(key), rr.Points2D([local[i]], colors=cols[i]))
         if i > 0:
             rec.log(paths.local_track(key), rr.LineStrips2D([local[i - 1 : i + 1]], colors=cols[i - 1]))
-        for attr, quantity in paths.FLIGHT_SERIES.items():
-            values = getattr(trace, attr)
+        for quantity in paths.FLIGHT_SERIES:
+            values = getattr(trace, quantity)
             if values is not None:
                 rec.log(paths.series(quantity, key), rr.Scalars(values[i]))
-        if i == 0 or trace.mode[i] != trace.mode[i - 1]:
-            rec.log(paths.controller(key), rr.StateChange(state=str(trace.mode[i])))
+        for term, values in trace.reward_terms.items():
+            rec.log(paths.reward_term(term, key), rr.Scalars(values[i]))
+        if i == 0 or trace.controller[i] != trace.controller[i - 1]:
+            rec.log(paths.controller(key), rr.StateChange(state=str(trace.controller[i])))
         if i % map_track_every == 0 and i > 0:
             rec.log(
                 paths.map_track(key),
@@ -334,9 +361,7 @@ def log_per_row(
             )
 
 
-def bench_columns_vs_rows(
-    scenario: Scenario, trace: EpisodeTrace, out: Path, repeats: int
-) -> dict[str, float]:
+def bench_columns_vs_rows(scenario: Scenario, trace: Episode, out: Path, repeats: int) -> dict[str, float]:
     """Time to log one episode and flush it to the file; the recorder's setup (scene, layout) is excluded."""
     columns_s, rows_s = [], []
     for r in range(repeats):
@@ -353,7 +378,7 @@ def bench_columns_vs_rows(
         ) as rec:
             rec.flush()
             t = time.perf_counter()
-            log_per_row(rec._stream, paths.episode_key(0), trace, rec.frame)
+            log_per_row(rec._writer.stream, paths.episode_key(0), trace, rec.frame)
             rec.flush()
             rows_s.append(time.perf_counter() - t)
     return {"columns_s": min(columns_s), "rows_s": min(rows_s), "ratio": min(rows_s) / min(columns_s)}
@@ -401,11 +426,18 @@ def main() -> None:
     parser.add_argument(
         "--busy", type=int, default=0, metavar="N", help="also run with N CPU-bound processes beside it"
     )
+    parser.add_argument(
+        "--core-series",
+        action="store_true",
+        help="record only the series every episode has (no action, bank, nearest detector, reward terms)",
+    )
     args = parser.parse_args()
+    global CORE_SERIES_ONLY
+    CORE_SERIES_ONLY = args.core_series
     scenario = load_scenario("paper")
-    choice = "offload" if recorder.default_offload(None, False) else "log in-process"
+    choice = "offload" if placement.default_offload() else "log in-process"
     print(
-        f"{recorder.OFFLOAD_ENV}={os.environ.get(recorder.OFFLOAD_ENV, 'auto')}: a file recorder made now "
+        f"{placement.OFFLOAD_ENV}={os.environ.get(placement.OFFLOAD_ENV, 'auto')}: a file recorder made now "
         f"would {choice} (1-min load average {os.getloadavg()[0]:.2f}, {os.cpu_count()} cores)"
     )
     with tempfile.TemporaryDirectory() as tmp:
@@ -439,7 +471,8 @@ def main() -> None:
                     f"{where} (log_episode), slope over {counts[0]} vs {counts[1]} episodes, median of "
                     f"{args.repeats}:\n"
                     f"  per episode {1e3 * sl['marginal_s']:.2f} ms = {100 * sl['marginal']:.1f} % of a bare "
-                    f"episode (quartiles {100 * sl['marginal_iqr'][0]:.1f} .. {100 * sl['marginal_iqr'][1]:.1f} %; "
+                    f"episode (quartiles {100 * sl['marginal_iqr'][0]:.1f} .. "
+                    f"{100 * sl['marginal_iqr'][1]:.1f} %; "
                     f"target <= 5 %); from the fastest of each run: {100 * sl['marginal_fastest']:.1f} %; "
                     f"fixed per recorder {1e3 * sl['fixed_s']:.1f} ms = "
                     f"{100 * sl['fixed']:.0f} % of one bare episode; end to end "
@@ -456,10 +489,11 @@ def main() -> None:
 
         env = HeadingKinematicEnv(scenario)
         _, rows = fly(env, BaselineController(scenario), 0)
-        trace = EpisodeTrace.from_rows(rows)
+        trace = as_episode(rows)
         cr = bench_columns_vs_rows(scenario, trace, out, args.repeats)
         print(
-            f"one {len(trace)}-decision episode: the recorder's columnar sends {1e3 * cr['columns_s']:.1f} ms, "
+            f"one {len(trace)}-decision episode: the recorder's columnar sends "
+            f"{1e3 * cr['columns_s']:.1f} ms, "
             f"per-row rr.log {1e3 * cr['rows_s']:.1f} ms -> per-row is {cr['ratio']:.0f}x slower"
         )
         if args.busy:

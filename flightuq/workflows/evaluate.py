@@ -39,8 +39,8 @@ def evaluate(options: EvaluateOptions, say: Callable[[str], None] = print) -> di
 
     check_episodes(options.episodes)
     check_backend(options.backend)
-    if options.recording.record:
-        check_episodes(options.record_episodes, "--record-episodes")
+    if options.recording.wanted and options.record_episodes < 1:
+        raise ConfigError(f"--record-episodes: must be >= 1, or --no-record (got {options.record_episodes})")
     if not Path(options.run).is_dir():
         raise ConfigError(f"{options.run}: no such run folder")
     agent = load_agent(options.run)

@@ -1,8 +1,10 @@
-"""Entity paths of flightuq recordings: the recorder writes them, the blueprints lay them out and
-`readback` finds them. Per-episode entities end in an episode key ("ep0003", or "kinematic/ep0003" in
-compare runs) so one view shows every episode of a run as its own line."""
+"""Entity paths of flightuq recordings: the drawings write them and the blueprints lay them out.
+Per-episode entities end in an episode key ("ep0003", or "kinematic/ep0003" in compare runs) so one view
+shows every episode of a run as its own line."""
 
 from __future__ import annotations
+
+import rerun as rr
 
 MAP = "/map"  # GeoPoints / GeoLineStrings (lat, lon)
 LOCAL = "/local"  # 2D view origin; LOCAL_ENU holds (east_m, north_m) and is flipped so north is up
@@ -13,20 +15,24 @@ EVENTS = "/events"  # EVENTS/<episode key>: TextLog (+ the event's values as ext
 FIELDS = "/fields"  # FIELDS/<name>: the field as an image, north up
 TRAIN = "/train"  # TRAIN/<group>/<metric>
 DIVERGENCE = "/series/divergence_m"
+REWARD_TERMS = "/series/reward_terms"  # REWARD_TERMS/<term>/<episode key>
 
-# Flight quantities (EpisodeTrace attribute -> series name) in the order the views list them.
-FLIGHT_SERIES = {
-    "u_e": "u_e",
-    "u_a": "u_a",
-    "u_e_norm": "u_e_norm",
-    "u_a_norm": "u_a_norm",
-    "threshold": "threshold",
-    "p_d": "p_d",
-    "reward": "reward",
-    "heading_deg": "heading_deg",
-    "altitude_m": "altitude_m",
-    "airspeed_mps": "airspeed_mps",
-}
+# Per-state quantities drawn as time series (`Episode` attributes, also the series names).
+FLIGHT_SERIES = (
+    "u_e",
+    "u_a",
+    "u_e_norm",
+    "u_a_norm",
+    "threshold",
+    "p_d",
+    "nearest_detector_m",
+    "reward",
+    "heading_deg",
+    "bank_deg",
+    "action",
+    "altitude_m",
+    "airspeed_mps",
+)
 
 # Quantities drawn together with others in one view: their lines carry their own colour and name.
 MIXED_VIEW_SERIES = frozenset({"u_e", "u_a", "u_e_norm", "u_a_norm", "threshold"})
@@ -71,6 +77,10 @@ def local_aircraft(key: str) -> str:
 
 def series(quantity: str, key: str) -> str:
     return f"{SERIES}/{quantity}/{key}"
+
+
+def reward_term(term: str, key: str) -> str:
+    return f"{REWARD_TERMS}/{rr.escape_entity_path_part(term)}/{key}"
 
 
 def controller(key: str) -> str:

@@ -7,7 +7,7 @@ import functools
 import rerun as rr
 import rerun.blueprint as rrb
 
-from flightuq.recording import colors, paths
+from flightuq.recording.content import colors, paths
 
 FLIGHT_TIMELINES = ("step", "sim_time")
 
@@ -42,6 +42,16 @@ def _series_view(name: str, *quantities: str) -> rrb.TimeSeriesView:
     )
 
 
+def _reward_terms_view() -> rrb.TimeSeriesView:
+    """Each reward term of each episode as its own line (coloured and named by the drawing)."""
+    return rrb.TimeSeriesView(
+        name="Reward per term",
+        origin=paths.SERIES,
+        axis_x=_whole_run_axis(),
+        contents=[f"+ {paths.REWARD_TERMS}/**"],
+    )
+
+
 def _scene_views() -> rrb.Container:
     """Map (needs tiles from the internet) next to the same scene in local metres (works offline)."""
     return rrb.Horizontal(
@@ -58,17 +68,23 @@ def _scene_views() -> rrb.Container:
 # Built once per process (~1 ms each); a Blueprint is only read when a recorder stores it.
 @functools.cache
 def flight_blueprint(*, compare: bool = False) -> rrb.Blueprint:
-    """Episodes: scene, controller state timeline and events on the left, time series on the right.
+    """Episodes: scene, controller state timeline and events on the left, time series on the right (the
+    reward beside its terms).
 
     `compare` adds the divergence between backends.
     """
     series = [
         _series_view("Uncertainty (raw)", "u_e", "u_a", "threshold"),
         _series_view("Uncertainty (normalised)", "u_e_norm", "u_a_norm", "threshold"),
-        _series_view("Detection probability p_d", "p_d"),
-        _series_view("Reward", "reward"),
+        rrb.Tabs(
+            _series_view("Detection probability p_d", "p_d"),
+            _series_view("Nearest detector (m)", "nearest_detector_m"),
+        ),
+        rrb.Horizontal(_series_view("Reward", "reward"), _reward_terms_view()),
         rrb.Tabs(
             _series_view("Heading (deg)", "heading_deg"),
+            _series_view("Bank (deg)", "bank_deg"),
+            _series_view("Action", "action"),
             _series_view("Altitude (m)", "altitude_m"),
             _series_view("Airspeed (m/s)", "airspeed_mps"),
         ),

@@ -2,16 +2,29 @@
 
 from __future__ import annotations
 
+import zlib
+
 import numpy as np
 
 RGBA = tuple[int, int, int, int]
 
-# Controller that made a decision; the track and the state timeline use the same colours.
+# Controller that made a decision; the track and the state timeline use the same colours. The policy is
+# green, the baseline blue, and every other controller (a contingency) a purple picked by its name.
+POLICY_COLOR: RGBA = (40, 180, 70, 255)
+BASELINE_COLOR: RGBA = (30, 110, 220, 255)
+CONTINGENCY_COLORS: tuple[RGBA, ...] = (
+    (150, 70, 200, 255),
+    (110, 40, 160, 255),
+    (190, 120, 230, 255),
+    (130, 50, 120, 255),
+    (170, 90, 180, 255),
+    (90, 60, 190, 255),
+)
 CONTROLLER_COLORS: dict[str, RGBA] = {
-    "policy": (40, 180, 70, 255),  # green
-    "heuristic": (150, 70, 200, 255),  # purple
+    "policy": POLICY_COLOR,
+    "baseline": BASELINE_COLOR,
+    "heuristic": CONTINGENCY_COLORS[0],
 }
-UNKNOWN_CONTROLLER_COLOR: RGBA = (150, 150, 150, 255)
 
 # Compare runs colour the track by backend instead (two flights of the same controller).
 BACKEND_COLORS: tuple[RGBA, ...] = ((30, 120, 230, 255), (240, 130, 20, 255), (200, 40, 60, 255))
@@ -24,12 +37,28 @@ SERIES_COLORS: dict[str, RGBA] = {
     "u_e_norm": (30, 120, 230, 255),
     "u_a_norm": (240, 130, 20, 255),
     "p_d": (220, 40, 40, 255),
+    "nearest_detector_m": (220, 40, 40, 255),
     "reward": (40, 160, 70, 255),
     "heading_deg": (150, 70, 200, 255),
+    "bank_deg": (150, 70, 200, 255),
+    "action": (30, 120, 230, 255),
     "altitude_m": (90, 90, 90, 255),
     "airspeed_mps": (0, 150, 160, 255),
     "divergence_m": (200, 40, 60, 255),
 }
+
+# Reward terms share one view: the usual ones have their own colour, others one picked by name.
+REWARD_TERM_COLORS: dict[str, RGBA] = {
+    "heading": (30, 120, 230, 255),
+    "success_bonus": (40, 160, 70, 255),
+    "detection_penalty": (220, 40, 40, 255),
+}
+OTHER_TERM_COLORS: tuple[RGBA, ...] = (
+    (240, 130, 20, 255),
+    (0, 150, 160, 255),
+    (150, 70, 200, 255),
+    (90, 90, 90, 255),
+)
 
 DETECTOR_COLOR: RGBA = (220, 40, 40, 255)
 RANGE_RING_COLORS: tuple[RGBA, ...] = ((220, 40, 40, 255), (240, 150, 150, 255))
@@ -54,17 +83,24 @@ _VIRIDIS_ANCHORS = np.array(
 )
 
 
-def controller_color(mode: str) -> RGBA:
-    return CONTROLLER_COLORS.get(mode, UNKNOWN_CONTROLLER_COLOR)
+def _by_name(name: str, palette: tuple[RGBA, ...]) -> RGBA:
+    """The same colour for a name in every process and run (crc32, unlike hash(), is not salted)."""
+    return palette[zlib.crc32(name.encode()) % len(palette)]
 
 
-def controller_colors(modes: np.ndarray) -> np.ndarray:
+def controller_color(name: str) -> RGBA:
+    return CONTROLLER_COLORS.get(name) or _by_name(name, CONTINGENCY_COLORS)
+
+
+def controller_colors(names: np.ndarray) -> np.ndarray:
     """(n, 4) uint8 colours for an array of controller names."""
-    out = np.empty((len(modes), 4), dtype=np.uint8)
-    out[:] = UNKNOWN_CONTROLLER_COLOR
-    for mode, color in CONTROLLER_COLORS.items():
-        out[modes == mode] = color
-    return out
+    unique, which = np.unique(names, return_inverse=True)
+    table = np.array([controller_color(str(name)) for name in unique], dtype=np.uint8).reshape(-1, 4)
+    return table[which]
+
+
+def reward_term_color(term: str) -> RGBA:
+    return REWARD_TERM_COLORS.get(term) or _by_name(term, OTHER_TERM_COLORS)
 
 
 def colormap(values: np.ndarray, value_range: tuple[float, float]) -> np.ndarray:

@@ -1,13 +1,11 @@
-"""Read flightuq recordings back (tests, notebooks, checks): `Recording(path)` over `rerun.chunk.RrdReader`.
+"""Read flightuq recordings back in tests: `Recording(path)` over `rerun.chunk.RrdReader`, and
+`same_content` (`rerun rrd compare`).
 
-Works on complete files and on the `.partial.rrd` a killed run leaves (which has no footer); `repair`
-rewrites such a file into a complete one with the `rerun rrd optimize` CLI, `verify` runs `rerun rrd verify`.
+Works on complete files and on the `.partial.rrd` a killed run leaves (which has no footer).
 """
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import warnings
 from collections import defaultdict
 from dataclasses import dataclass
@@ -16,8 +14,9 @@ from typing import Any
 
 import numpy as np
 import pyarrow as pa
-import rerun_bindings
 from rerun.chunk import Chunk, RrdReader
+
+from flightuq.recording.transport.files import rerun_cli_run
 
 _NUMPY_CHANNEL_TYPES = {
     6: np.uint8,
@@ -204,48 +203,12 @@ def _time_values(column: pa.Array) -> np.ndarray:
     return column.to_numpy(zero_copy_only=False)
 
 
-def has_footer(path: str | Path) -> bool:
-    """Whether the file is complete (written to the end by a closed recorder)."""
-    return bool(rerun_bindings.check_for_rrd_footer(str(path)))
-
-
-def _rerun_cli(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "rerun", *args], capture_output=True, text=True, timeout=timeout, check=False
-    )
-
-
-def verify(path: str | Path) -> tuple[bool, str]:
-    """`rerun rrd verify FILE`: (passed, its output)."""
-    result = _rerun_cli("rrd", "verify", str(path))
-    return result.returncode == 0, (result.stdout + result.stderr).strip()
-
-
 def same_content(a: str | Path, b: str | Path) -> tuple[bool, str]:
     """`rerun rrd compare --unordered A B`: whether two recordings hold the same data (row ids and times of
     logging aside), and its output.
 
     Unordered, as Rerun advises for a semantic comparison: its pipelines are asynchronous, so the same
-    content can reach a file in another order. (Once, on a loaded machine, the ordered comparison of an
-    offloaded and an in-process recording of the same calls failed.)
+    content can reach a file in another order.
     """
-    result = _rerun_cli("rrd", "compare", "--unordered", str(a), str(b))
+    result = rerun_cli_run("rrd", "compare", "--unordered", str(a), str(b))
     return result.returncode == 0, (result.stdout + result.stderr).strip()
-
-
-def repair(path: str | Path, out: str | Path | None = None) -> Path:
-    """Rewrite an incomplete recording (e.g. the `.partial.rrd` of a killed run) as a complete one.
-
-    Default output: the name without `.partial` (`run.partial.rrd` -> `run.rrd`). Written atomically.
-    """
-    src = Path(path)
-    dst = Path(out) if out is not None else src.with_name(src.name.replace(".partial", ""))
-    if dst == src:
-        dst = src.with_name(src.stem + ".repaired" + src.suffix)
-    tmp = dst.with_name(dst.stem + ".tmp" + dst.suffix)
-    result = _rerun_cli("rrd", "optimize", str(src), "-o", str(tmp))
-    if result.returncode != 0:
-        tmp.unlink(missing_ok=True)
-        raise RuntimeError(f"rerun rrd optimize {src} failed: {result.stderr.strip().splitlines()[-1:]}")
-    tmp.replace(dst)
-    return dst

@@ -1,16 +1,15 @@
-"""A recorder in a child process, so Rerun's per-send cost leaves the episode loop's critical path.
+"""A recording drawn in a child process, so Rerun's per-send cost leaves the episode loop's critical path.
 
-The parent sends method calls with plain arguments (EpisodeTrace arrays, switch events, fields) over a
-pipe; the child builds the same recorder in-process and replays them, so the recording's content is the
-same as without offloading. Calls are one-way; an error in the child is sent back at once and raised by
-the parent's next call (or by `flush`/`close`). The child ignores Ctrl-C and finishes the file when the
-parent closes it or when the pipe closes (a parent killed outright still leaves a complete file).
+The parent sends each drawing (plain data: an episode block, a field, some metrics) over a pipe and the
+child draws it with a `StreamWriter` of its own, the writer an in-process recording uses, so the content
+is the same wherever it is drawn. Sends are one-way; an error in the child is sent back at once and raised
+by the parent's next call (or by `flush`/`close`). The child ignores Ctrl-C and finishes the file when
+the parent closes it or when the pipe closes (a parent killed outright still leaves a complete file).
 
-The child is forked where the OS allows it (a few ms, and Rerun cleans up inherited streams after a fork:
-`rr.cleanup_if_forked_child`); a spawned child would first spend ~0.5 s importing Rerun. It keeps the
-parent's CPU priority: at nice 19 it starved behind other busy processes, and the parent, waiting on a
-full pipe, with it (tools/bench_recorder.py, README). `close` returns once the file is complete; the
-child's exit is reaped later (`_reap`), off the caller's path.
+The child is forked where the OS allows it (a few ms; a spawned child would first spend ~0.5 s importing
+Rerun). It keeps the parent's CPU priority: a lower one starves it behind other busy processes, and the
+parent, waiting on a full pipe, with it. `close` returns once the file is complete; the child's exit is
+reaped later (`_reap`), off the caller's path.
 """
 
 from __future__ import annotations
@@ -23,8 +22,12 @@ import select
 import signal
 from typing import Any
 
+from flightuq.recording.content.canvas import Canvas, Drawing
+from flightuq.recording.transport.stream import StreamSpec, StreamWriter
+
 START_METHOD = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
 CLOSE_TIMEOUT_S = 120.0
+PARENT_ENDED = "the parent process ended before closing the recorder"
 # Parent ends of every open pipe; a forked child closes the ones it inherited, so that EOF on its own
 # pipe really means its parent is gone.
 _PARENT_ENDS: set[multiprocessing.connection.Connection] = set()
@@ -36,11 +39,8 @@ class RecorderProcessError(RuntimeError):
     """The recorder process ended or failed in a way that is not one of the caller's own errors."""
 
 
-class Interruption(Exception):
-    """Why the parent stopped, described in the parent (the exception itself may not pickle)."""
-
-
 def describe(exc: BaseException) -> str:
+    """An exception in one line: its type, and its message where it has one."""
     return type(exc).__name__ + (f": {exc}" if str(exc) else "")
 
 
@@ -55,42 +55,41 @@ def _portable(exc: BaseException) -> BaseException:
 
 def _serve(
     conn: multiprocessing.connection.Connection,
-    cls: type,
-    kwargs: dict[str, Any],
+    spec: StreamSpec,
+    canvas: Canvas,
     inherited: list[multiprocessing.connection.Connection],
 ) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; it then closes us
     for other in inherited:
         other.close()
     try:
-        recorder = cls(**kwargs)
+        writer = StreamWriter(spec, canvas)
     except BaseException as e:
         conn.send(("error", _portable(e)))
         return
-    interrupted: BaseException | None = Interruption("the parent process ended before closing the recorder")
+    interrupted: str | None = PARENT_ENDED
     try:
         while True:
             try:
-                kind, *body = conn.recv()
+                kind, body = conn.recv()
             except (EOFError, OSError):
                 break
             if kind == "close":
-                interrupted = Interruption(body[0]) if body[0] is not None else None
+                interrupted = body
                 break
             try:
-                if kind == "call":
-                    name, args, call_kwargs = body
-                    getattr(recorder, name)(*args, **call_kwargs)
+                if kind == "draw":
+                    writer.draw(body)
                 elif kind == "flush":
-                    recorder.flush()
+                    writer.flush()
                     conn.send(("ok", None))
                 if not conn.poll():  # idle: get the data to disk now, so that close() has little left to do
-                    recorder.flush()
+                    writer.flush()
             except Exception as e:
                 conn.send(("error", _portable(e)))
     finally:
         try:
-            recorder.close(interrupted_by=interrupted)
+            writer.close(interrupted)
             conn.send(("closed", None))
         except (EOFError, OSError):
             pass  # the parent is gone; the file is finalised all the same
@@ -98,17 +97,17 @@ def _serve(
             conn.send(("closed", _portable(e)))
 
 
-class RecorderProcess:
-    """The parent's handle on a recorder child: `call` is one-way, `flush` and `close` wait for it."""
+class ChildWriter:
+    """The parent's handle on a child drawing a recording: `draw` is one-way, `flush` and `close` wait."""
 
-    def __init__(self, cls: type, kwargs: dict[str, Any]) -> None:
+    def __init__(self, spec: StreamSpec, canvas: Canvas) -> None:
         _reap()
         context = multiprocessing.get_context(START_METHOD)
         self._conn, child_end = context.Pipe()
         self.process = context.Process(
             target=_serve,
-            args=(child_end, cls, kwargs, [self._conn, *_PARENT_ENDS]),
-            name=f"flightuq-recorder-{kwargs.get('recording_id')}",
+            args=(child_end, spec, canvas, [self._conn, *_PARENT_ENDS]),
+            name=f"flightuq-recorder-{spec.recording_id}",
         )
         self.process.start()
         child_end.close()
@@ -118,13 +117,17 @@ class RecorderProcess:
         self._replies = select.poll()
         self._replies.register(self._conn.fileno(), select.POLLIN)
 
-    def call(self, name: str, *args: Any, **kwargs: Any) -> None:
+    @property
+    def pid(self) -> int | None:
+        return self.process.pid
+
+    def draw(self, drawing: Drawing) -> None:
         self._raise_reported()
-        self._send(("call", name, args, kwargs))
+        self._send(("draw", drawing))
 
     def flush(self) -> None:
         self._raise_reported()
-        self._send(("flush",))
+        self._send(("flush", None))
         self._wait_for("ok")
         self._raise_reported()
 
@@ -145,7 +148,7 @@ class RecorderProcess:
                 _stop(self.process)
         self._raise_reported()
 
-    def _send(self, message: tuple[Any, ...]) -> None:
+    def _send(self, message: tuple[str, Any]) -> None:
         try:
             self._conn.send(message)
         except (BrokenPipeError, ConnectionResetError, EOFError):
@@ -202,7 +205,7 @@ def _reap() -> None:
             _EXITING.remove(process)
 
 
-@atexit.register  # runs after recorder.py's handler that closes open recorders (registered later)
+@atexit.register  # runs after the handler that closes open recorders (registered later, by recording/base.py)
 def _reap_all() -> None:
     while _EXITING:
         _stop(_EXITING.pop())

@@ -2,17 +2,13 @@
 and record batches that carry many entities' columns to Rerun in one call.
 
 The SDK's `Archetype.columns(...)` validates and converts element by element (100-800 us for one
-episode's positions or track); these builders do the same in a few microseconds. `tests/test_recording.py`
-checks that every builder gives arrays equal, type included, to the SDK's own conversion.
-
-Each `send_columns` call also pays ~30 us of SDK Python (its `TimeColumn`s and `ComponentColumn`s) on top
-of the Rust binding, and an episode block touches ~12-20 entities. A `RowBatch` instead holds the columns
-of every entity that shares one index (the block's decisions) in one Arrow record batch whose fields name
-their entity and component in Rerun's metadata; Rust splits it into one chunk per entity and `send` hands
-all of a block's batches over in one call. Rust's own work stays ~20-50 us per entity chunk (measured:
-`Chunk.from_record_batch` ~9 us per entity plus ~4 us per column when idle, more under load), which is
-now most of an episode's cost. Every row of a batch holds a value for every one of its columns: Rerun
-keeps a null cell as a row (readback shows it), so entities logged on fewer rows get a batch of their own.
+episode's positions or track); these builders do the same in a few microseconds (`tests/test_recording.py`
+checks that each gives arrays equal, type included, to the SDK's own conversion). Each `send_columns`
+call also pays ~30 us of SDK Python, and an episode block touches ~12-20 entities, so a `RowBatch` holds
+the columns of every entity that shares one index (the block's decisions) in one Arrow record batch whose
+fields name their entity and component in Rerun's metadata; Rust splits it into one chunk per entity, and
+`send` hands all of a block's batches over in one call. Every row of a batch holds a value for each of
+its columns: Rerun keeps a null cell as a row, so entities logged on fewer rows get a batch of their own.
 """
 
 from __future__ import annotations
@@ -71,10 +67,9 @@ def component_columns(columns: Iterable[Column]) -> list[rr.ComponentColumn]:
 def owned(values: np.ndarray, kind: pa.DataType | None = None) -> pa.Array:
     """A numeric Arrow array holding a copy of `values` in Arrow's own memory.
 
-    `pa.array(ndarray)` wraps numpy's memory instead, and freeing such a buffer takes the GIL. Rerun frees
-    sent chunks on its own threads, which then keep taking the GIL from the caller: measured, an episode
-    loop that recorded each episode ran ~40 % slower outside the recorder's calls than without a
-    recorder. Buffers from Arrow's pool are freed without the GIL (tests/test_recording.py checks both).
+    `pa.array(ndarray)` wraps numpy's memory instead, and freeing such a buffer takes the GIL: Rerun frees
+    sent chunks on its own threads, which would then keep taking the GIL from the episode loop. Buffers
+    from Arrow's pool are freed without it (tests/test_recording.py checks the copy).
     """
     a = np.ascontiguousarray(values).reshape(-1)
     buffer = pa.allocate_buffer(a.nbytes)

@@ -6,23 +6,23 @@ import time
 from collections.abc import Mapping
 from pathlib import Path
 
-import numpy as np
-import rerun as rr
-
-from flightuq.recording import columns as fast
-from flightuq.recording import paths
-from flightuq.recording.blueprint import training_blueprint
-from flightuq.recording.recorder import RecorderBase
+from flightuq.recording.base import RecorderBase
+from flightuq.recording.content.blueprint import training_blueprint
+from flightuq.recording.content.canvas import Canvas
+from flightuq.recording.content.scene import Scene, scene_frame
+from flightuq.recording.content.training import Metrics, TrainingNote
 from flightuq.scenario import Scenario
 
 
 class TrainingRecorder(RecorderBase):
-    """Training metrics against the `train_step` timeline, plus field snapshots at their steps.
+    """Training metrics against the `train_step` timeline, plus field snapshots at their steps, drawn in
+    this process (a training step costs far more than its metrics' drawing).
 
     Metrics are grouped into views by name (see `paths.TRAIN_GROUPS`: u_e, u_a, lambda_e; names containing
-    "loss"; alpha; success_rate; steps_per_s; anything else under "other"). They are buffered and sent in
-    columns every `flush_every` calls of `log_metrics`, at least every `flush_interval_s` seconds of wall
-    time while streaming to a viewer (so it follows along), and on close.
+    "loss"; alpha; success_rate; steps_per_s; anything else under "other"). They are buffered and drawn
+    every `flush_every` calls of `log_metrics`, at least every `flush_interval_s` seconds of wall time
+    while streaming to a viewer (so it follows along), and on close. With a `scenario`, its scene is drawn
+    under the fields.
     """
 
     def __init__(
@@ -38,16 +38,20 @@ class TrainingRecorder(RecorderBase):
         flush_every: int = 100,
         flush_interval_s: float = 2.0,
     ) -> None:
+        self.frame = scene_frame(scenario) if scenario is not None else None
         super().__init__(
             path,
             recording_id=recording_id,
             application_id=application_id,
-            blueprint=training_blueprint(),
+            blueprint=training_blueprint,
+            canvas=Canvas(self.frame),
             connect=connect,
             spawn=spawn,
             spawn_port=spawn_port,
+            offload=False,
         )
-        self.frame = self._log_scene(scenario) if scenario is not None else None
+        if scenario is not None:
+            self._draw(Scene(scenario))
         self._flush_every = max(1, int(flush_every))
         self._pending: dict[str, tuple[list[int], list[float]]] = {}
         self._calls = 0
@@ -70,31 +74,11 @@ class TrainingRecorder(RecorderBase):
         ):
             self._flush_buffers()
 
-    def log_field(
-        self,
-        name: str,
-        lat_grid: np.ndarray,
-        lon_grid: np.ndarray,
-        values: np.ndarray,
-        *,
-        train_step: int,
-        value_range: tuple[float, float] | None = None,
-    ) -> np.ndarray:
-        """A field snapshot at `train_step`; see `FlightRecorder.log_field`."""
-        return self._log_field(name, lat_grid, lon_grid, values, value_range, train_step=train_step)
-
     def log_event(self, text: str, *, train_step: int, level: str = "INFO") -> None:
-        self._set_time(train_step=train_step)
-        self._stream.log(f"{paths.EVENTS}/train", rr.TextLog(text, level=level))
+        self._draw(TrainingNote(text, train_step, level))
 
     def _flush_buffers(self) -> None:
         self._last_flush = time.monotonic()
         pending, self._pending = self._pending, {}
-        # Metrics measured at the same steps share one batch; all batches go in one send.
-        batches: dict[tuple[int, ...], fast.RowBatch] = {}
-        for name, (steps, values) in pending.items():
-            batch = batches.get(tuple(steps))
-            if batch is None:
-                batch = batches[tuple(steps)] = fast.RowBatch({"train_step": fast.sequence_index(steps)})
-            batch.add(paths.train_metric(name), fast.scalars(np.array(values)))
-        fast.send(self._stream, *batches.values())
+        if pending:
+            self._draw(Metrics(pending))
