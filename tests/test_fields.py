@@ -1,12 +1,35 @@
-"""Uncertainty fields: the grid mean over headings of the critics' uncertainty at the policy's action."""
+"""Uncertainty fields: the grid mean over headings of the critics' uncertainty at the policy's action, its
+fast paths (observations, network kernel) against the direct ones, and `flightuq field`."""
 
 from __future__ import annotations
 
-import numpy as np
+import json
 
-from flightuq.episodes.fields import scenario_grid, uncertainty_field
-from flightuq.scenario import load_scenario
+import numpy as np
+import pytest
+import torch
+
+from flightuq.agent.config import AgentConfig, TrainConfig
+from flightuq.agent.sac import EnsembleSAC
+from flightuq.agent.train import Trainer
+from flightuq.agent.uncertainty import policy_uncertainty
+from flightuq.cli import main
+from flightuq.episodes.fields import (
+    GridObserver,
+    UncertaintyField,
+    heading_angles,
+    load_field,
+    minmax,
+    policy_field,
+    save_field,
+    scenario_grid,
+    uncertainty_field,
+)
+from flightuq.scenario import load_scenario, parse_scenario
 from flightuq.task.observation import Observer
+from flightuq.workflows.field import EnsembleFieldKernel, agent_source
+
+torch.set_num_threads(1)
 
 
 def test_field_is_the_heading_mean_at_each_grid_point():
@@ -22,10 +45,11 @@ def test_field_is_the_heading_mean_at_each_grid_point():
     field = uncertainty_field(policy, uncertainty, scenario, lat, lon, headings=6, batch=7)
     assert field.u_e.shape == field.u_a.shape == (3, 4)
     observer = Observer(scenario)
-    for i, j in [(0, 0), (1, 1), (2, 3)]:
-        obs = observer.observe(np.full(6, lat[i]), np.full(6, lon[j]), field.headings_deg)
-        u_e, u_a = uncertainty(obs, policy(obs))
-        assert np.isclose(field.u_e[i, j], u_e.mean()) and np.isclose(field.u_a[i, j], u_a.mean())
+    for i in range(3):
+        for j in range(4):
+            obs = observer.observe(np.full(6, lat[i]), np.full(6, lon[j]), field.headings_deg)
+            u_e, u_a = uncertainty(obs, policy(obs))
+            assert np.isclose(field.u_e[i, j], u_e.mean()) and np.isclose(field.u_a[i, j], u_a.mean())
     np.testing.assert_allclose(field.headings_deg, [-180, -120, -60, 0, 60, 120])
 
 
@@ -33,3 +57,175 @@ def test_scenario_grid_covers_start_detectors_and_goal():
     lat, lon = scenario_grid(load_scenario("gauntlet"), n_lat=5, n_lon=7, margin_deg=0.25)
     assert lat[0] == -0.45 and lat[-1] == 0.45 and len(lat) == 5
     assert lon[0] == -0.25 and lon[-1] == 3.25 and len(lon) == 7
+
+
+def _parallel_goal_scenario():
+    data = load_scenario("gauntlet").to_dict()
+    data["goal"] = {"line": "parallel", "at_deg": 1.0, "direction": "north"}
+    return parse_scenario(data)
+
+
+@pytest.mark.parametrize(
+    "scenario", [load_scenario("gauntlet"), _parallel_goal_scenario()], ids=["two", "par"]
+)
+def test_grid_observations_equal_observe_on_every_cell_and_heading(scenario):
+    """Geodesics once per cell, heading terms per (cell, heading) = `Observer.observe` on each triple."""
+    lat, lon, headings = np.linspace(-0.6, 1.4, 5), np.linspace(-0.3, 3.2, 7), heading_angles(9)
+    grid = GridObserver(scenario, lat, lon, headings)
+    la, lo, hd = np.meshgrid(lat, lon, headings, indexing="ij")
+    direct = Observer(scenario).observe(la.ravel(), lo.ravel(), hd.ravel())
+    np.testing.assert_allclose(grid.observe(), direct, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(grid.observe(10, 17), direct[10 * 9 : 17 * 9], rtol=1e-6, atol=1e-6)
+
+
+def test_policy_field_does_not_depend_on_the_batch():
+    scenario = load_scenario("paper")
+    lat, lon = np.linspace(-0.5, 0.5, 4), np.linspace(0.0, 3.0, 5)
+
+    def source(obs):
+        return obs[:, 5] ** 2 + obs[:, 6], np.abs(obs[:, 7]) * obs[:, 2]
+
+    one = policy_field(source, scenario, lat, lon, headings=5, batch=1)
+    big = policy_field(source, scenario, lat, lon, headings=5, batch=10_000)
+    odd = policy_field(source, scenario, lat, lon, headings=5, batch=13)
+    for f in (big, odd):
+        np.testing.assert_allclose(f.u_e, one.u_e, rtol=1e-12)
+        np.testing.assert_allclose(f.u_a, one.u_a, rtol=1e-12)
+
+
+@pytest.mark.parametrize("precision", ["float32", "bfloat16"])
+@pytest.mark.parametrize("hidden", [(32, 32), (24, 16, 8)])
+def test_kernel_equals_the_agents_policy_uncertainty(precision, hidden):
+    """Same operations in the same precision as `policy_uncertainty`: equal to float32 rounding."""
+    sac = EnsembleSAC(8, 1, AgentConfig(ensemble_size=3, hidden_sizes=hidden, matmul_precision=precision))
+    obs = np.random.default_rng(0).normal(size=(700, 8)).astype(np.float32)
+    want_e, want_a = policy_uncertainty(sac.actor, sac.critic, obs)
+    kernel = EnsembleFieldKernel.of(sac, chunk_size=256)
+    assert kernel is not None
+    got_e, got_a = kernel(obs)
+    np.testing.assert_allclose(got_e, want_e, rtol=1e-5, atol=1e-7 * float(np.abs(want_e).max()))
+    np.testing.assert_allclose(got_a, want_a, rtol=1e-5)
+
+
+def test_agent_source_falls_back_to_uncertainty_at_for_unknown_layouts():
+    class Agent:
+        agent = object()  # no actor/critic the kernel knows
+
+        def uncertainty_at(self, obs):
+            return obs[:, 0], obs[:, 1]
+
+    source, name = agent_source(Agent())
+    assert name == "uncertainty_at"
+    np.testing.assert_array_equal(source(np.eye(8, dtype=np.float32))[1], np.eye(8)[:, 1])
+
+
+def test_save_and_load_round_trip_atomically(tmp_path):
+    f = UncertaintyField(np.arange(3.0), np.arange(4.0), heading_angles(4), np.ones((3, 4)), np.zeros((3, 4)))
+    path = save_field(tmp_path / "f.npz", f, {"run": "x", "headings": 4}, normalised=np.full((3, 4), 0.5))
+    back, meta, extra = load_field(path)
+    np.testing.assert_array_equal(back.u_e, f.u_e)
+    np.testing.assert_array_equal(back.headings_deg, f.headings_deg)
+    assert meta == {"run": "x", "headings": 4} and set(extra) == {"normalised"}
+    assert [p.name for p in tmp_path.iterdir()] == ["f.npz"]
+
+
+def test_minmax_spans_zero_to_one_over_the_field():
+    values = np.array([[2.0, 4.0], [np.nan, 6.0]])
+    np.testing.assert_allclose(minmax(values), [[0.0, 0.5], [np.nan, 1.0]])
+    np.testing.assert_array_equal(minmax(np.full((2, 2), 3.0)), np.zeros((2, 2)))
+
+
+# ------------------------------------------------------------------------------------------------------
+# flightuq field
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "tiny"
+    agent = AgentConfig(ensemble_size=3, hidden_sizes=(32, 32), batch_size=32, learning_starts=200)
+    config = TrainConfig(
+        num_envs=2, total_steps=400, checkpoint_interval=400, log_interval=200, progress=False, agent=agent
+    )
+    Trainer(config, out).run()
+    return out
+
+
+def test_field_command_writes_npz_png_and_recording(tiny_run, tmp_path, capsys):
+    out = tmp_path / "field"
+    args = ["field", str(tiny_run), "--grid", "6x9", "--headings", "4", "--normalise", "minmax"]
+    assert main([*args, "--channel", "aleatoric", "--bounds=-0.5,0.5,0,3", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    field, meta, extra = load_field(out / "field.npz")
+    assert field.u_e.shape == (6, 9) and len(field.headings_deg) == 4
+    assert meta["channel"] == "aleatoric" and meta["grid"] == [6, 9] and meta["normalise"] == "minmax"
+    assert meta["bounds"] == [-0.5, 0.5, 0.0, 3.0] and meta["model_step"] == 400
+    np.testing.assert_allclose(extra["normalised"], minmax(field.u_a))
+
+    from flightuq.agent import load_agent
+
+    agent = load_agent(tiny_run)
+    direct = uncertainty_field(
+        agent.act, agent.uncertainty, load_scenario("paper"), field.lat_deg, field.lon_deg, 4
+    )
+    np.testing.assert_allclose(field.u_a, direct.u_a, rtol=1e-5)
+    np.testing.assert_allclose(field.u_e, direct.u_e, rtol=1e-4, atol=1e-9)
+    assert (out / "field.png").stat().st_size > 1000
+    from support.readback import Recording
+
+    entities = Recording(out / "field.rrd").entities()
+    assert {"/fields/u_e", "/fields/u_a", "/fields/aleatoric_minmax"} <= set(entities)
+    assert f"max {field.u_a.max():.4g}" in printed and str(out / "field.png") in printed
+
+
+def test_z_scores_come_from_the_runs_buffer_statistics(tiny_run, tmp_path):
+    out = tmp_path / "z"
+    args = ["--grid", "4x5", "--headings", "3", "--normalise", "z", "--channel", "epistemic", "--no-record"]
+    assert main(["field", str(tiny_run), *args, "--out", str(out)]) == 0
+    field, meta, extra = load_field(out / "field.npz")
+    params = meta["normaliser"]["epistemic"]
+    assert meta["normaliser"]["method"] == "z" and (tiny_run / "normalisation.json").is_file()
+    np.testing.assert_allclose(extra["normalised"], (field.u_e - params["mean"]) / params["std"])
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--grid", "200"], "--grid 200: must be NLATxNLON"),
+        (["--grid", "1x5"], "--grid 1x5: each of NLATxNLON must be an integer in 2.."),
+        (["--bounds", "0,1,2"], "--bounds 0,1,2: must be LAT0,LAT1,LON0,LON1"),
+        (["--bounds=1,0,0,3"], "--bounds 1,0,0,3: LAT0,LAT1,LON0,LON1 with -90 <= LAT0 < LAT1 <= 90"),
+        (["--channel", "fear"], "--channel fear: must be one of epistemic, aleatoric, both"),
+        (["--normalise", "log"], "--normalise log: must be one of none, minmax, z, gamma"),
+        (["--headings", "0"], "--headings 0: must be an integer in 1..360"),
+    ],
+)
+def test_bad_field_arguments_are_one_line_exit_2_and_write_nothing(tiny_run, tmp_path, capsys, args, message):
+    before = sorted(p.name for p in tiny_run.iterdir())
+    assert main(["field", str(tiny_run), *args, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+    assert not (tmp_path / "o").exists() and sorted(p.name for p in tiny_run.iterdir()) == before
+
+
+def test_unknown_run_folder_is_one_line_exit_2(tmp_path, capsys):
+    assert main(["field", str(tmp_path / "nowhere"), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "RUN " in err and "no such run folder" in err and err.count("\n") == 1
+    assert not (tmp_path / "o").exists()
+    assert main(["field", str(tmp_path), "--out", str(tmp_path / "o")]) == 2  # a folder, but no run
+    assert "not a flightuq run folder" in capsys.readouterr().err and not (tmp_path / "o").exists()
+
+
+def test_metadata_is_json_with_what_was_computed(tiny_run, tmp_path):
+    out = tmp_path / "f"
+    assert (
+        main(["field", str(tiny_run), "--grid", "3x4", "--headings", "2", "--no-record", "--out", str(out)])
+        == 0
+    )
+    with np.load(out / "field.npz") as data:
+        meta = json.loads(str(data["metadata"]))
+        assert "normalised" not in data.files
+    assert {"run", "model_step", "channel", "grid", "headings", "normalise", "bounds", "wall_time_s"} <= set(
+        meta
+    )
+    assert not (out / "field.rrd").exists()

@@ -32,6 +32,7 @@ Uncertainty = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]] 
 PolicyUncertainty = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 CHANNELS = ("epistemic", "aleatoric")
+FIELD_CHANNELS = (*CHANNELS, "both")  # "both": the larger of the two (normalised) scores per cell
 RAW_NAME = {"epistemic": "u_e", "aleatoric": "u_a"}
 # Rows (cells x headings) per call of the uncertainty source in `policy_field`; the source chunks its own
 # network forward, this only bounds the observation memory (65 536 x 8 float32 = 2 MB).
@@ -54,7 +55,7 @@ class UncertaintyField:
         if name == "both":
             return np.maximum(self.u_e, self.u_a)
         if name not in RAW_NAME:
-            raise ValueError(f"channel {name!r}: must be one of {', '.join(CHANNELS)}, both")
+            raise ValueError(f"channel {name!r}: must be one of {', '.join(FIELD_CHANNELS)}")
         return getattr(self, RAW_NAME[name])
 
     def scored(

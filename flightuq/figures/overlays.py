@@ -1,0 +1,87 @@
+"""What is drawn over a heatmap: detectors with range rings, the goal line, the start region, tracks."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.collections import LineCollection
+from matplotlib.lines import Line2D
+from matplotlib.patches import Rectangle
+
+from flightuq.episodes.episode import Episode
+from flightuq.geodesy import forward
+from flightuq.scenario import Scenario
+
+POLICY_COLOR = "#2ca02c"  # green, as the paper's Figure 2
+BASELINE_COLOR = "#5b7a99"  # grey-blue
+OTHER_COLOR = "#8e44ad"  # purple: any contingency / heuristic
+RING_MULTIPLES = (1.0, 2.0)
+_RING_POINTS = 97
+
+
+def controller_color(name: str) -> str:
+    """Track colour of a controller: policy green, baseline grey-blue, anything else purple."""
+    return {"policy": POLICY_COLOR, "baseline": BASELINE_COLOR}.get(str(name), OTHER_COLOR)
+
+
+def range_ring(lat_deg: float, lon_deg: float, radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """(lat, lon) of the geodesic circle of `radius_m` around a point, closed."""
+    azimuths = np.linspace(-180.0, 180.0, _RING_POINTS)
+    lat, lon, _ = forward(
+        np.full(_RING_POINTS, lat_deg),
+        np.full(_RING_POINTS, lon_deg),
+        azimuths,
+        np.full(_RING_POINTS, radius_m),
+    )
+    return lat, lon
+
+
+def draw_scenario(ax: Axes, scenario: Scenario) -> list[Line2D]:
+    """Detectors (black dots) with rings at 1x and 2x range, the goal line, the start region; returns
+    legend handles."""
+    for d in scenario.detectors:
+        for multiple, style in zip(RING_MULTIPLES, ("-", "--"), strict=True):
+            lat, lon = range_ring(d.lat_deg, d.lon_deg, multiple * d.range_m)
+            ax.plot(lon, lat, style, color="black", lw=0.9, zorder=4)
+        ax.plot(d.lon_deg, d.lat_deg, "o", color="black", ms=6, zorder=5)
+    goal = scenario.goal
+    line = ax.axvline if goal.line == "meridian" else ax.axhline
+    line(goal.at_deg, color="#d62728", ls="--", lw=1.4, zorder=4)
+    (lat0, lat1), (lon0, lon1) = scenario.start.lat_deg, scenario.start.lon_deg
+    ax.add_patch(Rectangle((lon0, lat0), lon1 - lon0, lat1 - lat0, fill=False, ec="white", lw=1.2, zorder=4))
+    ax.plot((lon0 + lon1) / 2, (lat0 + lat1) / 2, "*", color="white", mec="black", ms=11, zorder=5)
+    return [
+        Line2D([], [], marker="o", color="black", ls="", label="detector"),
+        Line2D([], [], color="black", lw=0.9, label="1x range"),
+        Line2D([], [], color="black", lw=0.9, ls="--", label="2x range"),
+        Line2D([], [], color="#d62728", ls="--", label="goal line"),
+        Line2D([], [], marker="*", color="white", mec="black", ls="", ms=11, label="start"),
+    ]
+
+
+def draw_tracks(ax: Axes, episodes: Sequence[Episode]) -> list[Line2D]:
+    """Each episode's track, each segment coloured by the controller that flew it (`controller[i]` flies
+    from state i to i + 1), a start marker (circle) and an end marker (cross); returns legend handles."""
+    seen: dict[str, str] = {}
+    for episode in episodes:
+        lon, lat = np.asarray(episode.lon_deg), np.asarray(episode.lat_deg)
+        if len(lon) == 0:
+            continue
+        points = np.column_stack([lon, lat])
+        names = [str(c) for c in episode.controller[: len(points) - 1]]
+        colors = [controller_color(n) for n in names]
+        seen.update(zip(names, colors, strict=True))
+        ax.add_collection(
+            LineCollection(np.stack([points[:-1], points[1:]], axis=1), colors=colors, lw=2, zorder=6)
+        )
+        ax.plot(lon[0], lat[0], "o", mfc="white", mec="black", ms=6, zorder=7)
+        ax.plot(lon[-1], lat[-1], "X", color="black", ms=7, zorder=7)
+    handles = [Line2D([], [], color=c, lw=2, label=n) for n, c in sorted(seen.items())]
+    if handles:
+        handles += [
+            Line2D([], [], marker="o", mfc="white", mec="black", ls="", label="track start"),
+            Line2D([], [], marker="X", color="black", ls="", label="track end"),
+        ]
+    return handles

@@ -1,0 +1,419 @@
+"""`flightuq field`: a run's heading-averaged uncertainty field on a grid, as .npz, PNG and a recording.
+
+Everything the user gave is checked (and the run loaded) before the output folder is made, so bad input
+writes nothing. The network part goes through `EnsembleFieldKernel` when the agent has the ensemble layout
+it knows, else through `TrainedAgent.uncertainty_at` (see `agent_source`).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flightuq.episodes.fields import (
+    CHANNELS,
+    FIELD_CHANNELS,
+    PolicyUncertainty,
+    UncertaintyField,
+    minmax,
+    policy_field,
+    save_field,
+    scenario_grid,
+)
+from flightuq.errors import ConfigError
+from flightuq.figures import plot_field
+from flightuq.scenario import Scenario, load_scenario, parse_scenario
+from flightuq.workflows.common import RecordingOptions, open_recorder, run_folder
+
+NORMALISATIONS = ("none", "minmax", "z", "gamma")
+MAX_CELLS_PER_AXIS = 2000
+MAX_HEADINGS = 360
+FILE_STEM = "field"
+
+
+@dataclass
+class FieldOptions:
+    """`grid` is (n_lat, n_lon); `bounds` (lat0, lat1, lon0, lon1) in degrees, None: the scenario's area;
+    `scenario` None: the run's own scenario."""
+
+    run: Path
+    channel: str = "both"
+    grid: tuple[int, int] = (200, 200)
+    headings: int = 36
+    bounds: tuple[float, float, float, float] | None = None
+    normalise: str = "none"
+    scenario: str | None = None
+    out: Path | None = None
+    recording: RecordingOptions = field(default_factory=RecordingOptions)
+
+
+@dataclass
+class FieldOutputs:
+    """What `field_command` computed and wrote (`recording` None with record off)."""
+
+    folder: Path
+    field: UncertaintyField
+    normalised: np.ndarray | None
+    metadata: dict[str, Any]
+    npz: Path
+    png: Path
+    recording: Path | None = None
+
+
+def check_field_options(options: FieldOptions) -> None:
+    """ConfigError naming the option and what is allowed, for anything out of range."""
+    if options.channel not in FIELD_CHANNELS:
+        raise ConfigError(f"--channel {options.channel}: must be one of {', '.join(FIELD_CHANNELS)}")
+    if options.normalise not in NORMALISATIONS:
+        raise ConfigError(f"--normalise {options.normalise}: must be one of {', '.join(NORMALISATIONS)}")
+    n_lat, n_lon = options.grid
+    if not all(2 <= n <= MAX_CELLS_PER_AXIS for n in (n_lat, n_lon)):
+        raise ConfigError(
+            f"--grid {n_lat}x{n_lon}: each of NLATxNLON must be an integer in 2..{MAX_CELLS_PER_AXIS}"
+        )
+    if not 1 <= options.headings <= MAX_HEADINGS:
+        raise ConfigError(f"--headings {options.headings}: must be an integer in 1..{MAX_HEADINGS}")
+    if options.bounds is not None:
+        lat0, lat1, lon0, lon1 = options.bounds
+        if not (-90.0 <= lat0 < lat1 <= 90.0 and -180.0 <= lon0 < lon1 <= 180.0):
+            raise ConfigError(
+                f"--bounds {lat0:g},{lat1:g},{lon0:g},{lon1:g}: LAT0,LAT1,LON0,LON1 with "
+                "-90 <= LAT0 < LAT1 <= 90 and -180 <= LON0 < LON1 <= 180"
+            )
+
+
+def load_run(run: Path) -> Any:
+    """The run's `TrainedAgent`; ConfigError naming RUN when the folder is missing or holds no model."""
+    if not Path(run).is_dir():
+        raise ConfigError(f"RUN {run}: no such run folder (a `flightuq train` output folder)")
+    from flightuq.agent import load_agent  # torch only once the arguments are known good
+
+    try:
+        return load_agent(run)
+    except ConfigError as e:
+        raise ConfigError(f"RUN {e}") from None
+
+
+def run_scenario(agent: Any, override: str | None) -> Scenario:
+    """`override` if given, else the scenario the run trained on; its observation must fit the agent."""
+    if override is not None:
+        scenario = load_scenario(override)
+    elif agent.scenario is not None:
+        scenario = parse_scenario(agent.scenario, source=f"{agent.source.parent}/scenario.json")
+    else:
+        raise ConfigError("--scenario: the run records no scenario; give one (bundled name or .toml path)")
+    size = 5 + 3 * len(scenario.detectors)
+    if size != agent.agent.obs_dim:
+        raise ConfigError(
+            f"--scenario {scenario.name}: observations of {size} values, the run's agent takes "
+            f"{agent.agent.obs_dim} (a scenario with the run's number of detectors)"
+        )
+    return scenario
+
+
+def field_grid(scenario: Scenario, options: FieldOptions) -> tuple[np.ndarray, np.ndarray]:
+    n_lat, n_lon = options.grid
+    if options.bounds is None:
+        return scenario_grid(scenario, n_lat, n_lon)
+    lat0, lat1, lon0, lon1 = options.bounds
+    return np.linspace(lat0, lat1, n_lat), np.linspace(lon0, lon1, n_lon)
+
+
+Scorer = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+def check_calibration(options: FieldOptions) -> None:
+    """For z and gamma: the run's model and replay buffer must be there (the statistics come from the
+    buffer, through `flightuq.deployment`); checked before anything is loaded or written."""
+    if options.normalise in ("z", "gamma"):
+        try:
+            from flightuq.workflows.deploy import check_run
+        except ImportError:
+            raise ConfigError(
+                f"--normalise {options.normalise}: needs flightuq.deployment's buffer statistics, not in this "
+                "build; allowed here: none, minmax"
+            ) from None
+        check_run(options.run)
+
+
+def normaliser_for(
+    agent: Any, options: FieldOptions, say: Callable[[str], None] = print
+) -> tuple[Scorer | None, dict[str, Any] | None]:
+    """((u_e, u_a) -> (s_e, s_a), its parameters) for `options.normalise`; (None, None) for "none".
+    minmax is over the field itself; z and gamma use the run's buffer statistics at (s, pi(s)) from
+    `RUN/normalisation.json` (computed and saved there on first use, as `flightuq deploy` does)."""
+    method = options.normalise
+    if method == "none":
+        return None, None
+    if method == "minmax":
+        return (lambda u_e, u_a: (minmax(u_e), minmax(u_a))), {"method": "minmax", "over": "this field"}
+    from flightuq.deployment.calibration import NormalisationFile
+    from flightuq.deployment.sources import AgentSource
+    from flightuq.workflows.deploy import check_run
+
+    model, buffer = check_run(options.run)
+    norm_file = NormalisationFile(options.run, model, buffer)
+    norm_file.ensure(AgentSource(agent), agent.buffer_observations, step=agent.step)
+    for note in norm_file.notes:
+        say(note)
+    normaliser = norm_file.normaliser(method)
+    return normaliser.score, normaliser.describe()
+
+
+def agent_source(agent: Any) -> tuple[PolicyUncertainty, str]:
+    """(obs -> (u_e, u_a) at (s, pi(s)), its name): the fused kernel where the agent's layout allows, else
+    `uncertainty_at`, else `uncertainty(obs, act(obs))`."""
+    kernel = EnsembleFieldKernel.of(agent.agent)
+    if kernel is not None:
+        return kernel, "ensemble-kernel"
+    if hasattr(agent, "uncertainty_at"):
+        return agent.uncertainty_at, "uncertainty_at"
+    return (lambda obs: agent.uncertainty(obs, agent.act(obs))), "uncertainty"
+
+
+def field_command(options: FieldOptions, say: Callable[[str], None] = print) -> FieldOutputs:
+    """Check the options, load the run, compute the field, write `field.npz`, `field.png` and (with
+    `record`) `field.rrd` into the output folder, and print where and the field's min/median/max."""
+    check_field_options(options)
+    check_calibration(options)
+    agent = load_run(options.run)
+    scenario = run_scenario(agent, options.scenario)
+    lat, lon = field_grid(scenario, options)
+    source, evaluator = agent_source(agent)
+    from flightuq.agent.train import configure_runtime
+
+    configure_runtime(max(1, int(agent.config.agent.torch_threads)))  # the run's threads (default 1)
+    started = time.perf_counter()
+    raw = policy_field(source, scenario, lat, lon, options.headings)
+    wall_s = time.perf_counter() - started
+    scorer, scale_params = normaliser_for(agent, options, say)  # after the field: it may set fp32 critics
+    scored = None if scorer is None else raw.scored(scorer)
+    normalised = None if scored is None else scored.channel(options.channel)
+
+    folder = run_folder(options.out, "field")
+    metadata = {
+        "run": str(options.run),
+        "model": str(agent.source),
+        "model_step": int(agent.step),
+        "scenario": scenario.name,
+        "channel": options.channel,
+        "grid": [len(lat), len(lon)],
+        "headings": options.headings,
+        "normalise": options.normalise,
+        "normaliser": scale_params,
+        "bounds": [float(lat[0]), float(lat[-1]), float(lon[0]), float(lon[-1])],
+        "wall_time_s": round(wall_s, 3),
+        "states": len(lat) * len(lon) * options.headings,
+        "evaluator": evaluator,
+        "matmul_precision": agent.config.agent.matmul_precision,
+    }
+    extra = {} if normalised is None else {"normalised": normalised}
+    npz = save_field(folder / f"{FILE_STEM}.npz", raw, metadata, **extra)
+    title = f"{Path(options.run).name} at step {agent.step}: {options.channel}, mean of {options.headings} headings"
+    png = plot_field(
+        raw if scored is None else scored,
+        scenario,
+        channel=options.channel,
+        out=folder / f"{FILE_STEM}.png",
+        title=title,
+        scale=None if scorer is None else options.normalise,
+    )
+    recording = record_field(folder, scenario, raw, normalised, options)
+
+    say(
+        f"field of {options.run} (model step {agent.step}): {len(lat)} x {len(lon)} cells x "
+        f"{options.headings} headings = {metadata['states']:,} states in {wall_s:.2f} s ({evaluator})"
+    )
+    for name, values in _summaries(raw, normalised, options):
+        say(f"  {name:<24s} " + "  ".join(f"{k} {v:.4g}" for k, v in _spread(values).items()))
+    say(
+        f"wrote {npz} ({', '.join(['lat_deg', 'lon_deg', 'headings_deg', 'u_e', 'u_a', *extra, 'metadata'])})"
+    )
+    say(f"wrote {png}")
+    if recording is not None:
+        say(f"wrote {recording} (open it: rerun {recording})")
+    return FieldOutputs(folder, raw, normalised, metadata, npz, png, recording)
+
+
+def record_field(
+    folder: Path,
+    scenario: Scenario,
+    field_: UncertaintyField,
+    normalised: np.ndarray | None,
+    options: FieldOptions,
+) -> Path | None:
+    """u_e, u_a and (when asked) the normalised map as fields of `field.rrd` (and/or a live viewer, as
+    `options.recording` says); the file's path, or None when none was written."""
+    recorder = open_recorder(
+        "flight", options.recording, folder, f"{FILE_STEM}.rrd", label="field", scenario=scenario
+    )
+    if recorder is None:
+        return None
+    try:
+        recorder.log_field("u_e", field_.lat_deg, field_.lon_deg, field_.u_e)
+        recorder.log_field("u_a", field_.lat_deg, field_.lon_deg, field_.u_a)
+        if normalised is not None:
+            name = f"{options.channel}_{options.normalise}"
+            recorder.log_field(name, field_.lat_deg, field_.lon_deg, normalised)
+    finally:
+        recorder.close()
+    return folder / f"{FILE_STEM}.rrd" if options.recording.record else None
+
+
+def _summaries(
+    raw: UncertaintyField, normalised: np.ndarray | None, options: FieldOptions
+) -> list[tuple[str, np.ndarray]]:
+    rows = [(f"u_e ({CHANNELS[0]})", raw.u_e), (f"u_a ({CHANNELS[1]})", raw.u_a)]
+    if options.channel != "both":
+        rows = [rows[CHANNELS.index(options.channel)]]
+    if normalised is not None:
+        rows.append((f"{options.channel} {options.normalise}", normalised))
+    return rows
+
+
+def _spread(values: np.ndarray) -> dict[str, float]:
+    return {
+        "min": float(np.nanmin(values)),
+        "median": float(np.nanmedian(values)),
+        "max": float(np.nanmax(values)),
+    }
+
+
+# Rows per forward in `EnsembleFieldKernel`: one member's (rows, 256) float32 activations (1 MB) stay in a
+# core's L2 between the layers; 1024 ran fastest of 256..4096 (tools/bench_field.py --chunk).
+KERNEL_ROWS = 1024
+
+
+class EnsembleFieldKernel:
+    """(u_e, u_a) at (s, pi(s)) for obs (B, obs_dim) as `agent.uncertainty.policy_uncertainty` computes
+    them, with the same operations in the same precision (the actor in float32, the critics' hidden
+    matmuls in the agent's `hidden_matmul_dtype`), reordered for inference on the CPU:
+
+    - each member runs on its own (rows, width) slice, so its activations stay in cache between layers
+      (the ensemble-wide (N, rows, width) tensors do not);
+    - every intermediate goes into a buffer allocated once: fresh tensors of this size page-fault on
+      every allocation (an allocating ReLU ran 8x slower than an in-place one);
+    - the bfloat16 product is widened into float32 before the bias is added (the mixed-type add was half
+      the agent path's time in a profile); bit-identical (float32 addition either way);
+    - the first layer's bias is a row of the weight against a column of ones;
+    - Var_i(mu_i) as mean((mu - mean mu)^2), the means as sums of rows (`torch.var` over N rows costs ~25
+      ns an element).
+
+    `tests/test_fields.py` checks it against `policy_uncertainty` to float32 rounding (u_a comes out bit for
+    bit, u_e within ~3e-7 relative: the variance's summation order).
+    """
+
+    def __init__(self, actor: Any, critic: Any, chunk_size: int = KERNEL_ROWS) -> None:
+        import torch
+
+        weights = [w.detach() for w in critic.weights]
+        biases = [b.detach() for b in critic.biases]
+        dtype = critic.hidden_matmul_dtype
+        self.chunk_size = chunk_size
+        self.obs_dim, self.act_dim = critic.obs_dim, critic.act_dim
+        self.sigma_min, self.sigma_max = critic.sigma_min, critic.sigma_max
+        self.device, self.dtype = weights[0].device, weights[0].dtype
+        self.actor_layers = [(lin.weight.detach().t(), lin.bias.detach()) for lin in actor.hidden]
+        self.actor_head = (actor.head.weight.detach().t(), actor.head.bias.detach())
+        self.members = [
+            (
+                torch.cat([weights[0][k], biases[0][k]]).contiguous(),
+                [
+                    (w[k].contiguous() if dtype is None else w[k].to(dtype), b[k, 0], dtype)
+                    for w, b in zip(weights[1:-1], biases[1:-1], strict=True)
+                ],
+                (weights[-1][k].t().contiguous(), biases[-1][k, 0][:, None]),
+            )
+            for k in range(critic.ensemble_size)
+        ]
+        self._work: dict[int, dict[str, Any]] = {}
+
+    @classmethod
+    def of(cls, sac: Any, chunk_size: int = KERNEL_ROWS) -> EnsembleFieldKernel | None:
+        """The kernel for an `EnsembleSAC`, or None when its networks are not the layout this knows."""
+        try:
+            critic, actor = sac.critic, sac.actor
+            # >= 1 hidden layer each, and the critic's output is (mu, raw sigma) (`GaussianCriticEnsemble`)
+            known = len(critic.weights) >= 2 and critic.weights[-1].shape[2] == 2 and len(actor.hidden) >= 1
+            return cls(actor, critic, chunk_size) if known else None
+        except (AttributeError, TypeError, IndexError):
+            return None
+
+    def __call__(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        import torch
+
+        rows = np.ascontiguousarray(obs, dtype=np.float32).reshape(-1, self.obs_dim)
+        u_e, u_a = np.empty(len(rows), np.float32), np.empty(len(rows), np.float32)
+        with torch.inference_mode():
+            for start in range(0, len(rows), self.chunk_size):
+                o = torch.from_numpy(rows[start : start + self.chunk_size]).to(self.device)
+                e, a = self.forward(o)
+                u_e[start : start + len(o)] = e.cpu().numpy()
+                u_a[start : start + len(o)] = a.cpu().numpy()
+        return u_e, u_a
+
+    def forward(self, obs: Any) -> tuple[Any, Any]:
+        """(u_e, u_a) tensors for an obs tensor (B, obs_dim); call under `torch.inference_mode()`."""
+        import torch
+        from torch.nn import functional as F
+
+        ws = self._buffers(obs.shape[0])
+        x = obs
+        for (w, b), out in zip(self.actor_layers, ws["actor"], strict=True):
+            x = torch.addmm(b, x, w, out=out).relu_()
+        head = torch.addmm(self.actor_head[1], x, self.actor_head[0], out=ws["head"])
+        x0 = ws["x0"]
+        x0[:, : self.obs_dim] = obs
+        torch.tanh(head[:, : self.act_dim], out=x0[:, self.obs_dim : -1])  # the deterministic action
+        out = ws["out"]
+        for k, (first, hidden, (w_last, b_last)) in enumerate(self.members):
+            x = torch.mm(x0, first, out=ws["act"][0])
+            for i, (w, b, dtype) in enumerate(hidden, start=1):
+                x.relu_()
+                if dtype is None:
+                    x = torch.addmm(b, x, w, out=ws["act"][i])
+                else:
+                    product = torch.mm(ws["narrow"][i].copy_(x), w, out=ws["product"][i])
+                    x = ws["act"][i].copy_(product).add_(b)
+            torch.addmm(b_last, w_last, x.relu_().t(), out=out[k])
+        sigma = F.softplus(out[:, 1]) + self.sigma_min
+        if self.sigma_max is not None:
+            sigma = sigma.clamp(max=self.sigma_max)
+        mu = out[:, 0]
+        # from_members' population variance in two passes, the means as sums of the N rows: torch's var,
+        # sum and mean over the N rows (dim 0) cost 5-25 ns an element here
+        return _row_mean((mu - _row_mean(mu)).square_()), _row_mean(sigma.square_())
+
+    def _buffers(self, rows: int) -> dict[str, Any]:
+        if rows not in self._work:
+            import torch
+
+            def buf(cols: int, dtype: Any = None) -> Any:
+                return torch.empty(rows, cols, dtype=dtype or self.dtype, device=self.device)
+
+            first, hidden, _ = self.members[0]
+            x0 = buf(self.obs_dim + self.act_dim + 1)
+            x0[:, -1] = 1.0
+            self._work[rows] = {
+                "x0": x0,
+                "actor": [buf(w.shape[1]) for w, _ in self.actor_layers],
+                "head": buf(self.actor_head[0].shape[1]),
+                "act": [buf(first.shape[1])] + [buf(w.shape[1]) for w, _, _ in hidden],
+                "narrow": [None] + [None if d is None else buf(w.shape[0], d) for w, _, d in hidden],
+                "product": [None] + [None if d is None else buf(w.shape[1], d) for w, _, d in hidden],
+                "out": torch.empty(len(self.members), 2, rows, dtype=self.dtype, device=self.device),
+            }
+        return self._work[rows]
+
+
+def _row_mean(x: Any) -> Any:
+    """x.mean(dim=0) for a few rows, as a sum of rows."""
+    total = x[0].clone()
+    for row in x[1:]:
+        total += row
+    return total.div_(x.shape[0])
