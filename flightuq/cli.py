@@ -10,7 +10,19 @@ import importlib
 import sys
 
 # Module per subcommand; each defines register(subparsers) which adds a parser with set_defaults(func=...).
-_COMMANDS = ("demo", "fly", "scenario", "train", "evaluate", "compare", "recording")
+_COMMANDS = (
+    "demo",
+    "fly",
+    "scenario",
+    "train",
+    "evaluate",
+    "compare",
+    "deploy",
+    "field",
+    "sweep",
+    "reproduce",
+    "recording",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
