@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -221,6 +222,8 @@ def _batch(rng: np.random.Generator, b: int = 32) -> Batch:
 
 
 def tiny_config(**kw) -> AgentConfig:
+    """float32 unless asked: the hand computations below are float64 numpy."""
+    kw.setdefault("matmul_precision", "float32")
     return AgentConfig(ensemble_size=N, hidden_sizes=(H, H), batch_size=32, **kw).validate()
 
 
@@ -245,10 +248,11 @@ def test_reward_shaping_enters_the_targets_with_the_given_lambdas():
     torch.testing.assert_close(seen["y_mean"], batch.rew + 0.3 * u_e - 0.7 * u_a)
 
 
-def test_update_is_deterministic_for_a_seed():
+@pytest.mark.parametrize("precision", ["float32", "bfloat16"])
+def test_update_is_deterministic_for_a_seed(precision):
     stats = []
     for _ in range(2):
-        agent = EnsembleSAC(OBS, ACT, tiny_config(seed=7))
+        agent = EnsembleSAC(OBS, ACT, tiny_config(seed=7, matmul_precision=precision))
         rng = np.random.default_rng(0)
         stats.append([agent.update(_batch(rng), 1e-3, 0.0) for _ in range(5)])
     assert stats[0] == stats[1]
@@ -278,3 +282,170 @@ def test_bfloat16_hidden_matmuls_match_float32_to_bfloat16_precision():
     torch.testing.assert_close(ga16, ga32, rtol=5e-2, atol=5e-2)
     for g16, g32 in zip(gw16, gw32, strict=True):
         assert (g16 - g32).norm() < 3e-2 * g32.norm()
+
+
+def reference_critic(critic: GaussianCriticEnsemble, obs: torch.Tensor, act: torch.Tensor):
+    """(mu, sigma), (N, B), of the ensemble written with plain torch ops on copies of its parameters (so
+    autograd's own backward runs), differentiable in obs and act."""
+    h = torch.cat([obs, act], dim=-1).expand(critic.ensemble_size, -1, -1)
+    weights = [w.detach() for w in critic.weights]
+    for k, (w, b) in enumerate(zip(weights, [b.detach() for b in critic.biases], strict=True)):
+        h = torch.baddbmm(b, h, w)
+        if k < len(weights) - 1:
+            h = torch.relu(h)
+    return h[..., 0], torch.nn.functional.softplus(h[..., 1]) + critic.sigma_min
+
+
+def squashed_sample(actor, obs: torch.Tensor, noise: torch.Tensor):
+    """a = tanh(u), u = m + std * noise, and log pi(a|s) by torch.distributions (change of variables)."""
+    mean, log_std = actor.distribution(obs)
+    u = mean + log_std.exp() * noise
+    base = torch.distributions.Normal(mean, log_std.exp()).log_prob(u)
+    return torch.tanh(u), (base - torch.log1p(-torch.tanh(u.double()).square()).float()).sum(-1)
+
+
+def shaped_update(agent: EnsembleSAC, batch: Batch, lambda_e: float, lambda_a: float) -> dict:
+    """Run one update and return what it fed the DSAC loss, plus the networks and noise before it."""
+    before = {
+        "actor": copy.deepcopy(agent.actor),
+        "critic": copy.deepcopy(agent.critic),
+        "target": copy.deepcopy(agent.target_critic),
+        "alpha": float(agent.log_entropy_coef.detach().exp()),
+        "noise": agent.noise.get_state(),
+    }
+    seen = {}
+    orig = losses.dsac_critic_loss
+
+    def spy(mu, sigma, y_mean, y_sample, *a, **k):
+        seen.update(y_mean=y_mean, y_sample=y_sample)
+        return orig(mu, sigma, y_mean, y_sample, *a, **k)
+
+    losses.dsac_critic_loss = spy
+    try:
+        agent.update(batch, lambda_e=lambda_e, lambda_a=lambda_a)
+    finally:
+        losses.dsac_critic_loss = orig
+    return {**before, **seen}
+
+
+@pytest.mark.parametrize(
+    ("rule", "noise_clip"), [("pair_min", None), ("mean_minus_std", None), ("mean", None), ("pair_min", 0.3)]
+)
+def test_targets_with_discount_match_a_hand_computation(rule, noise_clip):
+    """y = r~ + gamma (1 - terminated) (mu' - alpha log pi(a'|s')) with r~ = r + lambda_e u_e - lambda_a u_a,
+    each target rule's (mu', sigma') of the target members (numpy), and z' = mu' + sigma' clip(xi)."""
+    cfg = tiny_config(
+        gamma=0.9, initial_entropy_coef=0.3, target_rule=rule, target_std_k=1.5, target_noise_clip=noise_clip
+    )
+    agent = EnsembleSAC(OBS, ACT, cfg)
+    with torch.no_grad():  # targets unlike the online critics, so that using the wrong ones shows
+        for p in agent.target_critic.parameters():
+            p.add_(0.1 * torch.randn(p.shape, generator=torch.Generator().manual_seed(p.numel())))
+    batch = _batch(np.random.default_rng(3))
+    b = batch.obs.shape[0]
+    got = shaped_update(agent, batch, lambda_e=0.2, lambda_a=0.1)
+
+    # The update's draws, in its documented order: action noise (2B), the pair (pair_min), the target xi.
+    gen = torch.Generator().set_state(got["noise"])
+    noise = torch.randn(2 * b, ACT, generator=gen)
+    pair = torch.randperm(N, generator=gen)[:2].numpy() if rule == "pair_min" else None
+    xi = torch.randn(b, generator=gen).numpy().astype(np.float64)
+    with torch.no_grad():
+        next_act, next_logp = squashed_sample(got["actor"], batch.next_obs, noise[b:])
+    x = np.concatenate([batch.obs.numpy(), batch.act.numpy()], 1)
+    online = [member_numpy(got["critic"], i, x) for i in range(N)]
+    mus, sigmas = np.stack([m for m, _ in online]), np.stack([s for _, s in online])
+    shaped = batch.rew.numpy() + 0.2 * mus.var(0) - 0.1 * (sigmas**2).mean(0)
+    xn = np.concatenate([batch.next_obs.numpy(), next_act.numpy()], 1)
+    target = [member_numpy(got["target"], i, xn) for i in range(N)]
+    t_mu, t_sigma = np.stack([m for m, _ in target]), np.stack([s for _, s in target])
+    if rule == "pair_min":
+        lower = np.where(t_mu[pair[0]] <= t_mu[pair[1]], pair[0], pair[1])
+        mu_next, sigma_next = t_mu[lower, np.arange(b)], t_sigma[lower, np.arange(b)]
+    else:
+        mu_next = t_mu.mean(0) - (1.5 * t_mu.std(0) if rule == "mean_minus_std" else 0.0)
+        sigma_next = np.sqrt((t_sigma**2).mean(0))
+    if noise_clip is not None:
+        assert np.abs(xi).max() > noise_clip  # the clamp matters on this batch
+        xi = np.clip(xi, -noise_clip, noise_clip)
+    alive = 1.0 - batch.terminated.numpy()
+    soft = got["alpha"] * next_logp.numpy()
+    y_mean = shaped + 0.9 * alive * (mu_next - soft)
+    y_sample = shaped + 0.9 * alive * (mu_next + sigma_next * xi - soft)
+    np.testing.assert_allclose(got["y_mean"].numpy(), y_mean, rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(got["y_sample"].numpy(), y_sample, rtol=1e-4, atol=1e-4)
+    # Terminated rows are the shaped reward alone; the others bootstrap (the batch has both).
+    ended = batch.terminated.numpy() == 1
+    assert 0 < ended.sum() < b
+    np.testing.assert_allclose(got["y_mean"].numpy()[ended], shaped[ended], rtol=1e-5, atol=1e-5)
+    assert np.all(np.abs(y_mean - shaped)[~ended] > 1e-3)
+
+
+def test_polyak_averaging_at_rate_tau():
+    agent = EnsembleSAC(OBS, ACT, tiny_config(tau=0.1))
+    before = [p.detach().clone() for p in agent.target_critic.parameters()]
+    agent.update(_batch(np.random.default_rng(0)), 0.0, 0.0)
+    for old, online, new in zip(
+        before, agent.critic.parameters(), agent.target_critic.parameters(), strict=True
+    ):
+        assert not torch.equal(online, old)  # the critics moved, so the rate shows
+        torch.testing.assert_close(new, 0.9 * old + 0.1 * online.detach(), rtol=1e-6, atol=1e-7)
+
+
+def cvar_objective(actor, critic, obs: torch.Tensor, noise: torch.Tensor, alpha: float) -> torch.Tensor:
+    """SAC's actor objective with the risk measure: mean_B [ mean_i CVaR_alpha(Z_i(s, a~)) - alpha log pi ],
+    CVaR of N(mu, sigma^2) = mu - sigma phi(Phi^-1(a)) / a at a = 0.5 (phi(0) / 0.5 = 0.7979)."""
+    act, logp = squashed_sample(actor, obs, noise)
+    mu, sigma = reference_critic(critic, obs, act)
+    return ((mu - 2.0 * sigma / math.sqrt(2.0 * math.pi)).mean(0) - alpha * logp).mean()
+
+
+def test_actor_step_ascends_the_cvar_objective():
+    """Adam's first step moves each actor parameter by -lr * sign of the actor loss' gradient: every one
+    moves along the gradient of the CVaR objective (computed independently, with the critics before the step),
+    and the objective rises."""
+    agent = EnsembleSAC(OBS, ACT, tiny_config(actor_lr=1e-4, initial_entropy_coef=0.2, cvar_alpha=0.5))
+    batch = _batch(np.random.default_rng(4))
+    b = batch.obs.shape[0]
+    got = shaped_update(agent, batch, 0.0, 0.0)
+    noise = torch.randn(2 * b, ACT, generator=torch.Generator().set_state(got["noise"]))[:b]
+    objective = cvar_objective(got["actor"], got["critic"], batch.obs, noise, got["alpha"])
+    grads = torch.autograd.grad(objective, list(got["actor"].parameters()))
+    for g, old, new in zip(grads, got["actor"].parameters(), agent.actor.parameters(), strict=True):
+        clear = g.abs() > 1e-3 * g.abs().max()
+        assert clear.sum() > 0
+        assert torch.equal(torch.sign(new - old)[clear], torch.sign(g)[clear])
+    with torch.no_grad():
+        after = cvar_objective(agent.actor, got["critic"], batch.obs, noise, got["alpha"])
+    assert after > objective + 1e-6
+
+
+@pytest.mark.parametrize(("target_entropy", "alpha_rises"), [(5.0, True), (-50.0, False)])
+def test_entropy_tuning_moves_alpha_towards_the_target(target_entropy, alpha_rises):
+    """J(log alpha) = -log alpha (log pi + H_target): entropy below the target (H_target = 5 nats is more
+    than any action in [-1, 1] has) raises alpha, entropy above it (-50) lowers it."""
+    agent = EnsembleSAC(OBS, ACT, tiny_config(target_entropy=target_entropy))
+    before = float(agent.log_entropy_coef.detach())
+    agent.update(_batch(np.random.default_rng(5)), 0.0, 0.0)
+    after = float(agent.log_entropy_coef.detach())
+    assert (after > before) == alpha_rises and after != before
+
+
+def test_mean_fit_mse_and_huber_follow_their_formulas():
+    mu = torch.tensor([0.0, 10.0, 80.0, -130.0])
+    y = torch.zeros(4)
+    assert losses.mean_fit(mu, y, "mse", 50.0).tolist() == [0.0, 50.0, 3200.0, 8450.0]
+    assert losses.mean_fit(mu, y, "huber", 50.0).tolist() == [0.0, 50.0, 50 * (80 - 25), 50 * (130 - 25)]
+    with pytest.raises(ValueError, match="allowed: mse, huber"):
+        losses.mean_fit(mu, y, "l1", 50.0)
+
+
+def test_huber_mean_loss_caps_the_mean_gradient_at_delta():
+    mu = torch.tensor([[0.0, 0.0]], requires_grad=True)
+    sigma = torch.ones(1, 2)
+    y = torch.tensor([10.0, 200.0])
+    for kind, expected in (("mse", [-10.0, -200.0]), ("huber", [-10.0, -50.0])):
+        mu.grad = None
+        losses.dsac_critic_loss(mu, sigma, y, y, torch.ones(1), mean_loss=kind, huber_delta=50.0).backward()
+        # weight clip(1 / (1 + 0.1), 0.1, 10) on each row's term, averaged over the 2 rows
+        np.testing.assert_allclose(mu.grad[0].numpy(), np.array(expected) / 1.1 / 2, rtol=1e-6)

@@ -1,5 +1,6 @@
 """Training runs end to end on tiny configs: run folder, checkpoints, resume after SIGKILL, divergence guard,
-the deployment API, `flightuq train/evaluate` and their argument errors, and SB3 on our env."""
+`flightuq train/evaluate` and their argument errors, and SB3 on our env (exact resume: test_agent_resume;
+the deployment API: test_agent_deploy)."""
 
 from __future__ import annotations
 
@@ -16,12 +17,11 @@ import numpy as np
 import pytest
 import torch
 
-from flightuq.agent import load_agent
 from flightuq.agent.buffer import ReplayBuffer
-from flightuq.agent.checkpoint import load_checkpoint
+from flightuq.agent.checkpoint import checkpoint_paths, load_checkpoint
 from flightuq.agent.config import AgentConfig, TrainConfig, auto_matmul_precision
-from flightuq.agent.sac import Batch, EnsembleSAC
-from flightuq.agent.train import Trainer, TrainingDiverged, checkpoint_paths
+from flightuq.agent.sac import EnsembleSAC
+from flightuq.agent.train import Trainer, TrainingDiverged
 from flightuq.cli import main
 
 torch.set_num_threads(1)
@@ -65,6 +65,7 @@ def test_run_folder_holds_config_metrics_checkpoints_model_and_buffer(trained_ru
     steps = [r["step"] for r in records]
     assert steps == sorted(steps) and steps[-1] >= 1500
     learning = [r for r in records if r["updates"] > 0 and r["u_e"] is not None]
+    assert len(learning) >= 4
     for key in ("u_e", "u_a", "critic_loss", "actor_loss", "entropy_coef", "grad_steps_per_s"):
         assert all(np.isfinite(r[key]) for r in learning), key
     # The logged lambda_e is the linear schedule at the logged step.
@@ -87,6 +88,8 @@ def test_auto_matmul_precision_is_bfloat16_only_on_cpus_with_amx(monkeypatch, am
 
 
 def test_trainer_passes_the_scheduled_lambdas_to_every_update(tmp_path, monkeypatch):
+    """Every update gets lambda_e(t) at the step t it is made at, and each metrics record's lambda_e is the
+    one the updates at its step were given."""
     seen = []
     orig = EnsembleSAC.update
 
@@ -110,27 +113,12 @@ def test_trainer_passes_the_scheduled_lambdas_to_every_update(tmp_path, monkeypa
     assert len(seen) >= 100
     for step, lam_e, lam_a in seen:
         assert lam_e == pytest.approx(1e-3 * 0.5 ** (step // 500)) and lam_a == 0.2
-
-
-def test_checkpoint_round_trip_reproduces_outputs_exactly(trained_run):
-    ckpt = checkpoint_paths(trained_run)[0][1]
-    tensors, meta = load_checkpoint(ckpt)
-    config = TrainConfig.from_dict(meta["config"]).agent
-    a, b = EnsembleSAC(meta["obs_dim"], 1, config), EnsembleSAC(meta["obs_dim"], 1, config)
-    a.load_state_tensors(tensors)
-    b.load_state_tensors(load_checkpoint(ckpt)[0])
-    obs = np.random.default_rng(0).normal(size=(20, meta["obs_dim"])).astype(np.float32)
-    np.testing.assert_array_equal(a.act(obs, deterministic=True), b.act(obs, deterministic=True))
-    np.testing.assert_array_equal(a.act(obs), b.act(obs))  # the noise generator state travels too
-    act = a.act(obs, deterministic=True)
-    for x, y in zip(a.uncertainty(obs, act), b.uncertainty(obs, act), strict=True):
-        np.testing.assert_array_equal(x, y)
-    buf = ReplayBuffer.load(checkpoint_paths(trained_run)[0][2])
-    rng_a, rng_b = np.random.default_rng(1), np.random.default_rng(1)
-    for _ in range(3):  # identical continued training, optimiser state included
-        sa = a.update(Batch.from_numpy(buf.sample(64, rng_a), a.device), 0.0, 0.0)
-        sb = b.update(Batch.from_numpy(buf.sample(64, rng_b), b.device), 0.0, 0.0)
-        assert sa == sb
+    applied = {step: lam_e for step, lam_e, _ in seen}
+    records = read_jsonl(tmp_path / "r" / "metrics.jsonl")
+    logged = [r for r in records if r["step"] in applied]
+    assert len(logged) >= 2 and any(r["step"] == 500 for r in logged)  # one on the schedule's step
+    for r in logged:
+        assert r["lambda_e"] == applied[r["step"]]
 
 
 def test_buffer_ring_and_save_load(tmp_path):
@@ -149,20 +137,6 @@ def test_buffer_ring_and_save_load(tmp_path):
     np.testing.assert_array_equal(back.stored("rewards"), buf.stored("rewards"))
     assert back.position == buf.position and back.size == 5
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
-
-
-def test_deployment_api(trained_run):
-    agent = load_agent(trained_run)
-    obs = agent.buffer_observations()[:10]
-    assert obs.shape == (10, 8)
-    actions = agent.act(obs)
-    assert actions.shape == (10, 1) and np.all(np.abs(actions) <= 1.0)
-    assert agent.act(obs[0]).shape == (1,)
-    u_e, u_a = agent.uncertainty(obs, actions)
-    assert u_e.shape == u_a.shape == (10,) and np.all(u_e >= 0) and np.all(u_a > 0)
-    np.testing.assert_allclose(
-        agent.buffer_env_actions(), agent.buffer.stored("actions"), atol=1e-6
-    )  # Box(-1, 1)
 
 
 def test_resume_after_sigkill_continues(tmp_path):

@@ -6,6 +6,7 @@ Actions are stored in the agent's normalised space [-1, 1]^act_dim. `save` write
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -61,6 +62,12 @@ class ReplayBuffer:
         """The filled part of one array ("observations", "actions", ...) in storage order (a view)."""
         return getattr(self, name)[: self.size]
 
+    def chronological(self, name: str) -> np.ndarray:
+        """The filled part of one array, oldest transition first."""
+        if self.size < self.capacity:  # not wrapped yet: storage order is arrival order
+            return self.stored(name)
+        return np.roll(self.stored(name), -self.position, axis=0)
+
     def save(self, path: str | Path) -> None:
         """Write the filled part and the ring position to `path` (.npz) atomically."""
         path = Path(path)
@@ -71,16 +78,20 @@ class ReplayBuffer:
 
     @classmethod
     def load(cls, path: str | Path, capacity: int | None = None) -> ReplayBuffer:
-        """Read a buffer written by `save` (no pickle). `capacity` may enlarge it (not shrink it)."""
+        """Read a buffer written by `save` (no pickle). With another `capacity` the transitions are laid out
+        oldest first in the new ring, the newest `capacity` of them if it is smaller, so that the next add
+        overwrites the oldest either way."""
         try:
             with np.load(path, allow_pickle=False) as data:
                 cap, obs_dim, act_dim, position, size = (int(v) for v in data["meta"])
-                buf = cls(max(cap, capacity or 0), obs_dim, act_dim)
+                saved = cls(cap, obs_dim, act_dim)
                 for f in _FIELDS:
-                    getattr(buf, f)[:size] = data[f]
-        except (OSError, KeyError, ValueError) as e:
-            raise ConfigError(f"{path}: not a readable replay buffer ({e})") from None
-        buf.size = size
-        # A full ring resumes writing over its oldest slot; enlarged, it continues after the stored part.
-        buf.position = position if (size == cap and buf.capacity == cap) else size % buf.capacity
+                    getattr(saved, f)[:size] = data[f]
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as e:
+            raise ConfigError(f"{path}: not a readable replay buffer ({type(e).__name__}: {e})") from None
+        saved.size, saved.position = size, position
+        if capacity is None or capacity == cap:
+            return saved
+        buf = cls(capacity, obs_dim, act_dim)
+        buf.add(*(saved.chronological(f) for f in _FIELDS))
         return buf

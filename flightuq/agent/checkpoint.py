@@ -8,8 +8,9 @@ the previous file or the new one. Loading never executes code (safetensors holds
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import torch
 from safetensors import SafetensorError
@@ -20,6 +21,8 @@ from flightuq.errors import ConfigError
 from flightuq.fileio import atomic_write
 
 _META_KEY = "flightuq"
+CHECKPOINT_DIR = "checkpoints"
+T = TypeVar("T")
 
 
 def save_checkpoint(path: str | Path, tensors: dict[str, torch.Tensor], metadata: dict[str, Any]) -> None:
@@ -42,3 +45,38 @@ def load_checkpoint(path: str | Path) -> tuple[dict[str, torch.Tensor], dict[str
     except (OSError, SafetensorError, KeyError, ValueError) as e:
         raise ConfigError(f"{path}: not a readable flightuq checkpoint ({type(e).__name__}: {e})") from None
     return tensors, metadata
+
+
+def checkpoint_file(run_dir: Path, step: int) -> Path:
+    return run_dir / CHECKPOINT_DIR / f"step_{step:010d}.safetensors"
+
+
+def buffer_file(run_dir: Path, step: int) -> Path:
+    return run_dir / CHECKPOINT_DIR / f"buffer_{step:010d}.npz"
+
+
+def checkpoint_paths(run_dir: Path) -> list[tuple[int, Path, Path]]:
+    """(step, checkpoint, buffer) of every complete checkpoint in a run, newest first."""
+    found = []
+    for p in (run_dir / CHECKPOINT_DIR).glob("step_*.safetensors"):
+        step = int(p.stem.split("_")[1])
+        buf = buffer_file(run_dir, step)
+        if buf.is_file():
+            found.append((step, p, buf))
+    return sorted(found, reverse=True)
+
+
+def newest_readable(
+    run_dir: Path, read: Callable[[int, Path, Path], T], say: Callable[[str], None], option: str
+) -> T:
+    """`read(step, checkpoint, buffer)` of the newest checkpoint it reads without a ConfigError; says one line
+    for each newer one skipped. Raises ConfigError naming `option` and the run if none is readable."""
+    skipped = []
+    for step, ckpt, buf in checkpoint_paths(run_dir):
+        try:
+            return read(step, ckpt, buf)
+        except ConfigError as e:
+            say(f"skipped checkpoint {ckpt.name}: {e}")
+            skipped.append(ckpt.name)
+    what = f"none of {', '.join(skipped)} is readable" if skipped else "none found"
+    raise ConfigError(f"{option} {run_dir}: no usable checkpoint in {run_dir / CHECKPOINT_DIR} ({what})")

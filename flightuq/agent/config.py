@@ -1,6 +1,9 @@
 """Run configuration: the agent's hyperparameters and the training loop's settings, validated up front.
 
-Every bad value raises `ConfigError` naming the option (its CLI flag) and what is allowed.
+Each field is declared once with `option(default, help, ...)`: its default, its help text, its command-line
+flag (`--` + the name with dashes, unless `flag` says otherwise), its allowed values and whether a resumed run
+may change it. `flightuq.agent.options` builds `flightuq train`'s options from these fields. Every bad value
+raises `ConfigError` naming the option's flag and what is allowed.
 """
 
 from __future__ import annotations
@@ -10,67 +13,112 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from flightuq.agent.losses import CRITIC_LOSSES, TARGET_RULES
+from flightuq.agent.losses import CRITIC_LOSSES, MEAN_LOSSES, TARGET_RULES
 from flightuq.agent.schedules import SCHEDULES
 from flightuq.errors import ConfigError
 
 MATMUL_PRECISIONS = ("auto", "float32", "bfloat16")
+DEVICES = ("cpu", "cuda", "auto")
+
+
+def option(
+    default: Any,
+    help: str,
+    *,
+    flag: str | None = None,
+    choices: tuple[str, ...] | None = None,
+    resumable: bool = False,
+) -> Any:
+    """A config field with its help text; `resumable`: `--resume` may change it (it does not change the
+    algorithm, only the budget, logging or where it runs)."""
+    return field(
+        default=default, metadata={"help": help, "flag": flag, "choices": choices, "resumable": resumable}
+    )
+
+
+def flag_of(f: dataclasses.Field) -> str:
+    return f.metadata.get("flag") or "--" + f.name.replace("_", "-")
+
+
+class _Validated:
+    """`_check` names the failing field by its command-line flag; `choices` fields are checked in one loop."""
+
+    def _check(self, name: str, ok: bool, allowed: str) -> None:
+        if not ok:
+            f = next(f for f in dataclasses.fields(self) if f.name == name)  # type: ignore[arg-type]
+            raise ConfigError(f"{flag_of(f)}: {allowed} (got {getattr(self, name)!r})")
+
+    def _check_choices(self) -> None:
+        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+            allowed = f.metadata.get("choices")
+            if allowed:
+                self._check(f.name, getattr(self, f.name) in allowed, "must be one of " + ", ".join(allowed))
 
 
 @dataclass
-class AgentConfig:
+class AgentConfig(_Validated):
     """Hyperparameters of the ensemble distributional SAC (defaults: SB3/CleanRL SAC where they apply)."""
 
-    ensemble_size: int = 5  # N Gaussian critics
-    hidden_sizes: tuple[int, ...] = (256, 256)  # actor and each critic
-    gamma: float = 0.99
-    # Polyak rate of the target critics. The targets' time constant in environment steps is
-    # 1 / (tau * updates_per_step): SB3/CleanRL's 0.005 at one update per step gives 200; at our 0.25
-    # updates per step 0.005 gave 800, and Q still rose at 100 k steps (one value-scale time constant
-    # 1 / (tau (1 - gamma)) = 20 k updates) while 2 of 6 runs dipped below 90 % success; 0.02 restores
-    # the 200 and those runs held >= 97 % (tools/learning_curve.py, README).
-    tau: float = 0.02
-    batch_size: int = 256
-    actor_lr: float = 3e-4
-    critic_lr: float = 3e-4
-    entropy_lr: float = 3e-4
-    initial_entropy_coef: float = 1.0  # SAC's alpha at the start (SB3's default)
-    autotune_entropy: bool = True  # tune alpha towards target_entropy
-    target_entropy: float | None = None  # None: -act_dim
-    # The actor maximises mean_i CVaR_alpha(Z_i); 1 = the risk-neutral mean. 0.5 measured on the paper task
-    # (seed 0, 50 k steps): risk-neutral evaluations swung 83-100 % success as the policy grazed the
-    # detector; at 0.5 it keeps ~30-38 km away and held 98-100 % from 25 k steps on.
-    cvar_alpha: float = 0.5
-    critic_loss: str = "dsac"  # "dsac" (DSAC-T) or "nll" (Gaussian NLL)
-    # Next-state target (losses.next_state_return). Measured (tools/learning_curve.py, README) with the
-    # scenario's detection penalty charged on detection: with "pair_min" runs dipped below 90 % now and
-    # then, early (44 % at 20 k) or late (72 % at 150 k), and recovered. "mean_minus_std" (k = 1) kept two
-    # early-dipping seeds at 100 % to 60 k, but other seeds dipped later (3 % at 90 k; with lambda_a 0.01
-    # or 0.03 added, 84 % at 90 k and 89 % at 70 k) and it evaluates all N target members (~8 % of a
-    # step), so pair_min stays the default. With the penalty charged as its expectation (the bundled
-    # scenarios), all six pair_min runs held >= 95 %.
-    target_rule: str = "pair_min"
-    target_std_k: float = 1.0  # k of "mean_minus_std"
-    sigma_min: float = 0.1  # sigma = softplus(raw) + sigma_min
-    sigma_max: float | None = None  # optional cap on sigma
-    target_clip_sigmas: float = 3.0  # sampled target clipped to +-c * mean sigma around the mean
-    mean_sigma_rate: float = 0.005  # rate of the running mean of each member's sigma (DSAC-T's tau_b)
-    lambda_e: float = 0.0  # initial exploration weight: r_e = r + lambda_e(t) u_e
-    lambda_e_schedule: str = "exp"
-    lambda_e_decay_steps: int = 50_000  # T of the schedule (environment steps)
-    lambda_e_step_factor: float = 0.1  # factor of the "step" schedule
-    lambda_a: float = 0.0  # aleatoric penalty: r_a = r - lambda_a u_a
-    buffer_capacity: int = 1_000_000
-    learning_starts: int = 2_000  # environment steps of uniform random actions before updates begin
-    updates_per_step: float = 0.25  # gradient steps per environment step (update-to-data ratio)
-    device: str = "cpu"  # cpu | cuda | auto
-    # Matmul inputs of the critics' hidden-to-hidden layers: "float32", or "bfloat16" (mixed precision:
-    # float32 accumulation, parameters, bias, activations and losses). "auto" is bfloat16 on a CPU with
-    # AMX tiles (7x the float32 matmul rate measured here), float32 elsewhere; a run records the precision
-    # it resolved to (`resolved`), so a resumed or reloaded run keeps it.
-    matmul_precision: str = "auto"
-    torch_threads: int = 1
-    seed: int = 0
+    ensemble_size: int = option(5, "number of Gaussian critics N >= 2", flag="--ensemble")
+    hidden_sizes: tuple[int, ...] = option(
+        (256, 256), "hidden layer widths of the actor and each critic", flag="--hidden"
+    )
+    gamma: float = option(0.99, "discount factor")
+    # 0.02 at 0.25 updates per step gives the targets the time constant of SB3/CleanRL's 0.005 at one.
+    tau: float = option(0.02, "Polyak rate of the target critics")
+    batch_size: int = option(256, "minibatch size")
+    actor_lr: float = option(3e-4, "actor learning rate")
+    critic_lr: float = option(3e-4, "critic learning rate")
+    entropy_lr: float = option(3e-4, "learning rate of the entropy coefficient")
+    initial_entropy_coef: float = option(1.0, "initial SAC entropy coefficient alpha", flag="--entropy-coef")
+    autotune_entropy: bool = option(
+        True, "keep the entropy coefficient fixed (no tuning)", flag="--fixed-entropy"
+    )
+    target_entropy: float | None = option(None, "entropy target of the tuning; none: -action dimension")
+    # 0.5 kept the learned detour clear of the detector where the risk-neutral mean (1) grazed it.
+    cvar_alpha: float = option(
+        0.5, "the actor maximises mean_i CVaR_alpha(Z_i), alpha in (0, 1]; 1 = risk-neutral"
+    )
+    critic_loss: str = option("dsac", "dsac (DSAC-T) or nll (Gaussian NLL)", choices=CRITIC_LOSSES)
+    # mse: TD errors past DSAC-v2's Huber delta are rare here and want their full gradient (losses.mean_fit).
+    mean_loss: str = option("mse", "the dsac loss' mean term: mse, or huber (DSAC-v2)", choices=MEAN_LOSSES)
+    huber_delta: float = option(50.0, "delta of --mean-loss huber (DSAC-v2: 50)")
+    # pair_min is DSAC-T's clipped double-Q on a random pair, and evaluates 2 target members instead of N.
+    target_rule: str = option(
+        "pair_min",
+        "next-state target: pair_min (lower-mean member of a random pair), mean_minus_std (ensemble mean - "
+        "k std), mean",
+        choices=TARGET_RULES,
+    )
+    target_std_k: float = option(1.0, "k of --target-rule mean_minus_std")
+    sigma_min: float = option(0.1, "sigma = softplus(raw) + sigma_min")
+    sigma_max: float | None = option(None, "optional cap on sigma")
+    target_clip_sigmas: float = option(3.0, "sampled target clipped to +-c mean sigma around the mean")
+    # None: the sampled target's own spread is the return's; the clip above already bounds its outliers.
+    target_noise_clip: float | None = option(
+        None, "clamp the sampled target's standard-normal draw to +-this (DSAC-v2: 3)"
+    )
+    mean_sigma_rate: float = option(0.005, "rate of the running mean of each member's sigma (DSAC-T's tau_b)")
+    lambda_e: float = option(0.0, "initial epistemic exploration weight: r + lambda_e(t) u_e")
+    lambda_e_schedule: str = option("exp", "annealing of lambda_e", choices=SCHEDULES)
+    lambda_e_decay_steps: int = option(
+        50_000, "schedule time T in env steps: linear reaches 0 at T, exp decays as exp(-t/T), step every T"
+    )
+    lambda_e_step_factor: float = option(0.1, "factor of the step schedule")
+    lambda_a: float = option(0.0, "aleatoric penalty weight: r - lambda_a u_a")
+    buffer_capacity: int = option(1_000_000, "replay buffer size (transitions)", resumable=True)
+    learning_starts: int = option(2_000, "env steps of uniform random actions before updates begin")
+    updates_per_step: float = option(0.25, "gradient steps per env step (update-to-data ratio)")
+    device: str = option("cpu", "torch device", choices=DEVICES, resumable=True)
+    # A run records the precision "auto" resolved to (`resolved`), so a resumed or reloaded run keeps it.
+    matmul_precision: str = option(
+        "auto",
+        "critic hidden-layer matmul inputs: auto (bfloat16 on CPUs with AMX, else float32), float32, or "
+        "bfloat16 (mixed precision)",
+        choices=MATMUL_PRECISIONS,
+    )
+    torch_threads: int = option(1, "torch CPU threads", flag="--threads", resumable=True)
+    seed: int = option(0, "seed of the networks, the noise and the environments")
 
     def resolved(self) -> AgentConfig:
         """This config with "auto" settings replaced by what they pick on this machine."""
@@ -80,122 +128,76 @@ class AgentConfig:
 
     def validate(self) -> AgentConfig:
         """Raise ConfigError on the first bad value; returns self."""
-        _check(self.ensemble_size >= 2, "--ensemble", "must be an integer >= 2", self.ensemble_size)
-        _check(
+        c = self._check
+        c("ensemble_size", self.ensemble_size >= 2, "must be an integer >= 2")
+        c(
+            "hidden_sizes",
             len(self.hidden_sizes) >= 1 and all(h >= 1 for h in self.hidden_sizes),
-            "--hidden",
             "must be one or more positive layer widths",
-            self.hidden_sizes,
         )
-        _check(0.0 <= self.gamma < 1.0, "--gamma", "must be in [0, 1)", self.gamma)
-        _check(0.0 < self.tau <= 1.0, "--tau", "must be in (0, 1]", self.tau)
-        _check(self.batch_size >= 1, "--batch-size", "must be >= 1", self.batch_size)
-        for name, v in (
-            ("--actor-lr", self.actor_lr),
-            ("--critic-lr", self.critic_lr),
-            ("--entropy-lr", self.entropy_lr),
-            ("--entropy-coef", self.initial_entropy_coef),
-        ):
-            _check(math.isfinite(v) and v > 0.0, name, "must be > 0", v)
-        _check(0.0 < self.cvar_alpha <= 1.0, "--cvar-alpha", "must be in (0, 1]", self.cvar_alpha)
-        _check(
-            self.critic_loss in CRITIC_LOSSES,
-            "--critic-loss",
-            "must be one of " + ", ".join(CRITIC_LOSSES),
-            self.critic_loss,
-        )
-        _check(
-            self.target_rule in TARGET_RULES,
-            "--target-rule",
-            "must be one of " + ", ".join(TARGET_RULES),
-            self.target_rule,
-        )
-        _check(self.target_std_k >= 0.0, "--target-std-k", "must be >= 0", self.target_std_k)
-        _check(self.sigma_min > 0.0, "--sigma-min", "must be > 0", self.sigma_min)
-        _check(
+        c("gamma", 0.0 <= self.gamma < 1.0, "must be in [0, 1)")
+        c("tau", 0.0 < self.tau <= 1.0, "must be in (0, 1]")
+        c("batch_size", self.batch_size >= 1, "must be >= 1")
+        for name in ("actor_lr", "critic_lr", "entropy_lr", "initial_entropy_coef", "huber_delta"):
+            c(name, _positive(getattr(self, name)), "must be > 0")
+        c("cvar_alpha", 0.0 < self.cvar_alpha <= 1.0, "must be in (0, 1]")
+        self._check_choices()
+        c("target_std_k", self.target_std_k >= 0.0, "must be >= 0")
+        c("sigma_min", self.sigma_min > 0.0, "must be > 0")
+        c(
+            "sigma_max",
             self.sigma_max is None or self.sigma_max > self.sigma_min,
-            "--sigma-max",
             "must be greater than --sigma-min",
-            self.sigma_max,
         )
-        _check(self.target_clip_sigmas > 0.0, "--target-clip-sigmas", "must be > 0", self.target_clip_sigmas)
-        _check(
-            0.0 < self.mean_sigma_rate <= 1.0, "mean_sigma_rate", "must be in (0, 1]", self.mean_sigma_rate
-        )
-        _check(
-            math.isfinite(self.lambda_e) and self.lambda_e >= 0.0, "--lambda-e", "must be >= 0", self.lambda_e
-        )
-        _check(
-            self.lambda_e_schedule in SCHEDULES,
-            "--lambda-e-schedule",
-            "must be one of " + ", ".join(SCHEDULES),
-            self.lambda_e_schedule,
-        )
-        _check(
-            self.lambda_e_decay_steps >= 1,
-            "--lambda-e-decay-steps",
-            "must be >= 1",
-            self.lambda_e_decay_steps,
-        )
-        _check(
-            0.0 <= self.lambda_e_step_factor <= 1.0,
-            "--lambda-e-step-factor",
-            "must be in [0, 1]",
-            self.lambda_e_step_factor,
-        )
-        _check(
-            math.isfinite(self.lambda_a) and self.lambda_a >= 0.0, "--lambda-a", "must be >= 0", self.lambda_a
-        )
-        _check(
-            1 <= self.buffer_capacity <= 10_000_000,
-            "--buffer-capacity",
-            "must be in [1, 10000000]",
-            self.buffer_capacity,
-        )
-        _check(self.learning_starts >= 0, "--learning-starts", "must be >= 0", self.learning_starts)
-        _check(self.updates_per_step > 0.0, "--updates-per-step", "must be > 0", self.updates_per_step)
-        _check(
-            self.device in ("cpu", "cuda", "auto"), "--device", "must be one of cpu, cuda, auto", self.device
-        )
-        _check(self.torch_threads >= 1, "--threads", "must be >= 1", self.torch_threads)
-        _check(
-            self.matmul_precision in MATMUL_PRECISIONS,
-            "--matmul-precision",
-            "must be one of " + ", ".join(MATMUL_PRECISIONS),
-            self.matmul_precision,
-        )
+        c("target_clip_sigmas", self.target_clip_sigmas > 0.0, "must be > 0")
+        c("target_noise_clip", self.target_noise_clip is None or self.target_noise_clip > 0.0, "must be > 0")
+        c("mean_sigma_rate", 0.0 < self.mean_sigma_rate <= 1.0, "must be in (0, 1]")
+        c("lambda_e", math.isfinite(self.lambda_e) and self.lambda_e >= 0.0, "must be >= 0")
+        c("lambda_e_decay_steps", self.lambda_e_decay_steps >= 1, "must be >= 1")
+        c("lambda_e_step_factor", 0.0 <= self.lambda_e_step_factor <= 1.0, "must be in [0, 1]")
+        c("lambda_a", math.isfinite(self.lambda_a) and self.lambda_a >= 0.0, "must be >= 0")
+        c("buffer_capacity", 1 <= self.buffer_capacity <= 10_000_000, "must be in [1, 10000000]")
+        c("learning_starts", self.learning_starts >= 0, "must be >= 0")
+        c("updates_per_step", self.updates_per_step > 0.0, "must be > 0")
+        c("torch_threads", self.torch_threads >= 1, "must be >= 1")
         return self
 
 
 @dataclass
-class TrainConfig:
+class TrainConfig(_Validated):
     """The training loop around the agent: environment, budget, logging and checkpoints."""
 
-    scenario: str = "paper"
-    env_id: str = "flightuq/HeadingKinematic-v0"
-    num_envs: int = 8  # aircraft flown in parallel by the vector env
-    total_steps: int = 200_000  # environment steps (summed over the vector env)
-    checkpoint_interval: int = 10_000
-    keep_checkpoints: int = 2
-    log_interval: int = 1_000
-    eval_interval: int = 0  # 0: no periodic evaluation
-    eval_episodes: int = 100
-    progress: bool = True
+    scenario: str = option("paper", "bundled scenario name or path to a .toml")
+    env_id: str = option(
+        "flightuq/HeadingKinematic-v0",
+        "Gymnasium id; the flightuq ids run on their native vector env",
+        flag="--env",
+    )
+    num_envs: int = option(8, "aircraft flown in parallel by the vector env")
+    total_steps: int = option(
+        200_000, "environment steps to train for (summed over the vector env)", flag="--steps", resumable=True
+    )
+    checkpoint_interval: int = option(
+        10_000, "env steps between checkpoints", flag="--checkpoint-every", resumable=True
+    )
+    keep_checkpoints: int = option(2, "checkpoints kept in the run folder", resumable=True)
+    log_interval: int = option(1_000, "env steps between metrics records", flag="--log-every", resumable=True)
+    eval_interval: int = option(
+        0, "env steps between evaluations (0: none)", flag="--eval-every", resumable=True
+    )
+    eval_episodes: int = option(100, "episodes per evaluation", resumable=True)
+    progress: bool = option(True, "no progress bar", flag="--no-progress", resumable=True)
     agent: AgentConfig = field(default_factory=AgentConfig)
 
     def validate(self) -> TrainConfig:
-        _check(self.num_envs >= 1, "--num-envs", "must be >= 1", self.num_envs)
-        _check(self.total_steps >= 1, "--steps", "must be a positive integer", self.total_steps)
-        _check(self.checkpoint_interval >= 1, "--checkpoint-every", "must be >= 1", self.checkpoint_interval)
-        _check(self.keep_checkpoints >= 1, "--keep-checkpoints", "must be >= 1", self.keep_checkpoints)
-        _check(self.log_interval >= 1, "--log-every", "must be >= 1", self.log_interval)
-        _check(
-            self.eval_interval >= 0,
-            "--eval-every",
-            "must be >= 0 (0 turns evaluation off)",
-            self.eval_interval,
-        )
-        _check(self.eval_episodes >= 1, "--eval-episodes", "must be >= 1", self.eval_episodes)
+        c = self._check
+        c("num_envs", self.num_envs >= 1, "must be >= 1")
+        c("total_steps", self.total_steps >= 1, "must be a positive integer")
+        c("checkpoint_interval", self.checkpoint_interval >= 1, "must be >= 1")
+        c("keep_checkpoints", self.keep_checkpoints >= 1, "must be >= 1")
+        c("log_interval", self.log_interval >= 1, "must be >= 1")
+        c("eval_interval", self.eval_interval >= 0, "must be >= 0 (0 turns evaluation off)")
+        c("eval_episodes", self.eval_episodes >= 1, "must be >= 1")
         self.agent.validate()
         return self
 
@@ -211,10 +213,34 @@ class TrainConfig:
         known_agent = {f.name for f in dataclasses.fields(AgentConfig)}
         known_train = {f.name for f in dataclasses.fields(cls)}
         for k in agent:
-            _check(k in known_agent, f"config agent.{k}", "unknown key", k)
+            _known(k in known_agent, f"config agent.{k}")
         for k in data:
-            _check(k in known_train, f"config {k}", "unknown key", k)
+            _known(k in known_train, f"config {k}")
         return cls(**{**data, "agent": AgentConfig(**agent)})
+
+
+def resume_conflicts(saved: TrainConfig, new: TrainConfig) -> list[str]:
+    """One line for each setting that differs between a run's saved config and `new` although a resume
+    may not change it (it would change the algorithm the run has been training with)."""
+    lines = []
+    for old_cfg, new_cfg in ((saved, new), (saved.agent, new.agent)):
+        for f in dataclasses.fields(old_cfg):
+            old, given = getattr(old_cfg, f.name), getattr(new_cfg, f.name)
+            if f.name != "agent" and not f.metadata.get("resumable") and old != given:
+                lines.append(
+                    f"{flag_of(f)} is {old!r} in this run and cannot change on resume (got {given!r}); "
+                    f"a resume may change {', '.join(resumable_flags())}"
+                )
+    return lines
+
+
+def resumable_flags() -> list[str]:
+    return [
+        flag_of(f)
+        for cls in (TrainConfig, AgentConfig)
+        for f in dataclasses.fields(cls)
+        if f.metadata.get("resumable")
+    ]
 
 
 def auto_matmul_precision(device: str) -> str:
@@ -229,6 +255,10 @@ def auto_matmul_precision(device: str) -> str:
     return "bfloat16" if has_amx is not None and has_amx() else "float32"
 
 
-def _check(ok: bool, option: str, allowed: str, value: Any) -> None:
+def _positive(v: float) -> bool:
+    return math.isfinite(v) and v > 0.0
+
+
+def _known(ok: bool, where: str) -> None:
     if not ok:
-        raise ConfigError(f"{option}: {allowed} (got {value!r})")
+        raise ConfigError(f"{where}: unknown key")

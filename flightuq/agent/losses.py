@@ -16,6 +16,7 @@ import torch
 
 TARGET_RULES = ("pair_min", "mean_minus_std", "mean")
 CRITIC_LOSSES = ("dsac", "nll")
+MEAN_LOSSES = ("mse", "huber")
 
 
 def cvar_coefficient(alpha: float) -> float:
@@ -68,6 +69,8 @@ def dsac_critic_loss(
     mean_sigma: torch.Tensor,
     clip_sigmas: float = 3.0,
     eps: float = 0.1,
+    mean_loss: str = "mse",
+    huber_delta: float = 50.0,
 ) -> torch.Tensor:
     """DSAC-T critic loss (Duan et al., "DSAC-T", public code Jingliang-Duan/DSAC-v2), per member, summed
     over members and averaged over the batch.
@@ -77,21 +80,42 @@ def dsac_critic_loss(
 
         y_clip = mu_d + clip(y_sample - mu_d, -c b_i, c b_i)        (mu_d, sigma_d: detached copies)
         w_i    = clip(b_i^2 / (sigma_d^2 + eps), 0.1, 10)            variance-based gradient scaling
-        L_i    = w_i [ 1/2 (mu - y_mean)^2 + sigma (sigma_d^2 - (mu_d - y_clip)^2) / (sigma_d + eps) ]
+        L_i    = w_i [ m(mu - y_mean) + sigma (sigma_d^2 - (mu_d - y_clip)^2) / (sigma_d + eps) ]
+
+    with the mean term m(x) = x^2 / 2 ("mse") or DSAC-v2's Huber ("huber": x^2 / 2 for |x| <= delta,
+    delta (|x| - delta / 2) beyond, so a TD error's gradient is at most delta).
 
     The mean is fit to the expected-value target (low-variance "expected value substitution"); the sigma
     gradient w (sigma_d^2 - (y_clip - mu_d)^2) / (sigma_d + eps) vanishes where sigma^2 equals the squared
-    sampled TD error, i.e. sigma learns the spread of the return. (DSAC-v2's code puts a 1/2 on the squared
-    error inside the sigma term, which halves that fixed point; we use the NLL's fixed point.)
+    sampled TD error, i.e. sigma learns the spread of the return.
+
+    Where DSAC-v2's code differs: it puts a 1/2 on the squared error inside the sigma term, which halves
+    that fixed point (we use the NLL's); its mean term is Huber with delta = 50 (`mean_loss="huber"`; mse
+    by default, see `mean_fit`); it clamps the sampled target's standard-normal draw to +-3
+    (`AgentConfig.target_noise_clip`, off by default: the +-c b_i clip above already bounds the sampled
+    target, and the clamp would shrink the spread sigma learns by 1.3 %).
     """
     mu_d = mu.detach()
     sigma_d = sigma.detach()
     bound = clip_sigmas * mean_sigma.unsqueeze(1)
     y_clip = mu_d + torch.maximum(torch.minimum(y_sample - mu_d, bound), -bound)
     weight = (mean_sigma.unsqueeze(1).square() / (sigma_d.square() + eps)).clamp(0.1, 10.0)
-    mean_term = 0.5 * (mu - y_mean).square()
+    mean_term = mean_fit(mu, y_mean, mean_loss, huber_delta)
     sigma_term = sigma * (sigma_d.square() - (mu_d - y_clip).square()) / (sigma_d + eps)
     return (weight * (mean_term + sigma_term)).sum(dim=0).mean()
+
+
+def mean_fit(mu: torch.Tensor, y: torch.Tensor, kind: str, delta: float) -> torch.Tensor:
+    """Per-element mean term: (mu - y)^2 / 2, or its Huber form with threshold delta.
+
+    "mse" is the default: in a 20 k-step run of the default config on the paper scenario, 990 of 1.15 M
+    sampled rows (0.09 %) had a member's |TD error| above DSAC-v2's delta = 50 (at most 161), half of them
+    the terminal steps (success bonus 100, detection), where the full gradient is the one wanted."""
+    if kind == "mse":
+        return 0.5 * (mu - y).square()
+    if kind == "huber":
+        return torch.nn.functional.huber_loss(mu, y.expand_as(mu), reduction="none", delta=delta)
+    raise ValueError(f"unknown mean loss {kind!r}; allowed: {', '.join(MEAN_LOSSES)}")
 
 
 def gaussian_nll_critic_loss(

@@ -45,11 +45,11 @@ def _affine(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor) -> torch.
     return torch.baddbmm(bias, x, weight)
 
 
-def _weight_grad(x: torch.Tensor, grad_out: torch.Tensor) -> torch.Tensor:
-    """x^T @ grad_out per member (float32); transposed for narrow outputs, as in `_affine`."""
+def _weight_grad(x: torch.Tensor, grad_out: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
+    """x^T @ grad_out per member, in `dtype`; transposed for narrow outputs, as in `_affine`."""
     if grad_out.shape[2] <= _NARROW_OUTPUT:
-        return torch.bmm(grad_out.transpose(1, 2), x).transpose(1, 2).float().contiguous()
-    return torch.bmm(x.transpose(1, 2), grad_out).float()
+        return torch.bmm(grad_out.transpose(1, 2), x).transpose(1, 2).to(dtype).contiguous()
+    return torch.bmm(x.transpose(1, 2), grad_out).to(dtype)
 
 
 class _EnsembleLinear(torch.autograd.Function):
@@ -104,6 +104,7 @@ class _EnsembleLinear(torch.autograd.Function):
         # the consumer (class docstring).
         x, weight = ctx.saved_tensors
         rows = ctx.rows
+        wide = grad_out.dtype  # the parameters' type (float32; float64 for gradient checks)
         grad_x = grad_w = grad_b = None
         if ctx.needs_input_grad[2]:
             grad_b = grad_out[:, :rows].sum(dim=1, keepdim=True)
@@ -119,9 +120,9 @@ class _EnsembleLinear(torch.autograd.Function):
                 # In the matmul's type, then widened: masking commutes with widening, and the narrow
                 # copy is half the memory traffic.
                 torch.ops.aten.threshold_backward.grad_input(grad_x, x, 0.0, grad_input=grad_x)
-            grad_x = grad_x.float()
+            grad_x = grad_x.to(wide)
         if ctx.needs_input_grad[1]:
-            grad_w = _weight_grad(x[:, :rows], g[:, :rows])
+            grad_w = _weight_grad(x[:, :rows], g[:, :rows], wide)
         return grad_x, grad_w, grad_b, None, None, None, None, None
 
 

@@ -7,8 +7,9 @@ One gradient step, in the order of the code below (B = batch, N = critics, alpha
  3. u_e = Var_i mu_i(s, a), u_a = mean_i sigma_i(s, a)^2 from that same pass (detached).
  4. Shaped reward r~ = r + lambda_e(t) u_e - lambda_a u_a.
  5. Target members on (s', a') -> (mu', sigma') by the target rule (losses.next_state_return);
-    y_mean = r~ + gamma (1 - terminated)(mu' - alpha log pi(a'|s')); y_sample: z' ~ N(mu', sigma'^2) for mu'.
- 6. Critic loss: DSAC-T (losses.dsac_critic_loss) or Gaussian NLL, on the (s, a) half.
+    y_mean = r~ + gamma (1 - terminated)(mu' - alpha log pi(a'|s')); y_sample: z' = mu' + sigma' xi for mu',
+    xi ~ N(0, 1) (clamped to +-target_noise_clip if set).
+ 6. Critic loss: DSAC-T (losses.dsac_critic_loss, mean term mse or Huber) or Gaussian NLL, on the (s, a) half.
     Actor loss:  mean_B [ alpha log pi(a~|s) - mean_i CVaR_cvar_alpha(Z_i(s, a~)) ] on the (s, a~) half; the
                  critic weights only receive gradient from the first half (networks._EnsembleLinear),
                  so both losses share one forward and one backward pass.
@@ -16,6 +17,7 @@ One gradient step, in the order of the code below (B = batch, N = critics, alpha
  7. One Adam step over all parameters, then Polyak: theta_targ <- (1 - tau) theta_targ + tau theta.
 
 Truncation is not termination: `terminated` zeroes the bootstrap, a time-limit truncation does not.
+The noise generator draws, per update: the 2B action noises, the random pair (pair_min), the B xi.
 """
 
 from __future__ import annotations
@@ -110,7 +112,7 @@ class EnsembleSAC:
         # DSAC-T's running mean of each member's sigma (sets the target clip and the gradient scale).
         self.mean_sigma = torch.zeros(config.ensemble_size, device=self.device)
         self.updates = 0
-        self.noise = torch.Generator(device=self.device).manual_seed(config.seed + 1)
+        self.noise = torch.Generator(device=self.device).manual_seed(noise_seed(config.seed, 0))
         self.cvar_coef = losses.cvar_coefficient(config.cvar_alpha)
 
         groups = [
@@ -170,7 +172,10 @@ class EnsembleSAC:
             reward = batch.rew + lambda_e * u_e - lambda_a * u_a
             # 5. target distribution and the two targets
             mu_next, sigma_next = self._target_return(batch.next_obs, next_act)
-            z_next = mu_next + sigma_next * torch.randn(B, generator=self.noise, device=self.device)
+            draw = torch.randn(B, generator=self.noise, device=self.device)
+            if cfg.target_noise_clip is not None:
+                draw.clamp_(-cfg.target_noise_clip, cfg.target_noise_clip)
+            z_next = mu_next + sigma_next * draw
             discount = cfg.gamma * (1.0 - batch.terminated)
             soft = entropy_coef * next_log_prob
             y_mean = reward + discount * (mu_next - soft)
@@ -184,7 +189,14 @@ class EnsembleSAC:
         # 6. losses
         if cfg.critic_loss == "dsac":
             critic_loss = losses.dsac_critic_loss(
-                mu, sigma, y_mean, y_sample, self.mean_sigma, cfg.target_clip_sigmas
+                mu,
+                sigma,
+                y_mean,
+                y_sample,
+                self.mean_sigma,
+                cfg.target_clip_sigmas,
+                mean_loss=cfg.mean_loss,
+                huber_delta=cfg.huber_delta,
             )
         else:
             critic_loss = losses.gaussian_nll_critic_loss(
@@ -272,7 +284,14 @@ class EnsembleSAC:
                 out[f"optim.{idx}.{key}"] = torch.as_tensor(t)
         return {k: v.detach().cpu().contiguous().clone() for k, v in out.items()}
 
-    def load_state_tensors(self, tensors: dict[str, torch.Tensor], *, with_optimizer: bool = True) -> None:
+    def load_state_tensors(
+        self, tensors: dict[str, torch.Tensor], *, for_training: bool = True
+    ) -> str | None:
+        """Restore `state_tensors`: the networks, alpha, `mean_sigma` and the update count, and for training
+        (not `for_training=False`, inference) the optimiser and the noise generator too. A generator state
+        from another kind of device (its size differs: 5056 bytes on CPU, 16 on CUDA) cannot be restored,
+        so the generator is re-seeded from the run seed and the update count, and the returned line says so
+        (None otherwise)."""
         for prefix, module in (
             ("actor", self.actor),
             ("critic", self.critic),
@@ -285,16 +304,30 @@ class EnsembleSAC:
             self.log_entropy_coef.copy_(tensors["log_entropy_coef"])
             self.mean_sigma.copy_(tensors["mean_sigma"])
         self.updates = int(tensors["updates"])
-        self.noise.set_state(tensors["noise_rng"])
-        if with_optimizer:
-            sd = self.optimizer.state_dict()
-            state: dict[int, dict[str, torch.Tensor]] = {}
-            for k, v in tensors.items():
-                if k.startswith("optim."):
-                    _, idx, key = k.split(".", 2)
-                    state.setdefault(int(idx), {})[key] = v
-            sd["state"] = state
-            self.optimizer.load_state_dict(sd)
+        if not for_training:
+            return None
+        sd = self.optimizer.state_dict()
+        state: dict[int, dict[str, torch.Tensor]] = {}
+        for k, v in tensors.items():
+            if k.startswith("optim."):
+                _, idx, key = k.split(".", 2)
+                state.setdefault(int(idx), {})[key] = v
+        sd["state"] = state
+        self.optimizer.load_state_dict(sd)
+        saved = tensors["noise_rng"]
+        if saved.numel() == self.noise.get_state().numel():
+            self.noise.set_state(saved)
+            return None
+        self.noise.manual_seed(noise_seed(self.config.seed, self.updates))
+        return (
+            f"noise generator state of {saved.numel()} bytes was written on another kind of device than "
+            f"{self.device.type}; re-seeded it from seed {self.config.seed} and update {self.updates}"
+        )
+
+
+def noise_seed(seed: int, updates: int) -> int:
+    """Seed of the noise generator: the run seed's at the start, one per update count on a re-seed."""
+    return seed + 1 + 1_000_003 * updates
 
 
 def _fast_adam_kwargs(device: torch.device) -> dict[str, bool]:

@@ -18,8 +18,9 @@ import dataclasses
 import json
 import math
 import platform
+import sys
 import time
-from collections import deque
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -28,17 +29,26 @@ import numpy as np
 import torch
 
 from flightuq.agent.buffer import ReplayBuffer
-from flightuq.agent.checkpoint import load_checkpoint, save_checkpoint
-from flightuq.agent.config import TrainConfig
-from flightuq.agent.envs import check_spaces, make_vector_env, to_env_action
+from flightuq.agent.checkpoint import (
+    CHECKPOINT_DIR,
+    buffer_file,
+    checkpoint_file,
+    checkpoint_paths,
+    load_checkpoint,
+    newest_readable,
+    save_checkpoint,
+)
+from flightuq.agent.collector import Collector
+from flightuq.agent.config import TrainConfig, resume_conflicts
+from flightuq.agent.envs import check_spaces, make_vector_env, to_agent_action, to_env_action
 from flightuq.agent.sac import UPDATE_STATS, Batch, Diverged, EnsembleSAC
 from flightuq.agent.schedules import scheduled_value
 from flightuq.errors import ConfigError, FlightUQError
 from flightuq.fileio import atomic_write
 
-CHECKPOINT_DIR = "checkpoints"
 MODEL_FILE = "model.safetensors"
 BUFFER_FILE = "buffer.npz"
+OnLog = Callable[[dict[str, Any]], None]
 
 
 class TrainingDiverged(FlightUQError):
@@ -71,26 +81,37 @@ def versions() -> dict[str, str]:
     }
 
 
-def checkpoint_paths(run_dir: Path) -> list[tuple[int, Path, Path]]:
-    """(step, checkpoint, buffer) of every complete checkpoint in a run, newest first."""
-    found = []
-    for p in (run_dir / CHECKPOINT_DIR).glob("step_*.safetensors"):
-        step = int(p.stem.split("_")[1])
-        buf = p.with_name(f"buffer_{step:010d}.npz")
-        if buf.is_file():
-            found.append((step, p, buf))
-    return sorted(found, reverse=True)
+class _LogWindow:
+    """One log interval: the sum of the update statistics and where its throughput clock started."""
+
+    def __init__(self, step: int, updates: int, sums: list[float] | None = None, n_updates: int = 0) -> None:
+        self.sums = np.zeros(len(UPDATE_STATS)) if sums is None else np.array(sums, dtype=float)
+        self.n_updates = n_updates
+        self.t, self.step, self.updates = time.perf_counter(), step, updates
+
+    def add(self, stats: list[float]) -> None:
+        self.sums += stats
+        self.n_updates += 1
 
 
 class Trainer:
-    """Owns the env, agent, buffer and run folder of one training run; `run()` trains to total_steps."""
+    """Owns the env, agent, buffer and run folder of one training run; `run()` trains to total_steps.
+
+    Messages about the run (a skipped checkpoint, a re-seeded generator, a resized buffer) go to `say`."""
 
     def __init__(
-        self, config: TrainConfig, out: str | Path, *, resume: bool = False, env: Any = None
+        self,
+        config: TrainConfig,
+        out: str | Path,
+        *,
+        resume: bool = False,
+        env: Any = None,
+        say: Callable[[str], None] | None = None,
     ) -> None:
         # "auto" settings are resolved once, so config.json names the precision the run trains in.
         self.config = dataclasses.replace(config, agent=config.agent.resolved()).validate()
         self.out = Path(out)
+        self.say = say or (lambda line: print(line, file=sys.stderr))
         cfg, acfg = self.config, self.config.agent
         configure_runtime(acfg.torch_threads)
         self.scenario = None
@@ -103,16 +124,26 @@ class Trainer:
         self.obs_dim, self.act_dim, self.act_low, self.act_high = check_spaces(self.env)
         self.agent = EnsembleSAC(self.obs_dim, self.act_dim, acfg)
         self.buffer = ReplayBuffer(acfg.buffer_capacity, self.obs_dim, self.act_dim)
+        self.collector = Collector(self.env, self.act_low, self.act_high)
         self.rng = np.random.default_rng(acfg.seed)
-        self.step = 0
-        self.episodes = 0
         self.update_credit = 0.0
-        self.recent: deque[tuple[float, float, float]] = deque(maxlen=100)  # (return, success, detected)
         self.elapsed_s = 0.0  # training wall time, evaluations excluded
+        self.window = _LogWindow(0, 0)
+        self.last: dict[str, Any] = {}
+        self._env_restored = False
         if resume:
             self._resume()
         else:
             self._create_run_dir()
+
+    @property
+    def step(self) -> int:
+        """Environment transitions so far (summed over the vector env)."""
+        return self.collector.step
+
+    @property
+    def episodes(self) -> int:
+        return self.collector.episodes
 
     # ----------------------------------------------------------------------------------------------
     # Run folder
@@ -130,17 +161,43 @@ class Trainer:
             (self.out / name).write_text("")
 
     def _resume(self) -> None:
-        found = checkpoint_paths(self.out)
-        if not found:
-            raise ConfigError(f"--resume {self.out}: no complete checkpoint in {self.out / CHECKPOINT_DIR}")
-        step, ckpt, buf = found[0]
-        tensors, meta = load_checkpoint(ckpt)
-        self.agent.load_state_tensors(tensors)
-        self.buffer = ReplayBuffer.load(buf, self.config.agent.buffer_capacity)
-        self.step, self.episodes = meta["step"], meta["episodes"]
+        """Continue from the newest checkpoint that reads (one line for each newer one skipped)."""
+        step, ckpt, tensors, meta, buffer = newest_readable(
+            self.out,
+            lambda step, ckpt, buf: (
+                step,
+                ckpt,
+                *load_checkpoint(ckpt),
+                ReplayBuffer.load(buf, self.config.agent.buffer_capacity),
+            ),
+            self.say,
+            "--resume",
+        )
+        saved = TrainConfig.from_dict(meta["config"])
+        conflicts = resume_conflicts(saved, self.config)
+        if conflicts:
+            raise ConfigError(f"--resume {self.out}: {conflicts[0]}")
+        note = self.agent.load_state_tensors(tensors)
+        if note is not None:
+            self.say(f"resume: {note}")
+        if buffer.capacity != saved.agent.buffer_capacity:
+            self.say(
+                f"resume: replay buffer capacity {saved.agent.buffer_capacity} -> {buffer.capacity}, "
+                f"holding its newest {len(buffer)} transitions oldest first"
+            )
+        self.buffer = buffer
         self.update_credit, self.elapsed_s = meta["update_credit"], meta["elapsed_s"]
         self.rng.bit_generator.state = meta["numpy_rng"]
-        self.recent.extend(tuple(r) for r in meta["recent_episodes"])
+        collector = meta.get("collector") or _collector_meta_v0(meta)
+        arrays = {k.split(".", 1)[1]: t.numpy() for k, t in tensors.items() if k.startswith("collector.")}
+        self._env_restored = self.collector.load_state(arrays, collector)
+        if not self._env_restored:
+            self.say(
+                f"resume: the state of {type(self.env.unwrapped).__name__} is not in the checkpoint; "
+                "the episodes in progress at it start again"
+            )
+        window = meta.get("log_window", {})
+        self.window = _LogWindow(step, self.agent.updates, window.get("sums"), window.get("n_updates", 0))
         # Records written after the checkpoint describe steps that will be trained again.
         for name in ("metrics.jsonl", "evals.jsonl"):
             path = self.out / name
@@ -151,15 +208,22 @@ class Trainer:
         atomic_write(self.out / "config.json", json.dumps(self.config.to_dict(), indent=2))
         self.resumed_from = ckpt
 
-    def _metadata(self) -> dict[str, Any]:
-        return {
+    def _state(self) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+        """(tensors, metadata) of a checkpoint: everything needed to continue this run exactly."""
+        arrays, collector = self.collector.state()
+        tensors = self.agent.state_tensors()
+        tensors.update(
+            {f"collector.{k}": torch.from_numpy(np.ascontiguousarray(v)) for k, v in arrays.items()}
+        )
+        meta = {
             "step": self.step,
             "episodes": self.episodes,
             "updates": self.agent.updates,
             "update_credit": self.update_credit,
             "elapsed_s": self.elapsed_s,
             "numpy_rng": self.rng.bit_generator.state,
-            "recent_episodes": [list(r) for r in self.recent],
+            "collector": collector,
+            "log_window": {"sums": self.window.sums.tolist(), "n_updates": self.window.n_updates},
             "config": self.config.to_dict(),
             "obs_dim": self.obs_dim,
             "act_dim": self.act_dim,
@@ -168,6 +232,7 @@ class Trainer:
             "scenario": None if self.scenario is None else self.scenario.to_dict(),
             "versions": versions(),
         }
+        return tensors, meta
 
     def save_checkpoint(self) -> Path:
         """Buffer first, then the checkpoint that names its step: a kill between the two leaves an unpaired
@@ -175,10 +240,9 @@ class Trainer:
         bad = self.agent.parameters_finite()
         if bad is not None:
             self._diverged(f"parameter {bad} is not finite")
-        ckdir = self.out / CHECKPOINT_DIR
-        self.buffer.save(ckdir / f"buffer_{self.step:010d}.npz")
-        path = ckdir / f"step_{self.step:010d}.safetensors"
-        save_checkpoint(path, self.agent.state_tensors(), self._metadata())
+        self.buffer.save(buffer_file(self.out, self.step))
+        path = checkpoint_file(self.out, self.step)
+        save_checkpoint(path, *self._state())
         for _, old_ckpt, old_buf in checkpoint_paths(self.out)[self.config.keep_checkpoints :]:
             old_ckpt.unlink(missing_ok=True)
             old_buf.unlink(missing_ok=True)
@@ -186,7 +250,7 @@ class Trainer:
 
     def save_final(self) -> None:
         self.buffer.save(self.out / BUFFER_FILE)
-        save_checkpoint(self.out / MODEL_FILE, self.agent.state_tensors(), self._metadata())
+        save_checkpoint(self.out / MODEL_FILE, *self._state())
 
     def _diverged(self, what: str) -> None:
         found = checkpoint_paths(self.out)
@@ -199,7 +263,7 @@ class Trainer:
         )
 
     # ----------------------------------------------------------------------------------------------
-    # Training
+    # Training: collect, update, log, evaluate, checkpoint
 
     def lambda_e(self) -> float:
         a = self.config.agent
@@ -207,108 +271,104 @@ class Trainer:
             a.lambda_e_schedule, a.lambda_e, self.step, a.lambda_e_decay_steps, a.lambda_e_step_factor
         )
 
-    def run(self, on_log: Any = None) -> dict[str, Any]:
+    def run(self, on_log: OnLog | None = None) -> dict[str, Any]:
         """Train until total_steps; returns the last metrics record. Raises TrainingDiverged."""
-        cfg, acfg = self.config, self.config.agent
-        env = self.env
-        # A fresh episode per aircraft; on resume, seeded by the step so resumed runs stay reproducible.
-        obs, _ = env.reset(seed=int(acfg.seed * 1_000_003 + self.step))
-        autoreset = np.zeros(self.num_envs, dtype=bool)
-        ep_return = np.zeros(self.num_envs)
-        next_log = (self.step // cfg.log_interval + 1) * cfg.log_interval
-        next_ckpt = (self.step // cfg.checkpoint_interval + 1) * cfg.checkpoint_interval
-        next_eval = (
-            (self.step // cfg.eval_interval + 1) * cfg.eval_interval if cfg.eval_interval else math.inf
-        )
-        sums = np.zeros(len(UPDATE_STATS))
-        n_updates = 0
-        last: dict[str, Any] = {}
-        window_t, window_step, window_updates = time.perf_counter(), self.step, self.agent.updates
-        t_start = time.perf_counter() - self.elapsed_s
-        bar = _progress(cfg, self.step)
+        cfg = self.config
+        self._start()
         try:
             while self.step < cfg.total_steps:
-                if self.step < acfg.learning_starts:
-                    action = self.rng.uniform(-1.0, 1.0, (self.num_envs, self.act_dim)).astype(np.float32)
-                else:
-                    action = self.agent.act(obs)
-                next_obs, reward, terminated, truncated, info = env.step(
-                    to_env_action(action, self.act_low, self.act_high)
-                )
-                real = ~autoreset  # reset steps of the next-step autoreset carry no transition
-                n_new = int(real.sum())
-                self.buffer.add(obs[real], action[real], reward[real], next_obs[real], terminated[real])
-                ep_return[real] += reward[real]
-                for i in np.flatnonzero((terminated | truncated) & real):
-                    self.recent.append(
-                        (float(ep_return[i]), _flag(info, "success", i), _flag(info, "detected", i))
-                    )
-                    self.episodes += 1
-                    ep_return[i] = 0.0
-                autoreset = terminated | truncated
-                obs = next_obs
-                self.step += n_new
-                bar.update(n_new)
-
-                if self.step >= acfg.learning_starts and len(self.buffer) > 0:
-                    self.update_credit += n_new * acfg.updates_per_step
-                    lam_e = self.lambda_e()
-                    while self.update_credit >= 1.0:
-                        batch = Batch.from_numpy(
-                            self.buffer.sample(acfg.batch_size, self.rng), self.agent.device
-                        )
-                        try:
-                            sums += self.agent.update(batch, lam_e, acfg.lambda_a)
-                        except Diverged as e:
-                            self._diverged(f"{e.what} (lambda_e = {lam_e:g})")
-                        n_updates += 1
-                        self.update_credit -= 1.0
-
-                if self.step >= next_log or self.step >= cfg.total_steps:
-                    now = time.perf_counter()
-                    dt = max(now - window_t, 1e-9)
-                    last = self._record(
-                        sums,
-                        n_updates,
-                        (self.step - window_step) / dt,
-                        (self.agent.updates - window_updates) / dt,
-                        now - t_start,
-                    )
-                    _append_jsonl(self.out / "metrics.jsonl", last)
-                    bar.set_postfix_str(_postfix(last), refresh=False)
-                    if on_log is not None:
-                        on_log(last)
-                    sums[:] = 0.0
-                    n_updates = 0
-                    window_t, window_step, window_updates = now, self.step, self.agent.updates
-                    next_log = (self.step // cfg.log_interval + 1) * cfg.log_interval
-                if self.step >= next_eval:
-                    t_eval = time.perf_counter()
-                    self._evaluate(t_eval - t_start)
-                    next_eval = (self.step // cfg.eval_interval + 1) * cfg.eval_interval
-                    # Evaluation time counts neither as training wall time nor against throughput.
-                    t_start += time.perf_counter() - t_eval
-                    window_t += time.perf_counter() - t_eval
-                if self.step >= next_ckpt:
-                    self.elapsed_s = time.perf_counter() - t_start
-                    self.save_checkpoint()
-                    next_ckpt = (self.step // cfg.checkpoint_interval + 1) * cfg.checkpoint_interval
-            self.elapsed_s = time.perf_counter() - t_start
-            self.save_checkpoint()
+                n_new = self.collector.collect(self._policy, self.buffer)
+                self._bar.update(n_new)
+                self._train(n_new)
+                if self.step >= self._next_log or self.step >= cfg.total_steps:
+                    self._dump_logs(on_log)
+                if self.step >= self._next_eval:
+                    self._timed_evaluation()
+                if self.step >= self._next_checkpoint:
+                    self._checkpoint()
+            self._checkpoint()
             self.save_final()
         finally:
-            bar.close()
-        return last
+            self._bar.close()
+        return self.last
+
+    def _start(self) -> None:
+        """Episodes to collect from (unless a resume restored them), the due steps and the clocks."""
+        cfg = self.config
+        if not self._env_restored:
+            # Seeded by the step, so a resume that cannot restore the env is reproducible too.
+            self.collector.reset(seed=int(cfg.agent.seed * 1_000_003 + self.step))
+        self._next_log = _next_multiple(self.step, cfg.log_interval)
+        self._next_checkpoint = _next_multiple(self.step, cfg.checkpoint_interval)
+        self._next_eval = _next_multiple(self.step, cfg.eval_interval) if cfg.eval_interval else math.inf
+        self._t_start = time.perf_counter() - self.elapsed_s
+        self.window.t = time.perf_counter()
+        self._bar = _progress(cfg, self.step)
+
+    def _policy(self, obs: np.ndarray) -> np.ndarray:
+        """Uniform random actions until learning starts, then the agent's stochastic policy."""
+        if self.step < self.config.agent.learning_starts:
+            return self.rng.uniform(-1.0, 1.0, (self.num_envs, self.act_dim)).astype(np.float32)
+        return self.agent.act(obs)
+
+    def _train(self, n_new: int) -> None:
+        """The gradient steps that `n_new` new transitions earn at the update-to-data ratio."""
+        acfg = self.config.agent
+        if self.step < acfg.learning_starts or len(self.buffer) == 0:
+            return
+        self.update_credit += n_new * acfg.updates_per_step
+        lam_e = self.lambda_e()
+        while self.update_credit >= 1.0:
+            batch = Batch.from_numpy(self.buffer.sample(acfg.batch_size, self.rng), self.agent.device)
+            try:
+                self.window.add(self.agent.update(batch, lam_e, acfg.lambda_a))
+            except Diverged as e:
+                self._diverged(f"{e.what} (lambda_e = {lam_e:g})")
+            self.update_credit -= 1.0
+
+    def _dump_logs(self, on_log: OnLog | None) -> None:
+        """One metrics record for the interval just ended; a new interval starts."""
+        now = time.perf_counter()
+        w = self.window
+        dt = max(now - w.t, 1e-9)
+        self.last = self._record(
+            w.sums,
+            w.n_updates,
+            (self.step - w.step) / dt,
+            (self.agent.updates - w.updates) / dt,
+            now - self._t_start,
+        )
+        _append_jsonl(self.out / "metrics.jsonl", self.last)
+        self._bar.set_postfix_str(_postfix(self.last), refresh=False)
+        if on_log is not None:
+            on_log(self.last)
+        self.window = _LogWindow(self.step, self.agent.updates)
+        self._next_log = _next_multiple(self.step, self.config.log_interval)
+
+    def _timed_evaluation(self) -> None:
+        """`_evaluate`, with its time counted neither as training wall time nor against throughput."""
+        t_eval = time.perf_counter()
+        self._evaluate(t_eval - self._t_start)
+        self._next_eval = _next_multiple(self.step, self.config.eval_interval)
+        paused = time.perf_counter() - t_eval
+        self._t_start += paused
+        self.window.t += paused
+
+    def _checkpoint(self) -> None:
+        self.elapsed_s = time.perf_counter() - self._t_start
+        self.save_checkpoint()
+        self._next_checkpoint = _next_multiple(self.step, self.config.checkpoint_interval)
 
     def _record(
         self, sums: np.ndarray, n_updates: int, steps_per_s: float, updates_per_s: float, wall_s: float
     ) -> dict[str, Any]:
         rec: dict[str, Any] = {"step": self.step, "episodes": self.episodes, "updates": self.agent.updates}
-        returns = [r[0] for r in self.recent]
+        recent = self.collector.recent
+        returns = [r[0] for r in recent]
         rec["return_mean"] = float(np.mean(returns)) if returns else None
-        succ = [r[1] for r in self.recent if not math.isnan(r[1])]
+        succ = [r[1] for r in recent if not math.isnan(r[1])]
         rec["success_rate"] = float(np.mean(succ)) if succ else None
-        det = [r[2] for r in self.recent if not math.isnan(r[2])]
+        det = [r[2] for r in recent if not math.isnan(r[2])]
         rec["detection_rate"] = float(np.mean(det)) if det else None
         # Means over the gradient steps of this interval (the batch means of every update).
         means = sums / n_updates if n_updates else np.full(len(UPDATE_STATS), np.nan)
@@ -321,7 +381,7 @@ class Trainer:
         return rec
 
     def _evaluate(self, train_wall_s: float) -> None:
-        from flightuq.agent.evaluate import evaluate_policy
+        from flightuq.episodes.evaluation import evaluate_policy
 
         cfg = self.config
         result = evaluate_policy(
@@ -337,14 +397,17 @@ class Trainer:
         _append_jsonl(self.out / "evals.jsonl", result)
 
     def _to_agent_action(self, env_action: np.ndarray) -> np.ndarray:
-        return 2.0 * (env_action - self.act_low) / (self.act_high - self.act_low) - 1.0
+        return to_agent_action(env_action, self.act_low, self.act_high)
 
 
-def _flag(info: dict[str, Any], key: str, i: int) -> float:
-    """info[key][i] as 1.0/0.0, NaN where the env does not report it."""
-    if key not in info:
-        return math.nan
-    return float(bool(np.asarray(info[key])[i]))
+def _next_multiple(step: int, interval: int) -> int:
+    """The first multiple of `interval` after `step`."""
+    return (step // interval + 1) * interval
+
+
+def _collector_meta_v0(meta: dict[str, Any]) -> dict[str, Any]:
+    """The collector counters of a checkpoint written before the collector state was saved."""
+    return {"step": meta["step"], "episodes": meta["episodes"], "recent": meta["recent_episodes"]}
 
 
 def _append_jsonl(path: Path, record: dict[str, Any]) -> None:

@@ -2,26 +2,29 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from flightuq.agent.buffer import ReplayBuffer
-from flightuq.agent.checkpoint import load_checkpoint
+from flightuq.agent.checkpoint import checkpoint_paths, load_checkpoint, newest_readable
 from flightuq.agent.config import TrainConfig
-from flightuq.agent.envs import to_env_action
+from flightuq.agent.envs import to_agent_action, to_env_action
 from flightuq.agent.sac import EnsembleSAC
-from flightuq.agent.train import BUFFER_FILE, MODEL_FILE, checkpoint_paths
+from flightuq.agent.train import BUFFER_FILE, MODEL_FILE, configure_runtime
+from flightuq.agent.uncertainty import CHUNK_SIZE, policy_uncertainty, policy_uncertainty_gradient
 from flightuq.errors import ConfigError
 
 
 class TrainedAgent:
-    """A trained agent loaded from a run folder.
+    """A trained agent loaded from a run folder, for inference.
 
     `act` returns env actions (the env's Box); `uncertainty` takes env actions too and returns (u_e, u_a)
-    of the critic ensemble, numpy arrays of shape (B,). `buffer` is the replay buffer saved with the model
-    (actions in it are in the agent's [-1, 1] space; `buffer_env_actions()` maps them to the env's)."""
+    of the critic ensemble, numpy arrays of shape (B,); `uncertainty_at` and `uncertainty_gradient` take
+    the policy's own deterministic action. `buffer` is the replay buffer saved with the model (actions in it
+    are in the agent's [-1, 1] space; `buffer_env_actions()` maps them to the env's)."""
 
     def __init__(self, agent: EnsembleSAC, metadata: dict[str, Any], buffer_path: Path, source: Path) -> None:
         self.agent = agent
@@ -44,16 +47,23 @@ class TrainedAgent:
         return action[0] if obs.ndim == 1 else action
 
     def to_agent_action(self, env_action: np.ndarray) -> np.ndarray:
-        return (
-            2.0
-            * (np.asarray(env_action, np.float32) - self.action_low)
-            / (self.action_high - self.action_low)
-            - 1.0
-        )
+        return to_agent_action(env_action, self.action_low, self.action_high)
 
     def uncertainty(self, obs: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(u_e, u_a) for a batch of (observation, env action) pairs."""
         return self.agent.uncertainty(obs, self.to_agent_action(action))
+
+    def uncertainty_at(self, obs: np.ndarray, chunk_size: int = CHUNK_SIZE) -> tuple[np.ndarray, np.ndarray]:
+        """(u_e, u_a) at (s, pi(s)) with the deterministic action, for obs (B, obs_dim): arrays of shape (B,).
+        `chunk_size` rows go through the networks at a time, so activation memory is bounded for any B."""
+        return policy_uncertainty(self.agent.actor, self.agent.critic, obs, chunk_size)
+
+    def uncertainty_gradient(
+        self, obs: np.ndarray, channel: str = "epistemic", chunk_size: int = CHUNK_SIZE
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The chosen uncertainty ("epistemic": u_e, "aleatoric": u_a) at (s, pi(s)), shape (B,), and its
+        gradient with respect to the observation through both the actor and the critics, (B, obs_dim)."""
+        return policy_uncertainty_gradient(self.agent.actor, self.agent.critic, obs, channel, chunk_size)
 
     @property
     def buffer(self) -> ReplayBuffer:
@@ -69,19 +79,26 @@ class TrainedAgent:
 
 
 def load_agent(run_dir: str | Path, device: str = "cpu") -> TrainedAgent:
-    """The final model of a run, or its newest checkpoint if training did not finish."""
+    """The final model of a run, or its newest readable checkpoint if training did not finish, on `device`
+    whatever device it was trained on (inference needs no optimiser or generator state)."""
     run_dir = Path(run_dir)
     if (run_dir / MODEL_FILE).is_file() and (run_dir / BUFFER_FILE).is_file():
         model, buffer = run_dir / MODEL_FILE, run_dir / BUFFER_FILE
+        tensors, meta = load_checkpoint(model)
+    elif checkpoint_paths(run_dir):
+        model, buffer, tensors, meta = newest_readable(
+            run_dir,
+            lambda _, ckpt, buf: (ckpt, buf, *load_checkpoint(ckpt)),
+            lambda line: print(line, file=sys.stderr),
+            "run",
+        )
     else:
-        found = checkpoint_paths(run_dir)
-        if not found:
-            raise ConfigError(f"{run_dir}: not a flightuq run folder (no {MODEL_FILE} and no checkpoints)")
-        _, model, buffer = found[0]
-    tensors, meta = load_checkpoint(model)
+        raise ConfigError(f"{run_dir}: not a flightuq run folder (no {MODEL_FILE} and no checkpoints)")
     config = TrainConfig.from_dict(meta["config"])
     config.agent.device = device
+    configure_runtime(config.agent.torch_threads)  # tiny per-decision batches: more threads only contend
     agent = EnsembleSAC(meta["obs_dim"], meta["act_dim"], config.agent)
-    agent.load_state_tensors(tensors, with_optimizer=False)
-    agent.actor.eval()
+    agent.load_state_tensors(tensors, for_training=False)
+    for module in (agent.actor, agent.critic, agent.target_critic):
+        module.eval().requires_grad_(False)
     return TrainedAgent(agent, meta, buffer, model)
