@@ -34,7 +34,10 @@ def test_fly_prints_table_and_writes_outcomes_and_recording(tmp_path):
     [
         (["fly", "--scenario", "nowhere"], "nowhere: unknown scenario; bundled ones are"),
         (["fly", "--episodes", "0"], "--episodes 0: must be at least 1"),
-        (["fly", "--controller", "no/such/run"], "--controller no/such/run: not one of baseline, hold-heading and no such run folder or checkpoint"),
+        (
+            ["fly", "--controller", "no/such/run"],
+            "--controller no/such/run: not one of baseline, hold-heading and no such run folder or checkpoint",
+        ),
         (["scenario", "check", "missing.toml"], "missing.toml: no such scenario file"),
     ],
 )

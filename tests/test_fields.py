@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from flightuq.agent.config import AgentConfig, TrainConfig
+from flightuq.agent.inference import UncertaintyKernel
 from flightuq.agent.sac import EnsembleSAC
 from flightuq.agent.train import Trainer
 from flightuq.agent.uncertainty import policy_uncertainty
@@ -27,7 +28,7 @@ from flightuq.episodes.fields import (
 )
 from flightuq.scenario import load_scenario, parse_scenario
 from flightuq.task.observation import Observer
-from flightuq.workflows.field import EnsembleFieldKernel, agent_source
+from flightuq.workflows.field import agent_source
 
 torch.set_num_threads(1)
 
@@ -100,7 +101,7 @@ def test_kernel_equals_the_agents_policy_uncertainty(precision, hidden):
     sac = EnsembleSAC(8, 1, AgentConfig(ensemble_size=3, hidden_sizes=hidden, matmul_precision=precision))
     obs = np.random.default_rng(0).normal(size=(700, 8)).astype(np.float32)
     want_e, want_a = policy_uncertainty(sac.actor, sac.critic, obs)
-    kernel = EnsembleFieldKernel.of(sac, chunk_size=256)
+    kernel = UncertaintyKernel.of(sac, chunk_size=256)
     assert kernel is not None
     got_e, got_a = kernel(obs)
     np.testing.assert_allclose(got_e, want_e, rtol=1e-5, atol=1e-7 * float(np.abs(want_e).max()))

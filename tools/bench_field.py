@@ -26,13 +26,13 @@ import numpy as np
 import torch
 
 from flightuq.agent.config import AgentConfig
+from flightuq.agent.inference import KERNEL_ROWS, UncertaintyKernel
 from flightuq.agent.sac import EnsembleSAC
 from flightuq.agent.train import configure_runtime
 from flightuq.agent.uncertainty import policy_uncertainty
 from flightuq.episodes.fields import GridObserver, heading_angles, policy_field, scenario_grid
 from flightuq.scenario import load_scenario
 from flightuq.task.observation import Observer
-from flightuq.workflows.field import KERNEL_ROWS, EnsembleFieldKernel
 
 
 class Clock:
@@ -134,10 +134,10 @@ def main() -> None:
 
     for chunk in args.chunk:
         before = matmul_seconds(layers, sample_rows, chunk)
-        kernel = EnsembleFieldKernel(sac.actor, sac.critic, chunk)
+        kernel = UncertaintyKernel(sac.actor, sac.critic, chunk)
         network, total = Clock(), Clock()
 
-        def timed(obs: np.ndarray, kernel: EnsembleFieldKernel = kernel, network: Clock = network):
+        def timed(obs: np.ndarray, kernel: UncertaintyKernel = kernel, network: Clock = network):
             with network:
                 return kernel(obs)
 
@@ -196,7 +196,7 @@ def main() -> None:
         sample = GridObserver(scenario, lat[:10], lon, heading_angles(args.headings)).observe()
         fast, agent_path = Clock(), Clock()
         with fast:
-            EnsembleFieldKernel(sac.actor, sac.critic, args.chunk[0])(sample)
+            UncertaintyKernel(sac.actor, sac.critic, args.chunk[0])(sample)
         with agent_path, torch.inference_mode():
             policy_uncertainty(sac.actor, sac.critic, sample)
         print(

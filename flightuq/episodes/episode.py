@@ -51,13 +51,15 @@ class SwitchEvent:
     lat_deg: float = float("nan")
     lon_deg: float = float("nan")
     reason: str = ""
+    channel: str = ""  # the uncertainty channel that decided, for a monitor's switch
 
     def describe(self) -> str:
         shown = ", ".join(f"{k}={v:.4g}" for k, v in self.values.items())
         where = "" if np.isnan(self.lat_deg) else f" at {self.lat_deg:.3f}°, {self.lon_deg:.3f}°"
         why = f" — {self.reason}" if self.reason else ""
+        channel = f" [{self.channel}]" if self.channel else ""
         return (
-            f"decision {self.step}{where}: {self.from_controller} -> {self.to_controller}"
+            f"decision {self.step}{where}: {self.from_controller} -> {self.to_controller}{channel}"
             + (f" ({shown})" if shown else "")
             + why
         )
@@ -72,6 +74,7 @@ class SwitchEvent:
             "lat_deg": None if np.isnan(self.lat_deg) else self.lat_deg,
             "lon_deg": None if np.isnan(self.lon_deg) else self.lon_deg,
             "reason": self.reason,
+            "channel": self.channel,
         }
 
 

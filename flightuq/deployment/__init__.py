@@ -1,0 +1,46 @@
+"""Deployment: fly a trained policy only while it is confident (the paper's "Uses for uncertainty in
+deployment").
+
+- `normalisation`: raw u -> score (z, Gamma CDF, min-max); `calibration`: RUN/normalisation.json.
+- `monitor`: the hysteresis state machine (no torch); `switching`: `SwitchingController`, the `Controller`.
+- `contingencies`: descend-uncertainty, confident-action, baseline, hold-heading, and `register_contingency`.
+- `sources`: the trained agent as uncertainty source (torch: import `flightuq.deployment.sources` itself).
+"""
+
+from flightuq.deployment.build import monitored_controller
+from flightuq.deployment.calibration import NormalisationFile, heading_averaged_field
+from flightuq.deployment.contingencies import (
+    CONTINGENCIES,
+    ConfidentAction,
+    ContingencyContext,
+    DescendUncertainty,
+    make_contingency,
+    register_contingency,
+)
+from flightuq.deployment.monitor import DEFAULT_THRESHOLD, Monitor, Verdict, check_thresholds
+from flightuq.deployment.normalisation import METHODS, ChannelScale, Normaliser, buffer_stats, field_range
+from flightuq.deployment.position import Locator
+from flightuq.deployment.switching import SwitchingController
+
+__all__ = [
+    "CONTINGENCIES",
+    "DEFAULT_THRESHOLD",
+    "METHODS",
+    "ChannelScale",
+    "ConfidentAction",
+    "ContingencyContext",
+    "DescendUncertainty",
+    "Locator",
+    "Monitor",
+    "NormalisationFile",
+    "Normaliser",
+    "SwitchingController",
+    "Verdict",
+    "buffer_stats",
+    "check_thresholds",
+    "field_range",
+    "heading_averaged_field",
+    "make_contingency",
+    "monitored_controller",
+    "register_contingency",
+]

@@ -1,0 +1,234 @@
+"""Contingencies: what flies while the monitor does not trust the policy. Pluggable by name.
+
+- `descend-uncertainty` (the paper's "safe" model): turn toward the steepest descent of the watched
+  uncertainty with respect to position, the field averaged over headings as the paper's heatmap is.
+  The gradient is a central difference over a short geodesic step (north/south/east/west of the aircraft,
+  `step_m`), each point observed at H headings: 4 x H observations in ONE batched forward, no backward pass.
+  Central differences rather than autograd because (a) they reuse the numpy observation function exactly,
+  where autograd would need the geodesy rewritten in torch, (b) they work for any uncertainty source (a
+  synthetic field in tests has no autograd), and (c) they cost one forward, where autograd needs a forward
+  and a backward pass and the observation's Jacobian besides: 2.3x the time in `tools/bench_monitor.py`,
+  which also finds the two directions a median 1.2 deg apart. The step, 1 km, is one decision's flight.
+- `confident-action` (Hoel et al.'s Ensemble Quantile Networks rule, which the paper does not try): among
+  K evenly spaced heading changes, the one with the best risk value (mean over members of CVaR_alpha, the
+  actor's own objective) whose own score is under the release threshold; when none is, `descend-uncertainty`.
+- `baseline` (the detector-avoiding heuristic) and `hold-heading`.
+
+A user's contingency is any `Controller`: pass it to `SwitchingController`, or `register_contingency(name,
+factory)` so `flightuq deploy --contingency name` finds it (docs/deployment.md).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from flightuq.controllers.base import Controller, HoldHeading
+from flightuq.controllers.baseline import BaselineController
+from flightuq.deployment.monitor import Monitor
+from flightuq.deployment.normalisation import Normaliser
+from flightuq.deployment.position import Locator
+from flightuq.episodes.fields import heading_angles
+from flightuq.errors import ConfigError
+from flightuq.geodesy import forward, wrap_deg
+from flightuq.scenario import Scenario
+from flightuq.task.geometry import Geometry
+from flightuq.task.observation import Observer
+
+# obs (n, size) -> (u_e (n,), u_a (n,)) at (s, pi(s)): the agent's, or a synthetic field in tests.
+UncertaintySource = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+# obs (n, size), env actions (n, 1) -> (risk value, u_e, u_a), each (n,), at those (s, a).
+CandidateSource = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
+
+_COMPASS = np.array([0.0, 180.0, 90.0, -90.0])  # north, south, east, west of the aircraft
+
+
+@dataclass
+class ContingencyContext:
+    """What a contingency factory may use: the monitor's scenario, source, scale and state."""
+
+    scenario: Scenario
+    source: UncertaintySource
+    normaliser: Normaliser
+    monitor: Monitor
+    candidates: CandidateSource | None = None
+
+
+class DescendUncertainty:
+    """Turn (within the scenario's per-decision limit) down the heading-averaged watched uncertainty."""
+
+    name = "descend-uncertainty"
+    batchable = False
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        source: UncertaintySource,
+        normaliser: Normaliser,
+        channel: str,
+        *,
+        headings: int = 8,
+        step_m: float = 1000.0,
+    ) -> None:
+        self.locate = Locator(scenario)
+        self.observer = Observer(scenario)
+        self.source, self.normaliser, self.channel = source, normaliser, channel
+        self.step_m = step_m
+        self.max_change = scenario.action.max_heading_change_deg
+        self.headings = heading_angles(headings)
+        self.gradient = (math.nan, math.nan)  # last d(u)/d(north, east) per metre, for telemetry and tests
+        self.last_channel = channel if channel != "both" else "epistemic"  # the channel last descended
+        self._at = (math.nan, math.nan, math.nan)  # (lat, lon, heading) of the last `query_rows`
+
+    def reset(self, seed: int | None = None) -> None:
+        self.gradient = (math.nan, math.nan)
+
+    def decided_by(self) -> str:
+        return self.name
+
+    def query_rows(self, obs: np.ndarray) -> np.ndarray | None:
+        """The 4 x H observations around the aircraft whose (u_e, u_a) `act_from` needs (the monitor
+        scores them in its own batch while this contingency flies: one forward for both)."""
+        self._at = self.locate(obs)
+        return self.rows_around(*self._at[:2])
+
+    def act_from(self, obs: np.ndarray, u_e: np.ndarray, u_a: np.ndarray) -> np.ndarray:
+        """The action at `obs` given the source's values on `query_rows(obs)`."""
+        _, _, heading = self._at
+        target = self._descent(u_e, u_a)
+        change = 0.0 if target is None else float(wrap_deg(target - heading))
+        return np.array([np.clip(change / self.max_change, -1.0, 1.0)], dtype=np.float32)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return self.act_from(obs, *self.source(self.query_rows(obs)))
+
+    def rows_around(self, lat: float, lon: float) -> np.ndarray:
+        """Observations at `step_m` north, south, east and west of (lat, lon), each at the H headings (the
+        geodesics measured once per point)."""
+        n, h = len(_COMPASS), len(self.headings)
+        plat, plon, _ = forward(np.full(n, lat), np.full(n, lon), _COMPASS.copy(), np.full(n, self.step_m))
+        g = self.observer.geometry.measure(plat, plon)
+        repeated = Geometry(
+            np.repeat(g.goal_distance_m, h),
+            np.repeat(g.detector_distance_m, h, axis=1),
+            np.repeat(g.detector_bearing_deg, h, axis=1),
+        )
+        return self.observer.from_geometry(repeated, np.tile(self.headings, n))
+
+    def descent_azimuth(self, lat: float, lon: float) -> float | None:
+        """Azimuth (deg) of steepest descent at (lat, lon), or None where the field is flat there."""
+        return self._descent(*self.source(self.rows_around(lat, lon)))
+
+    def _descent(self, u_e: np.ndarray, u_a: np.ndarray) -> float | None:
+        n, h = len(_COMPASS), len(self.headings)
+        u_e, u_a = (np.asarray(u, dtype=np.float64).reshape(n, h).mean(axis=1) for u in (u_e, u_a))
+        self.last_channel = "epistemic" if self._descends_epistemic(u_e.mean(), u_a.mean()) else "aleatoric"
+        u = u_e if self.last_channel == "epistemic" else u_a
+        g_north, g_east = (u[0] - u[1]) / (2 * self.step_m), (u[2] - u[3]) / (2 * self.step_m)
+        self.gradient = (float(g_north), float(g_east))
+        if not (g_north or g_east) or not math.isfinite(g_north + g_east):
+            return None
+        return math.degrees(math.atan2(-g_east, -g_north))
+
+    def _descends_epistemic(self, u_e: float, u_a: float) -> bool:
+        if self.channel != "both":
+            return self.channel == "epistemic"
+        s_e, s_a = self.normaliser.score(u_e, u_a)
+        return bool(s_e >= s_a)
+
+
+class ConfidentAction:
+    """Best risk value among K heading changes whose own score is under the release threshold."""
+
+    name = "confident-action"
+    batchable = False
+
+    def __init__(
+        self,
+        candidates: CandidateSource,
+        normaliser: Normaliser,
+        monitor: Monitor,
+        fallback: DescendUncertainty,
+        *,
+        k: int = 9,
+    ) -> None:
+        self.candidates, self.normaliser, self.monitor = candidates, normaliser, monitor
+        self.fallback = fallback
+        self.actions = np.linspace(-1.0, 1.0, k, dtype=np.float32)[:, None]
+        self._decided = self.name
+        self.allowed = 0  # candidates under the threshold at the last decision
+
+    def reset(self, seed: int | None = None) -> None:
+        self.fallback.reset(seed)
+        self._decided = self.name
+
+    def decided_by(self) -> str:
+        return self._decided
+
+    def query_rows(self, obs: np.ndarray) -> np.ndarray | None:
+        """While the fallback flies (it likely will again), its rows, scored in the monitor's batch."""
+        return self.fallback.query_rows(obs) if self._decided == self.fallback.name else None
+
+    def act_from(self, obs: np.ndarray, u_e: np.ndarray, u_a: np.ndarray) -> np.ndarray:
+        return self._choose(obs, lambda: self.fallback.act_from(obs, u_e, u_a))
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return self._choose(obs, lambda: self.fallback.act(obs))
+
+    def _choose(self, obs: np.ndarray, fall_back: Callable[[], np.ndarray]) -> np.ndarray:
+        row = np.asarray(obs, dtype=np.float32).reshape(1, -1)
+        risk, u_e, u_a = self.candidates(np.repeat(row, len(self.actions), axis=0), self.actions)
+        s_e, s_a = self.normaliser.score(np.asarray(u_e, np.float64), np.asarray(u_a, np.float64))
+        score = {"epistemic": s_e, "aleatoric": s_a, "both": np.maximum(s_e, s_a)}[self.monitor.channel]
+        ok = score < self.monitor.release
+        self.allowed = int(ok.sum())
+        if not ok.any():
+            self._decided = self.fallback.name
+            return fall_back()
+        self._decided = self.name
+        return self.actions[int(np.argmax(np.where(ok, risk, -np.inf)))].copy()
+
+
+def _descend(ctx: ContingencyContext) -> Controller:
+    return DescendUncertainty(ctx.scenario, ctx.source, ctx.normaliser, ctx.monitor.channel)
+
+
+def _confident(ctx: ContingencyContext) -> Controller:
+    if ctx.candidates is None:
+        raise ConfigError("--contingency confident-action: needs the agent's critics for candidate actions")
+    fallback = DescendUncertainty(ctx.scenario, ctx.source, ctx.normaliser, ctx.monitor.channel)
+    return ConfidentAction(ctx.candidates, ctx.normaliser, ctx.monitor, fallback)
+
+
+CONTINGENCIES: dict[str, Callable[[ContingencyContext], Controller]] = {
+    "descend-uncertainty": _descend,
+    "confident-action": _confident,
+    "baseline": lambda ctx: BaselineController(ctx.scenario),
+    "hold-heading": lambda ctx: HoldHeading(),
+}
+# Those that read the aircraft's position from the observation (they need a detector in the scenario).
+NEEDS_POSITION = ("descend-uncertainty", "confident-action")
+
+
+def register_contingency(name: str, factory: Callable[[ContingencyContext], Controller]) -> None:
+    """Make `factory` available as `--contingency name` (a later registration replaces an earlier one)."""
+    CONTINGENCIES[name] = factory
+
+
+def check_contingency(name: str, scenario: Scenario | None = None, option: str = "--contingency") -> str:
+    if name not in CONTINGENCIES:
+        raise ConfigError(f"{option} {name}: must be one of {', '.join(CONTINGENCIES)}")
+    if scenario is not None and name in NEEDS_POSITION and not scenario.detectors:
+        raise ConfigError(
+            f"{option} {name}: scenario {scenario.name} has no detector, so the aircraft's position cannot "
+            "be read from its observation; use baseline or hold-heading"
+        )
+    return name
+
+
+def make_contingency(name: str, context: ContingencyContext) -> Controller:
+    """The contingency `name` built for `context`."""
+    return CONTINGENCIES[check_contingency(name, context.scenario)](context)

@@ -1,0 +1,222 @@
+"""Deploy a trained run behind the uncertainty monitor: the same starts flown with and without it.
+
+Writes into the run folder (default RUN/deploy/<scenario>-<backend>-seed<seed>): deploy.json, deploy.md,
+deploy.rrd (both flights, tracks coloured by controller, the controller lane, the normalised series against
+the threshold, the fields) and figure2.png (the paper's Figure 2). RUN/normalisation.json is computed
+beside the model on first use. Every option is checked before anything is loaded or written.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+
+from flightuq.deployment.contingencies import check_contingency
+from flightuq.deployment.monitor import DEFAULT_THRESHOLD, check_channel, check_thresholds
+from flightuq.deployment.normalisation import Normaliser, check_method
+from flightuq.episodes.episode import Episode, SwitchEvent
+from flightuq.errors import ConfigError
+from flightuq.fileio import atomic_write
+from flightuq.scenario import Scenario
+from flightuq.workflows.common import (
+    RecordingOptions,
+    check_backend,
+    check_episodes,
+    open_recorder,
+    run_folder,
+)
+from flightuq.workflows.field import run_scenario
+
+MODEL_FILE, BUFFER_FILE = "model.safetensors", "buffer.npz"  # flightuq.agent.train's names (no torch import)
+FIGURE_FILE = "figure2.png"
+FIELD_HEADINGS = 8  # headings of the min-max field, as descend-uncertainty averages
+
+
+@dataclass
+class DeployOptions:
+    run: Path
+    scenario: str | None = None  # None: the run's own
+    backend: str = "kinematic"
+    episodes: int = 10
+    seed: int = 0
+    channel: str = "both"
+    normalise: str = "z"
+    threshold: float | None = None  # None: DEFAULT_THRESHOLD[normalise]
+    release: float | None = None  # None: half the threshold (monitor.DEFAULT_RELEASE_FRACTION)
+    dwell: int = 3
+    contingency: str = "descend-uncertainty"
+    out: Path | None = None
+    recording: RecordingOptions = field(default_factory=RecordingOptions)
+    on_switch: list[Callable[[SwitchEvent], None]] = field(default_factory=list)
+
+
+@dataclass
+class Deployment:
+    """What a deploy run produced."""
+
+    folder: Path
+    policy_only: list[Episode]
+    monitored: list[Episode]
+    report: dict[str, Any]
+    recording: Path | None
+    figure: Path
+
+
+def check_options(options: DeployOptions) -> tuple[float, float]:
+    """Every option that needs no file; returns (engage, release)."""
+    check_episodes(options.episodes)
+    check_backend(options.backend)
+    check_channel(options.channel)
+    check_method(options.normalise)
+    check_contingency(options.contingency)
+    threshold = DEFAULT_THRESHOLD[options.normalise] if options.threshold is None else options.threshold
+    return check_thresholds(options.normalise, threshold, options.release, options.dwell)
+
+
+def check_run(run: Path) -> tuple[Path, Path]:
+    """The run's final model and its replay buffer."""
+    run = Path(run)
+    if not run.is_dir():
+        raise ConfigError(f"RUN {run}: no such run folder")
+    for name in (MODEL_FILE, BUFFER_FILE):
+        if not (run / name).is_file():
+            raise ConfigError(
+                f"RUN {run}: no {name} (deploy needs a finished run's model and the replay buffer saved with it)"
+            )
+    return run / MODEL_FILE, run / BUFFER_FILE
+
+
+@dataclass
+class Setup:
+    """A run loaded for deployment: the agent's policy alone and behind the monitor, and what scores it."""
+
+    agent: Any
+    scenario: Scenario
+    source: Any  # flightuq.deployment.sources.AgentSource
+    normaliser: Normaliser
+    norm_file: Any  # flightuq.deployment.calibration.NormalisationFile
+    field: Any  # the heading-averaged field over the scenario's grid
+    policy: Any  # AgentController
+    monitored: Any  # SwitchingController
+
+
+def prepare(options: DeployOptions, engage: float, release: float, say: Callable[[str], None]) -> Setup:
+    """Load the run and its scenario (both checked), normalise (RUN/normalisation.json), build the monitor."""
+    model, buffer = check_run(options.run)
+    from flightuq.agent.train import configure_runtime
+    from flightuq.agent.trained import load_agent
+
+    configure_runtime(1)  # one torch thread: a decision scores one row, and threads only contend (as train)
+    agent = load_agent(options.run)
+    if not agent.config.env_id.startswith("flightuq/"):
+        raise ConfigError(f"RUN {options.run}: trained on {agent.config.env_id}, not a flightuq task")
+    scenario = run_scenario(agent, options.scenario)
+    check_contingency(options.contingency, scenario)
+
+    from flightuq.controllers.trained import AgentController
+    from flightuq.deployment.build import monitored_controller
+    from flightuq.deployment.calibration import NormalisationFile, heading_averaged_field
+    from flightuq.deployment.sources import AgentSource
+
+    source = AgentSource(agent)
+    norm_file = NormalisationFile(options.run, model, buffer)
+    field_ = heading_averaged_field(source, scenario, FIELD_HEADINGS)
+    norm_file.ensure(source, agent.buffer_observations, step=agent.step, scenario=scenario, field=field_)
+    for note in norm_file.notes:
+        say(note)
+    normaliser = norm_file.normaliser(options.normalise, scenario)
+    policy = AgentController(agent)
+    monitored = monitored_controller(
+        scenario,
+        source,
+        normaliser,
+        policy=policy,
+        channel=options.channel,
+        engage=engage,
+        release=release,
+        dwell=options.dwell,
+        contingency=options.contingency,
+        on_switch=options.on_switch,
+    )
+    return Setup(agent, scenario, source, normaliser, norm_file, field_, policy, monitored)
+
+
+def fly_both(setup: Setup, options: DeployOptions, folder: Path) -> tuple[list[Episode], list[Episode]]:
+    """Each start flown by the policy alone, then monitored; both recorded as they end."""
+    from flightuq.episodes.loop import fly_episode
+
+    recorder = open_recorder(
+        "flight", options.recording, folder, "deploy.rrd", label="deploy", scenario=setup.scenario
+    )
+    env = gym.make(check_backend(options.backend), scenario=setup.scenario)
+    bare, monitored = [], []
+    try:
+        if recorder is not None:
+            for name in ("u_e", "u_a"):
+                recorder.log_field(name, setup.field.lat_deg, setup.field.lon_deg, getattr(setup.field, name))
+        for k in range(options.episodes):
+            seed = options.seed + k
+            bare.append(fly_episode(env, setup.policy, index=k, seed=seed))
+            monitored.append(fly_episode(env, setup.monitored, index=k, seed=seed))
+            if recorder is not None:
+                recorder.log_episode(k, bare[-1], label="policy-only")
+                recorder.log_episode(k, monitored[-1], label="monitored")
+    finally:
+        env.close()
+        if recorder is not None:
+            recorder.close()
+    return bare, monitored
+
+
+def deploy(options: DeployOptions, say: Callable[[str], None] = print) -> Deployment:
+    """Fly options.episodes starts (seeds seed, seed + 1, ...) with the policy alone and monitored; print
+    the tables and the switches, write the files of the module docstring."""
+    from flightuq.deployment.figure import plot_deployment
+    from flightuq.deployment.report import deployment_report, markdown_report
+
+    engage, release = check_options(options)
+    setup = prepare(options, engage, release, say)
+    scenario = setup.scenario
+    folder = (
+        options.out or Path(options.run) / "deploy" / f"{scenario.name}-{options.backend}-seed{options.seed}"
+    )
+    run_folder(folder, "deploy")
+    bare, monitored = fly_both(setup, options, folder)
+    monitor = {
+        "channel": options.channel,
+        "normalise": options.normalise,
+        "threshold": engage,
+        "release": release,
+        "dwell": options.dwell,
+        "contingency": options.contingency,
+    }
+    header = {
+        "run": str(options.run),
+        "step": setup.agent.step,
+        "scenario": scenario.name,
+        "backend": options.backend,
+        "seed": options.seed,
+        "monitor": monitor,
+        "normalisation": {"file": str(setup.norm_file.path), **setup.normaliser.describe()},
+    }
+    report = deployment_report(bare, monitored, header)
+    figure = plot_deployment(
+        setup.source, setup.normaliser, options.channel, scenario, monitored, folder / FIGURE_FILE, engage
+    )
+    report["figure"] = str(figure)
+    text = markdown_report(report)
+    atomic_write(folder / "deploy.json", json.dumps(report, indent=2) + "\n")
+    atomic_write(folder / "deploy.md", text)
+    say(
+        f"{scenario.name} on {options.backend}: monitor on {options.channel} ({options.normalise}, threshold "
+        f"{engage:g}, release {release:g}, dwell {options.dwell}), contingency {options.contingency}\n"
+    )
+    say(text)
+    recording = folder / "deploy.rrd" if options.recording.record else None
+    say(f"run folder: {folder}" + (f"  (open the recording: rerun {recording})" if recording else ""))
+    return Deployment(folder, bare, monitored, report, recording, figure)

@@ -1,0 +1,262 @@
+"""Reproduce the paper's study: run the sweep of a shipped study config (studies/<scale>.toml), then build
+the figures, the recording and report.md from its runs; or (`report_only`) only the latter from any
+finished sweep folder or folder of run folders.
+
+Report folder (default <sweep folder>/report):
+    figure-1.png  figure-2.png  figure-3.png  figure-extended.png   report.md   verdicts.json
+    study.rrd (+ study-deployment.rrd, the same recording id)        deploy/ (finding 6's flights)
+    cache/        fields computed from checkpoints, final evaluations (reused by the next report)
+"""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from flightuq.errors import ConfigError, FlightUQError
+from flightuq.fileio import atomic_write
+from flightuq.resources import bundled_dir
+
+if TYPE_CHECKING:  # the study's modules load torch; the command line imports this module
+    from flightuq.study.data import FieldSnapshot, RunData, StudyData
+    from flightuq.study.settings import StudySettings
+    from flightuq.study.verdicts import Verdict
+
+SCALES = ("quick", "paper")
+AGENT_3 = 1e-3  # the agent the paper deploys and maps (Figures 2 and 3)
+
+
+@dataclass
+class ReproduceOptions:
+    scale: str = "quick"  # a shipped study (SCALES) or the path of a study .toml
+    # The sweep folder (default runs/study-<name>); with report_only the report folder (default DIR/report).
+    out: Path | None = None
+    report_only: Path | None = None
+    backend: str = "local"
+    workers: int | None = None
+    address: str | None = None
+    cpus_per_run: float = 1.0
+    progress: bool = True
+    deploy: bool = True
+
+
+def study_config(scale: str) -> Path:
+    if scale in SCALES:
+        return bundled_dir("studies") / f"{scale}.toml"
+    path = Path(scale)
+    if path.suffix != ".toml" or not path.is_file():
+        raise ConfigError(f"--scale {scale}: must be one of {', '.join(SCALES)} or a study .toml file")
+    return path
+
+
+def reproduce(options: ReproduceOptions, say: Callable[[str], None] = print) -> Path:
+    """Sweep (unless report_only) and report; returns report.md's path."""
+    from flightuq.study.grid import load_plan
+    from flightuq.study.settings import StudySettings
+    from flightuq.workflows.sweep import SweepOptions, sweep
+
+    if options.report_only is not None:
+        source = Path(options.report_only)
+        if not source.is_dir():
+            raise ConfigError(f"--report-only {source}: no such folder")
+        settings, title = _stored_settings(source)
+        return build_report(source, options.out or source / "report", settings, title, options, say)
+    config = study_config(options.scale)
+    plan = load_plan(config)
+    settings = StudySettings.from_table(plan.study, config)
+    folder = options.out or Path("runs") / f"study-{plan.name}"
+    sweep(
+        SweepOptions(
+            config=config,
+            out=folder,
+            backend=options.backend,
+            workers=options.workers,
+            address=options.address,
+            cpus_per_run=options.cpus_per_run,
+            progress=options.progress,
+        ),
+        say,
+    )
+    return build_report(folder, folder / "report", settings, f"Study report: {plan.name}", options, say)
+
+
+def build_report(
+    source: Path,
+    out: Path,
+    settings: StudySettings,
+    title: str,
+    options: ReproduceOptions,
+    say: Callable[[str], None],
+) -> Path:
+    from flightuq.study import extended
+    from flightuq.study.data import StudyData, load_runs
+    from flightuq.study.evaluation import final_evaluations
+    from flightuq.study.fields import fill_fields
+    from flightuq.study.findings import all_findings
+    from flightuq.study.pool import default_workers
+    from flightuq.study.report import ReportInputs, render
+
+    runs = load_runs(source)
+    if not runs:
+        raise ConfigError(f"{source}: no run folders (folders with config.json and metrics.jsonl) in it")
+    out.mkdir(parents=True, exist_ok=True)
+    study = StudyData(runs, settings.field_steps)
+    notes: list[str] = []
+    cache = out / "cache"
+    for run in study.main:
+        missing = fill_fields(run, settings.field_steps, cache / "fields" / _safe(run.key), say)
+        if missing:
+            notes.append(f"{run.key}: no field snapshot or kept checkpoint near step(s) {missing}")
+    main_keys = {r.key for r in study.main}
+    final_evaluations(
+        study.runs,
+        {r.key for r in study.runs} if settings.jsbsim_runs == "all" else main_keys,
+        cache / "evaluations",
+        episodes=settings.eval_episodes,
+        jsbsim_episodes=settings.jsbsim_episodes,
+        seed=settings.eval_seed,
+        workers=options.workers or default_workers(),
+        say=say,
+    )
+    deployments, deploy_note = (
+        _deploy(study, settings, out / "deploy") if options.deploy else ({}, "deployment not asked for")
+    )
+    verdicts = all_findings(study, {s: d["episodes"] for s, d in deployments.items()}, deploy_note)
+    rows = extended.grid_rows(study)
+
+    outputs = _draw(study, deployments, out, cache, f"study-{source.resolve().name}", notes, say)
+    if deploy_note:
+        notes.append(f"finding 6: {deploy_note}")
+    report = render(ReportInputs(title, source, study, verdicts, rows, outputs, notes, settings.description))
+    atomic_write(out / "report.md", report)
+    atomic_write(out / "verdicts.json", json.dumps([_plain(v) for v in verdicts], indent=2))
+    summary = ", ".join(f"{v.finding}: {v.status}" for v in verdicts)
+    say(f"report in {out / 'report.md'} (findings {summary})")
+    return out / "report.md"
+
+
+def _draw(
+    study: StudyData,
+    deployments: dict[int, dict[str, Any]],
+    out: Path,
+    cache: Path,
+    recording_id: str,
+    notes: list[str],
+    say: Callable[[str], None],
+) -> dict[str, Path]:
+    """Figures 1-3, the extended grid's figure and the recording; what was not made goes to `notes`."""
+    from flightuq.study import figures
+    from flightuq.study.recording import record_study
+
+    outputs = {
+        "Figure 1": figures.figure_1(study, out / "figure-1.png").path,
+        "Figure 3": figures.figure_3(study, out / "figure-3.png").path,
+    }
+    shown = _figure_2_source(study, deployments, cache, say)
+    snap, episodes = None, []
+    if shown is not None:
+        snap, run, episodes, caption = shown
+        outputs["Figure 2"] = figures.figure_2(snap, run, episodes, out / "figure-2.png", caption).path
+    else:
+        notes.append("Figure 2 not drawn: no Agent-3 run")
+    extended_runs = study.lambda_one + study.extended
+    outputs["Extended grid"] = figures.figure_extended(extended_runs, out / "figure-extended.png").path
+    files, why = record_study(
+        study, out, f"study-{out.resolve().parent.name}", aleatoric=snap, episodes=episodes
+    )
+    outputs.update({f"Rerun recording ({p.name})": p for p in files})
+    if why:
+        notes.append(f"Rerun recording skipped: {why}")
+    return outputs
+
+
+def _deploy(study: StudyData, settings: StudySettings, out: Path) -> tuple[dict[int, dict[str, Any]], str]:
+    """Finding 6: each seed's Agent-3 behind the aleatoric monitor (min-max, threshold 0.6), kinematic."""
+    try:
+        from flightuq.workflows.common import RecordingOptions
+        from flightuq.workflows.deploy import DeployOptions, deploy
+    except ImportError as e:
+        return {}, f"not run: flightuq.workflows.deploy is not available ({e})"
+    if settings.deploy_episodes == 0:
+        return {}, "not run: study.deploy_episodes = 0"
+    found: dict[int, dict[str, Any]] = {}
+    errors = []
+    for seed, run in sorted(study.agents().get(AGENT_3, {}).items()):
+        if run.folder is None or not (run.folder / "model.safetensors").is_file():
+            continue
+        options = DeployOptions(
+            run=run.folder,
+            episodes=settings.deploy_episodes,
+            seed=settings.eval_seed,
+            channel="aleatoric",
+            normalise="minmax",
+            threshold=0.6,
+            out=out / _safe(run.key),
+            recording=RecordingOptions(record=False),
+        )
+        try:
+            result = deploy(options, say=lambda _line: None)
+        except (FlightUQError, ImportError, AttributeError, TypeError, ValueError) as e:
+            errors.append(f"{run.key}: {type(e).__name__}: {e}".splitlines()[0])
+            continue
+        found[seed] = {"episodes": result.monitored, "figure": result.figure, "run": run}
+    if not found:
+        return {}, "not run: " + ("; ".join(errors) if errors else "no Agent-3 run with a final model")
+    return found, "; ".join(f"deployment failed for {e}" for e in errors)
+
+
+def _figure_2_source(
+    study: StudyData, deployments: dict[int, dict[str, Any]], cache: Path, say: Callable[[str], None]
+) -> tuple[FieldSnapshot | None, RunData, list[Any], str] | None:
+    """(aleatoric field, run, monitored episodes, caption) of the lowest seed's Agent-3: the field at its
+    final step (a snapshot, else computed from its last checkpoint)."""
+    from flightuq.study.fields import fill_fields
+
+    agent3 = study.agents().get(AGENT_3, {})
+    if not agent3:
+        return None
+    seed = min(deployments) if deployments else min(agent3)
+    run = agent3[seed]
+    fill_fields(run, (run.steps_done,), cache / "fields" / _safe(run.key), say)
+    # The final agent's field; else the latest snapshot there is (its step is in the caption).
+    snap = run.snapshot(run.steps_done) or (run.fields[max(run.fields)] if run.fields else None)
+    episodes = deployments.get(seed, {}).get("episodes", ())
+    caption = (
+        f"Figure 2: Agent-3 seed {seed}, aleatoric field at step {snap.step if snap else run.steps_done:,} "
+        "(min-max)\n"
+        + ("monitored flights: policy green, heuristic purple" if episodes else "no deployment flown")
+    )
+    return snap, run, list(episodes), caption
+
+
+def _stored_settings(source: Path) -> tuple[StudySettings, str]:
+    """The [study] table of the sweep.toml a sweep folder keeps. Without one, the defaults, with the field
+    steps the runs' own snapshots were taken at (the first four), else the paper's 100-400 k."""
+    from flightuq.study.data import load_runs
+    from flightuq.study.settings import StudySettings
+
+    path = source / "sweep.toml"
+    if not path.is_file():
+        written = sorted({step for run in load_runs(source) for step in run.fields})
+        steps = tuple(written[:4]) if len(written) >= 2 else StudySettings().field_steps
+        return StudySettings(field_steps=steps), f"Study report: {source.resolve().name}"
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{path}: not valid TOML ({e})") from None
+    name = data.get("sweep", {}).get("name", source.resolve().name)
+    return StudySettings.from_table(data.get("study", {}), path), f"Study report: {name}"
+
+
+def _plain(verdict: Verdict) -> dict[str, Any]:
+    data = asdict(verdict)
+    data["per_seed"] = {str(k): v for k, v in verdict.per_seed.items()}
+    return data
+
+
+def _safe(key: str) -> str:
+    return key.replace("/", "__")

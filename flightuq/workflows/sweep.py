@@ -1,0 +1,143 @@
+"""Sweep: train a grid of runs (a sweep config, `flightuq.study.grid`) into one folder, locally or on Ray.
+
+Sweep folder layout:
+    sweep.toml                        the config as given        plan.json     every planned run's config
+    runs/<group>/<name>/              one normal run folder per run, plus
+        sweep-run.json                its outcome: status, steps, wall time, where it trained
+    summary.json                      the outcome of every run of the last invocation
+
+Resumable: a run already done is skipped, a partial one resumes from its newest checkpoint, and a failed
+run is reported while the others go on (the next invocation tries it again).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from flightuq.errors import ConfigError
+from flightuq.fileio import atomic_write
+
+BACKENDS = ("local", "ray")
+STATUSES = ("finished", "diverged", "runaway", "failed", "skipped")
+
+
+@dataclass
+class SweepOptions:
+    config: Path
+    out: Path | None = None  # None: runs/sweep-<name>
+    backend: str = "local"
+    workers: int | None = None  # None: the cores this process may use
+    address: str | None = None  # Ray: an existing cluster; None: a local instance
+    cpus_per_run: float = 1.0
+    progress: bool = True
+
+
+@dataclass
+class SweepResult:
+    folder: Path
+    outcomes: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    def count(self, status: str) -> int:
+        return sum(o["status"] == status for o in self.outcomes.values())
+
+    @property
+    def failed(self) -> list[str]:
+        return [k for k, o in self.outcomes.items() if o["status"] == "failed"]
+
+    def run_folder(self, key: str) -> Path:
+        return self.folder / "runs" / key
+
+
+def sweep(options: SweepOptions, say: Callable[[str], None] = print) -> SweepResult:
+    """Train every run of the sweep config that is not done yet (module docstring)."""
+    from flightuq.study.grid import load_plan
+    from flightuq.study.pool import Job, default_workers, run_local
+    from flightuq.study.progress import SweepProgress
+    from flightuq.study.runs import MARKER, last_step, read_marker, state
+
+    _check(options)
+    plan = load_plan(options.config)
+    if options.backend == "ray":
+        from flightuq.study.remote import import_ray
+
+        import_ray()  # a missing Ray fails before anything is written
+    workers = options.workers or default_workers()
+    out = options.out or Path("runs") / f"sweep-{plan.name}"
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write(out / "sweep.toml", plan.text)
+    atomic_write(out / "plan.json", json.dumps([r.to_dict() for r in plan.runs], indent=2))
+
+    result = SweepResult(out)
+    progress = SweepProgress(plan.runs, enabled=options.progress)
+    jobs = []
+    for spec in plan.runs:
+        folder = result.run_folder(spec.key)
+        current = state(folder, spec)
+        done_before = {"done": spec.config.total_steps, "partial": last_step(folder)}.get(current, 0)
+        progress.start(spec.key, done_before)
+        if current == "done":
+            previous = (read_marker(folder) or {}).get("status", "finished")
+            result.outcomes[spec.key] = {"status": "skipped", "previous": previous}
+            progress.finish(spec.key, ok=True)
+        else:
+            if current == "fresh" and folder.exists():
+                shutil.rmtree(folder)  # a start that left no checkpoint
+            jobs.append(Job(spec, folder))
+    planned = {result.run_folder(r.key) for r in plan.runs}
+    strays = [f for f in (out / "runs").glob("*/*") if f.is_dir() and f not in planned]
+    if strays:
+        say(
+            f"note: {len(strays)} run folder(s) in {out / 'runs'} are not in this config (kept), e.g. {strays[0]}"
+        )
+    # Longest first, so the last runs to finish are short ones.
+    jobs.sort(key=lambda j: last_step(j.folder) - j.spec.config.total_steps)
+
+    def on_done(job: Job, outcome: dict[str, Any]) -> None:
+        outcome = {**outcome, "backend": options.backend, "ended": time.strftime("%Y-%m-%dT%H:%M:%S")}
+        job.folder.mkdir(parents=True, exist_ok=True)
+        atomic_write(job.folder / MARKER, json.dumps(outcome, indent=2))
+        result.outcomes[job.spec.key] = outcome
+        ok = outcome["status"] != "failed"
+        if ok:
+            progress.advance(job.spec.key, outcome["step"])
+        progress.finish(job.spec.key, ok)
+        if not ok:
+            progress.write(f"run {job.spec.key} failed: {outcome.get('message', '')}")
+
+    try:
+        if jobs and options.backend == "ray":
+            from flightuq.study.remote import run_ray
+
+            run_ray(
+                jobs,
+                address=options.address,
+                workers=workers,
+                cpus_per_run=options.cpus_per_run,
+                progress=progress,
+                on_done=on_done,
+            )
+        elif jobs:
+            run_local(jobs, workers, progress, on_done)
+    finally:
+        progress.close()
+        atomic_write(out / "summary.json", json.dumps(result.outcomes, indent=2))
+    counts = ", ".join(f"{result.count(s)} {s}" for s in STATUSES if result.count(s))
+    say(f"sweep {plan.name}: {len(plan.runs)} runs ({counts}) in {out}")
+    return result
+
+
+def _check(options: SweepOptions) -> None:
+    if options.backend not in BACKENDS:
+        raise ConfigError(f"--backend {options.backend}: must be one of {', '.join(BACKENDS)}")
+    if options.workers is not None and options.workers < 1:
+        raise ConfigError(f"--workers {options.workers}: must be at least 1")
+    if not options.cpus_per_run > 0:
+        raise ConfigError(f"--cpus-per-run {options.cpus_per_run}: must be > 0")
+    if options.address is not None and options.backend != "ray":
+        raise ConfigError("--address: only with --backend ray")
