@@ -35,6 +35,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=True,
         help="also fly one recorded episode on JSBSim (default: on)",
     )
+    p.add_argument(
+        "--deploy",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="also deploy the agent behind its uncertainty monitor on paper-north (default: on)",
+    )
     p.set_defaults(func=run)
 
 
@@ -50,6 +56,7 @@ def run(args: argparse.Namespace) -> int:
             lambda_e=args.lambda_e,
             eval_episodes=args.eval_episodes,
             jsbsim=args.jsbsim,
+            deploy_scenario=DemoOptions.deploy_scenario if args.deploy else None,
             recording=options.recording_options(args),
         )
     )

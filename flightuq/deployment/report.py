@@ -48,8 +48,9 @@ def _km(m: float | None) -> str:
     return "-" if m is None else f"{m / 1000:.1f} km"
 
 
-def markdown_report(report: dict[str, Any]) -> str:
-    """The per-episode table, the summary table and every switch event."""
+def markdown_report(report: dict[str, Any], switches_per_episode: int | None = None) -> str:
+    """The per-episode table, the summary table and the switch events (every one, or the first
+    `switches_per_episode` of each episode, for a console)."""
     lines = [
         "| episode | start heading | policy alone | monitored | decisions policy / contingency | switches "
         "| closest alone | closest monitored |",
@@ -82,7 +83,12 @@ def markdown_report(report: dict[str, Any]) -> str:
         )
     events = [(row["episode"], e) for row in report["episodes_detail"] for e in row["monitored"]["switches"]]
     lines += ["", f"Switches ({len(events)}):" if events else "No switches."]
-    for episode, e in events:
+    shown = [
+        (episode, e)
+        for row in report["episodes_detail"]
+        for episode, e in [(row["episode"], e) for e in row["monitored"]["switches"][:switches_per_episode]]
+    ]
+    for episode, e in shown:
         lat, lon = e["lat_deg"], e["lon_deg"]
         where = "" if lat is None else f" at {lat:.3f}°, {lon:.3f}°"
         values = ", ".join(f"{k}={v:.3g}" for k, v in e["values"].items())
@@ -90,4 +96,6 @@ def markdown_report(report: dict[str, Any]) -> str:
             f"- episode {episode}, decision {e['step']} (t={e['sim_time_s']:.0f} s){where}: "
             f"{e['from']} -> {e['to']} ({values}) — {e['reason']}"
         )
+    if len(shown) < len(events):
+        lines.append(f"- ... {len(events) - len(shown)} more (every switch is in deploy.md and deploy.json)")
     return "\n".join(lines) + "\n"

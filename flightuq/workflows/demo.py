@@ -3,7 +3,9 @@
 1. train a small uncertainty-aware agent (ensemble distributional SAC, λ_e annealed) on the kinematic model;
 2. evaluate it over 100 episodes with random start headings (success / detection rates, mean u_e, u_a);
 3. fly a few episodes with it on the kinematic model and one on JSBSim, recorded for Rerun with the critics'
-   u_e and u_a at every decision.
+   u_e and u_a at every decision;
+4. deploy it behind the uncertainty monitor where it has not trained (`paper-north`, the start 1.5° north):
+   the same starts with and without the monitor, switches to the contingency and back, and Figure 2.
 
 `controller` "train" (the default) trains; a run folder uses a run trained earlier; "baseline" flies the
 built-in baseline instead.
@@ -16,7 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from flightuq.controllers import load_controller
+from flightuq.controllers import BUILT_IN, load_controller
 from flightuq.episodes.summary import outcome_table
 from flightuq.fileio import atomic_write
 from flightuq.scenario import DEFAULT_SCENARIO, load_scenario
@@ -45,6 +47,8 @@ class DemoOptions:
     lambda_e: float = 1e-3
     eval_episodes: int = 100
     jsbsim: bool = True
+    deploy_scenario: str | None = "paper-north"  # None: no deployment step
+    deploy_episodes: int = 3
     recording: RecordingOptions = field(default_factory=RecordingOptions)
 
 
@@ -60,7 +64,7 @@ def demo(options: DemoOptions, say: Callable[[str], None] = print) -> Path:
     else:
         say(f"flying {spec} (no training)")
     controller = load_controller(spec, scenario)
-    say(f"\n{'[3/3] ' if trained else ''}{options.episodes} recorded episodes on the kinematic model\n")
+    say(f"\n{'[3/4] ' if trained else ''}{options.episodes} recorded episodes on the kinematic model\n")
     episodes, first = fly_and_record(
         scenario, controller, "kinematic", options.episodes, options.seed, folder, options.recording, "demo"
     )
@@ -81,6 +85,8 @@ def demo(options: DemoOptions, say: Callable[[str], None] = print) -> Path:
         )
         say(outcome_table(jsb))
         recordings.append(path)
+    if options.deploy_scenario is not None and spec not in BUILT_IN:
+        recordings.append(deploy_step(options, Path(spec), folder, say))
     say(f"\nrun folder: {folder}")
     if options.recording.record:
         say("open the recordings: " + "  ".join(f".venv/bin/rerun {p}" for p in recordings if p))
@@ -101,12 +107,12 @@ def train_and_evaluate(options: DemoOptions, folder: Path, say: Callable[[str], 
     )
     config.validate()
     say(
-        f"[1/3] training the ensemble distributional SAC agent for {options.steps} steps "
+        f"[1/4] training the ensemble distributional SAC agent for {options.steps} steps "
         f"(λ_e = {options.lambda_e:g}, annealed) -> {run_dir}\n"
     )
     train(config, run_dir)
     agent = load_agent(run_dir)
-    say(f"\n[2/3] evaluating over {options.eval_episodes} episodes with random start headings\n")
+    say(f"\n[2/4] evaluating over {options.eval_episodes} episodes with random start headings\n")
     result = evaluate_policy(
         agent.act,
         config.env_id,
@@ -118,3 +124,27 @@ def train_and_evaluate(options: DemoOptions, folder: Path, say: Callable[[str], 
     atomic_write(folder / "evaluation.json", json.dumps(result, indent=2) + "\n")
     say("\n".join(f"  {k:24s} {result[k]:.4g}" for k in SHOWN if result.get(k) is not None))
     return run_dir
+
+
+def deploy_step(
+    options: DemoOptions, run: Path, folder: Path, say: Callable[[str], None] = print
+) -> Path | None:
+    """The run behind its uncertainty monitor on `options.deploy_scenario`; returns the recording's path."""
+    from flightuq.workflows.deploy import DeployOptions, deploy
+
+    say(
+        f"\n[4/4] deploying behind the uncertainty monitor on {options.deploy_scenario}, where it did not train\n"
+    )
+    deployment = deploy(
+        DeployOptions(
+            run=run,
+            scenario=options.deploy_scenario,
+            episodes=options.deploy_episodes,
+            seed=options.seed,
+            out=folder / "deploy",
+            recording=options.recording,
+        ),
+        say,
+    )
+    say(f"Figure 2: {deployment.figure}")
+    return deployment.recording

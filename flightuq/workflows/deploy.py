@@ -34,6 +34,7 @@ from flightuq.workflows.field import run_scenario
 
 MODEL_FILE, BUFFER_FILE = "model.safetensors", "buffer.npz"  # flightuq.agent.train's names (no torch import)
 FIGURE_FILE = "figure2.png"
+CONSOLE_SWITCHES = 3  # switches printed per episode (the files keep every one)
 FIELD_HEADINGS = 8  # headings of the min-max field, as descend-uncertainty averages
 
 
@@ -216,7 +217,7 @@ def deploy(options: DeployOptions, say: Callable[[str], None] = print) -> Deploy
         f"{scenario.name} on {options.backend}: monitor on {options.channel} ({options.normalise}, threshold "
         f"{engage:g}, release {release:g}, dwell {options.dwell}), contingency {options.contingency}\n"
     )
-    say(text)
+    say(markdown_report(report, switches_per_episode=CONSOLE_SWITCHES))
     recording = folder / "deploy.rrd" if options.recording.record else None
     say(f"run folder: {folder}" + (f"  (open the recording: rerun {recording})" if recording else ""))
     return Deployment(folder, bare, monitored, report, recording, figure)
