@@ -17,9 +17,6 @@ import numpy as np
 
 from flightuq.agent.buffer import ReplayBuffer
 from flightuq.agent.envs import to_env_action
-from flightuq.dynamics.state import AircraftState
-from flightuq.envs.uniforms import UniformStreams
-from flightuq.envs.vector_env import KinematicVectorEnv
 
 Arrays = dict[str, np.ndarray]
 
@@ -97,46 +94,15 @@ class Collector:
 
 
 def env_snapshot(env: gym.vector.VectorEnv) -> tuple[Arrays, dict[str, Any]] | None:
-    """The env's state as (arrays, JSON-able metadata), or None where it cannot be saved.
-
-    An env with `get_state()` / `set_state(arrays, meta)` is asked; the kinematic vector env is read here
-    (its state: aircraft, decision counters, autoreset flags and its uniform streams)."""
-    env = env.unwrapped
-    if hasattr(env, "get_state"):
-        return env.get_state()
-    if not isinstance(env, KinematicVectorEnv) or env._streams is None or env._state is None:
-        return None
-    s, streams = env._state, env._streams
-    arrays = {f: np.array(getattr(s, f)) for f in _AIRCRAFT_FIELDS}
-    arrays.update(decisions=env._decisions.copy(), autoreset=env._autoreset.copy())
-    arrays.update(uniforms=streams._buf.copy(), uniform_pos=streams._pos.copy())
-    meta = {"failure": s.failure, "generators": [g.bit_generator.state for g in streams.generators]}
-    return arrays, meta
+    """The env's state as (arrays, JSON-able metadata) from its `get_state()`, or None where it has none."""
+    get_state = getattr(env.unwrapped, "get_state", None)
+    return get_state() if get_state is not None else None
 
 
 def env_restore(env: gym.vector.VectorEnv, arrays: Arrays, meta: dict[str, Any]) -> bool:
     """Put a state from `env_snapshot` back; False if this env cannot take it."""
-    env = env.unwrapped
-    if hasattr(env, "set_state"):
-        return bool(env.set_state(arrays, meta))
-    if not isinstance(env, KinematicVectorEnv) or len(arrays.get("decisions", ())) != env.num_envs:
-        return False
-    env._state = AircraftState(*(np.array(arrays[f]) for f in _AIRCRAFT_FIELDS), failure=meta["failure"])
-    env._decisions[:] = arrays["decisions"]
-    env._autoreset[:] = arrays["autoreset"]
-    generators = []
-    for state in meta["generators"]:
-        g = np.random.Generator(getattr(np.random, state["bit_generator"])())
-        g.bit_generator.state = state
-        generators.append(g)
-    streams = UniformStreams(generators, block=arrays["uniforms"].shape[1])
-    streams._buf[:] = arrays["uniforms"]
-    streams._pos[:] = arrays["uniform_pos"]
-    env._streams = streams
-    return True
-
-
-_AIRCRAFT_FIELDS = ("lat_deg", "lon_deg", "heading_deg", "altitude_m", "airspeed_mps", "bank_deg")
+    set_state = getattr(env.unwrapped, "set_state", None)
+    return bool(set_state(arrays, meta)) if set_state is not None else False
 
 
 def _flag(info: dict[str, Any], key: str, i: int) -> float:

@@ -23,6 +23,24 @@ class UniformStreams:
         self.generators[i] = generator
         self._pos[i] = self.block
 
+    def get_state(self) -> tuple[dict[str, np.ndarray], list[dict]]:
+        """(buffered draws and positions, the generators' states): what `from_state` rebuilds exactly."""
+        return {"uniforms": self._buf.copy(), "uniform_pos": self._pos.copy()}, [
+            g.bit_generator.state for g in self.generators
+        ]
+
+    @classmethod
+    def from_state(cls, arrays: dict[str, np.ndarray], generator_states: list[dict]) -> UniformStreams:
+        generators = []
+        for state in generator_states:
+            g = np.random.Generator(getattr(np.random, state["bit_generator"])())
+            g.bit_generator.state = state
+            generators.append(g)
+        streams = cls(generators, block=arrays["uniforms"].shape[1])
+        streams._buf[:] = arrays["uniforms"]
+        streams._pos[:] = arrays["uniform_pos"]
+        return streams
+
     def take(self, idx: np.ndarray, count: int = 1) -> np.ndarray:
         """`count` draws for each stream in `idx`: shape (len(idx), count)."""
         short = idx[self._pos[idx] + count > self.block]

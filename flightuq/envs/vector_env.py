@@ -35,6 +35,14 @@ from flightuq.task.observation import observation_space
 from flightuq.task.task import OUTCOMES, RUNNING, Task
 
 _OUTCOME_NAMES = np.array(OUTCOMES, dtype=object)
+STATE_FIELDS = (
+    "lat_deg",
+    "lon_deg",
+    "heading_deg",
+    "altitude_m",
+    "airspeed_mps",
+    "bank_deg",
+)  # AircraftState's arrays
 
 
 class KinematicVectorEnv(VectorEnv):
@@ -85,6 +93,27 @@ class KinematicVectorEnv(VectorEnv):
         self._autoreset[:] = False
         obs, p_d, nearest = self.task.start(self._state)
         return obs, self._info(p_d, nearest, None)
+
+    def get_state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]] | None:
+        """Everything the next steps depend on (aircraft, decision counters, autoreset flags, the uniform
+        streams) as (arrays, JSON-able metadata), so a checkpointed run resumes exactly; None before reset."""
+        if self._streams is None or self._state is None:
+            return None
+        arrays = {f: np.array(getattr(self._state, f)) for f in STATE_FIELDS}
+        arrays.update(decisions=self._decisions.copy(), autoreset=self._autoreset.copy())
+        uniforms, generators = self._streams.get_state()
+        arrays.update(uniforms)
+        return arrays, {"failure": self._state.failure, "generators": generators}
+
+    def set_state(self, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> bool:
+        """Put back a state from `get_state`; False where it is for another number of aircraft."""
+        if len(arrays.get("decisions", ())) != self.num_envs:
+            return False
+        self._state = AircraftState(*(np.array(arrays[f]) for f in STATE_FIELDS), failure=meta["failure"])
+        self._decisions[:] = arrays["decisions"]
+        self._autoreset[:] = arrays["autoreset"]
+        self._streams = UniformStreams.from_state(arrays, meta["generators"])
+        return True
 
     def _start(self, idx: np.ndarray) -> AircraftState:
         assert self._streams is not None
