@@ -1,0 +1,14 @@
+"""Sweeps of training runs and the paper's study built on them.
+
+grid       sweep config (TOML) -> the runs it plans, each a TrainConfig
+runs       one run in its folder: state (fresh/partial/done), train or resume, field snapshots
+bundle     a run folder as bytes and back (how Ray ships results to the driver)
+pool       the local process-pool backend          remote    the Ray backend
+progress   the sweep's one progress bar
+data       loading run folders for the findings    fields    fields from kept checkpoints (fallback)
+runaway    when a run's critics left the returns the scenario allows
+verdicts   verdict objects and their thresholds    findings  the paper's six findings as pure functions
+extended   the extended grid's table               evaluation  final agents on both backends
+figures    Figures 1-3 as PNG                      report    report.md
+settings   the [study] table of a study config     recording the study as one Rerun recording
+"""

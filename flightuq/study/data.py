@@ -1,0 +1,215 @@
+"""Run folders as data for the findings: config, metrics, evaluations, field snapshots, runaway flags.
+
+`load_runs` reads every run folder under a folder (a sweep folder, or any folder of run folders such as an
+older study's); `StudyData` sorts them into the paper's design (the four agents alike but for lambda_e, over
+seeds), the lambda_e = 1 runs of that design (finding 5) and the rest (the extended grid). Everything
+here is plain data, so the findings are pure functions of it and tests build it by hand.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flightuq.study import runaway
+from flightuq.study.runs import FIELDS_DIR, MARKER, read_jsonl
+
+PAPER_LAMBDAS = (0.0, 1e-2, 1e-3, 1e-4)
+DIVERGING_LAMBDA = 1.0
+# Settings that do not change what a run learns, and the two the design varies.
+_NOT_DESIGN = {
+    "seed",
+    "lambda_e",
+    "total_steps",
+    "progress",
+    "checkpoint_interval",
+    "keep_checkpoints",
+    "log_interval",
+    "eval_interval",
+    "eval_episodes",
+    "buffer_capacity",
+    "device",
+    "torch_threads",
+    "field_steps",
+    "stop_on_runaway",
+    "matmul_precision",
+}
+
+
+@dataclass(frozen=True)
+class FieldSnapshot:
+    step: int
+    lat_deg: np.ndarray
+    lon_deg: np.ndarray
+    u_e: np.ndarray
+    u_a: np.ndarray
+
+    def mean(self, channel: str = "u_e") -> float:
+        return float(np.nanmean(getattr(self, channel)))
+
+    @classmethod
+    def load(cls, path: Path) -> FieldSnapshot:
+        with np.load(path) as z:
+            return cls(int(z["step"]), z["lat_deg"], z["lon_deg"], z["u_e"], z["u_a"])
+
+
+@dataclass
+class RunData:
+    key: str
+    config: dict[str, Any]
+    metrics: list[dict[str, Any]]
+    evals: list[dict[str, Any]] = field(default_factory=list)
+    fields: dict[int, FieldSnapshot] = field(default_factory=dict)
+    scenario: dict[str, Any] | None = None
+    folder: Path | None = None
+    runaway: dict[str, Any] | None = None
+    diverged: dict[str, Any] | None = None
+    status: str | None = None  # the sweep's outcome record, where there is one
+    final: dict[str, Any] = field(default_factory=dict)  # "kinematic" / "jsbsim" final evaluations
+
+    @property
+    def agent(self) -> dict[str, Any]:
+        return self.config.get("agent", {})
+
+    @property
+    def lambda_e(self) -> float:
+        return float(self.agent.get("lambda_e", 0.0))
+
+    @property
+    def seed(self) -> int:
+        return int(self.agent.get("seed", 0))
+
+    @property
+    def schedule(self) -> str:
+        return str(self.agent.get("lambda_e_schedule", "exp"))
+
+    @property
+    def target_rule(self) -> str:
+        return str(self.agent.get("target_rule", "pair_min"))
+
+    @property
+    def total_steps(self) -> int:
+        return int(self.config.get("total_steps", 0))
+
+    @property
+    def steps_done(self) -> int:
+        return int(self.metrics[-1]["step"]) if self.metrics else 0
+
+    @property
+    def failed(self) -> bool:
+        """Diverged (the NaN guard) or ran away (finite but out of range): the study counts both."""
+        return self.diverged is not None or self.runaway is not None
+
+    def series(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """(steps, values) of a metric, records without it left out."""
+        pairs = [(r["step"], r[name]) for r in self.metrics if r.get(name) is not None]
+        if not pairs:
+            return np.zeros(0), np.zeros(0)
+        steps, values = zip(*pairs, strict=True)
+        return np.asarray(steps, dtype=float), np.asarray(values, dtype=float)
+
+    def snapshot(self, step: int) -> FieldSnapshot | None:
+        """The field snapshot nearest `step`, if one lies within a log interval (or 2 % of it) of it."""
+        if not self.fields:
+            return None
+        nearest = min(self.fields, key=lambda s: abs(s - step))
+        tolerance = max(int(self.config.get("log_interval", 1000)), 0.02 * step)
+        return self.fields[nearest] if abs(nearest - step) <= tolerance else None
+
+    def design(self) -> str:
+        """What the run learns with, but for seed and lambda_e: runs equal in it form one design."""
+        train = {k: v for k, v in self.config.items() if k not in _NOT_DESIGN and k != "agent"}
+        agent = {k: v for k, v in self.agent.items() if k not in _NOT_DESIGN}
+        return json.dumps({**train, **agent}, sort_keys=True)
+
+    def return_bounds(self) -> tuple[float, float] | None:
+        if self.scenario is None:
+            return None
+        return runaway.return_bounds(self.scenario, float(self.agent.get("gamma", 0.99)))
+
+
+@dataclass
+class StudyData:
+    """The runs of a study and the field snapshot steps its Figure 3 compares (100/200/300/400 k, scaled)."""
+
+    runs: list[RunData]
+    field_steps: tuple[int, ...]
+
+    def __post_init__(self) -> None:
+        designs: dict[str, list[RunData]] = {}
+        for run in self.runs:
+            designs.setdefault(run.design(), []).append(run)
+        # The paper's design: the one holding most runs of the paper's four weights.
+        scored = sorted(designs.values(), key=lambda rs: -sum(r.lambda_e in PAPER_LAMBDAS for r in rs))
+        design = scored[0] if scored and any(r.lambda_e in PAPER_LAMBDAS for r in scored[0]) else []
+        self.main = [r for r in design if r.lambda_e in PAPER_LAMBDAS]
+        self.lambda_one = [r for r in design if r.lambda_e == DIVERGING_LAMBDA]
+        self.extended = [r for r in self.runs if r not in self.main and r not in self.lambda_one]
+
+    def agents(self) -> dict[float, dict[int, RunData]]:
+        """lambda_e -> seed -> run, for the paper's design."""
+        out: dict[float, dict[int, RunData]] = {}
+        for run in sorted(self.main, key=lambda r: (r.lambda_e, r.seed)):
+            out.setdefault(run.lambda_e, {})[run.seed] = run
+        return out
+
+    def seeds(self) -> list[int]:
+        return sorted({r.seed for r in self.main})
+
+
+def find_run_folders(root: Path) -> list[Path]:
+    """Folders under `root` (or `root` itself) holding a run's config.json, not inside another run."""
+    root = Path(root)
+    if (root / "config.json").is_file() and (root / "metrics.jsonl").is_file():
+        return [root]
+    found = []
+    for config in sorted(root.rglob("config.json")):
+        folder = config.parent
+        if (folder / "metrics.jsonl").is_file() and not any(p in found for p in folder.parents):
+            found.append(folder)
+    return found
+
+
+def load_run(folder: Path, root: Path | None = None) -> RunData:
+    folder = Path(folder)
+    key = str(folder.relative_to(root)) if root is not None and folder != root else folder.name
+    config = json.loads((folder / "config.json").read_text())
+    scenario = _json(folder / "scenario.json")
+    fields = {}
+    for path in sorted((folder / FIELDS_DIR).glob("step-*.npz")):
+        snap = FieldSnapshot.load(path)
+        fields[snap.step] = snap
+    run = RunData(
+        key=key,
+        config=config,
+        metrics=read_jsonl(folder / "metrics.jsonl"),
+        evals=read_jsonl(folder / "evals.jsonl"),
+        fields=fields,
+        scenario=scenario,
+        folder=folder,
+        diverged=_json(folder / "diverged.json"),
+        status=(_json(folder / MARKER) or {}).get("status"),
+    )
+    run.runaway = _json(folder / "runaway.json") or runaway.first_runaway(run.metrics, run.return_bounds())
+    return run
+
+
+def load_runs(root: Path) -> list[RunData]:
+    return [load_run(f, Path(root)) for f in find_run_folders(root)]
+
+
+def add_fields(run: RunData, snapshots: Iterable[FieldSnapshot]) -> None:
+    for snap in snapshots:
+        run.fields.setdefault(snap.step, snap)
+
+
+def _json(path: Path) -> dict[str, Any] | None:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None

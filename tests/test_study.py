@@ -1,0 +1,268 @@
+"""The study's report on synthetic run folders whose answers are known: finding 1 holds, 2 does not, 3 is
+inconclusive (and 4 and 5 hold, 6 is not run); figures are non-empty PNGs drawn from the data given; fields
+from kept checkpoints equal the snapshots a run wrote; runaways count as divergence."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from types import SimpleNamespace
+
+import matplotlib.image
+import numpy as np
+import pytest
+import torch
+
+from flightuq.agent.config import AgentConfig, TrainConfig
+from flightuq.scenario import load_scenario
+from flightuq.study import figures
+from flightuq.study.data import FieldSnapshot, StudyData, load_runs
+from flightuq.study.fields import fill_fields
+from flightuq.study.findings import all_findings, finding_5, smooth
+from flightuq.study.grid import RunSpec
+from flightuq.study.runaway import first_runaway
+from flightuq.study.runs import execute, write_field
+from flightuq.study.verdicts import (
+    AGAINST,
+    HELD,
+    INCONCLUSIVE,
+    NOT_HELD,
+    NOT_RUN,
+    SUPPORTS,
+    UNCLEAR,
+    aggregate,
+)
+from flightuq.workflows.reproduce import ReproduceOptions, reproduce
+
+torch.set_num_threads(1)
+
+TOTAL = 100_000
+STEPS = np.arange(1_000, TOTAL + 1, 1_000)
+FIELD_STEPS = (20_000, 40_000, 60_000, 80_000)
+LAT, LON = np.linspace(-0.5, 0.5, 11), np.linspace(-0.5, 3.5, 21)
+LAMBDAS = (0.0, 1e-2, 1e-3, 1e-4)
+# u_e at the first snapshot: a function of latitude only; the goal (lon 0, westward) varies with longitude.
+U = np.broadcast_to((1.0 + LAT**2)[:, None], (len(LAT), len(LON))).copy()
+NEAR_GOAL = np.broadcast_to(1.0 - (LON - LON.min()) / np.ptp(LON), U.shape)
+
+
+def u_e_curve(tau: float, seed: int) -> np.ndarray:
+    """A batch-u_e curve peaking at `tau` (x e^(1 - x)), scaled per seed."""
+    x = STEPS / tau
+    return 0.04 * (1 + 0.1 * seed) * x * np.exp(1 - x)
+
+
+def second_field(lam: float, seed: int) -> np.ndarray | None:
+    """u_e at the second snapshot. Agent+0 loses 0.3 where the goal is near (rank-unrelated to U); the
+    lambda_e > 0 agents: seed 0 lose half of U's excess (all where U was high, but little in total), seed 1
+    the same as Agent+0, seed 2 has no snapshot."""
+    if lam == 0 or seed == 1:
+        return U - 0.3 * NEAR_GOAL
+    return U - 0.5 * (U - 1.0) if seed == 0 else None
+
+
+def write_run(
+    root: Path, key: str, lam: float, seed: int, *, q_mean: float = 50.0, runaway_at: int | None = None
+) -> Path:
+    folder = root / key
+    (folder / "fields").mkdir(parents=True)
+    config = TrainConfig(
+        total_steps=TOTAL, agent=AgentConfig(lambda_e=lam, seed=seed, lambda_e_decay_steps=TOTAL // 10)
+    )
+    (folder / "config.json").write_text(json.dumps(config.to_dict()))
+    (folder / "scenario.json").write_text(json.dumps(load_scenario("paper").to_dict()))
+    curve = u_e_curve(50_000 if lam == 0 else 10_000, seed)
+    records = [
+        {
+            "step": int(s),
+            "u_e": float(u),
+            "lambda_e": lam * math.exp(-s / (TOTAL // 10)),
+            "q_mean": 1e6 if runaway_at is not None and s >= runaway_at else q_mean,
+            "success_rate": 1.0,
+        }
+        for s, u in zip(STEPS, curve, strict=True)
+    ]
+    (folder / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    final = {
+        "step": TOTAL,
+        "success_rate": 1.0,
+        "detection_rate": 0.0,
+        "mean_decisions": 340.0,
+        "episodes": 100,
+    }
+    (folder / "evals.jsonl").write_text(json.dumps(final) + "\n")
+    later = second_field(lam, seed)
+    for step, u in (
+        (FIELD_STEPS[0], U),
+        (FIELD_STEPS[1], later),
+        (FIELD_STEPS[2], later),
+        (FIELD_STEPS[3], later),
+    ):
+        if u is not None:
+            field = SimpleNamespace(lat_deg=LAT, lon_deg=LON, headings_deg=np.zeros(1), u_e=u, u_a=2 * u)
+            write_field(folder / "fields" / f"step-{step}.npz", field, step)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def synthetic(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("study")
+    for lam in LAMBDAS:
+        for seed in (0, 1, 2):
+            write_run(root, f"agent{lam:g}-seed{seed}", lam, seed)
+    write_run(root, "lambda1-seed0", 1.0, 0, runaway_at=50_000)  # finite, but far past the returns' range
+    return root
+
+
+def study_of(root: Path) -> StudyData:
+    return StudyData(load_runs(root), FIELD_STEPS)
+
+
+def test_findings_on_synthetic_data_have_the_known_answers(synthetic):
+    study = study_of(synthetic)
+    assert len(study.main) == 12 and [r.key for r in study.lambda_one] == ["lambda1-seed0"]
+    v = {x.finding: x for x in all_findings(study, None, "deployment not asked for")}
+    assert {n: x.status for n, x in v.items()} == {
+        1: HELD,
+        2: NOT_HELD,
+        3: INCONCLUSIVE,
+        4: HELD,
+        5: HELD,
+        6: NOT_RUN,
+    }
+    assert dict(v[1].per_seed) == {0: SUPPORTS, 1: SUPPORTS, 2: SUPPORTS}
+    assert dict(v[2].per_seed) == {0: AGAINST, 1: AGAINST}  # seed 2's Agent-3 has no second snapshot
+    assert dict(v[3].per_seed) == {0: SUPPORTS, 1: AGAINST, 2: UNCLEAR}
+    ratio_0 = next(m for m in v[2].measures if m.name.startswith("Agent+0"))
+    expected = (U - 0.3 * NEAR_GOAL).mean() / U.mean()
+    assert ratio_0.values == pytest.approx((expected,) * 3) and ratio_0.paper == 0.37
+    assert v[5].details[0].startswith("seed 0: ran away at step 50000")
+
+
+def test_report_states_verdicts_numbers_and_seeds_and_draws_the_figures(synthetic, tmp_path):
+    out = tmp_path / "report"
+    report = reproduce(ReproduceOptions(report_only=synthetic, out=out, deploy=False), say=lambda _: None)
+    text = report.read_text()
+    for line in ("### Finding 1: held", "### Finding 2: did not hold", "### Finding 3: inconclusive"):
+        assert line in text
+    assert "| 1 | with lambda_e > 0 the batch u_e peaks earlier" in text and "3 of 3 seeds support" in text
+    assert "0 of 2 seeds support, 2 contradict" in text and "1 of 3 seeds support, 1 contradict" in text
+    assert "paper 0.37" in text and "Likely reason:" in text
+    assert "no field snapshot or kept checkpoint near step(s) [40000, 60000, 80000]" in text
+    assert json.loads((out / "verdicts.json").read_text())[1]["status"] == NOT_HELD
+    for name in ("figure-1.png", "figure-2.png", "figure-3.png", "figure-extended.png"):
+        data = (out / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+        pixels = matplotlib.image.imread(out / name)
+        assert pixels.ndim == 3 and pixels[..., :3].std() > 0.05  # not a blank canvas
+    # The same series in the Rerun recording.
+    from support.readback import Recording
+
+    rec = Recording(out / "study.rrd")
+    steps, values = rec.scalars("/train/other/u_e_Agent0_seed1", timeline="train_step")
+    np.testing.assert_array_equal(steps, STEPS)
+    np.testing.assert_allclose(values, u_e_curve(50_000, 1))
+    assert "/fields/u_e_Agent-3_seed0" in rec.entities()
+
+
+def test_figures_draw_the_data_they_are_given(synthetic, tmp_path):
+    study = study_of(synthetic)
+    one = figures.figure_1(study, tmp_path / "f1.png")
+    steps, mean, low, high = one.data["u_e 0"]
+    base = smooth(u_e_curve(50_000, 0))
+    np.testing.assert_array_equal(steps, STEPS)
+    np.testing.assert_allclose(mean, base * 1.1)  # seeds scaled by 1.0, 1.1, 1.2
+    np.testing.assert_allclose(low, base) and np.testing.assert_allclose(high, base * 1.2)
+    np.testing.assert_allclose(one.data["lambda_e 0.001"][1], 1e-3 * np.exp(-STEPS / 10_000))
+    three = figures.figure_3(study, tmp_path / "f3.png")
+    assert three.data["seed"] == 0
+    np.testing.assert_array_equal(three.data[f"0@{FIELD_STEPS[0]}"], U)
+    np.testing.assert_array_equal(three.data[f"0.001@{FIELD_STEPS[1]}"], second_field(1e-3, 0))
+    # Other data, another picture.
+    run = study.agents()[1e-3][0]
+    run.fields[FIELD_STEPS[1]] = FieldSnapshot(FIELD_STEPS[1], LAT, LON, U[::-1].copy(), U)
+    figures.figure_3(study, tmp_path / "f3b.png")
+    assert (tmp_path / "f3.png").read_bytes() != (tmp_path / "f3b.png").read_bytes()
+
+
+def test_aggregation_needs_two_thirds_of_the_seeds():
+    assert aggregate({0: SUPPORTS}) == HELD and aggregate({0: AGAINST}) == NOT_HELD
+    assert aggregate({0: SUPPORTS, 1: SUPPORTS, 2: AGAINST}) == HELD
+    assert aggregate({0: SUPPORTS, 1: AGAINST, 2: UNCLEAR}) == INCONCLUSIVE
+    assert aggregate({0: SUPPORTS, 1: UNCLEAR}) == INCONCLUSIVE and aggregate({}) == INCONCLUSIVE
+
+
+def test_a_runaway_is_a_divergence_the_trainer_flag_decides_where_present():
+    bounds = (-20_000.0, 200.0)
+    assert first_runaway([{"step": 1, "q_mean": 150.0}, {"step": 2, "q_mean": 2.4e6}], bounds)["step"] == 2
+    assert first_runaway([{"step": 1, "q_mean": 390.0}], bounds) is None  # within twice the bound
+    flagged = [{"step": 1, "q_mean": 2.4e6, "runaway": False}, {"step": 2, "q_mean": 9.0, "runaway": True}]
+    assert (
+        first_runaway(flagged, bounds)["source"] == "trainer" and first_runaway(flagged, bounds)["step"] == 2
+    )
+
+
+def test_lambda_one_share_of_failed_runs_decides_finding_5(synthetic, tmp_path):
+    for seed in (1, 2):
+        write_run(tmp_path, f"lambda1-seed{seed}", 1.0, seed)
+    runs = load_runs(synthetic) + load_runs(tmp_path)
+    verdict = finding_5(StudyData(runs, FIELD_STEPS))
+    assert dict(verdict.per_seed) == {0: SUPPORTS, 1: AGAINST, 2: AGAINST} and verdict.status == INCONCLUSIVE
+
+
+def test_fields_from_kept_checkpoints_equal_the_snapshots_the_run_wrote(tmp_path):
+    config = TrainConfig(
+        num_envs=4,
+        total_steps=400,
+        log_interval=100,
+        checkpoint_interval=200,
+        progress=False,
+        agent=AgentConfig(ensemble_size=2, hidden_sizes=(16, 16), batch_size=32, learning_starts=100),
+    )
+    folder = tmp_path / "runs" / "tiny"
+    execute(RunSpec("main", "tiny", config, {"field_steps": (200, 400)}), folder)
+    written = {p.name: FieldSnapshot.load(p) for p in (folder / "fields").iterdir()}
+    for p in (folder / "fields").iterdir():
+        p.unlink()
+    (run,) = load_runs(tmp_path)
+    cache = tmp_path / "cache"
+    assert fill_fields(run, (200, 400, 10_000), cache, say=lambda _: None) == [10_000]  # no checkpoint there
+    assert sorted(p.name for p in cache.iterdir()) == ["step-200.npz", "step-400.npz"]
+    for step in (200, 400):
+        np.testing.assert_allclose(run.fields[step].u_e, written[f"step-{step}.npz"].u_e, rtol=1e-6)
+        np.testing.assert_allclose(run.fields[step].u_a, written[f"step-{step}.npz"].u_a, rtol=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--scale", "huge"], "--scale huge: must be one of quick, paper or a study .toml file"),
+        (["--report-only", "no/such/sweep"], "--report-only no/such/sweep: no such folder"),
+    ],
+)
+def test_reproduce_user_errors_are_one_line_and_exit_2(tmp_path, capsys, args, message):
+    from flightuq.cli import main
+
+    assert main(["reproduce", *args, "--out", str(tmp_path / "out"), "--no-progress"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0]
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_shipped_study_configs_plan_the_papers_design():
+    from flightuq.resources import bundled_dir
+    from flightuq.study.grid import load_plan
+    from flightuq.study.settings import StudySettings
+
+    for scale, seeds, steps in (("quick", 1, 40_000), ("paper", 3, 1_000_000)):
+        plan = load_plan(bundled_dir("studies") / f"{scale}.toml")
+        main_runs = [r for r in plan.runs if r.group == "main"]
+        assert sorted({r.config.agent.lambda_e for r in main_runs}) == [0.0, 1e-4, 1e-3, 1e-2]
+        assert len({r.config.agent.seed for r in main_runs}) == seeds
+        assert {r.config.total_steps for r in main_runs} == {steps}
+        settings = StudySettings.from_table(plan.study, scale)
+        assert main_runs[0].field_steps() == settings.field_steps  # the snapshots the report reads
+        assert any(r.config.agent.lambda_e == 1.0 for r in plan.runs if r.group == "lambda1")
+        assert {r.config.agent.target_rule for r in plan.runs} == {"pair_min", "mean"}
+        assert max(r.config.agent.lambda_e for r in plan.runs) == 100.0
