@@ -217,11 +217,12 @@ def test_fields_from_kept_checkpoints_equal_the_snapshots_the_run_wrote(tmp_path
         total_steps=400,
         log_interval=100,
         checkpoint_interval=200,
+        field_steps=(200, 400),
         progress=False,
         agent=AgentConfig(ensemble_size=2, hidden_sizes=(16, 16), batch_size=32, learning_starts=100),
     )
     folder = tmp_path / "runs" / "tiny"
-    execute(RunSpec("main", "tiny", config, {"field_steps": (200, 400)}), folder)
+    execute(RunSpec("main", "tiny", config, {}), folder)
     written = {p.name: FieldSnapshot.load(p) for p in (folder / "fields").iterdir()}
     for p in (folder / "fields").iterdir():
         p.unlink()

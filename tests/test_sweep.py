@@ -8,6 +8,7 @@ import json
 import os
 import shutil
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -65,7 +66,10 @@ def interrupt(spec: RunSpec, folder: Path, steps: int = 200, **agent: object) ->
     import dataclasses
 
     cfg = dataclasses.replace(
-        spec.config, total_steps=steps, agent=dataclasses.replace(spec.config.agent, **agent)
+        spec.config,
+        total_steps=steps,
+        field_steps=tuple(s for s in spec.config.field_steps if s <= steps),
+        agent=dataclasses.replace(spec.config.agent, **agent),
     )
     execute(RunSpec(spec.group, spec.name, cfg, spec.pending), folder)
     for name in ("model.safetensors", "buffer.npz"):
@@ -84,6 +88,14 @@ def prepare(sweep_dir: Path, config: Path, finished_from: Path | None = None) ->
         shutil.copytree(finished_from, runs / FINISHED)
     interrupt(plan[INTERRUPTED], runs / INTERRUPTED)
     return plan
+
+
+def gone(folder: Path, timeout_s: float = 30.0) -> bool:
+    """Whether `folder` is removed within `timeout_s` (a Ray task cleans up after its last message)."""
+    deadline = time.monotonic() + timeout_s
+    while folder.exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return not folder.exists()
 
 
 def model_tensors(folder: Path) -> dict[str, torch.Tensor]:
@@ -186,7 +198,7 @@ def test_the_ray_task_streams_checkpoints_then_the_result_from_its_own_folder(tm
     assert state(tmp_path / "partial", spec) == "partial"
     outcome = messages[-1][1]["outcome"]
     assert outcome["status"] == "finished" and outcome["worker"]["cwd"] != os.getcwd()
-    assert not Path(outcome["worker"]["cwd"]).exists()  # the task's folder is gone
+    assert gone(Path(outcome["worker"]["cwd"]))  # the task's folder is gone
 
 
 def test_a_runaway_stops_the_run_when_asked_and_it_stays_done(tmp_path, monkeypatch):
@@ -289,7 +301,7 @@ def test_ray_results_arrive_in_the_driver_folder_and_an_interrupted_run_resumes(
     for key in (INTERRUPTED, FRESH, CONFLICTING):
         worker = o[key]["worker"]
         assert worker["pid"] != os.getpid() and Path(worker["cwd"]).name.startswith("flightuq-sweep-")
-        assert not Path(worker["cwd"]).exists()  # trained in its own folder, removed after
+        assert gone(Path(worker["cwd"]))  # trained in its own folder, removed after
         run = out / "runs" / key
         assert [r["step"] for r in read_jsonl(run / "metrics.jsonl")][-1] == 400
         assert (run / "buffer.npz").is_file() and (run / "fields" / "step-400.npz").is_file()

@@ -9,6 +9,7 @@ raises `ConfigError` naming the option's flag and what is allowed.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -187,6 +188,24 @@ class TrainConfig(_Validated):
     )
     eval_episodes: int = option(100, "episodes per evaluation", resumable=True)
     progress: bool = option(True, "no progress bar", flag="--no-progress", resumable=True)
+    # Snapshots only read the networks (a run trains the same with them as without), so a resume may add,
+    # drop or resize them.
+    field_steps: tuple[int, ...] = option(
+        (),
+        "env steps at which to write RUN/fields/step-<N>.npz, the heading-averaged u_e/u_a field of the "
+        "policy (comma-separated, increasing, at most --steps; flightuq envs only)",
+        resumable=True,
+    )
+    field_grid: str = option(
+        "61x121", "NLATxNLON points of the --field-steps fields over the scenario's area", resumable=True
+    )
+    field_headings: int = option(36, "headings each --field-steps field point averages over", resumable=True)
+    stop_on_runaway: bool = option(
+        False,
+        "stop training (as the divergence guard does, exit 3) when the critics run away: mean Q or u_e "
+        "outside what the scenario's returns allow (flightuq/agent/runaway.py)",
+        resumable=True,
+    )
     agent: AgentConfig = field(default_factory=AgentConfig)
 
     def validate(self) -> TrainConfig:
@@ -198,8 +217,29 @@ class TrainConfig(_Validated):
         c("log_interval", self.log_interval >= 1, "must be >= 1")
         c("eval_interval", self.eval_interval >= 0, "must be >= 0 (0 turns evaluation off)")
         c("eval_episodes", self.eval_episodes >= 1, "must be >= 1")
+        steps = self.field_steps
+        c(
+            "field_steps",
+            all(isinstance(s, int) and 1 <= s <= self.total_steps for s in steps)
+            and all(a < b for a, b in itertools.pairwise(steps)),
+            f"must be strictly increasing positive integers of at most --steps ({self.total_steps}), "
+            "comma-separated, e.g. 100000,200000",
+        )
+        c(
+            "field_steps",
+            not steps or self.env_id.startswith("flightuq/"),
+            f"needs a flightuq env (a scenario to draw the field over); --env is {self.env_id}",
+        )
+        c("field_grid", field_grid_shape(self.field_grid) is not None, "must be NLATxNLON, each 2..2000")
+        c("field_headings", self.field_headings >= 1, "must be >= 1")
         self.agent.validate()
         return self
+
+    def field_shape(self) -> tuple[int, int]:
+        """`field_grid` as (n_lat, n_lon); call on a validated config."""
+        shape = field_grid_shape(self.field_grid)
+        assert shape is not None, "validate() first"
+        return shape
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -210,6 +250,9 @@ class TrainConfig(_Validated):
         agent = dict(data.get("agent", {}))
         if "hidden_sizes" in agent:
             agent["hidden_sizes"] = tuple(agent["hidden_sizes"])
+        data = dict(data)
+        if "field_steps" in data:
+            data["field_steps"] = tuple(data["field_steps"])
         known_agent = {f.name for f in dataclasses.fields(AgentConfig)}
         known_train = {f.name for f in dataclasses.fields(cls)}
         for k in agent:
@@ -253,6 +296,19 @@ def auto_matmul_precision(device: str) -> str:
         return "float32"
     has_amx = getattr(torch.cpu, "_is_amx_tile_supported", None)  # private torch API; absent: no AMX
     return "bfloat16" if has_amx is not None and has_amx() else "float32"
+
+
+# Per axis, as `flightuq field --grid` allows.
+MAX_FIELD_POINTS = 2000
+
+
+def field_grid_shape(text: str) -> tuple[int, int] | None:
+    """ "61x121" -> (61, 121); None unless two integers in 2..MAX_FIELD_POINTS joined by an x."""
+    parts = str(text).lower().split("x")
+    if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
+        return None
+    n_lat, n_lon = (int(p) for p in parts)
+    return (n_lat, n_lon) if all(2 <= n <= MAX_FIELD_POINTS for n in (n_lat, n_lon)) else None
 
 
 def _positive(v: float) -> bool:

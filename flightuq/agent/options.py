@@ -5,7 +5,8 @@ default (from the field), and for fields with fixed values their choices as the 
 argparse default is `SUPPRESS`, so the parsed namespace holds exactly the options the user gave: a new run
 applies them to the dataclass defaults, a resumed run to its saved config (where `Trainer` refuses the
 ones a resume may not change). Boolean fields are switches that flip the field's default (`--fixed-entropy`,
-`--no-progress`). `--lr` sets the three learning rates at once.
+`--no-progress`). Tuple fields take their values as separate words, comma-separated, or both (`--hidden 64 64`,
+`--field-steps 100000,200000`). `--lr` sets the three learning rates at once.
 """
 
 from __future__ import annotations
@@ -60,11 +61,15 @@ def configure(args: argparse.Namespace) -> tuple[TrainConfig, Path, bool]:
 def apply_options(config: TrainConfig, args: argparse.Namespace) -> TrainConfig:
     """`config` with the config options present in `args` put in."""
     given = vars(args)
-    agent = {f.name: _tuple(given[f.name]) for f in dataclasses.fields(AgentConfig) if f.name in given}
+    agent = {
+        f.name: _value(f, given[f.name], AgentConfig)
+        for f in dataclasses.fields(AgentConfig)
+        if f.name in given
+    }
     if "lr" in given:
         agent.update({name: given["lr"] for name in LR_FIELDS if name not in agent})
     train = {
-        f.name: given[f.name]
+        f.name: _value(f, given[f.name], TrainConfig)
         for f in dataclasses.fields(TrainConfig)
         if f.name in given and f.name != "agent"
     }
@@ -79,19 +84,32 @@ def _kind(f: dataclasses.Field, hint: Any) -> dict[str, Any]:
     choices = f.metadata.get("choices")
     kw["metavar"] = "|".join(choices) if choices else flag_of(f)[2:].upper().replace("-", "_")
     if typing.get_origin(hint) is tuple:
-        return {**kw, "type": typing.get_args(hint)[0], "nargs": "+"}
+        # Words, converted by `_value`: a bad one is then a one-line ConfigError, not argparse's usage text.
+        return {**kw, "type": str, "nargs": "+"}
     if typing.get_origin(hint) in (typing.Union, types.UnionType):  # X | None
         hint = next(t for t in typing.get_args(hint) if t is not type(None))
     return {**kw, "type": hint}
 
 
-def _tuple(value: Any) -> Any:
-    """nargs="+" values arrive as lists; the config holds tuples."""
-    return tuple(value) if isinstance(value, list) else value
+def _value(f: dataclasses.Field, value: Any, cls: type) -> Any:
+    """The field's value from its parsed option: tuple fields arrive as a list of words, each holding one
+    or more comma-separated items of the tuple's element type."""
+    hint = typing.get_type_hints(cls)[f.name]
+    if typing.get_origin(hint) is not tuple:
+        return value
+    kind = typing.get_args(hint)[0]
+    items = [item.strip() for word in value for item in str(word).split(",") if item.strip()]
+    try:
+        return tuple(kind(item) for item in items)
+    except ValueError:
+        raise ConfigError(
+            f"{flag_of(f)}: must be {kind.__name__} values separated by commas or spaces "
+            f"(got {' '.join(map(str, value))!r})"
+        ) from None
 
 
 def _shown(default: Any) -> str:
-    if default is None:
+    if default is None or default == ():
         return "none"
     if isinstance(default, tuple):
         return " ".join(map(str, default))

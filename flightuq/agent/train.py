@@ -1,4 +1,5 @@
-"""The training loop: a run folder, metrics, periodic checkpoints, resume, and the divergence guard.
+"""The training loop: a run folder, metrics, periodic checkpoints, resume, the divergence and runaway guards,
+and field snapshots.
 
 Run folder layout (`out`):
     config.json          resolved TrainConfig            scenario.json    resolved scenario (flightuq envs)
@@ -6,6 +7,13 @@ Run folder layout (`out`):
     checkpoints/step_<N>.safetensors + buffer_<N>.npz    the last `keep_checkpoints` of them
     model.safetensors + buffer.npz                       the final agent and replay buffer
     diverged.json        written when the divergence guard stops training
+    runaway.json         the first metrics record flagged as a runaway (`runaway.py`): {step, q_mean, q_low,
+                         q_high, lambda_e, u_e, u_e_high, ...}; with stop_on_runaway training stops there
+    fields/step-<N>.npz  for each N of field_steps, the policy's heading-averaged u_e/u_a field at the first
+                         step >= N (`flightuq.episodes.fields.save_field`; arrays step, target_step too)
+
+Every metrics record carries q_mean (the critics' mean mu over the interval's batches), q_low, q_high and
+u_e_high (the bounds of `runaway.q_bounds`; None without a scenario) and runaway (the record left them).
 
 Steps are environment transitions (summed over the vector env's aircraft; reset steps of the next-step
 autoreset are not transitions and are not stored).
@@ -41,6 +49,7 @@ from flightuq.agent.checkpoint import (
 from flightuq.agent.collector import Collector
 from flightuq.agent.config import TrainConfig, resume_conflicts
 from flightuq.agent.envs import check_spaces, make_vector_env, to_agent_action, to_env_action
+from flightuq.agent.runaway import RECORD_KEYS, q_bounds, return_range
 from flightuq.agent.sac import UPDATE_STATS, Batch, Diverged, EnsembleSAC
 from flightuq.agent.schedules import scheduled_value
 from flightuq.errors import ConfigError, FlightUQError
@@ -48,11 +57,22 @@ from flightuq.fileio import atomic_write
 
 MODEL_FILE = "model.safetensors"
 BUFFER_FILE = "buffer.npz"
+RUNAWAY_FILE = "runaway.json"
+FIELDS_DIR = "fields"
 OnLog = Callable[[dict[str, Any]], None]
 
 
 class TrainingDiverged(FlightUQError):
     """The divergence guard stopped training (the message says what, when, and the last good checkpoint)."""
+
+
+class TrainingRunaway(TrainingDiverged):
+    """`stop_on_runaway` stopped training: the critics left the bounds the scenario allows while finite."""
+
+
+def field_file(out: str | Path, target_step: int) -> Path:
+    """The field snapshot of `field_steps` entry `target_step` in run folder `out`."""
+    return Path(out) / FIELDS_DIR / f"step-{target_step}.npz"
 
 
 def configure_runtime(threads: int) -> None:
@@ -130,6 +150,8 @@ class Trainer:
         self.elapsed_s = 0.0  # training wall time, evaluations excluded
         self.window = _LogWindow(0, 0)
         self.last: dict[str, Any] = {}
+        self.returns = return_range(self.scenario, acfg.gamma)
+        self.runaway: dict[str, Any] | None = None  # the runaway.json record once flagged
         self._env_restored = False
         if resume:
             self._resume()
@@ -204,6 +226,14 @@ class Trainer:
             lines = path.read_text().splitlines() if path.exists() else []
             kept = [ln for ln in lines if ln.strip() and json.loads(ln)["step"] <= step]
             atomic_write(path, "".join(ln + "\n" for ln in kept))
+        # Likewise a runaway flagged after the checkpoint: the retrained steps flag it again if it recurs.
+        flagged = self.out / RUNAWAY_FILE
+        if flagged.is_file():
+            record = json.loads(flagged.read_text())
+            if record["step"] <= step:
+                self.runaway = record
+            else:
+                flagged.unlink()
         # The resumed run's config (total_steps may have been extended) is the run's config from now on.
         atomic_write(self.out / "config.json", json.dumps(self.config.to_dict(), indent=2))
         self.resumed_from = ckpt
@@ -253,8 +283,7 @@ class Trainer:
         save_checkpoint(self.out / MODEL_FILE, *self._state())
 
     def _diverged(self, what: str) -> None:
-        found = checkpoint_paths(self.out)
-        last = str(found[0][1]) if found else "none (no checkpoint was written yet)"
+        last = self._last_good()
         record = {"step": self.step, "update": self.agent.updates, "what": what, "last_good_checkpoint": last}
         atomic_write(self.out / "diverged.json", json.dumps(record, indent=2))
         raise TrainingDiverged(
@@ -266,13 +295,17 @@ class Trainer:
     # Training: collect, update, log, evaluate, checkpoint
 
     def lambda_e(self) -> float:
+        return self.lambda_e_at(self.step)
+
+    def lambda_e_at(self, step: int) -> float:
         a = self.config.agent
         return scheduled_value(
-            a.lambda_e_schedule, a.lambda_e, self.step, a.lambda_e_decay_steps, a.lambda_e_step_factor
+            a.lambda_e_schedule, a.lambda_e, step, a.lambda_e_decay_steps, a.lambda_e_step_factor
         )
 
     def run(self, on_log: OnLog | None = None) -> dict[str, Any]:
-        """Train until total_steps; returns the last metrics record. Raises TrainingDiverged."""
+        """Train until total_steps; returns the last metrics record with `runaway_step` (the step of the
+        first runaway flag, None if none). Raises TrainingDiverged (TrainingRunaway with stop_on_runaway)."""
         cfg = self.config
         self._start()
         try:
@@ -280,6 +313,8 @@ class Trainer:
                 n_new = self.collector.collect(self._policy, self.buffer)
                 self._bar.update(n_new)
                 self._train(n_new)
+                if self._fields_due and self.step >= self._fields_due[0]:
+                    self._paused(self._write_fields)
                 if self.step >= self._next_log or self.step >= cfg.total_steps:
                     self._dump_logs(on_log)
                 if self.step >= self._next_eval:
@@ -290,7 +325,7 @@ class Trainer:
             self.save_final()
         finally:
             self._bar.close()
-        return self.last
+        return {**self.last, "runaway_step": None if self.runaway is None else self.runaway["step"]}
 
     def _start(self) -> None:
         """Episodes to collect from (unless a resume restored them), the due steps and the clocks."""
@@ -304,6 +339,15 @@ class Trainer:
         self._t_start = time.perf_counter() - self.elapsed_s
         self.window.t = time.perf_counter()
         self._bar = _progress(cfg, self.step)
+        # Snapshots already in the folder stay as written; one whose step a resume has passed is not taken.
+        self._fields_due = [s for s in cfg.field_steps if not field_file(self.out, s).exists()]
+        passed = [s for s in self._fields_due if s <= self.step]
+        if passed:
+            self.say(
+                f"fields: step {', '.join(map(str, passed))} of --field-steps was passed before this resume "
+                f"(step {self.step}); not written"
+            )
+            self._fields_due = [s for s in self._fields_due if s > self.step]
 
     def _policy(self, obs: np.ndarray) -> np.ndarray:
         """Uniform random actions until learning starts, then the agent's stochastic policy."""
@@ -327,7 +371,7 @@ class Trainer:
             self.update_credit -= 1.0
 
     def _dump_logs(self, on_log: OnLog | None) -> None:
-        """One metrics record for the interval just ended; a new interval starts."""
+        """One metrics record for the interval just ended, checked for a runaway; a new interval starts."""
         now = time.perf_counter()
         w = self.window
         dt = max(now - w.t, 1e-9)
@@ -338,21 +382,124 @@ class Trainer:
             (self.agent.updates - w.updates) / dt,
             now - self._t_start,
         )
+        # The weight at the log boundary that opened this interval: the schedules only decrease, so it is the
+        # largest the interval's updates used, and a resume (its window opens at the checkpoint) sees it too.
+        opened = max(0, self._next_log - self.config.log_interval)
+        verdict = self._check_runaway(self.last, self.lambda_e_at(opened))
         _append_jsonl(self.out / "metrics.jsonl", self.last)
+        if verdict is not None and self.runaway is None:
+            self._flag_runaway(self.last, verdict)
         self._bar.set_postfix_str(_postfix(self.last), refresh=False)
         if on_log is not None:
             on_log(self.last)
+        if verdict is not None and self.config.stop_on_runaway:
+            raise TrainingRunaway(
+                f"training ran away at step {self.step} (gradient step {self.agent.updates}): {verdict} "
+                f"(lambda_e = {self.last['lambda_e']:g}); last good checkpoint: {self._last_good()}"
+            )
         self.window = _LogWindow(self.step, self.agent.updates)
         self._next_log = _next_multiple(self.step, self.config.log_interval)
 
+    def _check_runaway(self, rec: dict[str, Any], lambda_e: float) -> str | None:
+        """Put q_low, q_high, u_e_high and runaway into `rec`; the verdict (None: in bounds)."""
+        if self.returns is None:
+            rec.update(q_low=None, q_high=None, u_e_high=None, runaway=False)
+            return None
+        bounds = q_bounds(
+            self.returns,
+            lambda_e=lambda_e,
+            lambda_a=self.config.agent.lambda_a,
+            u_e=rec["u_e"],
+            u_a=rec["u_a"],
+            entropy_coef=rec["entropy_coef"],
+            log_prob=rec["log_prob"],
+        )
+        verdict = bounds.verdict(rec["q_mean"], rec["u_e"])
+        rec.update(q_low=bounds.q_low, q_high=bounds.q_high, u_e_high=bounds.u_e_high)
+        rec["runaway"] = verdict is not None
+        return verdict
+
+    def _flag_runaway(self, rec: dict[str, Any], verdict: str) -> None:
+        """The first flag: runaway.json and one line."""
+        self.runaway = {k: rec[k] for k in RECORD_KEYS}
+        self.runaway.update(
+            updates=rec["updates"],
+            what=verdict,
+            stopped=self.config.stop_on_runaway,
+            last_good_checkpoint=self._last_good(),
+        )
+        path = self.out / RUNAWAY_FILE
+        atomic_write(path, json.dumps(self.runaway, indent=2))
+        self.say(f"runaway at step {rec['step']}: {verdict} (lambda_e = {rec['lambda_e']:g}); wrote {path}")
+
+    def _last_good(self) -> str:
+        found = checkpoint_paths(self.out)
+        return str(found[0][1]) if found else "none (no checkpoint was written yet)"
+
     def _timed_evaluation(self) -> None:
         """`_evaluate`, with its time counted neither as training wall time nor against throughput."""
-        t_eval = time.perf_counter()
-        self._evaluate(t_eval - self._t_start)
+        self._paused(lambda: self._evaluate(time.perf_counter() - self._t_start))
         self._next_eval = _next_multiple(self.step, self.config.eval_interval)
-        paused = time.perf_counter() - t_eval
+
+    def _paused(self, work: Callable[[], None]) -> None:
+        """`work()`, its time counted neither as training wall time nor against throughput."""
+        started = time.perf_counter()
+        work()
+        paused = time.perf_counter() - started
         self._t_start += paused
         self.window.t += paused
+
+    def _write_fields(self) -> None:
+        """The field snapshots due at this step: one field, a file for each `field_steps` entry passed."""
+        due = [s for s in self._fields_due if s <= self.step]
+        self._fields_due = self._fields_due[len(due) :]
+        started = time.perf_counter()
+        field, evaluator = self._policy_field()
+        cfg = self.config
+        metadata = {
+            "step": self.step,
+            "updates": self.agent.updates,
+            "lambda_e": self.lambda_e(),
+            "scenario": self.scenario.name,
+            "env_id": cfg.env_id,
+            "grid": list(cfg.field_shape()),
+            "headings": cfg.field_headings,
+            "evaluator": evaluator,
+            "matmul_precision": cfg.agent.matmul_precision,
+            "wall_time_s": round(time.perf_counter() - started, 3),
+        }
+        from flightuq.episodes.fields import save_field
+
+        (self.out / FIELDS_DIR).mkdir(exist_ok=True)
+        for target in due:
+            save_field(
+                field_file(self.out, target),
+                field,
+                {**metadata, "target_step": target},
+                step=np.int64(self.step),
+                target_step=np.int64(target),
+            )
+
+    def _policy_field(self) -> tuple[Any, str]:
+        """(the heading-mean u_e/u_a field of the deterministic policy on the scenario's grid, evaluator).
+        Reads the networks only: no generator draws, no gradients, and the modules' modes as they were, so
+        a run trains the same with snapshots as without."""
+        from flightuq.agent.inference import UncertaintyKernel
+        from flightuq.agent.uncertainty import policy_uncertainty
+        from flightuq.episodes.fields import policy_field, scenario_grid
+
+        agent, cfg = self.agent, self.config
+        modes = [(m, m.training) for m in (agent.actor, agent.critic, agent.target_critic)]
+        try:
+            kernel = UncertaintyKernel.of(agent)
+            source = kernel or (lambda obs: policy_uncertainty(agent.actor, agent.critic, obs))
+            lat, lon = scenario_grid(self.scenario, *cfg.field_shape())
+            with torch.inference_mode():
+                field = policy_field(source, self.scenario, lat, lon, headings=cfg.field_headings)
+        finally:
+            for module, training in modes:
+                module.train(training)
+        return field, "ensemble-kernel" if kernel is not None else "policy_uncertainty"
 
     def _checkpoint(self) -> None:
         self.elapsed_s = time.perf_counter() - self._t_start
@@ -433,9 +580,10 @@ def _postfix(rec: dict[str, Any]) -> str:
     succ = "-" if rec["success_rate"] is None else f"{100 * rec['success_rate']:.0f}%"
     ue = "-" if rec["u_e"] is None else f"{rec['u_e']:.3g}"
     rates = f"{rec['env_steps_per_s']:.0f} env/s {rec['grad_steps_per_s']:.0f} upd/s"
-    return f"{rates} ep={rec['episodes']} succ={succ} u_e={ue}"
+    flag = " RUNAWAY" if rec.get("runaway") else ""
+    return f"{rates} ep={rec['episodes']} succ={succ} u_e={ue}{flag}"
 
 
 def train(config: TrainConfig, out: str | Path, *, resume: bool = False) -> dict[str, Any]:
-    """Train (or continue) a run in folder `out`; returns the last metrics record."""
+    """Train (or continue) a run in folder `out`; returns the last metrics record with `runaway_step`."""
     return Trainer(config, out, resume=resume).run()

@@ -63,6 +63,11 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"trained {trainer.step} steps in {trainer.elapsed_s:.0f} s: {trainer.episodes} episodes, "
         f"success rate (last 100) {'-' if succ is None else f'{100 * succ:.0f} %'}; model in {out}"
+        + (
+            ""
+            if last.get("runaway_step") is None
+            else f"; RUNAWAY from step {last['runaway_step']} (runaway.json)"
+        )
     )
     return 0
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from flightuq.agent.checkpoint import checkpoint_paths
 from flightuq.study.data import FieldSnapshot, RunData
-from flightuq.study.runs import FIELD_HEADINGS, write_field
+from flightuq.study.runs import write_field
 
 
 def checkpoint_near(folder: Path, step: int, tolerance: int) -> tuple[int, Path, Path] | None:
@@ -48,6 +48,7 @@ def fill_fields(
 
 
 def compute_field(run: RunData, checkpoint: Path, buffer: Path, out: Path, step: int) -> Path:
+    from flightuq.agent.config import TrainConfig, field_grid_shape
     from flightuq.agent.train import BUFFER_FILE, MODEL_FILE
     from flightuq.agent.trained import load_agent
     from flightuq.episodes.fields import policy_field, scenario_grid
@@ -59,8 +60,11 @@ def compute_field(run: RunData, checkpoint: Path, buffer: Path, out: Path, step:
         (Path(view) / MODEL_FILE).symlink_to(checkpoint.resolve())
         (Path(view) / BUFFER_FILE).symlink_to(buffer.resolve())
         agent = load_agent(view)
-        lat, lon = scenario_grid(scenario)
-        field = policy_field(agent.uncertainty_at, scenario, lat, lon, headings=FIELD_HEADINGS)
+        # The trainer's own snapshot grid and headings, so computed and written snapshots compare
+        n_lat, n_lon = field_grid_shape(str(run.config.get("field_grid", TrainConfig.field_grid)))
+        headings = int(run.config.get("field_headings", TrainConfig.field_headings))
+        lat, lon = scenario_grid(scenario, n_lat=n_lat, n_lon=n_lon)
+        field = policy_field(agent.uncertainty_at, scenario, lat, lon, headings=headings)
     return write_field(out, field, step)
 
 
