@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from types import SimpleNamespace
 
 import matplotlib.image
 import numpy as np
@@ -15,14 +14,16 @@ import pytest
 import torch
 
 from flightuq.agent.config import AgentConfig, TrainConfig
+from flightuq.agent.runaway import q_bounds
+from flightuq.episodes.fields import UncertaintyField, save_field
 from flightuq.scenario import load_scenario
 from flightuq.study import figures
 from flightuq.study.data import FieldSnapshot, StudyData, load_runs
 from flightuq.study.fields import fill_fields
 from flightuq.study.findings import all_findings, finding_5, smooth
 from flightuq.study.grid import RunSpec
-from flightuq.study.runaway import first_runaway
-from flightuq.study.runs import execute, write_field
+from flightuq.study.runaway import first_runaway, returns_of
+from flightuq.study.runs import execute
 from flightuq.study.verdicts import (
     AGAINST,
     HELD,
@@ -100,8 +101,8 @@ def write_run(
         (FIELD_STEPS[3], later),
     ):
         if u is not None:
-            field = SimpleNamespace(lat_deg=LAT, lon_deg=LON, headings_deg=np.zeros(1), u_e=u, u_a=2 * u)
-            write_field(folder / "fields" / f"step-{step}.npz", field, step)
+            field = UncertaintyField(LAT, LON, np.zeros(1), u, 2 * u)  # as the trainer writes it
+            save_field(folder / "fields" / f"step-{step}.npz", field, {"step": step}, step=np.int64(step))
     return folder
 
 
@@ -193,14 +194,20 @@ def test_aggregation_needs_two_thirds_of_the_seeds():
     assert aggregate({0: SUPPORTS, 1: UNCLEAR}) == INCONCLUSIVE and aggregate({}) == INCONCLUSIVE
 
 
-def test_a_runaway_is_a_divergence_the_trainer_flag_decides_where_present():
-    bounds = (-20_000.0, 200.0)
-    assert first_runaway([{"step": 1, "q_mean": 150.0}, {"step": 2, "q_mean": 2.4e6}], bounds)["step"] == 2
-    assert first_runaway([{"step": 1, "q_mean": 390.0}], bounds) is None  # within twice the bound
-    flagged = [{"step": 1, "q_mean": 2.4e6, "runaway": False}, {"step": 2, "q_mean": 9.0, "runaway": True}]
-    assert (
-        first_runaway(flagged, bounds)["source"] == "trainer" and first_runaway(flagged, bounds)["step"] == 2
-    )
+def test_an_old_runs_runaway_is_the_agents_bound_on_its_metrics_the_trainer_flag_decides_where_present():
+    returns = returns_of(load_scenario("paper").to_dict(), 0.99)  # returns in [-200, 200]
+    bounds = q_bounds(returns, lambda_e=0.0)  # no bonus, no entropy term: [-600, 600]
+    assert (bounds.q_low, bounds.q_high) == pytest.approx((-600.0, 600.0))
+    old = [{"step": 1, "q_mean": 590.0, "lambda_e": 0.0}, {"step": 2, "q_mean": 2.4e6, "lambda_e": 0.0}]
+    found = first_runaway(old, returns)
+    assert found["step"] == 2 and found["source"] == "study" and found["what"].startswith("mean Q 2.4e+06")
+    assert first_runaway(old[:1], returns) is None and first_runaway(old, None) is None  # no scenario
+    flagged = [
+        {"step": 1, "q_mean": 2.4e6, "runaway": False},
+        {"step": 2, "q_mean": 9.0, "u_e": 5.0, "runaway": True, "q_low": 0.0, "q_high": 1.0, "u_e_high": 1.0},
+    ]
+    found = first_runaway(flagged, returns)
+    assert found["source"] == "trainer" and found["step"] == 2 and found["what"] == "mean Q 9 outside [0, 1]"
 
 
 def test_lambda_one_share_of_failed_runs_decides_finding_5(synthetic, tmp_path):
@@ -222,7 +229,7 @@ def test_fields_from_kept_checkpoints_equal_the_snapshots_the_run_wrote(tmp_path
         agent=AgentConfig(ensemble_size=2, hidden_sizes=(16, 16), batch_size=32, learning_starts=100),
     )
     folder = tmp_path / "runs" / "tiny"
-    execute(RunSpec("main", "tiny", config, {}), folder)
+    execute(RunSpec("main", "tiny", config), folder)
     written = {p.name: FieldSnapshot.load(p) for p in (folder / "fields").iterdir()}
     for p in (folder / "fields").iterdir():
         p.unlink()
@@ -263,7 +270,7 @@ def test_the_shipped_study_configs_plan_the_papers_design():
         assert len({r.config.agent.seed for r in main_runs}) == seeds
         assert {r.config.total_steps for r in main_runs} == {steps}
         settings = StudySettings.from_table(plan.study, scale)
-        assert main_runs[0].field_steps() == settings.field_steps  # the snapshots the report reads
+        assert main_runs[0].config.field_steps == settings.field_steps  # the snapshots the report reads
         assert any(r.config.agent.lambda_e == 1.0 for r in plan.runs if r.group == "lambda1")
         assert {r.config.agent.target_rule for r in plan.runs} == {"pair_min", "mean"}
         assert max(r.config.agent.lambda_e for r in plan.runs) == 100.0

@@ -71,7 +71,7 @@ def interrupt(spec: RunSpec, folder: Path, steps: int = 200, **agent: object) ->
         field_steps=tuple(s for s in spec.config.field_steps if s <= steps),
         agent=dataclasses.replace(spec.config.agent, **agent),
     )
-    execute(RunSpec(spec.group, spec.name, cfg, spec.pending), folder)
+    execute(RunSpec(spec.group, spec.name, cfg), folder)
     for name in ("model.safetensors", "buffer.npz"):
         (folder / name).unlink()
     assert state(folder, spec) == "partial"
@@ -141,7 +141,7 @@ def test_keys_map_to_config_fields_and_the_grid_is_their_product(tmp_path):
     assert run.config.agent.lambda_e == 0.01 and run.config.agent.seed == 1
     assert run.config.total_steps == 400 and run.config.agent.hidden_sizes == (16, 16)
     assert run.config.progress is False  # the sweep draws the one progress bar
-    assert run.field_steps() == (200, 400)
+    assert run.config.field_steps == (200, 400) and run.config.stop_on_runaway is False
 
 
 def test_missing_ray_is_one_line_naming_the_extra(tmp_path, monkeypatch):
@@ -201,21 +201,33 @@ def test_the_ray_task_streams_checkpoints_then_the_result_from_its_own_folder(tm
     assert gone(Path(outcome["worker"]["cwd"]))  # the task's folder is gone
 
 
-def test_a_runaway_stops_the_run_when_asked_and_it_stays_done(tmp_path, monkeypatch):
-    """Until the trainer takes stop_on_runaway the runner's log callback provides it: a mean Q out of the
-    returns' range (here made tiny, so the first record is out of it) writes runaway.json and stops."""
-    import flightuq.study.runaway as runaway
+@pytest.mark.parametrize("stop", [True, False])
+def test_a_runaway_run_is_failed_and_done_stopped_where_asked(tmp_path, monkeypatch, stop):
+    """The trainer flags the runaway (here its bounds made tiny, so the first record with a mean Q is out of
+    them) and, with stop_on_runaway, stops: the run is "runaway" and done; without, it trains on to the end.
+    Either way the study reads the trainer's runaway.json and counts the run as failed."""
+    import dataclasses
 
-    monkeypatch.setattr(runaway, "return_bounds", lambda scenario, gamma: (-1e-9, 1e-9))
+    import flightuq.agent.train as train
+    from flightuq.agent.runaway import QBounds
+    from flightuq.study.data import load_run
+
+    monkeypatch.setattr(train, "q_bounds", lambda *a, **k: QBounds(-1e-9, 1e-9, 1e-18))
     spec = specs(write_config(tmp_path))[FRESH]
-    if hasattr(spec.config, "stop_on_runaway"):
-        pytest.skip("the trainer stops runaways itself now (its own tests cover it)")
-    spec = RunSpec(spec.group, spec.name, spec.config, {**spec.pending, "stop_on_runaway": True})
+    spec = RunSpec(spec.group, spec.name, dataclasses.replace(spec.config, stop_on_runaway=stop))
     folder = tmp_path / "run"
     outcome = execute(spec, folder)
     info = json.loads((folder / "runaway.json").read_text())
-    assert outcome["status"] == "runaway" and outcome["step"] == info["step"] < 400
-    assert info["bounds"] == [-1e-9, 1e-9] and state(folder, spec) == "done"
+    assert info["stopped"] is stop and info["q_low"] == -1e-9 and state(folder, spec) == "done"
+    if stop:
+        assert outcome["status"] == "runaway" and outcome["step"] == info["step"] < 400
+        assert (
+            "training ran away at step" in outcome["message"] and not (folder / "model.safetensors").exists()
+        )
+    else:
+        assert outcome["status"] == "finished" and outcome["step"] == 400 and info["step"] < 400
+    run = load_run(folder)
+    assert run.failed and run.runaway["step"] == info["step"] and "outside [" in run.runaway["what"]
 
 
 # ----------------------------------------------------------------------------------------------------------

@@ -1,5 +1,9 @@
 """Run folders as data for the findings: config, metrics, evaluations, field snapshots, runaway flags.
 
+Field snapshots are the trainer's fields/step-<N>.npz (`flightuq.episodes.fields.save_field` files, with the
+step they were taken at as array `step`); an older run without them gets fields from its kept checkpoints
+(`fields`) in the same format.
+
 `load_runs` reads every run folder under a folder (a sweep folder, or any folder of run folders such as an
 older study's); `StudyData` sorts them into the paper's design (the four agents alike but for lambda_e, over
 seeds), the lambda_e = 1 runs of that design (finding 5) and the rest (the extended grid). Everything
@@ -16,8 +20,9 @@ from typing import Any
 
 import numpy as np
 
+from flightuq.agent.runaway import ReturnRange
 from flightuq.study import runaway
-from flightuq.study.runs import FIELDS_DIR, MARKER, read_jsonl
+from flightuq.study.runs import FIELDS_DIR, MARKER, RUNAWAY_FILE, read_jsonl
 
 PAPER_LAMBDAS = (0.0, 1e-2, 1e-3, 1e-4)
 DIVERGING_LAMBDA = 1.0
@@ -127,10 +132,9 @@ class RunData:
         agent = {k: v for k, v in self.agent.items() if k not in _NOT_DESIGN}
         return json.dumps({**train, **agent}, sort_keys=True)
 
-    def return_bounds(self) -> tuple[float, float] | None:
-        if self.scenario is None:
-            return None
-        return runaway.return_bounds(self.scenario, float(self.agent.get("gamma", 0.99)))
+    def returns(self) -> ReturnRange | None:
+        """The agent's range of the scenario's returns (`flightuq.agent.runaway`), None without a scenario."""
+        return runaway.returns_of(self.scenario, float(self.agent.get("gamma", 0.99)))
 
 
 @dataclass
@@ -195,7 +199,9 @@ def load_run(folder: Path, root: Path | None = None) -> RunData:
         diverged=_json(folder / "diverged.json"),
         status=(_json(folder / MARKER) or {}).get("status"),
     )
-    run.runaway = _json(folder / "runaway.json") or runaway.first_runaway(run.metrics, run.return_bounds())
+    run.runaway = _json(folder / RUNAWAY_FILE) or runaway.first_runaway(
+        run.metrics, run.returns(), float(run.agent.get("lambda_a", 0.0))
+    )
     return run
 
 

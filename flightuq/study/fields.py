@@ -1,5 +1,6 @@
 """Field snapshots a run did not write, computed from its kept checkpoints (runs of a trainer without
-`field_steps`, e.g. an older study's), cached in the report's folder so a rerun of the report is cheap.
+`field_steps`, e.g. an older study's), cached in the report's folder so a rerun of the report is cheap. They
+are written as the trainer writes its own (`flightuq.episodes.fields.save_field`, array `step`).
 
 A checkpoint is loaded through `load_agent` on a view of the run folder that holds only that checkpoint as
 its model (symlinks), so the agent is built exactly as for a finished run.
@@ -11,9 +12,10 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
 from flightuq.agent.checkpoint import checkpoint_paths
 from flightuq.study.data import FieldSnapshot, RunData
-from flightuq.study.runs import write_field
 
 
 def checkpoint_near(folder: Path, step: int, tolerance: int) -> tuple[int, Path, Path] | None:
@@ -51,7 +53,7 @@ def compute_field(run: RunData, checkpoint: Path, buffer: Path, out: Path, step:
     from flightuq.agent.config import TrainConfig, field_grid_shape
     from flightuq.agent.train import BUFFER_FILE, MODEL_FILE
     from flightuq.agent.trained import load_agent
-    from flightuq.episodes.fields import policy_field, scenario_grid
+    from flightuq.episodes.fields import policy_field, save_field, scenario_grid
     from flightuq.scenario import parse_scenario
 
     assert run.scenario is not None
@@ -65,7 +67,9 @@ def compute_field(run: RunData, checkpoint: Path, buffer: Path, out: Path, step:
         headings = int(run.config.get("field_headings", TrainConfig.field_headings))
         lat, lon = scenario_grid(scenario, n_lat=n_lat, n_lon=n_lon)
         field = policy_field(agent.uncertainty_at, scenario, lat, lon, headings=headings)
-    return write_field(out, field, step)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    metadata = {"step": step, "grid": [n_lat, n_lon], "headings": headings, "checkpoint": checkpoint.name}
+    return save_field(out, field, metadata, step=np.int64(step))
 
 
 def _step_of(path: Path) -> int:

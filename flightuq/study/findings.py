@@ -371,10 +371,7 @@ def _failure(run: RunData) -> str:
     if run.diverged is not None:
         return f"diverged at step {run.diverged.get('step')} ({run.diverged.get('what', '')})"
     if run.runaway is not None:
-        q = run.runaway.get("q_mean")
-        return (
-            f"ran away at step {run.runaway.get('step')} (mean Q {q:.3g}, bounds {run.runaway.get('bounds')})"
-        )
+        return f"ran away at step {run.runaway.get('step')} ({run.runaway.get('what', 'runaway')})"
     _, u_e = run.series("u_e")
     return f"stable to step {run.steps_done} (max batch u_e {np.max(u_e) if len(u_e) else float('nan'):.3g})"
 

@@ -20,7 +20,7 @@ import itertools
 import tomllib
 import types
 import typing
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -30,42 +30,28 @@ from flightuq.errors import ConfigError, FlightUQError
 MAIN_GROUP = "main"
 TOP_KEYS = ("sweep", "train", "grid", "group", "study")
 GROUP_KEYS = ("name", "train", "grid")
-# Trainer settings announced for TrainConfig; until it has them the sweep's runner provides them (see
-# `runs.py`), so a config written against the interface runs either way.
-PENDING_FIELDS: dict[str, Any] = {"field_steps": tuple[int, ...], "stop_on_runaway": bool}
 # The sweep draws its own progress bar; each run's would interleave with it.
 FORCED = {"progress": False}
 
 
 @dataclass(frozen=True)
 class RunSpec:
-    """One planned run: `group/name` is its folder under the sweep's runs/; `pending` holds the
-    PENDING_FIELDS values the trainer does not take yet."""
+    """One planned run: `group/name` is its folder under the sweep's runs/."""
 
     group: str
     name: str
     config: TrainConfig
-    pending: dict[str, Any] = field(default_factory=dict)
 
     @property
     def key(self) -> str:
         return f"{self.group}/{self.name}"
 
-    def field_steps(self) -> tuple[int, ...]:
-        return tuple(getattr(self.config, "field_steps", None) or self.pending.get("field_steps", ()))
-
     def to_dict(self) -> dict[str, Any]:
-        return {
-            "group": self.group,
-            "name": self.name,
-            "config": self.config.to_dict(),
-            "pending": self.pending,
-        }
+        return {"group": self.group, "name": self.name, "config": self.config.to_dict()}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> RunSpec:
-        pending = {k: tuple(v) if isinstance(v, list) else v for k, v in data.get("pending", {}).items()}
-        return cls(data["group"], data["name"], TrainConfig.from_dict(data["config"]), pending)
+        return cls(data["group"], data["name"], TrainConfig.from_dict(data["config"]))
 
 
 @dataclass(frozen=True)
@@ -83,8 +69,6 @@ def field_types() -> dict[str, Any]:
     for cls in (TrainConfig, AgentConfig):
         cls_hints = typing.get_type_hints(cls)
         hints.update({f.name: cls_hints[f.name] for f in dataclasses.fields(cls) if f.name != "agent"})
-    for name, hint in PENDING_FIELDS.items():
-        hints.setdefault(name, hint)
     return hints
 
 
@@ -128,21 +112,18 @@ def parse_plan(data: dict[str, Any], source: Path, text: str = "") -> SweepPlan:
         options = {**base, **_options(_table(group, "train", where, fail), hints, f"{where}train.", fail)}
         grid = {**top_grid, **_grid(_table(group, "grid", where, fail), hints, f"{where}grid.", fail)}
         runs.extend(_expand(name, options, grid, fail))
-    _check_pending(runs, fail)
     _check_scenarios(runs, fail)
     study = _table(data, "study", "", fail)
     return SweepPlan(source, str(sweep.get("name", source.stem)), tuple(runs), study, text)
 
 
-def build_config(options: dict[str, Any]) -> tuple[TrainConfig, dict[str, Any]]:
-    """(TrainConfig, pending) from field-name options: PENDING_FIELDS the config lacks go to `pending`."""
-    train_names = {f.name for f in dataclasses.fields(TrainConfig)}
+def build_config(options: dict[str, Any]) -> TrainConfig:
+    """The validated TrainConfig of field-name options (keys checked by `field_types` already)."""
     agent_names = {f.name for f in dataclasses.fields(AgentConfig)}
     options = {**options, **FORCED}
     agent = {k: v for k, v in options.items() if k in agent_names}
-    train = {k: v for k, v in options.items() if k in train_names and k != "agent"}
-    pending = {k: v for k, v in options.items() if k not in agent_names and k not in train_names}
-    return TrainConfig(**train, agent=AgentConfig(**agent)).validate(), pending
+    train = {k: v for k, v in options.items() if k not in agent_names}
+    return TrainConfig(**train, agent=AgentConfig(**agent)).validate()
 
 
 def _expand(group: str, options: dict[str, Any], grid: dict[str, list[Any]], fail: Any) -> list[RunSpec]:
@@ -156,18 +137,11 @@ def _expand(group: str, options: dict[str, Any], grid: dict[str, list[Any]], fai
             fail(f"grid.{keys[0]}", f"two values give the same run name {name!r}")
         names.add(name)
         try:
-            config, pending = build_config({**options, **chosen})
+            config = build_config({**options, **chosen})
         except FlightUQError as e:
             fail(f"run {group}/{name}", str(e))
-        runs.append(RunSpec(group, name, config, pending))
+        runs.append(RunSpec(group, name, config))
     return runs
-
-
-def _check_pending(runs: list[RunSpec], fail: Any) -> None:
-    for run in runs:
-        steps = run.field_steps()
-        if any(s < 1 for s in steps):
-            fail(f"run {run.key}: field_steps", f"must be positive env steps (got {list(steps)})")
 
 
 def _check_scenarios(runs: list[RunSpec], fail: Any) -> None:

@@ -1,51 +1,54 @@
-"""Runaway critics: the ensemble's mean Q left the range of returns the scenario allows.
+"""Runaway critics in a run folder: the trainer's flag where it wrote one, else the trainer's own test
+(`flightuq.agent.runaway`) made again on the logged metrics, for runs of a trainer that did not flag them.
 
-A runaway is a divergence even while every value stays finite (measured: lambda_e = 10 held constant took
-u_e to 1.6e10 and the mean Q to 2.4e6 by 20 k steps, against returns of at most ~200, and the NaN guard never
-fired). Runs written by a trainer that flags it (`runaway` in the metrics records, `runaway.json`) are read
-as flagged; for older runs the same test is made here from the logged `q_mean`.
+Adapter only: the agent's `return_range` takes a `Scenario` (old runs keep it as scenario.json, a dict), and
+`q_bounds` takes the interval's statistics by name (an old record lacking one passes None, which the bound
+counts as 0, as it does before the first update).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable, Mapping
 from typing import Any
 
-# Past these bounds by their own magnitude again: the entropy bonus and the lambda_e u_e shaping add a few
-# units at most to a return bounded by ~200 (paper scenario), so 2x the bound is out of reach of any policy.
-MARGIN = 1.0
+from flightuq.agent.runaway import QBounds, ReturnRange, q_bounds, return_range
 
 
-def return_bounds(scenario: Mapping[str, Any], gamma: float) -> tuple[float, float]:
-    """(low, high) of the discounted return: per-decision reward in [-penalty, 1] (the heading term is in
-    [0, 1]; the detection penalty charged at most once per decision), plus the success bonus once."""
-    reward = scenario.get("reward", {})
-    horizon = 1.0 / (1.0 - gamma)
-    penalty = float(reward.get("detection_penalty", 0.0))
-    bonus = float(reward.get("success_bonus", 0.0))
-    return -penalty * horizon, horizon + bonus
+def returns_of(scenario: Mapping[str, Any] | None, gamma: float) -> ReturnRange | None:
+    """The agent's `ReturnRange` of a run's scenario.json at discount `gamma` (None without one)."""
+    if scenario is None:
+        return None
+    from flightuq.scenario import parse_scenario
 
-
-def outside(q_mean: float, bounds: tuple[float, float], margin: float = MARGIN) -> bool:
-    low, high = bounds
-    if not math.isfinite(q_mean):
-        return True
-    return q_mean > high + margin * abs(high) or q_mean < low - margin * abs(low)
+    return return_range(parse_scenario(dict(scenario), source="scenario.json"), gamma)
 
 
 def first_runaway(
-    metrics: Iterable[Mapping[str, Any]], bounds: tuple[float, float] | None
+    metrics: Iterable[Mapping[str, Any]], returns: ReturnRange | None, lambda_a: float = 0.0
 ) -> dict[str, Any] | None:
-    """The first record the trainer flagged (`runaway`), or whose q_mean is `outside` `bounds` when the
-    records carry no flag: {step, q_mean, bounds, source}; None if none."""
+    """The first record the trainer flagged (`runaway`), or, in records without the flag, the first outside
+    `q_bounds` of `returns`: {step, q_mean, q_low, q_high, what, source}; None if none."""
     for rec in metrics:
         q = rec.get("q_mean")
         if "runaway" in rec:
             if rec["runaway"]:
-                trainer_bounds = [rec.get("q_low"), rec.get("q_high")]
-                return {"step": rec["step"], "q_mean": q, "bounds": trainer_bounds, "source": "trainer"}
+                flagged = QBounds(rec["q_low"], rec["q_high"], rec["u_e_high"])
+                found = {k: rec[k] for k in ("step", "q_mean", "q_low", "q_high")}
+                return {**found, "what": flagged.verdict(q, rec.get("u_e")), "source": "trainer"}
             continue
-        if q is not None and bounds is not None and outside(float(q), bounds):
-            return {"step": rec["step"], "q_mean": q, "bounds": list(bounds), "source": "study"}
+        if returns is None:
+            continue
+        bounds = q_bounds(
+            returns,
+            lambda_e=float(rec.get("lambda_e") or 0.0),
+            lambda_a=float(rec.get("lambda_a", lambda_a)),
+            u_e=rec.get("u_e"),
+            u_a=rec.get("u_a"),
+            entropy_coef=rec.get("entropy_coef"),
+            log_prob=rec.get("log_prob"),
+        )
+        what = bounds.verdict(None if q is None else float(q), rec.get("u_e"))
+        if what is not None:
+            found = {"step": rec["step"], "q_mean": q, "q_low": bounds.q_low, "q_high": bounds.q_high}
+            return {**found, "what": what, "source": "study"}
     return None
