@@ -79,7 +79,7 @@ def _training_stream(args: argparse.Namespace, trainer: Any, out: Path) -> Itera
         yield None
         return
     from flightuq.recording import TrainingRecorder
-    from flightuq.train_recording import TrainingStream
+    from flightuq.recording.training_stream import TrainingStream
 
     agent = trainer.agent
     recorder = TrainingRecorder(

@@ -8,7 +8,7 @@ flightuq calls it:
             ep.finish(outcome)
 
 `log_field` records an uncertainty field; `TrainingRecorder` training metrics and field snapshots
-(`flightuq.train_recording.TrainingStream` feeds it), `CompareRecorder` several backends side by side;
+(`flightuq.recording.training_stream.TrainingStream` feeds it), `CompareRecorder` several backends side by side;
 `repair` completes the `.partial.rrd` a killed run leaves (`flightuq recording repair`).
 
 `content` holds what is drawn (each call becomes a drawing: plain data that turns itself into row
