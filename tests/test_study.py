@@ -20,7 +20,7 @@ from flightuq.scenario import load_scenario
 from flightuq.study import figures
 from flightuq.study.data import FieldSnapshot, StudyData, load_runs
 from flightuq.study.fields import fill_fields
-from flightuq.study.findings import all_findings, finding_5, smooth
+from flightuq.study.findings import all_findings, finding_2, finding_5, smooth
 from flightuq.study.grid import RunSpec
 from flightuq.study.runaway import first_runaway, returns_of
 from flightuq.study.runs import execute
@@ -185,6 +185,23 @@ def test_figures_draw_the_data_they_are_given(synthetic, tmp_path):
     run.fields[FIELD_STEPS[1]] = FieldSnapshot(FIELD_STEPS[1], LAT, LON, U[::-1].copy(), U)
     figures.figure_3(study, tmp_path / "f3b.png")
     assert (tmp_path / "f3.png").read_bytes() != (tmp_path / "f3b.png").read_bytes()
+
+
+@pytest.mark.parametrize(
+    ("agent_3", "agent_0", "expected"),
+    [
+        (0.19, 0.37, SUPPORTS),  # the paper's numbers
+        (1.15, 1.62, AGAINST),  # both rose: slower growth is not the claimed reduction
+        (0.60, 0.62, UNCLEAR),  # both fell, about alike
+    ],
+)
+def test_finding_2_needs_a_reduction_faster_than_agent_0s(synthetic, agent_3, agent_0, expected):
+    study = study_of(synthetic)
+    agents = study.agents()
+    for lam, ratio in ((1e-3, agent_3), (0.0, agent_0)):
+        run = agents[lam][0]
+        run.fields[FIELD_STEPS[1]] = FieldSnapshot(FIELD_STEPS[1], LAT, LON, ratio * U, U)
+    assert finding_2(study).per_seed[0] == expected
 
 
 def test_aggregation_needs_two_thirds_of_the_seeds():

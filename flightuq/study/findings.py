@@ -166,7 +166,8 @@ def finding_2(study: StudyData) -> Verdict:
         if a is None or b is None:
             details.append(f"seed {seed}: a field snapshot is missing")
             continue
-        per_seed[seed] = three_way(a / b, a <= factor * b, a >= b)
+        # The claim is a reduction to 19 % against 37 %: a faster-growing u_e is not a faster decay.
+        per_seed[seed] = three_way(a / b, a < 1 and a <= factor * b, a >= 1 or a >= b)
         rose = " (u_e rose between the snapshots for both)" if min(a, b) >= 1 else ""
         details.append(
             f"seed {seed}: Agent-3 {a:.1%}, Agent+0 {b:.1%} of the step-{first} value{rose}: {per_seed[seed]}"
@@ -175,7 +176,8 @@ def finding_2(study: StudyData) -> Verdict:
         2,
         CLAIMS[2],
         aggregate(per_seed) if per_seed else INCONCLUSIVE,
-        f"per seed: Agent-3's ratio u_e({second})/u_e({first}) <= {factor}x Agent+0's; >= 1x contradicts",
+        f"per seed: Agent-3's ratio u_e({second})/u_e({first}) below 1 and <= {factor}x Agent+0's; "
+        "no reduction (ratio >= 1) or >= 1x Agent+0's contradicts",
         (
             Measure("Agent-3 u_e ratio", tuple(v for v in r3.values() if v is not None), paper=0.19),
             Measure("Agent+0 u_e ratio", tuple(v for v in r0.values() if v is not None), paper=0.37),

@@ -127,8 +127,8 @@ def likely_reason(v: Verdict, study: StudyData, rows: Sequence[GridRow]) -> str:
     where = "; the extended grid below shows where lambda_e starts to matter" if onsets(list(rows)) else ""
     if v.finding in (2, 3) and _still_rising(study):
         weak = (
-            "Agent+0's field-mean u_e was still rising between the first two snapshots (at this scale they come "
-            "early in learning), so there was no reduction like the paper's to compare"
+            "Agent+0's field-mean u_e was still rising between the first two snapshots, so there was no "
+            "reduction like the paper's to compare"
             + (f"; also {weak}" if weak else "")
         )
     if v.finding in (1, 2, 3):

@@ -47,8 +47,9 @@ THRESHOLDS = {
         Threshold(
             "ratio_reduction",
             0.75,
-            "finding 2 supported when u_e(200k)/u_e(100k) of lambda_e=1e-3 is <= 0.75x "
-            "lambda_e=0's (the paper: 0.19 vs 0.37, 0.51x); >= 1x contradicts",
+            "finding 2 supported when u_e(200k)/u_e(100k) of lambda_e=1e-3 is below 1 (a reduction, as the "
+            "paper's 0.19) and <= 0.75x lambda_e=0's (the paper: 0.19 vs 0.37, 0.51x); no reduction (>= 1) or "
+            ">= 1x lambda_e=0's contradicts",
         ),
         Threshold(
             "correlation_gain",
