@@ -128,8 +128,7 @@ def likely_reason(v: Verdict, study: StudyData, rows: Sequence[GridRow]) -> str:
     if v.finding in (2, 3) and _still_rising(study):
         weak = (
             "Agent+0's field-mean u_e was still rising between the first two snapshots, so there was no "
-            "reduction like the paper's to compare"
-            + (f"; also {weak}" if weak else "")
+            "reduction like the paper's to compare" + (f"; also {weak}" if weak else "")
         )
     if v.finding in (1, 2, 3):
         return (weak or "the seeds disagree") + where + "."
