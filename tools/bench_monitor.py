@@ -80,7 +80,7 @@ def main() -> None:
     from flightuq.deployment.contingencies import ConfidentAction, DescendUncertainty
     from flightuq.deployment.position import Locator
     from flightuq.deployment.sources import AgentSource
-    from flightuq.workflows.field import run_scenario
+    from flightuq.workflows.common import run_scenario
 
     configure_runtime(1)
     agent = load_agent(args.run)

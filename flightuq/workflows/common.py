@@ -9,6 +9,7 @@ from typing import Any
 
 from flightuq.errors import ConfigError
 from flightuq.registration import BACKENDS
+from flightuq.scenario import Scenario, load_scenario, parse_scenario
 
 
 @dataclass
@@ -66,3 +67,20 @@ def open_recorder(
         connect=recording.connect_url(),
         spawn=recording.spawn,
     )
+
+
+def run_scenario(agent: Any, override: str | None) -> Scenario:
+    """`override` if given, else the scenario the run trained on; its observation must fit the agent."""
+    if override is not None:
+        scenario = load_scenario(override)
+    elif agent.scenario is not None:
+        scenario = parse_scenario(agent.scenario, source=f"{agent.source.parent}/scenario.json")
+    else:
+        raise ConfigError("--scenario: the run records no scenario; give one (bundled name or .toml path)")
+    size = 5 + 3 * len(scenario.detectors)
+    if size != agent.agent.obs_dim:
+        raise ConfigError(
+            f"--scenario {scenario.name}: observations of {size} values, the run's agent takes "
+            f"{agent.agent.obs_dim} (a scenario with the run's number of detectors)"
+        )
+    return scenario

@@ -29,8 +29,8 @@ from flightuq.workflows.common import (
     check_episodes,
     open_recorder,
     run_folder,
+    run_scenario,
 )
-from flightuq.workflows.field import run_scenario
 
 MODEL_FILE, BUFFER_FILE = "model.safetensors", "buffer.npz"  # flightuq.agent.train's names (no torch import)
 FIGURE_FILE = "figure2.png"

@@ -28,8 +28,8 @@ from flightuq.episodes.fields import (
 )
 from flightuq.errors import ConfigError
 from flightuq.figures import plot_field
-from flightuq.scenario import Scenario, load_scenario, parse_scenario
-from flightuq.workflows.common import RecordingOptions, open_recorder, run_folder
+from flightuq.scenario import Scenario
+from flightuq.workflows.common import RecordingOptions, open_recorder, run_folder, run_scenario
 
 NORMALISATIONS = ("none", "minmax", "z", "gamma")
 MAX_CELLS_PER_AXIS = 2000
@@ -98,23 +98,6 @@ def load_run(run: Path) -> Any:
         return load_agent(run)
     except ConfigError as e:
         raise ConfigError(f"RUN {e}") from None
-
-
-def run_scenario(agent: Any, override: str | None) -> Scenario:
-    """`override` if given, else the scenario the run trained on; its observation must fit the agent."""
-    if override is not None:
-        scenario = load_scenario(override)
-    elif agent.scenario is not None:
-        scenario = parse_scenario(agent.scenario, source=f"{agent.source.parent}/scenario.json")
-    else:
-        raise ConfigError("--scenario: the run records no scenario; give one (bundled name or .toml path)")
-    size = 5 + 3 * len(scenario.detectors)
-    if size != agent.agent.obs_dim:
-        raise ConfigError(
-            f"--scenario {scenario.name}: observations of {size} values, the run's agent takes "
-            f"{agent.agent.obs_dim} (a scenario with the run's number of detectors)"
-        )
-    return scenario
 
 
 def field_grid(scenario: Scenario, options: FieldOptions) -> tuple[np.ndarray, np.ndarray]:
