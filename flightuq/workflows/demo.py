@@ -5,7 +5,7 @@
 3. fly a few episodes with it on the kinematic model and one on JSBSim, recorded for Rerun with the critics'
    u_e and u_a at every decision;
 4. deploy it behind the uncertainty monitor where it has not trained (`paper-north`, the start 1.5° north):
-   the same starts with and without the monitor, switches to the contingency and back, and Figure 2.
+   the same starts with and without the monitor, switches to the baseline controller and back, and Figure 2.
 
 `controller` "train" (the default) trains; a run folder uses a run trained earlier; "baseline" flies the
 built-in baseline instead.
@@ -49,6 +49,9 @@ class DemoOptions:
     jsbsim: bool = True
     deploy_scenario: str | None = "paper-north"  # None: no deployment step
     deploy_episodes: int = 3
+    # The baseline flies to the goal around the detector. The paper's descend-uncertainty turns back at the goal
+    # line, where u_e rises (no data lies past it): the demo agent then never crossed (3 of 3 truncated).
+    deploy_contingency: str = "baseline"
     recording: RecordingOptions = field(default_factory=RecordingOptions)
 
 
@@ -140,6 +143,7 @@ def deploy_step(
             run=run,
             scenario=options.deploy_scenario,
             episodes=options.deploy_episodes,
+            contingency=options.deploy_contingency,
             seed=options.seed,
             out=folder / "deploy",
             recording=options.recording,
