@@ -14,9 +14,13 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from flightuq.agent.losses import CRITIC_LOSSES, MEAN_LOSSES, TARGET_RULES
 from flightuq.agent.schedules import SCHEDULES
 from flightuq.errors import ConfigError
+
+# The losses' choices (implemented in `losses`; named here so that the config imports no torch).
+TARGET_RULES = ("pair_min", "mean_minus_std", "mean")
+CRITIC_LOSSES = ("dsac", "nll")
+MEAN_LOSSES = ("mse", "huber")
 
 MATMUL_PRECISIONS = ("auto", "float32", "bfloat16")
 DEVICES = ("cpu", "cuda", "auto")

@@ -14,9 +14,7 @@ from statistics import NormalDist
 
 import torch
 
-TARGET_RULES = ("pair_min", "mean_minus_std", "mean")
-CRITIC_LOSSES = ("dsac", "nll")
-MEAN_LOSSES = ("mse", "huber")
+from flightuq.agent.config import CRITIC_LOSSES, MEAN_LOSSES, TARGET_RULES  # noqa: F401 (re-exported)
 
 
 def cvar_coefficient(alpha: float) -> float:

@@ -54,10 +54,8 @@ from flightuq.agent.sac import UPDATE_STATS, Batch, Diverged, EnsembleSAC
 from flightuq.agent.schedules import scheduled_value
 from flightuq.errors import ConfigError, FlightUQError
 from flightuq.fileio import atomic_write
+from flightuq.run_files import BUFFER_FILE, MODEL_FILE, RUNAWAY_FILE
 
-MODEL_FILE = "model.safetensors"
-BUFFER_FILE = "buffer.npz"
-RUNAWAY_FILE = "runaway.json"
 FIELDS_DIR = "fields"
 OnLog = Callable[[dict[str, Any]], None]
 

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import special, stats
+from scipy import special
 
 from flightuq.errors import ConfigError
 
@@ -43,6 +43,8 @@ def buffer_stats(u: np.ndarray) -> dict[str, float]:
         )
     mean = float(u.mean())
     positive = np.maximum(u, max(mean, _TINY) * 1e-9)
+    from scipy import stats  # scipy.stats takes ~0.4 s to import: only when a fit is made
+
     shape, _, scale = stats.gamma.fit(positive, floc=0.0)
     return {
         "count": int(u.size),

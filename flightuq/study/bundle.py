@@ -14,6 +14,7 @@ import tarfile
 from pathlib import Path
 
 from flightuq.fileio import atomic_write
+from flightuq.run_files import MODEL_FILE
 
 MANIFEST = ".bundle-manifest.json"
 # Folders whose files a newer bundle may have dropped (the trainer keeps only the newest checkpoints).
@@ -66,7 +67,7 @@ def install(data: bytes, folder: Path) -> list[str]:
 def _order(name: str) -> tuple[int, str]:
     """Checkpoints and the model after everything else: a file naming a step comes after its buffer."""
     base = Path(name).name
-    return (1 if base.startswith("step_") or base == "model.safetensors" else 0, name)
+    return (1 if base.startswith("step_") or base == MODEL_FILE else 0, name)
 
 
 def _inside(folder: Path, name: str) -> Path:

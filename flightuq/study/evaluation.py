@@ -16,9 +16,8 @@ from pathlib import Path
 from typing import Any
 
 from flightuq.fileio import atomic_write
+from flightuq.run_files import MODEL_FILE
 from flightuq.study.data import RunData
-
-MODEL_FILE = "model.safetensors"  # flightuq.agent.train's name, without importing torch here
 
 
 def final_evaluations(

@@ -17,12 +17,12 @@ from pathlib import Path
 from typing import Any
 
 from flightuq.agent.checkpoint import checkpoint_paths
+from flightuq.run_files import MODEL_FILE, RUNAWAY_FILE
 from flightuq.study.grid import RunSpec
 
 MARKER = "sweep-run.json"
 LOG = "sweep.log"
 FIELDS_DIR = "fields"  # flightuq.agent.train's names, without importing torch here
-RUNAWAY_FILE = "runaway.json"
 TERMINAL = ("diverged", "runaway")
 
 
@@ -63,7 +63,7 @@ def state(folder: Path, spec: RunSpec) -> str:
         return "done"
     if spec.config.stop_on_runaway and (folder / RUNAWAY_FILE).is_file():
         return "done"
-    if (folder / "model.safetensors").is_file() and last_step(folder) >= spec.config.total_steps:
+    if (folder / MODEL_FILE).is_file() and last_step(folder) >= spec.config.total_steps:
         return "done"
     if checkpoint_paths(folder):
         return "partial"

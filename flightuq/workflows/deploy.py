@@ -22,6 +22,7 @@ from flightuq.deployment.normalisation import Normaliser, check_method
 from flightuq.episodes.episode import Episode, SwitchEvent
 from flightuq.errors import ConfigError
 from flightuq.fileio import atomic_write
+from flightuq.run_files import BUFFER_FILE, MODEL_FILE
 from flightuq.scenario import Scenario
 from flightuq.workflows.common import (
     RecordingOptions,
@@ -32,7 +33,6 @@ from flightuq.workflows.common import (
     run_scenario,
 )
 
-MODEL_FILE, BUFFER_FILE = "model.safetensors", "buffer.npz"  # flightuq.agent.train's names (no torch import)
 FIGURE_FILE = "figure2.png"
 CONSOLE_SWITCHES = 3  # switches printed per episode (the files keep every one)
 FIELD_HEADINGS = 8  # headings of the min-max field, as descend-uncertainty averages

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 from flightuq.errors import ConfigError, FlightUQError
 from flightuq.fileio import atomic_write
 from flightuq.resources import bundled_dir
+from flightuq.run_files import MODEL_FILE
 
 if TYPE_CHECKING:  # the study's modules load torch; the command line imports this module
     from flightuq.study.data import FieldSnapshot, RunData, StudyData
@@ -186,7 +187,7 @@ def _deploy(study: StudyData, settings: StudySettings, out: Path) -> tuple[dict[
     found: dict[int, dict[str, Any]] = {}
     errors = []
     for seed, run in sorted(study.agents().get(AGENT_3, {}).items()):
-        if run.folder is None or not (run.folder / "model.safetensors").is_file():
+        if run.folder is None or not (run.folder / MODEL_FILE).is_file():
             continue
         options = DeployOptions(
             run=run.folder,
