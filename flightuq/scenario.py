@@ -83,6 +83,28 @@ class Reward:
 @dataclass(frozen=True)
 class Observation:
     distance_scale_m: float
+    wind: bool  # append the wind relative to the aircraft (tailwind, wind to the right) / airspeed
+
+
+@dataclass(frozen=True)
+class Wind:
+    """A steady wind, drawn once per episode: each a fixed value or a [min, max] range (uniform)."""
+
+    speed_mps: tuple[float, float]
+    from_deg: tuple[float, float]  # true direction it blows from (meteorological), clockwise from north
+
+
+@dataclass(frozen=True)
+class Turbulence:
+    severity: int  # MIL-F-8785C probability-of-exceedance level, 0 (none) to 7; see dynamics/weather.py
+
+
+@dataclass(frozen=True)
+class TurbulenceZone:
+    lat_deg: float
+    lon_deg: float
+    radius_m: float
+    severity: int
 
 
 @dataclass(frozen=True)
@@ -104,6 +126,9 @@ class Scenario:
     reward: Reward
     observation: Observation
     kinematic: Kinematic
+    wind: Wind
+    turbulence: Turbulence
+    turbulence_zones: tuple[TurbulenceZone, ...] = ()
     source: str = field(default="<built-in>", compare=False)
 
     def to_dict(self) -> dict[str, Any]:
@@ -112,6 +137,7 @@ class Scenario:
         for section in _SECTIONS:
             out[section] = {k: _plain(v) for k, v in vars(getattr(self, section)).items()}
         out["detectors"] = [vars(d).copy() for d in self.detectors]
+        out["turbulence_zones"] = [vars(z).copy() for z in self.turbulence_zones]
         return out
 
 
@@ -159,10 +185,26 @@ def _ordered(inner: Check) -> Check:
     return check
 
 
+# Turbulence severity: the names pilots use, mapped onto MIL-F-8785C's probability-of-exceedance levels as
+# JSBSim documents them (FGWinds: light 3, moderate 4, severe 6), or the level itself.
+SEVERITY_LEVELS = {"none": 0, "light": 3, "moderate": 4, "severe": 6}
+MAX_SEVERITY_LEVEL = 7
+
+
+def _severity() -> Check:
+    allowed = f"one of {', '.join(SEVERITY_LEVELS)} or a MIL-F-8785C level 0-{MAX_SEVERITY_LEVEL}"
+
+    def check(v: Any) -> str | None:
+        return None if 0 <= v <= MAX_SEVERITY_LEVEL else allowed
+
+    check.allowed = allowed  # type: ignore[attr-defined]
+    return check
+
+
 @dataclass(frozen=True)
 class Key:
     name: str
-    kind: str  # "float", "int", "str", "range" ([min, max] floats)
+    kind: str  # "float", "int", "str", "bool", "range" ([min, max] floats), "severity" (name or level)
     default: Any
     check: Check | None
     unit: str
@@ -256,6 +298,14 @@ _SCHEMA: dict[str, tuple[Key, ...]] = {
             "m",
             "distances in the observation are divided by this",
         ),
+        Key(
+            "wind",
+            "bool",
+            False,
+            None,
+            "",
+            "also observe the wind: tailwind and wind to the right of the aircraft, / airspeed (2 columns)",
+        ),
     ),
     "kinematic": (
         Key(
@@ -269,11 +319,52 @@ _SCHEMA: dict[str, tuple[Key, ...]] = {
         ),
         Key("turn_lag_s", "float", 0.0, _range(0.0, None), "s", "delay before the turn starts (coordinated)"),
     ),
+    "wind": (
+        Key(
+            "speed_mps",
+            "range",
+            (0.0, 0.0),
+            _ordered(_range(0.0)),
+            "m/s",
+            "steady wind speed, below the airspeed; [min, max]: uniform, drawn once per episode",
+        ),
+        Key(
+            "from_deg",
+            "range",
+            (0.0, 0.0),
+            _ordered(_range(0.0, 360.0)),
+            "deg",
+            "true direction the wind blows from (270 = a westerly); [min, max]: drawn once per episode",
+        ),
+    ),
+    "turbulence": (
+        Key(
+            "severity",
+            "severity",
+            0,
+            _severity(),
+            "",
+            "turbulence everywhere (MIL-F-8785C Dryden, JSBSim's milspec model); zones add to it",
+        ),
+    ),
 }
 _DETECTOR_SCHEMA: tuple[Key, ...] = (
     Key("lat_deg", "float", REQUIRED, _range(-90.0, 90.0), "deg", "detector latitude"),
     Key("lon_deg", "float", REQUIRED, _range(-180.0, 180.0), "deg", "detector longitude"),
     Key("range_m", "float", 10_000.0, _range(0.0, None, lo_open=True), "m", "p_d = exp(-(d / range)^2)"),
+)
+_ZONE_SCHEMA: tuple[Key, ...] = (
+    Key("lat_deg", "float", REQUIRED, _range(-90.0, 90.0), "deg", "zone centre latitude"),
+    Key("lon_deg", "float", REQUIRED, _range(-180.0, 180.0), "deg", "zone centre longitude"),
+    Key("radius_m", "float", REQUIRED, _range(0.0, None, lo_open=True), "m", "zone radius (geodesic)"),
+    Key(
+        "severity",
+        "severity",
+        REQUIRED,
+        _severity(),
+        "",
+        "turbulence inside the zone; where zones overlap, or a zone lies in [turbulence], the most severe wins",
+    ),
 )
 _SECTIONS = tuple(_SCHEMA)
 _SECTION_TYPES = {
@@ -285,12 +376,14 @@ _SECTION_TYPES = {
     "reward": Reward,
     "observation": Observation,
     "kinematic": Kinematic,
+    "wind": Wind,
+    "turbulence": Turbulence,
 }
 
 
 def schema() -> dict[str, tuple[Key, ...]]:
-    """Every section's keys, plus ``detectors`` (an array of tables), for documentation."""
-    return {**_SCHEMA, "detectors": _DETECTOR_SCHEMA}
+    """Every section's keys, plus ``detectors`` and ``turbulence_zones`` (arrays of tables), for documentation."""
+    return {**_SCHEMA, "detectors": _DETECTOR_SCHEMA, "turbulence_zones": _ZONE_SCHEMA}
 
 
 # --------------------------------------------------------------------------------------------------
@@ -339,7 +432,7 @@ def parse_scenario(data: dict[str, Any], *, source: str = "<dict>", default_name
         got = f" (got {value!r})" if show_value else ""
         raise ScenarioError(f"{source}: key '{key}': {allowed}{got}")
 
-    top_keys = {"name", "description", "detectors", *_SECTIONS}
+    top_keys = {"name", "description", "detectors", "turbulence_zones", *_SECTIONS}
     for k in data:
         if k not in top_keys:
             fail(
@@ -370,6 +463,22 @@ def parse_scenario(data: dict[str, Any], *, source: str = "<dict>", default_name
         for i, d in enumerate(raw_detectors)
     )
 
+    raw_zones = data.get("turbulence_zones", [])
+    if not isinstance(raw_zones, list) or not all(isinstance(z, dict) for z in raw_zones):
+        fail("turbulence_zones", "must be an array of tables ([[turbulence_zones]])", raw_zones)
+    zones = tuple(
+        TurbulenceZone(**_parse_table(z, _ZONE_SCHEMA, f"turbulence_zones[{i}]", fail))
+        for i, z in enumerate(raw_zones)
+    )
+    wind: Wind = sections["wind"]
+    airspeed = sections["aircraft"].airspeed_mps
+    if wind.speed_mps[1] >= airspeed:
+        fail(
+            "wind.speed_mps",
+            f"must be below aircraft.airspeed_mps = {airspeed:g} (the aircraft could not make way against it)",
+            wind.speed_mps[1],
+        )
+
     goal: Goal = sections["goal"]
     allowed_dirs = ("west", "east") if goal.line == "meridian" else ("north", "south")
     if goal.direction not in allowed_dirs:
@@ -378,7 +487,14 @@ def parse_scenario(data: dict[str, Any], *, source: str = "<dict>", default_name
         )
     if goal.line == "parallel" and abs(goal.at_deg) > 89.0:
         fail("goal.at_deg", "a parallel goal line needs a latitude within ±89", goal.at_deg)
-    return Scenario(name=name, description=description, detectors=detectors, source=source, **sections)
+    return Scenario(
+        name=name,
+        description=description,
+        detectors=detectors,
+        turbulence_zones=zones,
+        source=source,
+        **sections,
+    )
 
 
 def _parse_table(raw: dict[str, Any], keys: tuple[Key, ...], prefix: str, fail: Callable[..., None]) -> dict:
@@ -423,6 +539,16 @@ def _coerce(v: Any, key: Key, full: str, fail: Callable[..., None]) -> Any:
         if not isinstance(v, str):
             fail(full, "must be a string", v)
         return v
+    if key.kind == "bool":
+        if not isinstance(v, bool):
+            fail(full, "must be true or false", v)
+        return v
+    if key.kind == "severity":
+        if isinstance(v, str) and v in SEVERITY_LEVELS:
+            return SEVERITY_LEVELS[v]
+        if isinstance(v, int) and not isinstance(v, bool):
+            return v  # the range is the key's check
+        fail(full, f"must be {key.check.allowed}", v)  # type: ignore[union-attr]
     if key.kind == "range":
         if isinstance(v, int | float) and not isinstance(v, bool):
             x = number(v, "a number or [min, max]")

@@ -27,6 +27,13 @@ class AircraftState:
     bank_deg: Any
     # Per aircraft: None, or the reason the flight failed (JSBSim guards: "nan", "attitude", ...).
     failure: list[str | None] | None = None
+    # Weather, None in still air (then the wind is calm, the track is the heading, the level 0): the episode's
+    # steady wind (the vector it blows towards, m/s), the ground track at the state (true, deg) and the
+    # turbulence level (MIL-F-8785C, see dynamics/weather.py) flown through in the decision that led here.
+    wind_north_mps: Any = None
+    wind_east_mps: Any = None
+    track_deg: Any = None
+    turbulence_level: Any = None
 
     @property
     def n(self) -> int:
@@ -41,18 +48,25 @@ class AircraftState:
         """The state of a subset of aircraft (a copy)."""
         sel = np.atleast_1d(np.arange(self.n)[idx])
         fail = None if self.failure is None else [self.failure[i] for i in sel]
-        return AircraftState(*(np.array(getattr(self, f)[sel]) for f in _ARRAY_FIELDS), failure=fail)
+        weather = {f: np.array(v[sel]) for f in WEATHER_FIELDS if (v := getattr(self, f)) is not None}
+        return AircraftState(
+            *(np.array(getattr(self, f)[sel]) for f in _ARRAY_FIELDS), failure=fail, **weather
+        )
 
     def put(self, idx: np.ndarray, other: AircraftState) -> None:
         """Overwrite aircraft `idx` with `other` (same length as idx), in place."""
         for f in _ARRAY_FIELDS:
             getattr(self, f)[idx] = getattr(other, f)
+        for f in WEATHER_FIELDS:
+            if (mine := getattr(self, f)) is not None:
+                mine[idx] = getattr(other, f)
         if self.failure is not None:
             for j, i in enumerate(np.atleast_1d(idx)):
                 self.failure[i] = None if other.failure is None else other.failure[j]
 
 
 _ARRAY_FIELDS = ("lat_deg", "lon_deg", "heading_deg", "altitude_m", "airspeed_mps", "bank_deg")
+WEATHER_FIELDS = ("wind_north_mps", "wind_east_mps", "track_deg", "turbulence_level")
 
 
 class Dynamics(Protocol):
@@ -61,14 +75,26 @@ class Dynamics(Protocol):
     n: int
 
     def reset(
-        self, lat_deg: float, lon_deg: float, heading_deg: float, seed: int | None = None
+        self,
+        lat_deg: float,
+        lon_deg: float,
+        heading_deg: float,
+        seed: int | None = None,
+        wind: tuple[float, float] | None = None,
     ) -> AircraftState:
         """Place the aircraft (trimmed, at the scenario's altitude and airspeed) and return its state.
 
+        `wind`: the episode's steady wind as the (north, east) m/s it blows towards, None for calm.
         Single-aircraft backends (what `HeadingEnv` drives) get floats and may return float or (1,)-array state.
         """
         ...
 
-    def step(self, heading_change_deg: float) -> AircraftState:
-        """Command target heading = current heading + change, fly one decision interval, return the state."""
+    def step(self, heading_change_deg: float, disturbance: list[float] | None = None) -> AircraftState:
+        """Command target heading = current heading + change, fly one decision interval, return the state.
+
+        `disturbance`: the env's U[0,1) draws for this decision's turbulence (`Weather.decision_draws` of
+        them, None in a scenario without turbulence). The kinematic model turns them into its calibrated
+        disturbance; JSBSim flies its own seeded turbulence and ignores them (the env draws them either way,
+        so both backends see the same detection draws).
+        """
         ...
