@@ -13,7 +13,7 @@ def scenario_reference() -> str:
         for key in keys:
             default = "required" if key.default is REQUIRED else _show(key.default)
             rows.append(
-                f"| `[{'[' + section + ']' if section == 'detectors' else section}]` | `{key.name}` | "
+                f"| `[{'[' + section + ']' if section in _ARRAYS else section}]` | `{key.name}` | "
                 f"{key.kind} | {key.unit or '-'} | {default} | {_allowed(key)} | {key.doc} |"
             )
     return "\n".join(rows)
@@ -25,7 +25,12 @@ def observation_reference() -> str:
     return "\n".join(line for line in observation_doc.splitlines() if line.startswith("|"))
 
 
+_ARRAYS = ("detectors", "turbulence_zones")  # arrays of tables: [[name]]
+
+
 def _show(v: object) -> str:
+    if isinstance(v, bool):
+        return f"`{str(v).lower()}`"
     if isinstance(v, tuple):
         return f"`[{v[0]:g}, {v[1]:g}]`" if v[0] != v[1] else f"`{v[0]:g}`"
     if isinstance(v, float):

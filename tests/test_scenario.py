@@ -125,11 +125,13 @@ def test_missing_file_and_unknown_name():
 
 
 def test_schema_defaults_validate_and_cover_every_field():
-    s = parse_scenario({"detectors": [{"lat_deg": 0.0, "lon_deg": 1.5}]})
+    zone = {"lat_deg": 0.0, "lon_deg": 1.0, "radius_m": 5000.0, "severity": "light"}
+    s = parse_scenario({"detectors": [{"lat_deg": 0.0, "lon_deg": 1.5}], "turbulence_zones": [zone]})
     resolved = s.to_dict()
+    assert parse_scenario(resolved) == s  # the resolved form reads back as the same scenario
     for section, keys in schema().items():
-        if section == "detectors":
-            assert set(resolved["detectors"][0]) == {k.name for k in keys}
+        if section in ("detectors", "turbulence_zones"):
+            assert set(resolved[section][0]) == {k.name for k in keys}
         else:
             assert set(resolved[section]) == {k.name for k in keys}
 

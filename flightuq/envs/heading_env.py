@@ -3,6 +3,9 @@
 ## Description
 An aircraft at constant altitude and airspeed must fly past a goal line (the paper: west past lon 0°) without
 being detected. Each decision it commands a heading change; a backend flies it for one decision interval.
+A scenario may add weather (`flightuq.dynamics.weather`): a steady wind the aircraft flies its heading
+through (it drifts over the ground), drawn once per episode where it is a range, and turbulence everywhere or
+in zones; in turbulence the aircraft may upset (a failure).
 
 ## Action space
 `Box(-1, 1, (1,), float32)`: a heading change of a · `max_heading_change_deg` (20° in the paper). Values outside
@@ -13,14 +16,16 @@ being detected. Each decision it commands a heading change; a backend flies it f
 distance and bearing, each detector's distance and relative bearing; distances / `distance_scale_m`).
 
 ## Rewards
-Sum of the scenario's terms: exp(-(h / heading_scale_deg)²) each decision, h = heading off the goal direction;
+Sum of the scenario's terms: exp(-(h / heading_scale_deg)²) each decision, h = heading off the goal direction
+(the heading flown, not the ground track: in a crosswind the best-rewarded heading drifts off the direct line);
 plus `success_bonus` on crossing the goal line; minus `detection_penalty` on detection, or, with
 `detection_penalty_charge = "expected"` (bundled paper, paper-737, gauntlet), minus p_d · `detection_penalty`
 every decision.
 
 ## Starting state
 Latitude, longitude and heading uniform in the scenario's `[start]` ranges (paper: lat 0°, lon 3°, heading
-uniform in [-180°, 180°]). `reset(options={"lat_deg": …, "lon_deg": …, "heading_deg": …})` sets any of them.
+uniform in [-180°, 180°]). `reset(options={"lat_deg": …, "lon_deg": …, "heading_deg": …})` sets any of them. A wind given as a
+[min, max] range is drawn uniformly with them (speed, then direction), from the same generator.
 
 ## Episode end
 Terminated on detection (sampled each decision from the env's own generator with p_d = 1 - Π(1 - p_j),
@@ -32,7 +37,9 @@ p_j = exp(-(d_j / range_j)²)), on crossing the goal line, or on a backend failu
 `heading_deg`, `altitude_m`, `airspeed_mps`, `bank_deg`, `sim_time_s`), and `reward_terms`: the reward split
 by term, `{"heading": …, "success_bonus": …, "detection_penalty": …}` (the `name`s of
 `flightuq.task.rewards`; the penalty is ≤ 0), adding up in that order to the step's reward exactly, all 0.0
-after `reset`. On the last step `outcome` ("success" | "detected" | "truncated" | "failure") and, for a
+after `reset`. The weather: `wind_north_mps`, `wind_east_mps` (the episode's steady wind, as the vector
+it blows towards; 0.0 in calm air), `track_deg` (ground track), `drift_deg` (track - heading) and
+`turbulence_level` (the MIL-F-8785C level flown through in the decision, 0 = none). On the last step `outcome` ("success" | "detected" | "truncated" | "failure") and, for a
 failure, `failure` (the reason).
 
 ## Rendering
@@ -60,16 +67,18 @@ import numpy as np
 
 from flightuq.dynamics.kinematic import KinematicDynamics
 from flightuq.dynamics.state import AircraftState, Dynamics
+from flightuq.dynamics.weather import Weather
 from flightuq.envs.render_modes import RENDER_FPS, RENDER_MODES, open_view
 from flightuq.envs.uniforms import UniformStream
 from flightuq.errors import ConfigError
+from flightuq.geodesy import wrap_deg
 from flightuq.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
 from flightuq.task.observation import observation_space
 from flightuq.task.task import OUTCOMES, RUNNING, Task, TaskStep
 
 START_KEYS = ("lat_deg", "lon_deg", "heading_deg")
 STATE_KEYS = ("lat_deg", "lon_deg", "heading_deg", "altitude_m", "airspeed_mps", "bank_deg")
-RESET_DRAWS = 4  # lat, lon, heading, and the backend's own seed (JSBSim's random seed)
+RESET_DRAWS = 4  # lat, lon, heading, and the backend's own seed (JSBSim's random seed); then the wind's
 
 
 def backend_seed(uniform: float) -> int:
@@ -98,6 +107,7 @@ class HeadingEnv(gym.Env[np.ndarray, np.ndarray]):
         self.scenario = load_scenario(scenario)
         self._view = open_view(render_mode, render_options, self.scenario)  # first: a bad option fails fast
         self.task = Task(self.scenario)
+        self.weather = Weather(self.scenario)
         self.dynamics = dynamics if dynamics is not None else self.make_dynamics(self.scenario)
         self.observation_space = observation_space(self.scenario)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
@@ -124,14 +134,18 @@ class HeadingEnv(gym.Env[np.ndarray, np.ndarray]):
         super().reset(seed=seed)
         if self._stream is None or seed is not None:
             self._stream = UniformStream(self.np_random)
-        draws = self._stream.take(RESET_DRAWS)
+        draws = self._stream.take(RESET_DRAWS + self.weather.reset_draws)
         start = start_values(self.scenario, np.array([draws[:3]]))[0].tolist()
         if options and (unknown := set(options) - set(START_KEYS)):
             raise ConfigError(f"reset options {sorted(unknown)}: unknown; allowed: {', '.join(START_KEYS)}")
         for i, key in enumerate(START_KEYS):
             if options and key in options:
                 start[i] = float(options[key])
-        self._state = self.dynamics.reset(*start, seed=backend_seed(draws[3]))
+        weather = {}  # still air passes no wind: a backend written before weather keeps working
+        if not self.weather.still_air:
+            north, east = self.weather.episode_wind(np.array([draws[RESET_DRAWS:]]))
+            weather["wind"] = (float(north[0]), float(east[0]))
+        self._state = self.dynamics.reset(*start, seed=backend_seed(draws[3]), **weather)
         self._decisions = 0
         obs, p_d, nearest = self.task.start(self._state)
         info = self._info(p_d, nearest, None)
@@ -142,9 +156,15 @@ class HeadingEnv(gym.Env[np.ndarray, np.ndarray]):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         assert self._stream is not None, "reset() first"
         change = self.task.heading_change_deg(np.asarray(action).flat[0])
-        self._state = self.dynamics.step(change)
+        if extra := self.weather.decision_draws:
+            # Drawn whatever the backend, so both see the same detection draws for the same seed.
+            draws = self._stream.take(1 + extra)
+            self._state = self.dynamics.step(change, draws[1:])
+        else:
+            self._state = self.dynamics.step(change)
+            draws = self._stream.take(1)
         self._decisions += 1
-        result = self.task.evaluate(self._state, self._decisions, self._stream.take(1)[0])
+        result = self.task.evaluate(self._state, self._decisions, draws[0])
         ctx = result.context
         reward = _first(result.reward)
         info = self._info(ctx.p_d, ctx.geometry.nearest_detector_m, result)
@@ -186,11 +206,33 @@ class HeadingEnv(gym.Env[np.ndarray, np.ndarray]):
         }
         for name in STATE_KEYS:
             info[name] = s.scalar(name)
+        info.update(weather_info(s, info["heading_deg"]))
         if result is not None and (outcome := int(_first(result.outcome))) != RUNNING:
             info["outcome"] = OUTCOMES[outcome]
             if s.failure is not None and s.failure[0] is not None:
                 info["failure"] = s.failure[0]
         return info
+
+
+def weather_info(state: AircraftState, heading_deg: Any) -> dict[str, Any]:
+    """Wind (the vector it blows towards, m/s), ground track, drift (track - heading) and turbulence level
+    of one aircraft (floats, the level an int), or of a vector env's (arrays): calm where the state has none."""
+    many = isinstance(heading_deg, np.ndarray)
+
+    def value(name: str, calm: Any) -> Any:
+        v = getattr(state, name)
+        if v is None:
+            return np.full(heading_deg.shape, calm) if many else calm
+        return np.array(v) if many else type(calm)(_first(v))
+
+    track = value("track_deg", 0.0) if state.track_deg is not None else heading_deg
+    return {
+        "wind_north_mps": value("wind_north_mps", 0.0),
+        "wind_east_mps": value("wind_east_mps", 0.0),
+        "track_deg": track,
+        "drift_deg": wrap_deg(track - heading_deg),
+        "turbulence_level": value("turbulence_level", 0),
+    }
 
 
 def _first(x: Any) -> Any:

@@ -8,7 +8,8 @@ with the same seeds and actions both produce the same trajectories.
 
 Info holds arrays over aircraft (each key with its `_key` mask), the single env's keys as Gymnasium's own
 vector envs would batch them: `p_d`, `nearest_detector_m`, `detected`, `success`, `decision`, `sim_time_s`,
-`lat_deg`, `lon_deg`, `heading_deg`, `altitude_m`, `airspeed_mps`, `bank_deg`; `reward_terms`, a dict of
+`lat_deg`, `lon_deg`, `heading_deg`, `altitude_m`, `airspeed_mps`, `bank_deg`, the weather (`wind_north_mps`,
+`wind_east_mps`, `track_deg`, `drift_deg`, `turbulence_level`); `reward_terms`, a dict of
 arrays by term name (`heading`, `success_bonus`, `detection_penalty`, each with its mask inside, as
 Gymnasium nests dicts) that add up in that order to the reward exactly (0 for an aircraft being reset);
 and `outcome` (names, masked to aircraft whose episode ended this step). The values equal the single env's
@@ -26,8 +27,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from flightuq.dynamics.kinematic import KinematicModel
-from flightuq.dynamics.state import AircraftState
-from flightuq.envs.heading_env import RESET_DRAWS, start_values
+from flightuq.dynamics.state import WEATHER_FIELDS, AircraftState
+from flightuq.envs.heading_env import RESET_DRAWS, start_values, weather_info
 from flightuq.envs.uniforms import UniformStreams
 from flightuq.errors import ConfigError
 from flightuq.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
@@ -55,6 +56,7 @@ class KinematicVectorEnv(VectorEnv):
         self.num_envs = num_envs
         self.task = Task(self.scenario)
         self.model = KinematicModel(self.scenario)
+        self.weather = self.model.weather
         self.single_observation_space = observation_space(self.scenario)
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
@@ -99,7 +101,7 @@ class KinematicVectorEnv(VectorEnv):
         streams) as (arrays, JSON-able metadata), so a checkpointed run resumes exactly; None before reset."""
         if self._streams is None or self._state is None:
             return None
-        arrays = {f: np.array(getattr(self._state, f)) for f in STATE_FIELDS}
+        arrays = {f: np.array(getattr(self._state, f)) for f in self._state_fields()}
         arrays.update(decisions=self._decisions.copy(), autoreset=self._autoreset.copy())
         uniforms, generators = self._streams.get_state()
         arrays.update(uniforms)
@@ -110,15 +112,22 @@ class KinematicVectorEnv(VectorEnv):
         if len(arrays.get("decisions", ())) != self.num_envs:
             return False
         self._state = AircraftState(*(np.array(arrays[f]) for f in STATE_FIELDS), failure=meta["failure"])
+        for f in self._state_fields()[len(STATE_FIELDS) :]:
+            setattr(self._state, f, np.array(arrays[f]))
         self._decisions[:] = arrays["decisions"]
         self._autoreset[:] = arrays["autoreset"]
         self._streams = UniformStreams.from_state(arrays, meta["generators"])
         return True
 
+    def _state_fields(self) -> tuple[str, ...]:
+        return STATE_FIELDS if self.weather.still_air else (*STATE_FIELDS, *WEATHER_FIELDS)
+
     def _start(self, idx: np.ndarray) -> AircraftState:
         assert self._streams is not None
-        start = start_values(self.scenario, self._streams.take(idx, RESET_DRAWS)[:, :3])
-        return self.model.initial_state(start[:, 0], start[:, 1], start[:, 2])
+        draws = self._streams.take(idx, RESET_DRAWS + self.weather.reset_draws)
+        start = start_values(self.scenario, draws[:, :3])
+        wind = None if self.weather.still_air else self.weather.episode_wind(draws[:, RESET_DRAWS:])
+        return self.model.initial_state(start[:, 0], start[:, 1], start[:, 2], wind)
 
     def step(
         self, actions: np.ndarray
@@ -127,17 +136,23 @@ class KinematicVectorEnv(VectorEnv):
         change = self.task.heading_change_deg(
             np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1)[:, 0]
         )
-        state = self.model.propagate(self._state, change)
-        self._decisions += 1
-        uniforms = np.ones(self.num_envs)  # aircraft being reset draw nothing for detection
+        # Each decision's draws: detection, then the turbulence's (as the single env takes them). Aircraft
+        # being reset draw nothing: no detection (uniform 1) and a median, i.e. zero, disturbance.
+        width = 1 + self.weather.decision_draws
         restarting = np.flatnonzero(self._autoreset)
         if restarting.size:
             active = np.flatnonzero(~self._autoreset)
+            draws = np.full((self.num_envs, width), 0.5)
+            draws[:, 0] = 1.0
+            draws[active] = self._streams.take(active, width)
+        else:
+            draws = self._streams.take(self._all, width)
+        state = self.model.propagate(self._state, change, draws[:, 1:] if width > 1 else None)
+        self._decisions += 1
+        uniforms = draws[:, 0]
+        if restarting.size:
             state.put(restarting, self._start(restarting))
             self._decisions[restarting] = 0
-            uniforms[active] = self._streams.take(active)[:, 0]
-        else:
-            uniforms = self._streams.take(self._all)[:, 0]
         self._state = state
         result = self.task.evaluate(state, self._decisions, uniforms)
         if restarting.size:
@@ -173,6 +188,7 @@ class KinematicVectorEnv(VectorEnv):
             "altitude_m": s.altitude_m.copy(),
             "airspeed_mps": s.airspeed_mps.copy(),
         }
+        info.update(weather_info(s, s.heading_deg))
         mask = np.ones(n, dtype=bool)
         for key in list(info):
             info["_" + key] = mask

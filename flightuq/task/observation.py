@@ -13,6 +13,12 @@ uncertainty fields do exactly that).
 | 5 + 3j       | detector j distance       | m    | / distance_scale_m (geodesic)                   |
 | 6 + 3j       | sin(bearing_j - heading)  | -    | bearing_j = azimuth to detector j               |
 | 7 + 3j       | cos(bearing_j - heading)  | -    |                                                 |
+| 5 + 3n       | tailwind                  | m/s  | / airspeed; only with `observation.wind = true`  |
+| 6 + 3n       | wind to the right         | m/s  | / airspeed (n = number of detectors)            |
+
+The wind columns are the episode's steady wind, resolved along and across the aircraft's heading. Where no
+episode is at hand (observations on grids), `observe` takes the middle of the scenario's wind ranges unless it
+is given a wind.
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from flightuq.dynamics.weather import wind_towards
 from flightuq.numeric import namespace
 from flightuq.scenario import Scenario
 from flightuq.task.geometry import Geometry, GeometryModel
@@ -34,7 +41,12 @@ def observation_names(scenario: Scenario) -> list[str]:
     names = ["sin_heading", "cos_heading", "goal_distance", "sin_goal_bearing", "cos_goal_bearing"]
     for j in range(len(scenario.detectors)):
         names += [f"detector{j}_{n}" for n in _PER_DETECTOR]
+    if scenario.observation.wind:
+        names += list(_WIND)
     return names
+
+
+_WIND = ("wind_tail", "wind_right")
 
 
 # No two points on WGS84 are further apart than half the equator (20 037.5 km), along a parallel or a geodesic.
@@ -63,17 +75,31 @@ class Observer:
         self._sin_goal = math.sin(math.radians(scenario.goal.heading_deg))
         self._cos_goal = math.cos(math.radians(scenario.goal.heading_deg))
         self._scale = scenario.observation.distance_scale_m
-        self.size = 5 + 3 * len(scenario.detectors)
+        self.observes_wind = scenario.observation.wind
+        self._airspeed = scenario.aircraft.airspeed_mps
+        wind = scenario.wind
+        self.nominal_wind = wind_towards(sum(wind.speed_mps) / 2.0, sum(wind.from_deg) / 2.0)
+        self.size = 5 + 3 * len(scenario.detectors) + (len(_WIND) if self.observes_wind else 0)
 
-    def observe(self, lat_deg: Any, lon_deg: Any, heading_deg: Any) -> np.ndarray:
-        """Observations of shape (n, size), float32, for aircraft at the given positions and headings."""
+    def observe(
+        self, lat_deg: Any, lon_deg: Any, heading_deg: Any, wind: tuple[Any, Any] | None = None
+    ) -> np.ndarray:
+        """Observations of shape (n, size), float32, for aircraft at the given positions and headings
+        (and winds, (north, east) m/s towards; the scenario's nominal wind if None)."""
         lat, lon, hdg = np.broadcast_arrays(
             *(np.atleast_1d(np.asarray(x, np.float64)) for x in (lat_deg, lon_deg, heading_deg))
         )
-        return self.from_geometry(self.geometry.measure(lat.ravel(), lon.ravel()), hdg.ravel())
+        if self.observes_wind:
+            north, east = self.nominal_wind if wind is None else wind
+            wind = tuple(np.broadcast_to(np.asarray(w, np.float64), hdg.shape).ravel() for w in (north, east))
+        return self.from_geometry(self.geometry.measure(lat.ravel(), lon.ravel()), hdg.ravel(), wind)
 
-    def from_geometry(self, geometry: Geometry, heading_deg: Any) -> np.ndarray:
-        """(n, size) float32 for array geometry, or (size,) for a single aircraft's float geometry."""
+    def from_geometry(
+        self, geometry: Geometry, heading_deg: Any, wind: tuple[Any, Any] | None = None
+    ) -> np.ndarray:
+        """(n, size) float32 for array geometry, or (size,) for a single aircraft's float geometry.
+
+        `wind` (north, east m/s towards) fills the wind columns where the scenario observes it (calm if None)."""
         xp = namespace(heading_deg)
         h = xp.radians(heading_deg)
         sin_h, cos_h = xp.sin(h), xp.cos(h)
@@ -91,6 +117,12 @@ class Observer:
         ):
             rel = xp.radians(bearing) - h
             columns += [distance / self._scale, xp.sin(rel), xp.cos(rel)]
+        if self.observes_wind:
+            north, east = (0.0, 0.0) if wind is None or wind[0] is None else wind
+            columns += [
+                (north * cos_h + east * sin_h) / self._airspeed,
+                (east * cos_h - north * sin_h) / self._airspeed,
+            ]
         if xp is np:
             out = np.empty((len(heading_deg), self.size), dtype=np.float32)
             for i, column in enumerate(columns):

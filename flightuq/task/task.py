@@ -83,7 +83,7 @@ class Task:
     def start(self, state: AircraftState) -> tuple[np.ndarray, Any, Any]:
         """Observation, p_d and nearest-detector distance at the start of an episode."""
         geometry = self.geometry.measure(state.lat_deg, state.lon_deg)
-        obs = self.observer.from_geometry(geometry, state.heading_deg)
+        obs = self.observer.from_geometry(geometry, state.heading_deg, _wind(state))
         return obs, self.detection.probability(geometry.detector_distance_m), geometry.nearest_detector_m
 
     def evaluate(self, state: AircraftState, decisions: Any, uniforms: Any) -> TaskStep:
@@ -121,9 +121,13 @@ class Task:
             FAILURE,
             where(detected, DETECTED, where(success, SUCCESS, where(truncated, TRUNCATED, RUNNING))),
         )
-        obs = self.observer.from_geometry(geometry, state.heading_deg)
+        obs = self.observer.from_geometry(geometry, state.heading_deg, _wind(state))
         return TaskStep(obs, reward, terms, terminated, truncated, outcome, ctx)
 
     def zero_terms(self) -> dict[str, float]:
         """Every term at 0.0: the `reward_terms` of a state reached by no decision (an episode's start)."""
         return dict.fromkeys((term.name for term in self.reward_terms), 0.0)
+
+
+def _wind(state: AircraftState) -> tuple[Any, Any] | None:
+    return None if state.wind_north_mps is None else (state.wind_north_mps, state.wind_east_mps)
