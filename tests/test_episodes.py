@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -9,14 +11,16 @@ import pytest
 from flightuq.controllers import BaselineController, HoldHeading, load_controller
 from flightuq.controllers.base import FunctionController
 from flightuq.episodes.batched import fly_batch
-from flightuq.episodes.episode import ALL_SERIES, Episode, SwitchEvent
+from flightuq.episodes.episode import EPISODE_SERIES, WEATHER_SERIES, Episode, SwitchEvent
 from flightuq.episodes.loop import fly_episode
 from flightuq.episodes.summary import outcome_table, summarize
 from flightuq.errors import ConfigError
 from flightuq.registration import KINEMATIC_ID, make_vector_env
-from flightuq.scenario import load_scenario
+from flightuq.scenario import Wind, load_scenario
 
 PAPER = load_scenario("paper")
+# A wind drawn per episode (speed and direction): episodes of one batch fly different winds.
+RANDOM_WIND = dataclasses.replace(PAPER, wind=Wind((5.0, 20.0), (180.0, 300.0)))
 
 
 def synthetic(n: int, *, outcome: str = "success", controller=None, **extra) -> Episode:
@@ -39,11 +43,12 @@ def synthetic(n: int, *, outcome: str = "success", controller=None, **extra) -> 
     )
 
 
-def test_single_and_batched_loops_fly_the_same_episodes():
-    env = gym.make(KINEMATIC_ID, scenario=PAPER)
-    controller = BaselineController(PAPER)
+@pytest.mark.parametrize("scenario", [PAPER, RANDOM_WIND], ids=["still-air", "random-wind"])
+def test_single_and_batched_loops_fly_the_same_episodes(scenario):
+    env = gym.make(KINEMATIC_ID, scenario=scenario)
+    controller = BaselineController(scenario)
     single = [fly_episode(env, controller, index=i, seed=7 + i) for i in range(4)]
-    vector = make_vector_env(KINEMATIC_ID, 4, PAPER)
+    vector = make_vector_env(KINEMATIC_ID, 4, scenario)
     batched = fly_batch(vector, controller, seed=7)
     for a, b in zip(single, batched, strict=True):
         assert (a.index, a.seed, a.outcome, a.decisions) == (b.index, b.seed, b.outcome, b.decisions)
@@ -56,10 +61,70 @@ def test_single_and_batched_loops_fly_the_same_episodes():
             "nearest_detector_m",
             "reward",
             "action",
+            *WEATHER_SERIES,
         ):
             np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+        assert b.turbulence_level.dtype == np.int64
         assert set(a.controller) == set(b.controller) == {"baseline"}
         assert sorted(a.reward_terms) == sorted(b.reward_terms)
+    if scenario is RANDOM_WIND and "wind_north_mps" in env.reset(seed=7)[1]:
+        # The env flies the wind: one drawn per episode, constant within it.
+        winds = {ep.wind_mps for ep in single}
+        assert len(winds) == 4
+        for ep in single:
+            assert len(set(ep.wind_north_mps)) == len(set(ep.wind_east_mps)) == 1
+            assert 5.0 - 1e-9 <= np.hypot(*ep.wind_mps) <= 20.0 + 1e-9
+
+
+class WeatherInfo(gym.Wrapper):
+    """Rewrites the weather keys of `info`: removes them (an env without weather), or reports made-up
+    ones (track 5 deg right of the heading, level = decision % 3, a fixed wind)."""
+
+    def __init__(self, env: gym.Env, *, made_up: bool) -> None:
+        super().__init__(env)
+        self.made_up = made_up
+        self.k = 0
+
+    def _info(self, info: dict) -> dict:
+        info = {k: v for k, v in info.items() if k not in WEATHER_SERIES}
+        if self.made_up:
+            info |= {
+                "track_deg": info["heading_deg"] + 5.0,
+                "drift_deg": 5.0,
+                "turbulence_level": self.k % 3,
+                "wind_north_mps": -3.0,
+                "wind_east_mps": 4.0,
+            }
+        return info
+
+    def reset(self, **kwargs):
+        self.k = 0
+        obs, info = self.env.reset(**kwargs)
+        return obs, self._info(info)
+
+    def step(self, action):
+        self.k += 1
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, reward, terminated, truncated, self._info(info)
+
+
+def test_the_loop_keeps_the_weather_from_info_and_still_air_where_it_has_none():
+    still = fly_episode(
+        WeatherInfo(gym.make(KINEMATIC_ID, scenario=PAPER), made_up=False), HoldHeading(), seed=2
+    )
+    np.testing.assert_array_equal(still.track_deg, still.heading_deg)
+    for name in ("drift_deg", "turbulence_level", "wind_north_mps", "wind_east_mps"):
+        np.testing.assert_array_equal(getattr(still, name), np.zeros(len(still)), err_msg=name)
+    assert still.wind_mps == (0.0, 0.0)
+
+    env = WeatherInfo(gym.make(KINEMATIC_ID, scenario=PAPER), made_up=True)
+    ep = fly_episode(env, HoldHeading(), seed=2)
+    np.testing.assert_array_equal(ep.track_deg, ep.heading_deg + 5.0)
+    np.testing.assert_array_equal(ep.drift_deg, np.full(len(ep), 5.0))
+    np.testing.assert_array_equal(ep.turbulence_level, np.arange(len(ep)) % 3)
+    assert ep.wind_mps == (-3.0, 4.0)
+    # Synthetic episodes carry no weather: still air too.
+    assert synthetic(3).wind_mps == (0.0, 0.0) and synthetic(3).track_deg is None
 
 
 def test_episode_arrays_are_states_and_the_final_state():
@@ -91,7 +156,7 @@ def test_episode_checks_its_arrays():
 
 
 def _columns(ep: Episode) -> dict:
-    return {name: getattr(ep, name) for name in ALL_SERIES if getattr(ep, name) is not None}
+    return {name: getattr(ep, name) for name in EPISODE_SERIES if getattr(ep, name) is not None}
 
 
 def test_switch_events_are_derived_from_controller_changes_with_position_and_values():

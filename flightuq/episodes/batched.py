@@ -16,7 +16,7 @@ import numpy as np
 
 from flightuq.controllers.base import Controller
 from flightuq.episodes.episode import Episode
-from flightuq.episodes.loop import STATE_KEYS
+from flightuq.episodes.loop import STATE_KEYS, WEATHER_KEYS, weather_value
 
 Uncertainty = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
@@ -67,7 +67,7 @@ def fly_batch(
             failure[i] = _masked(info, "failure", i)
         running &= ~ended
     wall = time.perf_counter() - t0
-    states = {k: np.stack([r[k] for r in rows]) for k in STATE_KEYS}  # (T + 1, n)
+    states = {k: np.stack([r[k] for r in rows]) for k in (*STATE_KEYS, *WEATHER_KEYS)}  # (T + 1, n)
     reward = np.stack(rewards)
     action = np.stack([*actions, np.full(n, np.nan)])
     term_names = sorted({k for t in terms for k in t})
@@ -99,11 +99,15 @@ def fly_batch(
 
 
 def _state_rows(info: dict[str, Any], n: int) -> dict[str, np.ndarray]:
-    """The per-state values of every sub-env in one step's info (NaN where not reported)."""
-    return {
+    """The per-state values of every sub-env in one step's info (NaN where not reported, still air where
+    the weather is not)."""
+    states = {
         k: np.asarray(info[k], dtype=np.float64).reshape(n) if k in info else np.full(n, np.nan)
         for k in STATE_KEYS
     }
+    for k in WEATHER_KEYS:
+        states[k] = np.broadcast_to(np.asarray(weather_value(info, k), dtype=np.float64), (n,))
+    return states
 
 
 def _masked(info: dict[str, Any], key: str, i: int) -> Any:

@@ -35,7 +35,13 @@ OPTIONAL_SERIES = (
     "u_a_norm",
     "threshold",
 )
-ALL_SERIES = (*REQUIRED_SERIES, *OPTIONAL_SERIES)
+ALL_SERIES = (*REQUIRED_SERIES, *OPTIONAL_SERIES)  # what a recorded row carries (`EpisodeBuffer.add_step`)
+# The weather the aircraft flew, from `info` (the loops fill still air where an env reports none): ground
+# track and drift from the heading (deg), the MIL-F-8785C turbulence level, and the episode's steady wind
+# as the vector it blows towards (m/s; the same at every state, kept per state so blocks and slices of an
+# episode carry it, and randomised winds differ per episode).
+WEATHER_SERIES = ("track_deg", "drift_deg", "turbulence_level", "wind_north_mps", "wind_east_mps")
+EPISODE_SERIES = (*ALL_SERIES, *WEATHER_SERIES)  # every per-state array an `Episode` can hold
 
 
 @dataclass(frozen=True)
@@ -108,6 +114,11 @@ class Episode:
     u_e_norm: np.ndarray | None = None
     u_a_norm: np.ndarray | None = None
     threshold: np.ndarray | None = None
+    track_deg: np.ndarray | None = None
+    drift_deg: np.ndarray | None = None
+    turbulence_level: np.ndarray | None = None
+    wind_north_mps: np.ndarray | None = None
+    wind_east_mps: np.ndarray | None = None
     reward_terms: dict[str, np.ndarray] = field(default_factory=dict)
     outcome: str | None = None
     events: list[SwitchEvent] | None = None
@@ -117,13 +128,13 @@ class Episode:
     wall_s: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ALL_SERIES:
+        for name in EPISODE_SERIES:
             value = getattr(self, name)
             if value is None:
                 continue
             if name == "controller":
                 arr = np.asarray(value, dtype=object).astype(str)
-            elif name == "step":
+            elif name in ("step", "turbulence_level"):
                 arr = np.asarray(value, dtype=np.int64)
             else:
                 arr = np.asarray(value, dtype=np.float64)
@@ -131,7 +142,7 @@ class Episode:
                 raise ValueError(f"Episode.{name}: expected a 1-D array, got shape {arr.shape}")
             setattr(self, name, arr)
         n = len(self.step)
-        for name in ALL_SERIES:
+        for name in EPISODE_SERIES:
             value = getattr(self, name)
             if value is not None and len(value) != n:
                 raise ValueError(f"Episode.{name}: length {len(value)}, expected {n} (len(step))")
@@ -169,6 +180,14 @@ class Episode:
     @property
     def start_heading_deg(self) -> float:
         return float(self.heading_deg[0])
+
+    @property
+    def wind_mps(self) -> tuple[float, float]:
+        """The episode's steady wind (north, east), m/s, as the vector it blows towards; (0, 0) without
+        the series (still air)."""
+        if self.wind_north_mps is None or self.wind_east_mps is None or not len(self):
+            return 0.0, 0.0
+        return float(self.wind_north_mps[0]), float(self.wind_east_mps[0])
 
     def decisions_by_controller(self) -> dict[str, int]:
         """How many decisions each controller took."""
@@ -232,7 +251,7 @@ class Episode:
             if missing:
                 raise ValueError(f"Episode.from_rows: row {missing[0]} has no '{name}'")
             columns[name] = [r[name] for r in rows]
-        for name in OPTIONAL_SERIES:
+        for name in (*OPTIONAL_SERIES, *WEATHER_SERIES):
             present = [name in r and r[name] is not None for r in rows]
             if all(present):
                 columns[name] = [r[name] for r in rows]

@@ -11,10 +11,11 @@ import numpy as np
 
 from flightuq.controllers.base import Controller
 from flightuq.envs.heading_env import STATE_KEYS as AIRCRAFT_STATE_KEYS
-from flightuq.episodes.episode import Episode, SwitchEvent
+from flightuq.episodes.episode import WEATHER_SERIES, Episode, SwitchEvent
 
 # Per-state values kept from `info` (the position is where the aircraft was when it decided).
 STATE_KEYS = ("sim_time_s", *AIRCRAFT_STATE_KEYS, "p_d", "nearest_detector_m")
+WEATHER_KEYS = WEATHER_SERIES  # also from `info`; an env that reports none flies still air
 TELEMETRY_KEYS = ("u_e", "u_a", "u_e_norm", "u_a_norm", "threshold")
 REPLAY = "replay"  # the controller name of actions replayed open loop
 
@@ -61,6 +62,7 @@ def fly_episode(
         if terminated or truncated:
             break
     series: dict[str, Any] = {key: [i.get(key, np.nan) for i in infos] for key in STATE_KEYS}
+    series.update({key: [weather_value(i, key) for i in infos] for key in WEATHER_KEYS})
     series["step"] = np.arange(len(infos))
     series["reward"] = rewards
     series["action"] = [*taken, np.nan]
@@ -79,6 +81,16 @@ def fly_episode(
         failure=info.get("failure"),
         wall_s=time.perf_counter() - t0,
     )
+
+
+def weather_value(info: dict[str, Any], key: str) -> Any:
+    """`info[key]` (a scalar, or per sub-env an array), or what its absence means: still air, where the
+    track is the heading (NaN without one) and there is no drift, turbulence or wind."""
+    if key in info:
+        return info[key]
+    if key == "track_deg":
+        return info.get("heading_deg", np.nan)
+    return 0
 
 
 def _placed(event: SwitchEvent, decision: int, info: dict[str, Any]) -> SwitchEvent:
