@@ -4,6 +4,11 @@ Each decision sets the autopilot's target heading to the current heading plus th
 the FDM for one decision interval at the scenario's FDM rate. The autopilot (bank-to-turn heading hold,
 altitude hold, airspeed hold) and the failure guards run inside JSBSim at FDM rate; Python only sets
 targets, runs frames and reads the state, so a decision costs about as much as the bare `fdm.run()` loop.
+
+Weather (`dynamics/weather.py`, docs/weather.md): the episode's steady wind is part of the initial condition, so
+the aircraft is trimmed at the scenario's true airspeed relative to the moving air mass from the first frame;
+turbulence is JSBSim's MIL-F-8785C Dryden model at the level of the aircraft's position, updated once per
+simulated second and seeded from the reset's seed. A still-air scenario writes none of these properties.
 """
 
 from __future__ import annotations
@@ -13,19 +18,28 @@ import ctypes
 import math
 import os
 import sys
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import jsbsim
 import numpy as np
 
 from flightuq.dynamics.jsbsim_overlay import check_model, prepare_model
-from flightuq.dynamics.state import AircraftState
+from flightuq.dynamics.state import WEATHER_FIELDS, AircraftState
+from flightuq.dynamics.weather import Weather
 from flightuq.errors import FlightUQError
 from flightuq.scenario import Scenario, load_scenario
 
 FT_PER_M = 1.0 / 0.3048
 KT_PER_MPS = 3600.0 / 1852.0
+FPS_PER_KT = 1852.0 / 3600.0 * FT_PER_M
+
+# JSBSim's turbulence model number for MIL-F-8785C Dryden (FGWinds::ttMilspec); 0 is none.
+TURB_MILSPEC = 3
+# Wind at 20 ft AGL per MIL-F-8785C level, FGWinds' reference values: light 15 kt, moderate 30 kt, severe
+# 45 kt. It only sets the intensity below 2000 ft AGL (blended into the level's table between 1000 and
+# 2000 ft); above 2000 ft, where every bundled scenario flies, the level alone sets it.
+_W20_KT = {0: 0.0, 1: 15.0, 2: 15.0, 3: 15.0, 4: 30.0, 5: 30.0, 6: 45.0, 7: 45.0}
 
 # Failure guards (see flightuq_autopilot.xml, which latches the first one seen at FDM rate).
 MAX_BANK_DEG = 75.0  # the autopilot never commands more than the scenario's limit (<= 60)
@@ -75,19 +89,36 @@ class JSBSimDynamics:
         self.target_heading_deg = 0.0
         self.peaks = HoldPeaks(0.0, 0.0, 0.0)
         self._last_finite: AircraftState | None = None
+        self.weather = Weather(self.scenario)
+        self.wind_mps = (0.0, 0.0)  # the episode's steady wind (north, east), the vector it blows towards
+        self.turbulence_level = 0  # the level JSBSim flies now
+        self._level_peak = 0  # the largest level flown in the current decision
 
     # ----------------------------------------------------------------------------------------------
     # Dynamics protocol
 
     def reset(
-        self, lat_deg: np.ndarray, lon_deg: np.ndarray, heading_deg: np.ndarray, seed: int | None = None
+        self,
+        lat_deg: np.ndarray | float,
+        lon_deg: np.ndarray | float,
+        heading_deg: np.ndarray | float,
+        seed: int | None = None,
+        wind: tuple[float, float] | None = None,
     ) -> AircraftState:
-        """Trimmed straight and level flight at the scenario's altitude and true airspeed."""
+        """Trimmed straight and level flight at the scenario's altitude and true airspeed.
+
+        `wind`: the episode's steady wind, (north, east) m/s it blows towards; None is calm. The aircraft flies
+        its heading at the true airspeed through the moving air, so its ground velocity is that plus the wind.
+        """
         fdm, ac = self.fdm, self.scenario.aircraft
         lat, lon, heading = (float(np.asarray(v).reshape(-1)[0]) for v in (lat_deg, lon_deg, heading_deg))
+        north, east = (0.0, 0.0) if wind is None else (float(wind[0]) + 0.0, float(wind[1]) + 0.0)
+        self.wind_mps = (north, east)
         fdm["flightuq/ap/engage"] = 0
         if seed is not None:
             fdm["simulation/randomseed"] = int(seed) % (2**31 - 1)
+        if self.weather.has_turbulence:
+            self._set_turbulence(0)  # none while trimming: the trim is for the steady air
         _wipe_initial_conditions(fdm)
         for name, value in (
             ("ic/h-sl-ft", ac.altitude_m * FT_PER_M),
@@ -100,6 +131,8 @@ class JSBSimDynamics:
             ("ic/beta-deg", 0.0),
         ):
             fdm[name] = value
+        if north != 0.0 or east != 0.0:
+            _set_initial_wind(fdm, north, east, ac.airspeed_mps, heading)
         for cmd, trim in _CONTROL_AXES:
             fdm[f"fcs/{cmd}-cmd-norm"] = 0.0
             fdm[f"fcs/{trim}-trim-cmd-norm"] = 0.0
@@ -130,6 +163,13 @@ class JSBSimDynamics:
         self.target_heading_deg = _wrap(heading)
         fdm["flightuq/ap/heading-target-deg"] = self.target_heading_deg
         fdm["flightuq/ap/engage"] = 1
+        if self.weather.has_turbulence:
+            # Seeded after the trim, which draws nothing with the turbulence off, so the episode's turbulence
+            # depends on the seed alone, whatever the FDM flew before. FGWinds keeps its own generator.
+            if seed is not None:
+                fdm["atmosphere/randomseed"] = int(seed) % (2**31 - 1)
+            self._set_turbulence(self.weather.level(lat, lon))
+        self._level_peak = 0  # no decision flown yet
         self._clear_peaks()
         state = self._read_state()
         if state.failure is not None and state.failure[0] is not None:
@@ -137,10 +177,13 @@ class JSBSimDynamics:
         self._last_finite = state
         return state
 
-    def step(self, heading_change_deg: np.ndarray) -> AircraftState:
+    def step(
+        self, heading_change_deg: np.ndarray | float, disturbance: Sequence[float] | np.ndarray | None = None
+    ) -> AircraftState:
         """Target heading = current heading + change; fly one decision interval (shorter on a failure).
 
         A non-finite change holds the current heading. `peaks` then holds the interval's largest hold errors.
+        `disturbance` (the env's draws for the kinematic model's turbulence) is ignored: JSBSim flies its own.
         """
         fdm = self.fdm
         change = float(np.asarray(heading_change_deg, dtype=float).reshape(-1)[0])
@@ -148,8 +191,18 @@ class JSBSimDynamics:
         self.target_heading_deg = _wrap(current + change if math.isfinite(change) else current)
         fdm["flightuq/ap/heading-target-deg"] = self.target_heading_deg
         self._clear_peaks()
+        zones = bool(self.weather.zones)
+        self._level_peak = 0 if zones else self.turbulence_level
         remaining = self.frames_per_decision
         while remaining > 0:
+            if zones:
+                # The level where the aircraft is, once per simulated second (the chunk the guards are read
+                # at): 50 m of flight at 50 m/s (140 m for the 737) against zones kilometres across, and one
+                # geodesic per zone costs far less than the chunk's 120 FDM frames.
+                level = self.weather.level(fdm["position/lat-geod-deg"], fdm["position/long-gc-deg"])
+                if level != self.turbulence_level:
+                    self._set_turbulence(level)
+                self._level_peak = max(self._level_peak, level)
             n = min(self._chunk, remaining)
             for _ in range(n):
                 fdm.run()
@@ -166,7 +219,9 @@ class JSBSimDynamics:
             # Never hand a NaN on: report the last finite state with the failure.
             assert self._last_finite is not None
             state = AircraftState(
-                *(np.array(getattr(self._last_finite, f)) for f in _FIELDS), failure=[NONFINITE_REASON]
+                *(np.array(getattr(self._last_finite, f)) for f in _FIELDS),
+                failure=[NONFINITE_REASON],
+                **{f: np.array(getattr(self._last_finite, f)) for f in WEATHER_FIELDS},
             )
         else:
             self._last_finite = state
@@ -187,12 +242,15 @@ class JSBSimDynamics:
             fdm["position/h-sl-meters"],
             fdm["velocities/vtrue-fps"] * 0.3048,
             fdm["attitude/phi-deg"],
+            fdm["velocities/v-north-fps"],
+            fdm["velocities/v-east-fps"],
         )
         if not all(math.isfinite(v) for v in values):
             reason: str | None = NONFINITE_REASON
         else:
             reason = GUARD_REASONS.get(int(fdm["flightuq/guard/code"]))
-        lat, lon, psi, alt, tas, phi = values
+        lat, lon, psi, alt, tas, phi, v_north, v_east = values
+        north, east = self.wind_mps
         return AircraftState(
             np.array([lat]),
             np.array([_wrap(lon)]),
@@ -201,7 +259,21 @@ class JSBSimDynamics:
             np.array([tas]),
             np.array([phi]),
             failure=[reason],
+            wind_north_mps=np.array([north]),
+            wind_east_mps=np.array([east]),
+            # True ground track: the heading plus the wind's (and the turbulence's) drift.
+            track_deg=np.array([_wrap(math.degrees(math.atan2(v_east, v_north)))]),
+            turbulence_level=np.array([self._level_peak], dtype=np.int64),
         )
+
+    def _set_turbulence(self, level: int) -> None:
+        """Fly JSBSim's MIL-F-8785C Dryden turbulence at `level` (0: none) from the next frame on."""
+        fdm = self.fdm
+        level = int(level)
+        fdm["atmosphere/turb-type"] = TURB_MILSPEC if level > 0 else 0
+        fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = _W20_KT[level] * FPS_PER_KT
+        fdm["atmosphere/turbulence/milspec/severity"] = level
+        self.turbulence_level = level
 
     def _set_targets(self) -> None:
         fdm, ac = self.fdm, self.scenario.aircraft
@@ -278,6 +350,26 @@ def _wipe_initial_conditions(fdm: jsbsim.FGFDMExec) -> int:
             return n
         before = after
     return _IC_WIPE_MAX_PASSES
+
+
+def _set_initial_wind(
+    fdm: jsbsim.FGFDMExec, north: float, east: float, tas_mps: float, heading: float
+) -> None:
+    """Put a steady wind (m/s, the vector it blows towards) into the IC that holds the airspeed along the heading.
+
+    The IC's wind components are read-only; its magnitude and direction are not. Setting the wind keeps the IC's
+    ground velocity, so the ground velocity is then set to the air velocity plus the wind, which keeps the wind
+    (JSBSim's IC then reports a true airspeed of |ground + wind| and a sideslip, but the FDM it starts is what
+    is set: ground - wind relative to the air, along the heading, at the airspeed; trim keeps that).
+    reset_to_initial_conditions copies the IC's wind into the atmosphere, so the wind is there from the first
+    frame, and the trim is found in it; setting `atmosphere/wind-*` instead would be overwritten by the reset.
+    """
+    fdm["ic/vw-mag-fps"] = math.hypot(north, east) * FT_PER_M
+    fdm["ic/vw-dir-deg"] = math.degrees(math.atan2(east, north))  # the direction it blows towards
+    rad = math.radians(heading)
+    fdm["ic/vn-fps"] = (tas_mps * math.cos(rad) + north) * FT_PER_M
+    fdm["ic/ve-fps"] = (tas_mps * math.sin(rad) + east) * FT_PER_M
+    fdm["ic/vd-fps"] = 0.0
 
 
 def _wrap(deg: float) -> float:

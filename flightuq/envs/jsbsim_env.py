@@ -7,6 +7,13 @@ which turns to current heading + a·max_heading_change_deg and holds the scenari
 altitude loss, overload) terminates the episode with `info["outcome"] == "failure"` and `info["failure"]`
 naming the reason. One JSBSim FDM per env, reused across resets; under `AsyncVectorEnv` each worker
 process builds its own.
+
+Weather (docs/weather.md): the episode's steady wind is in the trim, so the aircraft flies its heading at the
+scenario's true airspeed through the moving air from the first frame; turbulence is JSBSim's own MIL-F-8785C
+Dryden model at the level of the aircraft's position (background and zones, updated once per simulated
+second), seeded per episode, so the same seed flies the same turbulence. The kinematic model's turbulence
+draws the env takes every decision are ignored here. Severe turbulence (level 6 and up) upsets the c172p's
+autopilot within a few decisions: the episode ends with `info["failure"] == "attitude"`.
 """
 
 from __future__ import annotations
