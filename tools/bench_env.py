@@ -2,9 +2,11 @@
 
 Prints: single-env steps/s through `gymnasium.make` (floor 30 k/s); vector aircraft-steps/s at M = 1, 64, 1024,
 4096 (floor 1 M/s at 4096); pyproj's own per-element cost of the geodesic calls one decision needs (one forward,
-one inverse per detector) on the same arrays, and the ratio env-step / pyproj floor (goal <= 2).
+one inverse per detector) on the same arrays, and the ratio env-step / pyproj floor (goal <= 2). Then the same
+for the weather scenarios at M = 1024 and 4096, where a turbulence zone adds one inverse geodesic per zone
+to the floor (the zone's distance is a geodesic like the detector's); goal: within 1.5x that floor.
 
-    python tools/bench_env.py [--seconds 1.0]
+    python tools/bench_env.py [--seconds 1.0] [--weather-only]
 """
 
 from __future__ import annotations
@@ -36,14 +38,61 @@ def rate(fn, seconds: float) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=1.5, help="time per measurement")
+    ap.add_argument("--weather-only", action="store_true", help="only the weather scenarios' table")
     args = ap.parse_args()
+    rng = np.random.default_rng(0)
+    if not args.weather_only:
+        still_air(args.seconds, rng)
+    print()
+    print("| scenario | M | aircraft-steps/s | env / pyproj floor (incl. zones) | goal <= 1.5 |")
+    print("|---|---:|---:|---:|---|")
+    for name in ("paper", "paper-wind", "paper-wind-random", "paper-storm"):
+        for m in (1024, 4096):
+            steps, ratio = vector_rate(name, m, args.seconds, rng)
+            print(f"| {name} | {m} | {steps:,.0f} | {ratio:.2f} | {'ok' if ratio <= 1.5 else 'ABOVE'} |")
+
+
+def vector_rate(name: str, m: int, seconds: float, rng: np.random.Generator) -> tuple[float, float]:
+    """(aircraft-steps/s, ratio to the pyproj floor) of the vector env on scenario `name` with m aircraft."""
+    scenario = load_scenario(name)
+    geodesics = len(scenario.detectors) + len(scenario.turbulence_zones)  # inverse geodesics per aircraft
+    venv = gym.make_vec(KINEMATIC_ID, num_envs=m, vectorization_mode="vector_entry_point", scenario=name)
+    venv.reset(seed=0)
+    actions = rng.uniform(-0.2, 0.2, (m, 1)).astype(np.float32)
+    steps = rate(lambda: venv.step(actions), seconds) * m
+    venv.close()
+    geo = geodesic_rate(m, geodesics, seconds, rng)
+    return steps, geo / steps
+
+
+def geodesic_rate(m: int, inverses: int, seconds: float, rng: np.random.Generator) -> float:
+    """Aircraft per second pyproj alone handles, for one forward and `inverses` inverse geodesics each, at its
+    cheapest: in place on fresh float64 copies (what flightuq.geodesy does)."""
+    lo, la = 3.0 - 3.0 * rng.random(m), 0.5 - rng.random(m)
+    az, dist = rng.uniform(-180, 180, m), np.full(m, 1000.0)
+    dlon, dlat = np.full(m * inverses, 1.5), np.zeros(m * inverses)
+    lo_d, la_d = np.repeat(lo, inverses), np.repeat(la, inverses)
+    return (
+        rate(
+            lambda: (
+                WGS84.fwd(lo.copy(), la.copy(), az.copy(), dist.copy(), inplace=True),
+                WGS84.inv(lo_d.copy(), la_d.copy(), dlon.copy(), dlat.copy(), inplace=True),
+            ),
+            seconds,
+        )
+        * m
+    )
+
+
+def still_air(seconds: float, rng: np.random.Generator) -> None:
+    """The paper scenario: the single env, and the vector env at several sizes against the pyproj floor."""
+    args = argparse.Namespace(seconds=seconds)
     scenario = load_scenario("paper")
     n_det = len(scenario.detectors)
 
     env = gym.make(KINEMATIC_ID)
     env.reset(seed=0)
     action = np.zeros(1, np.float32)
-    rng = np.random.default_rng(0)
 
     def single_step() -> None:
         _, _, terminated, truncated, _ = env.step(action)
@@ -72,23 +121,9 @@ def main() -> None:
         venv.reset(seed=0)
         actions = rng.uniform(-0.2, 0.2, (m, 1)).astype(np.float32)
         steps = rate(lambda venv=venv, actions=actions: venv.step(actions), args.seconds) * m
-        # The geodesics one decision needs for m aircraft, on arrays like the env's: one forward, and one
-        # inverse per detector (the goal distance along a parallel is closed form).
-        lo, la = 3.0 - 3.0 * rng.random(m), 0.5 - rng.random(m)
-        az, dist = rng.uniform(-180, 180, m), np.full(m, 1000.0)
-        dlon, dlat = np.full(m * n_det, 1.5), np.zeros(m * n_det)
-        lo_d, la_d = np.repeat(lo, n_det), np.repeat(la, n_det)
-        # pyproj at its cheapest: in place on fresh float64 copies (what flightuq.geodesy does).
-        geo = (
-            rate(
-                lambda lo=lo, la=la, az=az, dist=dist, lo_d=lo_d, la_d=la_d, dlon=dlon, dlat=dlat: (
-                    WGS84.fwd(lo.copy(), la.copy(), az.copy(), dist.copy(), inplace=True),
-                    WGS84.inv(lo_d.copy(), la_d.copy(), dlon.copy(), dlat.copy(), inplace=True),
-                ),
-                args.seconds,
-            )
-            * m
-        )
+        # The geodesics one decision needs for m aircraft: one forward, and one inverse per detector (the goal
+        # distance along a parallel is closed form).
+        geo = geodesic_rate(m, n_det, args.seconds, rng)
         print(f"| {m} | {steps:,.0f} | {1e9 / steps:,.0f} | {1e9 / geo:,.0f} | {geo / steps:.2f} |")
         venv.close()
 

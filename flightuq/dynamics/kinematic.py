@@ -79,8 +79,6 @@ class KinematicModel:
             state.track_deg = self._track(state.heading_deg, *wind)
             # No decision flown yet, so no turbulence flown through.
             state.turbulence_level = np.zeros(state.n, np.int64) if xp is np else 0
-            if xp is np:
-                state.failure = [None] * state.n
         return state
 
     def _track(self, heading_deg: T, wind_north: T, wind_east: T) -> T:
@@ -161,10 +159,11 @@ class KinematicModel:
             state.lat_deg, state.lon_deg, state.heading_deg + chord_turn, xp.hypot(along, right)
         )
         heading = wrap_deg(arrival_az + (turned - chord_turn) + d_heading)
+        # None where no aircraft upset: the task then reads no per-aircraft list (as in still air).
         if xp is np:
-            failure = [UPSET_REASON if u else None for u in upset] if upset.any() else [None] * state.n
+            failure = [UPSET_REASON if u else None for u in upset] if upset.any() else None
         else:
-            failure = [UPSET_REASON if upset else None]
+            failure = [UPSET_REASON] if upset else None
         return AircraftState(
             lat,
             lon,

@@ -49,6 +49,8 @@ class UniformStreams:
             self._pos[i] = 0
         cols = self._pos[idx, None] + np.arange(count)
         self._pos[idx] += count
+        if len(idx) == len(self._pos):  # every stream (idx sorted and unique): no row gather needed
+            return np.take_along_axis(self._buf, cols, axis=1)
         return self._buf[idx[:, None], cols]
 
 
