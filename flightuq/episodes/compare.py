@@ -1,9 +1,18 @@
-"""Fast-vs-fidelity comparison: the same episodes on the kinematic and the JSBSim backend.
+"""Fast vs fidelity: the same episodes on the kinematic and the JSBSim backend.
 
-Per episode (reset seed = seed + k, so both backends start from the same state):
+Per episode (reset seed = seed + k, so every flight starts from the same state and takes the same
+detection draws):
 - closed loop: the controller flies each backend on that backend's own observations;
 - open loop: the actions the controller chose on the kinematic backend are replayed on JSBSim, so any
   difference in the tracks is the models' difference, not the controller's reaction to it.
+
+On a scenario with weather both backends fly it, and two more cases measure the gap a user ignores who
+trains without it: the kinematic model in still air (`without_weather`) against JSBSim in the weather.
+Open loop, JSBSim in the weather replays the actions the controller chose on the still-air model: the same
+actions on both, so the divergence is what the still-air model mispredicts (the wind's drift, the
+turbulence), not the controller's reaction. Closed loop, the still-air flight is set against the
+controller flying JSBSim in the weather (the same JSBSim flight as the weather case's closed loop).
+
 Divergence at decision k is the WGS84 geodesic distance between the two positions at k (and the heading
 difference); "distance flown" after k decisions is airspeed × decision interval × k.
 """
@@ -19,14 +28,17 @@ import gymnasium as gym
 import numpy as np
 
 from flightuq.controllers.base import Controller
+from flightuq.dynamics.weather import Weather, wind_from, without_weather
 from flightuq.episodes.episode import Episode
 from flightuq.episodes.loop import fly_episode
 from flightuq.episodes.summary import summarize
+from flightuq.episodes.wind import describe_weather
 from flightuq.geodesy import inverse, wrap_deg
 from flightuq.registration import JSBSIM_ID, KINEMATIC_ID
 from flightuq.scenario import Scenario, load_scenario
 
 BACKENDS = ("kinematic", "jsbsim")
+STILL_AIR = "kinematic_still_air"  # the kinematic model flown without the scenario's weather
 REPORT_DECISIONS = (1, 5, 10, 25, 50, 100, 200, 400)
 # The kinematic model counts as calibrated when the median open-loop divergence after this many decisions is
 # at most CALIBRATION_PERCENT of the distance flown (docs/performance.md).
@@ -34,23 +46,67 @@ CALIBRATION_DECISION = 50
 CALIBRATION_PERCENT = 5.0
 
 
+@dataclass(frozen=True)
+class Case:
+    """A kinematic flight (`reference`, an `EpisodeComparison` field) set against a JSBSim one (`other`);
+    `open_loop`: `other` replays `reference`'s actions, so they are compared over those decisions only."""
+
+    name: str
+    title: str
+    reference: str
+    other: str
+    open_loop: bool
+
+
+CASES = (
+    Case(
+        "open_loop", "Open loop (kinematic actions replayed on JSBSim)", "kinematic", "jsbsim_open_loop", True
+    ),
+    Case("closed_loop", "Closed loop (the controller on each backend)", "kinematic", "jsbsim", False),
+    Case(
+        "still_air_open_loop",
+        "Still-air kinematic vs JSBSim in the weather, open loop (its actions replayed)",
+        STILL_AIR,
+        "jsbsim_still_air_open_loop",
+        True,
+    ),
+    Case(
+        "still_air_closed_loop",
+        "Still-air kinematic vs JSBSim in the weather, closed loop",
+        STILL_AIR,
+        "jsbsim",
+        False,
+    ),
+)
+
+
 @dataclass
 class EpisodeComparison:
-    """One episode's three flights: kinematic (closed loop), JSBSim closed loop, JSBSim replaying the
-    kinematic flight's actions (open loop)."""
+    """One episode's flights: kinematic (closed loop), JSBSim closed loop, JSBSim replaying the kinematic
+    flight's actions (open loop); on a scenario with weather also the kinematic model in still air and
+    JSBSim (in the weather) replaying its actions."""
 
     index: int
     seed: int
     kinematic: Episode
     jsbsim: Episode
     jsbsim_open_loop: Episode
+    kinematic_still_air: Episode | None = None
+    jsbsim_still_air_open_loop: Episode | None = None
+
+    def has(self, case: Case) -> bool:
+        return getattr(self, case.reference) is not None and getattr(self, case.other) is not None
+
+    def case_divergence(self, case: Case) -> tuple[np.ndarray, np.ndarray]:
+        """(position m, heading deg) per decision of `case` (open loop: over the replayed actions only)."""
+        reference, other = getattr(self, case.reference), getattr(self, case.other)
+        return divergence(reference, other, limit=reference.decisions + 1 if case.open_loop else None)
 
     def open_loop_divergence(self) -> tuple[np.ndarray, np.ndarray]:
-        """(position m, heading deg) per decision, over the replayed actions only."""
-        return divergence(self.kinematic, self.jsbsim_open_loop, limit=self.kinematic.decisions + 1)
+        return self.case_divergence(CASES[0])
 
     def closed_loop_divergence(self) -> tuple[np.ndarray, np.ndarray]:
-        return divergence(self.kinematic, self.jsbsim)
+        return self.case_divergence(CASES[1])
 
 
 def divergence(a: Episode, b: Episode, limit: int | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -68,12 +124,15 @@ def run_comparison(
     seed: int,
     on_episode: Callable[[EpisodeComparison], None] | None = None,
 ) -> list[EpisodeComparison]:
-    """Fly `episodes` comparisons with `controller` (reset before each flight)."""
+    """Fly `episodes` comparisons with `controller` (reset before each flight); on a scenario with weather
+    the still-air cases too."""
     scenario = load_scenario(scenario)
     envs = {
         "kinematic": gym.make(KINEMATIC_ID, scenario=scenario),
         "jsbsim": gym.make(JSBSIM_ID, scenario=scenario),
     }
+    if has_weather(scenario):
+        envs[STILL_AIR] = gym.make(KINEMATIC_ID, scenario=without_weather(scenario))
     out = []
     try:
         for k in range(episodes):
@@ -82,6 +141,12 @@ def run_comparison(
             jsb = fly_episode(envs["jsbsim"], controller, index=k, seed=s)
             replay = fly_episode(envs["jsbsim"], controller, index=k, seed=s, actions=kin.actions)
             comparison = EpisodeComparison(k, s, kin, jsb, replay)
+            if STILL_AIR in envs:
+                still = fly_episode(envs[STILL_AIR], controller, index=k, seed=s)
+                comparison.kinematic_still_air = still
+                comparison.jsbsim_still_air_open_loop = fly_episode(
+                    envs["jsbsim"], controller, index=k, seed=s, actions=still.actions
+                )
             out.append(comparison)
             if on_episode is not None:
                 on_episode(comparison)
@@ -91,20 +156,26 @@ def run_comparison(
     return out
 
 
+def has_weather(scenario: Scenario) -> bool:
+    return not Weather(scenario).still_air
+
+
 def _per_decision(series: list[np.ndarray]) -> dict[str, list[float]]:
-    """Median and 90th percentile over episodes at each decision index (episodes that reached it)."""
+    """Median, quartiles and 90th percentile over episodes at each decision index (episodes that reached
+    it)."""
     length = max((len(s) for s in series), default=0)
-    med, p90, count = [], [], []
+    out: dict[str, list[float]] = {"median": [], "p25": [], "p75": [], "p90": [], "episodes": []}
     for i in range(length):
         values = np.array([s[i] for s in series if len(s) > i])
-        med.append(float(np.median(values)))
-        p90.append(float(np.percentile(values, 90)))
-        count.append(len(values))
-    return {"median": med, "p90": p90, "episodes": count}
+        p25, med, p75, p90 = np.percentile(values, [25, 50, 75, 90])
+        for key, v in (("median", med), ("p25", p25), ("p75", p75), ("p90", p90)):
+            out[key].append(float(v))
+        out["episodes"].append(len(values))
+    return out
 
 
-def _at(series: dict[str, list[float]], decision: int) -> float | None:
-    return series["median"][decision] if decision < len(series["median"]) else None
+def _at(series: dict[str, list[float]], decision: int, key: str = "median") -> float | None:
+    return series[key][decision] if decision < len(series[key]) else None
 
 
 def build_report(
@@ -121,32 +192,12 @@ def build_report(
         "distance_per_decision_m": leg_m,
         "wall_s": wall_s,
     }
-    for loop in ("open_loop", "closed_loop"):
-        pairs = [getattr(c, f"{loop}_divergence")() for c in comparisons]
-        position = _per_decision([p for p, _ in pairs])
-        heading = _per_decision([h for _, h in pairs])
-        other = [c.jsbsim_open_loop if loop == "open_loop" else c.jsbsim for c in comparisons]
-        agree = [c.kinematic.outcome == o.outcome for c, o in zip(comparisons, other, strict=True)]
-        at = {}
-        for d in REPORT_DECISIONS:
-            m = _at(position, d)
-            if m is not None:
-                at[str(d)] = {
-                    "position_m": m,
-                    "percent_of_distance": 100.0 * m / (leg_m * d),
-                    "heading_deg": _at(heading, d),
-                    "episodes": position["episodes"][d],
-                }
-        report[loop] = {
-            "position_divergence_m": position,
-            "heading_divergence_deg": heading,
-            "at_decision": at,
-            "outcome_agreement": float(np.mean(agree)) if agree else 0.0,
-            "outcomes": {
-                "kinematic": [c.kinematic.outcome for c in comparisons],
-                "jsbsim": [o.outcome for o in other],
-            },
-        }
+    cases = [case for case in CASES if comparisons and all(c.has(case) for c in comparisons)]
+    report["weather"] = describe_weather(scenario)
+    report["cases"] = {case.name: case.title for case in cases}
+    report["episode_winds"] = [_wind_of(c.kinematic) for c in comparisons]
+    for case in cases:
+        report[case.name] = _case_report(case, comparisons, leg_m)
     cal = report["open_loop"]["at_decision"].get(str(CALIBRATION_DECISION))
     report["calibration"] = {
         "decision": CALIBRATION_DECISION,
@@ -156,8 +207,10 @@ def build_report(
         "within_limit": None if cal is None else cal["percent_of_distance"] <= CALIBRATION_PERCENT,
     }
     report["backends"] = {}
-    for name in BACKENDS:
+    for name in (*BACKENDS, STILL_AIR):
         flights = [getattr(c, name) for c in comparisons]
+        if not flights or any(f is None for f in flights):
+            continue
         decisions = sum(f.decisions for f in flights)
         report["backends"][name] = {
             **summarize(flights),
@@ -169,13 +222,48 @@ def build_report(
     return report
 
 
+def _case_report(case: Case, comparisons: list[EpisodeComparison], leg_m: float) -> dict[str, Any]:
+    """One case's divergence per decision (median, quartiles, p90 over episodes), at `REPORT_DECISIONS`,
+    and how often its two flights ended alike."""
+    pairs = [c.case_divergence(case) for c in comparisons]
+    position = _per_decision([p for p, _ in pairs])
+    heading = _per_decision([h for _, h in pairs])
+    flights = [(getattr(c, case.reference), getattr(c, case.other)) for c in comparisons]
+    at = {}
+    for d in REPORT_DECISIONS:
+        m = _at(position, d)
+        if m is not None:
+            at[str(d)] = {
+                "position_m": m,
+                "p90_position_m": _at(position, d, "p90"),
+                "percent_of_distance": 100.0 * m / (leg_m * d),
+                "heading_deg": _at(heading, d),
+                "episodes": position["episodes"][d],
+            }
+    return {
+        "title": case.title,
+        "position_divergence_m": position,
+        "heading_divergence_deg": heading,
+        "at_decision": at,
+        "outcome_agreement": float(np.mean([a.outcome == b.outcome for a, b in flights])) if flights else 0.0,
+        "outcomes": {"kinematic": [a.outcome for a, _ in flights], "jsbsim": [b.outcome for _, b in flights]},
+    }
+
+
+def _wind_of(episode: Episode) -> dict[str, float]:
+    """The episode's wind as flown (what a randomised wind drew), towards and meteorological."""
+    north, east = episode.wind_mps
+    speed, from_deg = wind_from(np.float64(north), np.float64(east))
+    return {"north_mps": north, "east_mps": east, "speed_mps": float(speed), "from_deg": float(from_deg)}
+
+
 def markdown_report(report: dict[str, Any]) -> str:
     """The report as Markdown (the same figures as the JSON)."""
     lines = [
         f"# Fast vs fidelity: {report['scenario']} ({report['aircraft']}), controller {report['controller']}",
         "",
         f"{report['episodes']} episodes, reset seeds {report['seed']}..{report['seed'] + report['episodes'] - 1}; "
-        f"{report['distance_per_decision_m']:.0f} m flown per decision.",
+        f"{report['distance_per_decision_m']:.0f} m flown per decision. Weather: {report['weather']}.",
         "",
         "## Per backend (closed loop)",
         "",
@@ -194,25 +282,38 @@ def markdown_report(report: dict[str, Any]) -> str:
             "",
             f"The kinematic backend is {ratio:.0f}x faster per decision (controller time included).",
         ]
-    for loop, title in (
-        ("open_loop", "Open loop (kinematic actions replayed on JSBSim)"),
-        ("closed_loop", "Closed loop (the controller on each backend)"),
-    ):
-        r = report[loop]
+    shown = [
+        d for d in map(str, REPORT_DECISIONS) if any(d in report[n]["at_decision"] for n in report["cases"])
+    ]
+    lines += [
+        "",
+        "## Position divergence per case: median (p90) after k decisions",
+        "",
+        "| case | " + " | ".join(shown) + " |",
+        "|:--|" + "--:|" * len(shown),
+    ]
+    for name in report["cases"]:
+        at = report[name]["at_decision"]
+        cells = [
+            f"{at[d]['position_m']:.0f} m ({at[d]['p90_position_m']:.0f})" if d in at else "" for d in shown
+        ]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    for name, title in report["cases"].items():
+        r = report[name]
         lines += [
             "",
             f"## {title}",
             "",
             f"Outcome agreement: {r['outcome_agreement']:.0%}.",
             "",
-            "| decision | median position divergence | % of distance flown | median heading divergence "
+            "| decision | median position divergence | p90 | % of distance flown | median heading divergence "
             "| episodes |",
-            "|--:|--:|--:|--:|--:|",
+            "|--:|--:|--:|--:|--:|--:|",
         ]
         for d, v in r["at_decision"].items():
             lines.append(
-                f"| {d} | {v['position_m']:.0f} m | {v['percent_of_distance']:.2f} % | "
-                f"{v['heading_deg']:.2f}° | {v['episodes']} |"
+                f"| {d} | {v['position_m']:.0f} m | {v['p90_position_m']:.0f} m | "
+                f"{v['percent_of_distance']:.2f} % | {v['heading_deg']:.2f}° | {v['episodes']} |"
             )
     cal = report["calibration"]
     lines += ["", "## Calibration", ""]

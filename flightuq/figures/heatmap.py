@@ -175,11 +175,15 @@ def _map_height(field: UncertaintyField) -> float:
     return float(np.clip(height, *MAP_HEIGHT_IN))
 
 
-def _figure(nrows: int, ncols: int, map_height_in: float, extra_in: float) -> Figure:
-    size = (PANEL_WIDTH_IN * ncols, (map_height_in + 0.9) * nrows + extra_in)
-    fig = Figure(figsize=size, dpi=DPI, layout="constrained")
-    FigureCanvasAgg(fig)  # headless: no pyplot, no global backend
+def new_figure(width_in: float, height_in: float) -> Figure:
+    """A constrained-layout figure on its own Agg canvas: headless, no pyplot, no global backend."""
+    fig = Figure(figsize=(width_in, height_in), dpi=DPI, layout="constrained")
+    FigureCanvasAgg(fig)
     return fig
+
+
+def _figure(nrows: int, ncols: int, map_height_in: float, extra_in: float) -> Figure:
+    return new_figure(PANEL_WIDTH_IN * ncols, (map_height_in + 0.9) * nrows + extra_in)
 
 
 def _single_panel(field: UncertaintyField, channel: str, scale: str | None) -> tuple[np.ndarray, str]:

@@ -1,4 +1,5 @@
-"""Fast vs fidelity: the same starts on both backends, open and closed loop; Markdown + JSON + recording."""
+"""Fast vs fidelity: the same starts on both backends, open and closed loop (on a weather scenario also the
+still-air kinematic model against JSBSim in the weather); Markdown + JSON + divergence PNG + recording."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from flightuq.controllers import load_controller
-from flightuq.episodes.compare import EpisodeComparison, markdown_report, timed_comparison
+from flightuq.episodes.compare import STILL_AIR, EpisodeComparison, markdown_report, timed_comparison
 from flightuq.fileio import atomic_write
 from flightuq.scenario import DEFAULT_SCENARIO, load_scenario
 from flightuq.workflows.common import RecordingOptions, check_episodes, open_recorder, run_folder
@@ -26,7 +27,8 @@ class CompareOptions:
 
 
 def compare(options: CompareOptions, say: Callable[[str], None] = print) -> dict[str, Any]:
-    """The comparison report; `compare.md`, `compare.json` (and `compare.rrd`) in the run folder."""
+    """The comparison report; `compare.md`, `compare.json`, `divergence.png` (and `compare.rrd`) in the run
+    folder."""
     check_episodes(options.episodes)
     scenario = load_scenario(options.scenario)
     controller = load_controller(options.controller, scenario)
@@ -41,6 +43,15 @@ def compare(options: CompareOptions, say: Callable[[str], None] = print) -> dict
                 c.index,
                 {"kinematic": c.kinematic, "jsbsim": c.jsbsim, "jsbsim_open_loop": c.jsbsim_open_loop},
             )
+            if c.kinematic_still_air is not None and c.jsbsim_still_air_open_loop is not None:
+                # Its own reference: the recorder measures divergence from the first flight it is given.
+                recorder.log_comparison(
+                    c.index,
+                    {
+                        STILL_AIR: c.kinematic_still_air,
+                        "jsbsim_still_air_open_loop": c.jsbsim_still_air_open_loop,
+                    },
+                )
 
     try:
         _, report = timed_comparison(
@@ -54,9 +65,12 @@ def compare(options: CompareOptions, say: Callable[[str], None] = print) -> dict
     finally:
         if recorder is not None:
             recorder.close()
+    from flightuq.figures import plot_divergence  # matplotlib: ~0.4 s, not for a bad option
+
     text = markdown_report(report)
     atomic_write(folder / "compare.json", json.dumps(report, indent=2) + "\n")
     atomic_write(folder / "compare.md", text)
+    plot_divergence(report, folder / "divergence.png")
     say(text)
     say(
         f"run folder: {folder}"
