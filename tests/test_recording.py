@@ -28,7 +28,7 @@ from flightuq.recording.content import colors
 from flightuq.recording.content.geometry import LocalFrame
 from flightuq.recording.transport import placement
 from flightuq.recording.transport.child import _EXITING, _reap
-from flightuq.scenario import load_scenario
+from flightuq.scenario import TurbulenceZone, Wind, load_scenario
 
 GEOD = pyproj.Geod(ellps="WGS84")
 STEP_COLUMNS = ALL_SERIES  # every per-state array an episode can carry
@@ -189,6 +189,84 @@ def test_static_scene_detector_rings_goal_and_start(tmp_path, scenario):
     np.testing.assert_array_equal(local_start[-1], [[0.0, 0.0]])
     props = r.properties()
     assert (props["local_frame:ref_lat_deg"], props["local_frame:ref_lon_deg"]) == (0.0, 3.0)
+    assert r.entities("/map/turbulence") == r.entities("/local/enu/turbulence") == []  # none in paper
+
+
+def test_turbulence_zones_and_each_episodes_wind_arrow_read_back(tmp_path, scenario, trace):
+    zones = (TurbulenceZone(0.3, 1.5, 30_000.0, 6), TurbulenceZone(-0.5, 2.0, 20_000.0, 3))
+    stormy = dataclasses.replace(scenario, wind=Wind((5.0, 20.0), (0.0, 360.0)), turbulence_zones=zones)
+    n = len(trace)
+    # Episode 0 in a 10 m/s wind blowing towards 126.87 deg (from 306.87), episode 1 in still air.
+    windy = dataclasses.replace(
+        trace,
+        wind_north_mps=np.full(n, -6.0),
+        wind_east_mps=np.full(n, 8.0),
+        track_deg=trace.heading_deg + 3.0,
+        drift_deg=np.full(n, 3.0),
+        turbulence_level=np.arange(n) % 7,
+    )
+    path = tmp_path / "weather.rrd"
+    with FlightRecorder(path, recording_id="weather", scenario=stormy) as rec:
+        rec.log_episode(0, windy)
+        rec.log_episode(1, trace)
+    r = Recording(path)
+    frame = LocalFrame(0.0, 3.0)
+    centres = np.array([[z.lat_deg, z.lon_deg] for z in zones])
+
+    # Zones: translucent discs of their radius in metres on both views, coloured and labelled by severity.
+    _, discs = r.points("/map/turbulence", timeline=None)
+    np.testing.assert_array_equal(discs[-1], centres)
+    _, radii = r.rows("/map/turbulence", "GeoPoints:radii", timeline=None)
+    assert radii[-1] == [30_000.0, 20_000.0]
+    _, fill = r.rows("/map/turbulence", "GeoPoints:colors", timeline=None)
+    assert fill[-1] == [
+        int.from_bytes(bytes(colors.turbulence_color(level, colors.ZONE_FILL_ALPHA)), "big")
+        for level in (6, 3)
+    ]
+    assert colors.turbulence_color(6) != colors.turbulence_color(3)
+    _, local_discs = r.points("/local/enu/turbulence", "Points2D:positions", timeline=None)
+    np.testing.assert_allclose(local_discs[-1], frame.to_local(centres[:, 0], centres[:, 1]), atol=0.05)
+    _, labels = r.rows("/local/enu/turbulence", "Points2D:labels", timeline=None)
+    assert labels[-1] == ["severe turbulence (30 km)", "light turbulence (20 km)"]
+    _, local_radii = r.rows("/local/enu/turbulence", "Points2D:radii", timeline=None)
+    assert local_radii[-1] == [30_000.0, 20_000.0]
+    _, rings = r.strips("/map/turbulence/rings", timeline=None)
+    for ring, z in zip(rings[-1], zones, strict=True):
+        _, _, dist = GEOD.inv(
+            np.full(len(ring), z.lon_deg), np.full(len(ring), z.lat_deg), ring[:, 1], ring[:, 0]
+        )
+        np.testing.assert_allclose(dist, z.radius_m, rtol=1e-9)
+    _, local_rings = r.strips("/local/enu/turbulence/rings", "LineStrips2D:strips", timeline=None)
+    for ring, z in zip(local_rings[-1], zones, strict=True):  # the frame's own projection of the map ring
+        ring_geo = frame.to_geo(ring[:, 0], ring[:, 1])
+        _, _, dist = GEOD.inv(
+            np.full(len(ring), z.lon_deg), np.full(len(ring), z.lat_deg), ring_geo[:, 1], ring_geo[:, 0]
+        )
+        np.testing.assert_allclose(dist, z.radius_m, rtol=1e-6)
+
+    # The wind: an arrow from the episode's start to where 10 m/s carries the air in an hour (36 km).
+    start = windy.lat_deg[0], windy.lon_deg[0]
+    tip_lon, tip_lat, _ = GEOD.fwd(start[1], start[0], np.degrees(np.arctan2(8.0, -6.0)), 36_000.0)
+    _, strips = r.strips("/map/wind/ep0000", timeline=None)
+    shaft, head = strips[-1]
+    np.testing.assert_allclose(shaft, [start, (tip_lat, tip_lon)], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(head[1], (tip_lat, tip_lon), rtol=0, atol=1e-9)
+    _, origins = r.points("/local/enu/wind/ep0000", "Arrows2D:origins", timeline=None)
+    _, vectors = r.points("/local/enu/wind/ep0000", "Arrows2D:vectors", timeline=None)
+    np.testing.assert_allclose(origins[-1], frame.to_local(*start), atol=0.05)
+    np.testing.assert_allclose(origins[-1] + vectors[-1], frame.to_local(tip_lat, tip_lon), atol=0.05)
+    assert np.hypot(*vectors[-1][0]) == pytest.approx(36_000.0, rel=1e-3)  # near the frame's centre
+    _, labels = r.rows("/local/enu/wind/ep0000", "Arrows2D:labels", timeline=None)
+    assert labels[-1] == ["wind 10 m/s from 307° (arrow: 1 h of drift)"]
+    assert r.entities("/map/wind/") == ["/map/wind/ep0000"]  # still air draws no arrow
+
+    # Drift and turbulence level as time series beside the heading.
+    _, drift = r.scalars("/series/drift_deg/ep0000")
+    np.testing.assert_array_equal(drift, windy.drift_deg)
+    _, level = r.scalars("/series/turbulence_level/ep0000")
+    np.testing.assert_array_equal(level, np.arange(n) % 7)
+    assert r.entities("/series/drift_deg/ep0001") == []  # the episode without the series
+    assert_verifies(path)
 
 
 def test_parallel_goal_and_constant_field(tmp_path, scenario):
@@ -358,6 +436,8 @@ def test_stored_blueprints_hold_the_expected_views(tmp_path, scenario, trace):
         ("StateTimeline", "/controller"),
         ("TextLog", "/events"),
     }
+    names = {v.name for v in Recording(tmp_path / "f.rrd").views()}
+    assert {"Heading (deg)", "Drift, track - heading (deg)", "Turbulence level (MIL-F-8785C)"} <= names
     compare = {(v.kind, v.origin) for v in Recording(tmp_path / "c.rrd").views()}
     assert compare == flight | {("TimeSeries", "/series/divergence_m")}
     training = {(v.kind, v.origin) for v in Recording(tmp_path / "t.rrd").views()}

@@ -83,6 +83,8 @@ def flight_blueprint(*, compare: bool = False) -> rrb.Blueprint:
         rrb.Horizontal(_series_view("Reward", "reward"), _reward_terms_view()),
         rrb.Tabs(
             _series_view("Heading (deg)", "heading_deg"),
+            _series_view("Drift, track - heading (deg)", "drift_deg"),
+            _series_view("Turbulence level (MIL-F-8785C)", "turbulence_level"),
             _series_view("Bank (deg)", "bank_deg"),
             _series_view("Action", "action"),
             _series_view("Altitude (m)", "altitude_m"),

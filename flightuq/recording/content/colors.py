@@ -44,6 +44,8 @@ SERIES_COLORS: dict[str, RGBA] = {
     "action": (30, 120, 230, 255),
     "altitude_m": (90, 90, 90, 255),
     "airspeed_mps": (0, 150, 160, 255),
+    "drift_deg": (0, 150, 160, 255),
+    "turbulence_level": (230, 120, 0, 255),
     "divergence_m": (200, 40, 60, 255),
 }
 
@@ -64,6 +66,25 @@ DETECTOR_COLOR: RGBA = (220, 40, 40, 255)
 RANGE_RING_COLORS: tuple[RGBA, ...] = ((220, 40, 40, 255), (240, 150, 150, 255))
 GOAL_COLOR: RGBA = (240, 200, 0, 255)
 START_COLOR: RGBA = (20, 20, 20, 255)
+WIND_COLOR: RGBA = (0, 130, 200, 255)
+# Turbulence zones by MIL-F-8785C level (1-7): yellow (light, 3) through orange (moderate, 4) to dark red
+# (severe, 6; 7); the disc is drawn translucent over the map, its ring opaque.
+TURBULENCE_COLORS: tuple[RGBA, ...] = (
+    (250, 240, 150, 255),
+    (250, 225, 90, 255),
+    (245, 200, 30, 255),
+    (240, 140, 20, 255),
+    (225, 90, 20, 255),
+    (200, 30, 30, 255),
+    (130, 0, 40, 255),
+)
+ZONE_FILL_ALPHA = 60
+
+
+def turbulence_color(level: int, alpha: int = 255) -> RGBA:
+    r, g, b, _ = TURBULENCE_COLORS[min(max(int(level), 1), len(TURBULENCE_COLORS)) - 1]
+    return r, g, b, alpha
+
 
 # Rerun's colour-map name for field images, and a matching table for points we colour ourselves.
 FIELD_COLORMAP = "viridis"

@@ -1,5 +1,6 @@
-"""Flown episodes as drawings: positions, tracks, time series (reward terms included), the controller lane
-and events, for a whole episode or block by block as it is flown."""
+"""Flown episodes as drawings: positions, tracks, the episode's wind as an arrow from its start, time series
+(reward terms, drift and turbulence level included), the controller lane and events, for a whole episode
+or block by block as it is flown."""
 
 from __future__ import annotations
 
@@ -11,9 +12,11 @@ import pyarrow as pa
 import rerun as rr
 
 from flightuq.episodes.episode import Episode
+from flightuq.episodes.wind import ARROW_S, arrow_tip, episode_wind_label
 from flightuq.recording.content import colors, paths, track
 from flightuq.recording.content.canvas import Canvas, EpisodeState, decision_index
 from flightuq.recording.content.events import LogEvent, event_batches
+from flightuq.recording.content.geometry import geodesic_arrow
 from flightuq.recording.transport import columns as fast
 
 
@@ -85,6 +88,8 @@ class EpisodeBlock:
         rows.add(paths.map_aircraft(key), fast.geo_points(lat_lon, point_colors))
         rows.add(paths.local_aircraft(key), fast.points2d(local, point_colors))
         self._series(state, rows, static)
+        if self.first:
+            self._wind(canvas, static)
 
         # Track segment i joins decision i-1 to i and is coloured by who flew it (the controller at i-1).
         # The first block has no segment at its first decision: those n-1 rows are a batch of their own.
@@ -121,6 +126,27 @@ class EpisodeBlock:
                 static.add(paths.reward_term(term, key), style)
             rows.add(paths.reward_term(term, key), fast.scalars(values))
         state.styled_terms = state.styled_terms.union(ep.reward_terms)
+
+    def _wind(self, canvas: Canvas, static: fast.RowBatch) -> None:
+        """The episode's wind (each episode has its own where it is randomised) as an arrow from its start
+        to where the wind alone carries the air in `ARROW_S`, labelled with speed and direction; none in
+        still air."""
+        ep = self.episode
+        north, east = ep.wind_mps
+        if np.hypot(north, east) < 0.05:  # calm
+            return
+        start = float(ep.lat_deg[0]), float(ep.lon_deg[0])
+        tip = arrow_tip(*start, north, east)
+        label = f"{episode_wind_label(north, east)} (arrow: {ARROW_S / 3600:g} h of drift)"
+        local = canvas.local(np.array([start[0], tip[0]]), np.array([start[1], tip[1]]))
+        arrow = rr.Arrows2D(
+            origins=local[:1], vectors=local[1:] - local[:1], labels=[label], colors=colors.WIND_COLOR
+        )
+        static.add(paths.local_wind(self.key), fast.as_row(arrow))
+        strips = rr.GeoLineStrings(
+            lat_lon=geodesic_arrow(*start, *tip), colors=colors.WIND_COLOR, radii=rr.Radius.ui_points(2.0)
+        )
+        static.add(paths.map_wind(self.key), fast.as_row(strips))
 
     def _lane(
         self, state: EpisodeState, static: fast.RowBatch, index: dict[str, pa.Array]

@@ -58,3 +58,19 @@ def geodesic_distance_m(lat1: np.ndarray, lon1: np.ndarray, lat2: np.ndarray, lo
     points = (np.atleast_1d(np.asarray(a, dtype=np.float64)) for a in (lat1, lon1, lat2, lon2))
     dist, _ = geodesy.inverse(*points)
     return dist
+
+
+def geodesic_arrow(
+    lat_deg: float, lon_deg: float, tip_lat_deg: float, tip_lon_deg: float, head: float = 0.2
+) -> list[np.ndarray]:
+    """An arrow on the map as (lat, lon) line strips: the geodesic from a point to its tip, and a head of
+    two barbs `head` times its length, 25° either side of the way back from the tip."""
+    length, back = geodesy.inverse(
+        np.array([tip_lat_deg]), np.array([tip_lon_deg]), np.array([lat_deg]), np.array([lon_deg])
+    )
+    barbs = back[0] + np.array([-25.0, 25.0])
+    lat, lon, _ = geodesy.forward(
+        np.full(2, tip_lat_deg), np.full(2, tip_lon_deg), barbs, np.full(2, head * length[0])
+    )
+    shaft = np.array([[lat_deg, lon_deg], [tip_lat_deg, tip_lon_deg]])
+    return [shaft, np.array([[lat[0], lon[0]], [tip_lat_deg, tip_lon_deg], [lat[1], lon[1]]])]

@@ -15,6 +15,7 @@ EVENTS = "/events"  # EVENTS/<episode key>: TextLog (+ the event's values as ext
 FIELDS = "/fields"  # FIELDS/<name>: the field as an image, north up
 TRAIN = "/train"  # TRAIN/<group>/<metric>
 DIVERGENCE = "/series/divergence_m"
+TURBULENCE_ZONES = "turbulence"  # MAP/… and LOCAL_ENU/…: the scenario's turbulence zones
 REWARD_TERMS = "/series/reward_terms"  # REWARD_TERMS/<term>/<episode key>
 
 # Per-state quantities drawn as time series (`Episode` attributes, also the series names).
@@ -28,6 +29,8 @@ FLIGHT_SERIES = (
     "nearest_detector_m",
     "reward",
     "heading_deg",
+    "drift_deg",
+    "turbulence_level",
     "bank_deg",
     "action",
     "altitude_m",
@@ -73,6 +76,14 @@ def local_track(key: str) -> str:
 
 def local_aircraft(key: str) -> str:
     return f"{LOCAL_ENU}/aircraft/{key}"
+
+
+def map_wind(key: str) -> str:
+    return f"{MAP}/wind/{key}"
+
+
+def local_wind(key: str) -> str:
+    return f"{LOCAL_ENU}/wind/{key}"
 
 
 def series(quantity: str, key: str) -> str:

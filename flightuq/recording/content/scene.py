@@ -1,5 +1,6 @@
-"""The static scene: detectors with their range rings, the goal line and the start, on the map and in
-local metres, and the scenario and local frame as recording properties."""
+"""The static scene: detectors with their range rings, the turbulence zones (discs ringed and coloured by
+severity), the goal line and the start, on the map and in local metres, and the scenario and local frame
+as recording properties."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import numpy as np
 import rerun as rr
 import rerun_bindings
 
+from flightuq.episodes.wind import zone_label
 from flightuq.recording.content import colors, paths
 from flightuq.recording.content.canvas import Canvas
 from flightuq.recording.content.geometry import LocalFrame, geodesic_circle
@@ -71,6 +73,55 @@ def _scene_rows(scenario: Scenario, frame: LocalFrame) -> list[tuple[str, list[f
     return _SCENES[key]
 
 
+def _rings(
+    entity: str, frame: LocalFrame, circles: list[tuple[float, float, float]], ring_colors: list[colors.RGBA]
+) -> list[tuple[str, Any]]:
+    """Geodesic circles (lat, lon, radius m) on the map and in local metres, at `<view>/<entity>/rings`."""
+    rings = [geodesic_circle(lat, lon, radius) for lat, lon, radius in circles]
+    return [
+        (
+            f"{paths.MAP}/{entity}/rings",
+            rr.GeoLineStrings(lat_lon=rings, colors=ring_colors, radii=rr.Radius.ui_points(1.5)),
+        ),
+        (
+            f"{paths.LOCAL_ENU}/{entity}/rings",
+            rr.LineStrips2D(
+                [frame.to_local(r[:, 0], r[:, 1]) for r in rings],
+                colors=ring_colors,
+                radii=rr.Radius.ui_points(1.5),
+            ),
+        ),
+    ]
+
+
+def _turbulence_zones(scenario: Scenario, frame: LocalFrame) -> list[tuple[str, Any]]:
+    """Each zone as a translucent disc of its radius (metres on both views), ringed, coloured by severity
+    and labelled with its name in local metres; nothing in a scenario without zones."""
+    zones = scenario.turbulence_zones
+    if not zones:
+        return []
+    lat = np.array([z.lat_deg for z in zones])
+    lon = np.array([z.lon_deg for z in zones])
+    radius = np.array([z.radius_m for z in zones], dtype=np.float32)
+    fill = [colors.turbulence_color(z.severity, colors.ZONE_FILL_ALPHA) for z in zones]
+    entity = paths.TURBULENCE_ZONES
+    return [
+        (f"{paths.MAP}/{entity}", rr.GeoPoints(lat_lon=np.c_[lat, lon], radii=radius, colors=fill)),
+        (
+            f"{paths.LOCAL_ENU}/{entity}",
+            rr.Points2D(
+                frame.to_local(lat, lon), radii=radius, colors=fill, labels=[zone_label(z) for z in zones]
+            ),
+        ),
+        *_rings(
+            entity,
+            frame,
+            [(z.lat_deg, z.lon_deg, z.radius_m) for z in zones],
+            [colors.turbulence_color(z.severity) for z in zones],
+        ),
+    ]
+
+
 def _scene(scenario: Scenario, frame: LocalFrame) -> list[tuple[str, Any]]:
     """(entity, archetype) of every static scene element."""
     start_lat, start_lon = frame.ref_lat_deg, frame.ref_lon_deg
@@ -78,10 +129,10 @@ def _scene(scenario: Scenario, frame: LocalFrame) -> list[tuple[str, Any]]:
     det_lon = np.array([d.lon_deg for d in scenario.detectors])
     labels = [f"detector {i} (range {d.range_m / 1000:g} km)" for i, d in enumerate(scenario.detectors)]
     # Rings where p_d = exp(-(d / range)^2) is 37 % (d = range) and 1.8 % (d = 2 range).
-    rings, ring_colors = [], []
+    circles, ring_colors = [], []
     for d in scenario.detectors:
         for k, color in zip((1.0, 2.0), colors.RANGE_RING_COLORS, strict=True):
-            rings.append(geodesic_circle(d.lat_deg, d.lon_deg, k * d.range_m))
+            circles.append((d.lat_deg, d.lon_deg, k * d.range_m))
             ring_colors.append(color)
     goal = _goal_line(scenario, det_lat, det_lon)
     return [
@@ -102,18 +153,8 @@ def _scene(scenario: Scenario, frame: LocalFrame) -> list[tuple[str, Any]]:
                 colors=colors.DETECTOR_COLOR,
             ),
         ),
-        (
-            f"{paths.MAP}/detectors/rings",
-            rr.GeoLineStrings(lat_lon=rings, colors=ring_colors, radii=rr.Radius.ui_points(1.5)),
-        ),
-        (
-            f"{paths.LOCAL_ENU}/detectors/rings",
-            rr.LineStrips2D(
-                [frame.to_local(r[:, 0], r[:, 1]) for r in rings],
-                colors=ring_colors,
-                radii=rr.Radius.ui_points(1.5),
-            ),
-        ),
+        *_rings("detectors", frame, circles, ring_colors),
+        *_turbulence_zones(scenario, frame),
         (
             f"{paths.MAP}/goal",
             rr.GeoLineStrings(lat_lon=[goal], colors=colors.GOAL_COLOR, radii=rr.Radius.ui_points(3.0)),
