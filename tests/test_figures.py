@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from matplotlib import colormaps
@@ -10,10 +12,17 @@ from matplotlib.image import imread
 
 from flightuq.episodes.episode import Episode
 from flightuq.episodes.fields import UncertaintyField, heading_angles
-from flightuq.figures import field_figure, field_grid_figure, plot_field, plot_field_grid
+from flightuq.figures import (
+    divergence_figure,
+    field_figure,
+    field_grid_figure,
+    plot_divergence,
+    plot_field,
+    plot_field_grid,
+)
 from flightuq.figures.heatmap import CMAP, DPI
-from flightuq.figures.overlays import OTHER_COLOR, POLICY_COLOR
-from flightuq.scenario import load_scenario
+from flightuq.figures.overlays import OTHER_COLOR, POLICY_COLOR, WIND_COLOR, turbulence_color
+from flightuq.scenario import TurbulenceZone, Wind, load_scenario
 
 SCENARIO = load_scenario("paper")
 LAT, LON = np.linspace(-1.0, 1.0, 12), np.linspace(-0.5, 3.5, 20)
@@ -42,14 +51,20 @@ def _pixel_of(fig, ax, lon: float, lat: float) -> tuple[int, int]:
     return round(float(fig.bbox.height - y)), round(float(x))
 
 
-def _brightest_cells(path, fig, ax) -> np.ndarray:
-    """Pixels inside the heatmap axes with the colour map's top colour."""
-    pixels = _pixels(path)
+def _inside_axes(pixels: np.ndarray, fig, ax) -> np.ndarray:
+    """Mask of the saved PNG's pixels inside `ax` (its frame left out)."""
+    fig.canvas.draw()  # the constrained layout places the axes when drawn
     (x0, y0), (x1, y1) = ax.get_window_extent().get_points()
     h = fig.bbox.height
     inside = np.zeros(pixels.shape[:2], bool)
     inside[int(h - y1) + 2 : int(h - y0) - 2, int(x0) + 2 : int(x1) - 2] = True
-    return np.argwhere(_near(pixels, TOP) & inside)
+    return inside
+
+
+def _brightest_cells(path, fig, ax) -> np.ndarray:
+    """Pixels inside the heatmap axes with the colour map's top colour."""
+    pixels = _pixels(path)
+    return np.argwhere(_near(pixels, TOP) & _inside_axes(pixels, fig, ax))
 
 
 def test_plot_field_writes_a_png_atomically(tmp_path):
@@ -138,3 +153,76 @@ def test_grid_takes_rows_and_checks_titles(tmp_path):
     with pytest.raises(ValueError, match="titles"):
         plot_field_grid([f, f], ["only one"], tmp_path / "x.png")
     assert not (tmp_path / "x.png").exists()
+
+
+WEATHER = dataclasses.replace(
+    SCENARIO,
+    wind=Wind((15.0, 15.0), (270.0, 270.0)),
+    turbulence_zones=(TurbulenceZone(0.4, 1.5, 30_000.0, 6),),
+)
+
+
+def test_weather_zones_and_wind_arrow_are_drawn_with_their_legend(tmp_path):
+    out = plot_field(_field(), WEATHER, channel="epistemic", out=tmp_path / "w.png")
+    fig = field_figure(_field(), WEATHER, channel="epistemic")
+    ax = fig.axes[0]
+    pixels = _pixels(out)
+    inside = _inside_axes(pixels, fig, ax)
+    plain = _pixels(plot_field(_field(), SCENARIO, channel="epistemic", out=tmp_path / "p.png"))
+
+    # The severe zone's ring: its pixels centre on the zone and lie at its radius (30 km = 0.2695 deg of
+    # longitude at lat 0.4 to within 0.3 %).
+    zone = _near(pixels, to_rgb(turbulence_color(6)), 0.03) & inside
+    assert zone.sum() > 100 and (_near(plain, to_rgb(turbulence_color(6)), 0.03) & inside).sum() == 0
+    rows, cols = np.nonzero(zone)
+    centre = _pixel_of(fig, ax, 1.5, 0.4)
+    east = _pixel_of(fig, ax, 1.5 + 30_000.0 / (111_319.49 * np.cos(np.radians(0.4))), 0.4)
+    assert np.abs(np.array([rows.mean(), cols.mean()]) - centre).max() < 3
+    radius_px = east[1] - centre[1]
+    assert np.abs(np.hypot(rows - centre[0], cols - centre[1]) - radius_px).max() < 3
+
+    # The wind: an arrow from the start (0, 3) east to where 15 m/s carries the air in an hour (54 km).
+    arrow = _near(pixels, to_rgb(WIND_COLOR), 0.03) & inside
+    assert arrow.sum() > 50 and (_near(plain, to_rgb(WIND_COLOR), 0.03) & inside).sum() == 0
+    start = np.array(_pixel_of(fig, ax, 3.0, 0.0))
+    tip = np.array(_pixel_of(fig, ax, 3.0 + 54_000.0 / 111_319.49, 0.0))
+    rows, cols = np.nonzero(arrow)
+    assert np.abs(rows - start[0]).max() < 8  # along the parallel: a head a few pixels wide
+    assert tip[1] - start[1] > 40  # the arrow is long enough for the checks to tell its length
+    # The head's point is antialiased: its last pixels are not quite the arrow's colour.
+    assert cols.min() >= start[1] - 3 and abs(cols.max() - tip[1]) <= 4
+
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert "severe turbulence" in labels and "wind 15 m/s from 270° (1 h of drift)" in labels
+    still = [
+        t.get_text() for t in field_figure(_field(), SCENARIO, channel="epistemic").legends[0].get_texts()
+    ]
+    assert not [t for t in still if "wind" in t or "turbulence" in t]
+
+
+def test_divergence_figure_draws_each_case_median_and_quartiles(tmp_path):
+    cases = {"open_loop": "weather, open loop", "still_air_open_loop": "still air, open loop"}
+    report = {"scenario": "s", "weather": "wind 15 m/s from 270°", "controller": "baseline", "episodes": 3}
+    report["cases"] = cases
+    for k, name in enumerate(cases):
+        median = (10.0 ** (k + 1)) * np.arange(6.0)
+        report[name] = {
+            "position_divergence_m": {
+                "median": list(median),
+                "p25": list(0.5 * median),
+                "p75": list(2 * median),
+            }
+        }
+    out = plot_divergence(report, tmp_path / "divergence.png")
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    ax = divergence_figure(report).axes[0]
+    lines = ax.get_lines()
+    assert [line.get_label() for line in lines] == list(cases.values())
+    for line, name in zip(lines, cases, strict=True):
+        np.testing.assert_array_equal(line.get_xdata(), np.arange(1, 6))  # the start (0 m) is left out
+        np.testing.assert_array_equal(line.get_ydata(), report[name]["position_divergence_m"]["median"][1:])
+    bands = ax.collections
+    assert len(bands) == 2
+    band = bands[1].get_paths()[0].vertices  # the still-air case's 25-75 % band
+    assert band[:, 1].min() == pytest.approx(50.0) and band[:, 1].max() == pytest.approx(1000.0)
+    assert ax.get_yscale() == "log"

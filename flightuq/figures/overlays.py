@@ -1,16 +1,20 @@
-"""What is drawn over a heatmap: detectors with range rings, the goal line, the start region, tracks."""
+"""What is drawn over a heatmap: detectors with range rings, the goal line, the start region, the weather
+(turbulence zones by severity, the wind as an arrow from the start), tracks."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 
 import numpy as np
+from matplotlib.artist import Artist
 from matplotlib.axes import Axes
 from matplotlib.collections import LineCollection
 from matplotlib.lines import Line2D
-from matplotlib.patches import Rectangle
+from matplotlib.patches import Patch, Rectangle
 
+from flightuq.dynamics.weather import severity_name
 from flightuq.episodes.episode import Episode
+from flightuq.episodes.wind import ARROW_S, arrow_tip, scenario_wind_mps, wind_label
 from flightuq.geodesy import forward
 from flightuq.scenario import Scenario
 
@@ -19,6 +23,13 @@ BASELINE_COLOR = "#5b7a99"  # grey-blue
 OTHER_COLOR = "#8e44ad"  # purple: any contingency / heuristic
 RING_MULTIPLES = (1.0, 2.0)
 _RING_POINTS = 97
+WIND_COLOR = "#0082c8"
+# Turbulence zones by MIL-F-8785C level 1-7: yellow (light, 3), orange (moderate, 4), red (severe, 6).
+TURBULENCE_COLORS = ("#faf096", "#fae15a", "#f5c81e", "#f08c14", "#e15a14", "#c81e1e", "#820028")
+
+
+def turbulence_color(level: int) -> str:
+    return TURBULENCE_COLORS[min(max(int(level), 1), len(TURBULENCE_COLORS)) - 1]
 
 
 def controller_color(name: str) -> str:
@@ -38,9 +49,9 @@ def range_ring(lat_deg: float, lon_deg: float, radius_m: float) -> tuple[np.ndar
     return lat, lon
 
 
-def draw_scenario(ax: Axes, scenario: Scenario) -> list[Line2D]:
-    """Detectors (black dots) with rings at 1x and 2x range, the goal line, the start region; returns
-    legend handles."""
+def draw_scenario(ax: Axes, scenario: Scenario) -> list[Artist]:
+    """Detectors (black dots) with rings at 1x and 2x range, the goal line, the start region and, where the
+    scenario has them, turbulence zones and the wind (`draw_weather`); returns legend handles."""
     for d in scenario.detectors:
         for multiple, style in zip(RING_MULTIPLES, ("-", "--"), strict=True):
             lat, lon = range_ring(d.lat_deg, d.lon_deg, multiple * d.range_m)
@@ -58,7 +69,45 @@ def draw_scenario(ax: Axes, scenario: Scenario) -> list[Line2D]:
         Line2D([], [], color="black", lw=0.9, ls="--", label="2x range"),
         Line2D([], [], color="#d62728", ls="--", label="goal line"),
         Line2D([], [], marker="*", color="white", mec="black", ls="", ms=11, label="start"),
+        *draw_weather(ax, scenario),
     ]
+
+
+def draw_weather(ax: Axes, scenario: Scenario) -> list[Artist]:
+    """Turbulence zones (translucent discs ringed in their severity's colour) and the wind as an arrow from
+    the start region's centre to where it carries the air in an hour (a randomised wind: at the middle of
+    its ranges, the label giving them); returns legend handles, none in still air."""
+    handles: list[Artist] = []
+    for level in sorted({z.severity for z in scenario.turbulence_zones}):
+        color = turbulence_color(level)
+        for z in (z for z in scenario.turbulence_zones if z.severity == level):
+            lat, lon = range_ring(z.lat_deg, z.lon_deg, z.radius_m)
+            ax.fill(lon, lat, color=color, alpha=0.25, lw=0, zorder=3)
+            ax.plot(lon, lat, color=color, lw=1.4, zorder=4)
+        handles.append(Patch(fc=color, ec=color, alpha=0.6, label=f"{severity_name(level)} turbulence"))
+    wind = scenario_wind_mps(scenario)
+    if wind is not None:
+        lat0, lon0 = float(np.mean(scenario.start.lat_deg)), float(np.mean(scenario.start.lon_deg))
+        tip_lat, tip_lon = arrow_tip(lat0, lon0, *wind)
+        ax.annotate(
+            "",
+            xy=(tip_lon, tip_lat),
+            xytext=(lon0, lat0),
+            arrowprops={
+                "arrowstyle": "-|>",
+                "color": WIND_COLOR,
+                "lw": 2.0,
+                "mutation_scale": 16,
+                "shrinkA": 0,
+                "shrinkB": 0,
+            },
+            zorder=6,
+        )
+        label = (
+            f"{wind_label(scenario.wind.speed_mps, scenario.wind.from_deg)} ({ARROW_S / 3600:g} h of drift)"
+        )
+        handles.append(Line2D([], [], color=WIND_COLOR, lw=2.0, marker=">", markevery=[-1], label=label))
+    return handles
 
 
 def draw_tracks(ax: Axes, episodes: Sequence[Episode]) -> list[Line2D]:
