@@ -165,6 +165,8 @@ class AgentConfig(_Validated):
         c("learning_starts", self.learning_starts >= 0, "must be >= 0")
         c("updates_per_step", self.updates_per_step > 0.0, "must be > 0")
         c("torch_threads", self.torch_threads >= 1, "must be >= 1")
+        # numpy's and Gymnasium's generators take non-negative seeds only (and fail with a traceback).
+        c("seed", isinstance(self.seed, int) and self.seed >= 0, "must be an integer >= 0")
         return self
 
 

@@ -6,21 +6,24 @@ argparse default is `SUPPRESS`, so the parsed namespace holds exactly the option
 applies them to the dataclass defaults, a resumed run to its saved config (where `Trainer` refuses the
 ones a resume may not change). Boolean fields are switches that flip the field's default (`--fixed-entropy`,
 `--no-progress`). Tuple fields take their values as separate words, comma-separated, or both (`--hidden 64 64`,
-`--field-steps 100000,200000`). `--lr` sets the three learning rates at once.
+`--field-steps 100000,200000`). `--lr` sets the three learning rates at once; `--actor-lr`, `--critic-lr` or
+`--entropy-lr` given with it wins for its own rate. Numbers are parsed by `flightuq.commands.types` (an integer
+in digits, a finite float); their ranges are the config's `validate`, which `Trainer` runs before it writes.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import types
 import typing
 from pathlib import Path
 from typing import Any
 
 from flightuq.agent.config import AgentConfig, TrainConfig, flag_of
+from flightuq.commands.types import Integer, Number
 from flightuq.errors import ConfigError
+from flightuq.fileio import read_json
 
 LR_FIELDS = ("actor_lr", "critic_lr", "entropy_lr")
 
@@ -37,9 +40,10 @@ def add_config_options(parser: argparse.ArgumentParser) -> None:
     lr = {getattr(AgentConfig(), name) for name in LR_FIELDS}
     parser.add_argument(
         "--lr",
-        type=float,
+        type=Number(0.0, strict=True),
         default=argparse.SUPPRESS,
-        help=f"learning rate of actor, critics and entropy together (default: {', '.join(map(str, lr))})",
+        help="learning rate of actor, critics and entropy together; --actor-lr, --critic-lr or --entropy-lr "
+        f"given with it wins for its own (default: {', '.join(map(str, lr))})",
     )
 
 
@@ -50,12 +54,28 @@ def configure(args: argparse.Namespace) -> tuple[TrainConfig, Path, bool]:
         config = apply_options(TrainConfig(), args)
         out = args.out or Path("runs") / f"{Path(config.scenario).stem}-seed{config.agent.seed}"
         return config, out, False
+    if args.out is not None and Path(args.out) != Path(args.resume):
+        raise ConfigError(f"--out {args.out}: a resumed run stays in its folder; give --resume RUN alone")
     path = args.resume / "config.json"
     if not path.is_file():
         raise ConfigError(f"--resume {args.resume}: not a run folder (no config.json)")
-    saved = TrainConfig.from_dict(json.loads(path.read_text()))
+    saved = read_config(path)
     # Whether to draw a progress bar is this invocation's business, not the run's.
-    return apply_options(dataclasses.replace(saved, progress=TrainConfig().progress), args), args.resume, True
+    config = apply_options(dataclasses.replace(saved, progress=TrainConfig().progress), args)
+    return config, args.resume, True
+
+
+def read_config(path: Path) -> TrainConfig:
+    """A run folder's config.json; ConfigError naming the file for anything unreadable or malformed."""
+    data = read_json(path)
+    try:
+        if not isinstance(data, dict):
+            raise TypeError(f"a JSON object, not {type(data).__name__}")
+        return TrainConfig.from_dict(data)
+    except (TypeError, ValueError, AttributeError) as e:
+        if isinstance(e, ConfigError):
+            raise ConfigError(f"{path}: {e}") from None
+        raise ConfigError(f"{path}: not a flightuq run config ({e})") from None
 
 
 def apply_options(config: TrainConfig, args: argparse.Namespace) -> TrainConfig:
@@ -88,7 +108,7 @@ def _kind(f: dataclasses.Field, hint: Any) -> dict[str, Any]:
         return {**kw, "type": str, "nargs": "+"}
     if typing.get_origin(hint) in (typing.Union, types.UnionType):  # X | None
         hint = next(t for t in typing.get_args(hint) if t is not type(None))
-    return {**kw, "type": hint}
+    return {**kw, "type": {int: Integer(), float: Number()}.get(hint, hint)}
 
 
 def _value(f: dataclasses.Field, value: Any, cls: type) -> Any:

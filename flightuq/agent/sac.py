@@ -84,7 +84,9 @@ class Batch:
 class EnsembleSAC:
     """The agent: networks, optimiser, and the update of the module docstring."""
 
-    def __init__(self, obs_dim: int, act_dim: int, config: AgentConfig) -> None:
+    def __init__(self, obs_dim: int, act_dim: int, config: AgentConfig, *, for_training: bool = True) -> None:
+        """`for_training=False` (inference: acting and uncertainty only) builds no optimiser: torch's Adam
+        imports torch._dynamo, ~1.3 s of a small command's start-up."""
         config = config.resolved()
         self.config = config
         self.obs_dim, self.act_dim = obs_dim, act_dim
@@ -122,7 +124,7 @@ class EnsembleSAC:
         if config.autotune_entropy:
             groups.append({"params": [self.log_entropy_coef], "lr": config.entropy_lr})
         # One fused Adam over every parameter: a handful of kernels per step instead of one per tensor.
-        self.optimizer = torch.optim.Adam(groups, **_fast_adam_kwargs(self.device))
+        self.optimizer = torch.optim.Adam(groups, **_fast_adam_kwargs(self.device)) if for_training else None
         self._online = list(self.critic.parameters())
         self._target = list(self.target_critic.parameters())
 
@@ -279,7 +281,8 @@ class EnsembleSAC:
         out["mean_sigma"] = self.mean_sigma
         out["updates"] = torch.tensor(self.updates, dtype=torch.int64)
         out["noise_rng"] = self.noise.get_state()
-        for idx, state in self.optimizer.state_dict()["state"].items():
+        optimizer_state = {} if self.optimizer is None else self.optimizer.state_dict()["state"]
+        for idx, state in optimizer_state.items():
             for key, t in state.items():
                 out[f"optim.{idx}.{key}"] = torch.as_tensor(t)
         return {k: v.detach().cpu().contiguous().clone() for k, v in out.items()}
@@ -306,6 +309,7 @@ class EnsembleSAC:
         self.updates = int(tensors["updates"])
         if not for_training:
             return None
+        assert self.optimizer is not None, "built with for_training=False"
         sd = self.optimizer.state_dict()
         state: dict[int, dict[str, torch.Tensor]] = {}
         for k, v in tensors.items():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -78,26 +79,32 @@ class TrainedAgent:
         return to_env_action(self.buffer.stored("actions"), self.action_low, self.action_high)
 
 
-def load_agent(run_dir: str | Path, device: str = "cpu") -> TrainedAgent:
+def load_agent(
+    run_dir: str | Path, device: str = "cpu", say: Callable[[str], None] | None = None
+) -> TrainedAgent:
     """The final model of a run, or its newest readable checkpoint if training did not finish, on `device`
-    whatever device it was trained on (inference needs no optimiser or generator state)."""
+    whatever device it was trained on (inference needs no optimiser or generator state). Which checkpoint
+    stood in for a missing final model is said (`say`, default stderr), never silently."""
     run_dir = Path(run_dir)
+    say = say or (lambda line: print(line, file=sys.stderr))
     if (run_dir / MODEL_FILE).is_file() and (run_dir / BUFFER_FILE).is_file():
         model, buffer = run_dir / MODEL_FILE, run_dir / BUFFER_FILE
         tensors, meta = load_checkpoint(model)
     elif checkpoint_paths(run_dir):
         model, buffer, tensors, meta = newest_readable(
-            run_dir,
-            lambda _, ckpt, buf: (ckpt, buf, *load_checkpoint(ckpt)),
-            lambda line: print(line, file=sys.stderr),
-            "run",
+            run_dir, lambda _, ckpt, buf: (ckpt, buf, *load_checkpoint(ckpt)), say, "run"
+        )
+        missing = MODEL_FILE if not (run_dir / MODEL_FILE).is_file() else BUFFER_FILE
+        say(
+            f"{run_dir}: no {missing} (training did not finish); using checkpoint "
+            f"{model.relative_to(run_dir)} (step {meta['step']})"
         )
     else:
         raise ConfigError(f"{run_dir}: not a flightuq run folder (no {MODEL_FILE} and no checkpoints)")
     config = TrainConfig.from_dict(meta["config"])
     config.agent.device = device
     configure_runtime(config.agent.torch_threads)  # tiny per-decision batches: more threads only contend
-    agent = EnsembleSAC(meta["obs_dim"], meta["act_dim"], config.agent)
+    agent = EnsembleSAC(meta["obs_dim"], meta["act_dim"], config.agent, for_training=False)
     agent.load_state_tensors(tensors, for_training=False)
     for module in (agent.actor, agent.critic, agent.target_critic):
         module.eval().requires_grad_(False)

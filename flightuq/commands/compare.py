@@ -9,11 +9,12 @@ from __future__ import annotations
 import argparse
 
 from flightuq.commands import options
-from flightuq.workflows.compare import CompareOptions, compare
+
+HELP = "fly the same episodes on both backends and report how they diverge"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("compare", help="fly the same episodes on both backends and report how they diverge")
+    p = sub.add_parser("compare", help=HELP)
     options.add_scenario_option(p)
     options.add_controller_option(p)
     options.add_episodes_options(p, episodes=5, command="compare")
@@ -22,6 +23,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from flightuq.workflows.compare import CompareOptions, compare
+
     compare(
         CompareOptions(
             scenario=args.scenario,

@@ -5,27 +5,30 @@ from __future__ import annotations
 import argparse
 
 from flightuq.commands import options
-from flightuq.workflows.demo import DemoOptions, demo
+from flightuq.commands.types import COUNT, Integer, Number
+from flightuq.workflows.demo import DemoOptions
+
+HELP = "the main job: train, evaluate and fly an agent on the default scenario"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="the main job: train, evaluate and fly an agent on the default scenario")
+    p = sub.add_parser("demo", help=HELP)
     options.add_scenario_option(p)
     options.add_controller_option(p, default="train")
     options.add_episodes_options(p, episodes=3, command="demo")
     options.add_recording_options(p, default=True)
     p.add_argument(
-        "--steps", type=int, default=DemoOptions.steps, help="training steps (default: %(default)s)"
+        "--steps", type=Integer(1), default=DemoOptions.steps, help="training steps (default: %(default)s)"
     )
     p.add_argument(
         "--lambda-e",
-        type=float,
+        type=Number(0.0),
         default=DemoOptions.lambda_e,
         help="initial epistemic bonus weight (default: %(default)s)",
     )
     p.add_argument(
         "--eval-episodes",
-        type=int,
+        type=COUNT,
         default=DemoOptions.eval_episodes,
         help="evaluation episodes (default: %(default)s)",
     )
@@ -45,6 +48,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from flightuq.workflows.demo import demo
+
     demo(
         DemoOptions(
             scenario=args.scenario,

@@ -5,10 +5,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from flightuq.commands import options
-from flightuq.workflows.deploy import DeployOptions, deploy
+from flightuq.commands.types import COUNT, OUT_FOLDER, RUN_FOLDER, Number
+
+HELP = "fly a trained agent behind its uncertainty monitor, compared with the agent alone"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -18,13 +19,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser(
         "deploy",
-        help="fly a trained agent behind its uncertainty monitor, compared with the agent alone",
+        help=HELP,
         description="The policy flies while its normalised uncertainty at (s, pi(s)) stays under the threshold; "
         "above it a contingency takes over until the score falls under --release for --dwell decisions. The "
         "same starts are flown without the monitor. Writes deploy.json, deploy.md, deploy.rrd and figure2.png "
         "(the paper's Figure 2); RUN/normalisation.json is computed from the replay buffer on first use.",
     )
-    p.add_argument("run", type=Path, help="run folder written by `flightuq train`")
+    p.add_argument("run", metavar="RUN", type=RUN_FOLDER, help="run folder written by `flightuq train`")
     p.add_argument(
         "--scenario",
         default=None,
@@ -32,8 +33,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "deployment case the monitor is for)",
     )
     options.add_backend_option(p)
-    p.add_argument("--episodes", type=int, default=10, help="starts to fly, each twice (default: 10)")
-    p.add_argument("--seed", type=int, default=0, help="episode k is reset with seed + k (default: 0)")
+    p.add_argument("--episodes", type=COUNT, default=10, help="starts to fly, each twice (default: 10)")
+    options.add_seed_option(p, 0, "episode k is reset with seed + k")
     p.add_argument(
         "--channel",
         default="both",
@@ -48,16 +49,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     defaults = ", ".join(f"{k} {v:g}" for k, v in DEFAULT_THRESHOLD.items())
     p.add_argument(
-        "--threshold", type=float, default=None, help=f"engage above this score (default: {defaults})"
+        "--threshold",
+        type=Number(0.0, strict=True),
+        default=None,
+        help=f"engage above this score (default: {defaults})",
     )
     p.add_argument(
         "--release",
-        type=float,
+        type=Number(),
         default=None,
         help="return control below this score (default: half the threshold)",
     )
     p.add_argument(
-        "--dwell", type=int, default=3, help="decisions under --release before returning (default: 3)"
+        "--dwell", type=COUNT, default=3, help="decisions under --release before returning (default: 3)"
     )
     p.add_argument(
         "--contingency",
@@ -67,15 +71,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--operator", action="store_true", help="print each switch the moment it happens")
     p.add_argument(
         "--out",
-        type=Path,
+        type=OUT_FOLDER,
         default=None,
-        help="output folder (default: RUN/deploy/<scenario>-<backend>-seed<seed>)",
+        help="output folder (default: RUN/deploy/<scenario>-<backend>-seed<seed>-<contingency>-<channel>-"
+        "<normalise>-t<threshold>-r<release>-d<dwell>: another setting does not overwrite the last one's)",
     )
     options.add_recording_options(p, default=True)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from flightuq.workflows.deploy import DeployOptions, deploy
+
     def operator(event) -> None:  # the live notification an operator display would subscribe to
         print(f"operator: {event.describe()}", file=sys.stderr, flush=True)
 

@@ -5,20 +5,22 @@ from __future__ import annotations
 import argparse
 import math
 import re
-from pathlib import Path
 
 from flightuq.commands import options
+from flightuq.commands.types import OUT_FOLDER, RUN_FOLDER
 from flightuq.errors import ConfigError
-from flightuq.workflows.field import FIELD_CHANNELS, NORMALISATIONS, FieldOptions, field_command
 
 _GRID = re.compile(r"\s*(\d+)\s*[xX]\s*(\d+)\s*")
 
 
+HELP = "a run's heading-averaged uncertainty field: .npz, PNG heatmap, recording"
+
+
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "field", help="a run's heading-averaged uncertainty field: .npz, PNG heatmap, recording"
-    )
-    p.add_argument("run", metavar="RUN", type=Path, help="training run folder (`flightuq train --out`)")
+    from flightuq.workflows.field import FIELD_CHANNELS, NORMALISATIONS
+
+    p = sub.add_parser("field", help=HELP)
+    p.add_argument("run", metavar="RUN", type=RUN_FOLDER, help="training run folder (`flightuq train --out`)")
     p.add_argument("--channel", default="both", help=f"{'|'.join(FIELD_CHANNELS)} (default: both)")
     p.add_argument("--grid", default="200x200", help="NLATxNLON grid points (default: 200x200)")
     p.add_argument("--headings", default="36", help="headings averaged per point (default: 36)")
@@ -36,12 +38,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         "run's replay buffer, RUN/normalisation.json, as `flightuq deploy`; default: none, raw u)",
     )
     p.add_argument("--scenario", default=None, help="bundled name or .toml path (default: the run's own)")
-    p.add_argument("--out", type=Path, default=None, help="output folder (default: runs/field-<time>)")
+    p.add_argument("--out", type=OUT_FOLDER, default=None, help="output folder (default: runs/field-<time>)")
     options.add_recording_options(p, default=True)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from flightuq.workflows.field import FieldOptions, field_command
+
     field_command(
         FieldOptions(
             run=args.run,

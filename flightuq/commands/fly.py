@@ -5,11 +5,12 @@ from __future__ import annotations
 import argparse
 
 from flightuq.commands import options
-from flightuq.workflows.fly import FlyOptions, fly
+
+HELP = "fly episodes with a controller, print outcomes, record them"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("fly", help="fly episodes with a controller, print outcomes, record them")
+    p = sub.add_parser("fly", help=HELP)
     options.add_scenario_option(p)
     options.add_backend_option(p)
     options.add_controller_option(p)
@@ -19,6 +20,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from flightuq.workflows.fly import FlyOptions, fly
+
     fly(
         FlyOptions(
             scenario=args.scenario,

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
+from flightuq.commands.types import COUNT, OUT_FOLDER, SEED
 from flightuq.registration import BACKENDS
 from flightuq.scenario import DEFAULT_SCENARIO
 from flightuq.workflows.common import RecordingOptions
@@ -52,6 +52,12 @@ def add_controller_option(p: argparse.ArgumentParser, default: str = "baseline")
 
 
 def add_episodes_options(p: argparse.ArgumentParser, *, episodes: int, command: str) -> None:
-    p.add_argument("--episodes", type=int, default=episodes, help=f"episodes to fly (default: {episodes})")
-    p.add_argument("--seed", type=int, default=0, help="episode k is reset with seed + k (default: 0)")
-    p.add_argument("--out", type=Path, default=None, help=f"run folder (default: runs/{command}-<time>)")
+    p.add_argument("--episodes", type=COUNT, default=episodes, help=f"episodes to fly (default: {episodes})")
+    add_seed_option(p, 0, "episode k is reset with seed + k")
+    p.add_argument(
+        "--out", type=OUT_FOLDER, default=None, help=f"run folder (default: runs/{command}-<time>)"
+    )
+
+
+def add_seed_option(p: argparse.ArgumentParser, default: int, what: str) -> None:
+    p.add_argument("--seed", type=SEED, default=default, help=f"{what}, >= 0 (default: {default})")

@@ -4,30 +4,40 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
-from flightuq.recording import has_footer, repair, verify
-from flightuq.recording.transport.files import check_recording
+from flightuq.commands.types import IN_FILE, OUT_FILE
+
+HELP = "repair or verify a Rerun recording (.rrd)"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("recording", help="repair or verify a Rerun recording (.rrd)")
+    p = sub.add_parser("recording", help=HELP)
     actions = p.add_subparsers(dest="action", required=True, metavar="ACTION")
     fix = actions.add_parser(
         "repair", help="complete the <name>.partial.rrd a killed run left (written to <name>.rrd)"
     )
-    fix.add_argument("file", type=Path, help="the recording to complete, e.g. runs/.../episodes.partial.rrd")
     fix.add_argument(
-        "--out", type=Path, help="where to write it (default: the name without .partial; never overwritten)"
+        "file",
+        metavar="FILE",
+        type=IN_FILE,
+        help="the recording to complete, e.g. runs/.../episodes.partial.rrd",
+    )
+    fix.add_argument(
+        "--out",
+        type=OUT_FILE,
+        help="where to write it (default: the name without .partial; never overwritten)",
     )
     fix.add_argument("--force", action="store_true", help="overwrite OUT if it exists")
     fix.set_defaults(func=_repair)
     check = actions.add_parser("verify", help="check that a recording is complete and readable")
-    check.add_argument("file", type=Path, help="the .rrd to check")
+    check.add_argument("file", metavar="FILE", type=IN_FILE, help="the .rrd to check")
     check.set_defaults(func=_verify)
 
 
 def _repair(args: argparse.Namespace) -> int:
+    from flightuq.recording import has_footer, repair  # rerun: ~0.4 s, only for the command itself
+    from flightuq.recording.transport.files import check_recording
+
     src = check_recording(args.file)
     if args.out is None and has_footer(src) and not src.stem.endswith(".partial"):
         print(f"{src}: complete already, nothing to repair (give --out to write a compacted copy)")
@@ -38,6 +48,9 @@ def _repair(args: argparse.Namespace) -> int:
 
 
 def _verify(args: argparse.Namespace) -> int:
+    from flightuq.recording import has_footer, verify
+    from flightuq.recording.transport.files import check_recording
+
     src = check_recording(args.file)
     ok, output = verify(src)
     if ok:
@@ -47,8 +60,10 @@ def _verify(args: argparse.Namespace) -> int:
     problems = [
         line.split(": ", 1)[-1].strip()
         for line in output.splitlines()
-        if line.strip() and not line.startswith("Error: Verification failed")
+        if line.startswith(("Error", '"', "'")) and not line.startswith("Error: Verification failed")
     ]
-    hint = "" if has_footer(src) else f"; `flightuq recording repair {src}` completes it"
+    # Only a recording cut short (no footer) can be completed; repair rejects an empty or foreign file too.
+    repairable = not has_footer(src) and any("footer" in p.lower() for p in problems)
+    hint = f"; `flightuq recording repair {src}` completes it" if repairable else ""
     print(f"{src}: not valid: {'; '.join(problems) or 'rerun rrd verify failed'}{hint}")
     return 1

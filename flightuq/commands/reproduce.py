@@ -3,16 +3,18 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from flightuq.commands.sweep import add_backend_options
-from flightuq.workflows.reproduce import SCALES, ReproduceOptions, reproduce
+from flightuq.commands.types import IN_FOLDER, OUT_FOLDER
+from flightuq.workflows.reproduce import SCALES
+
+HELP = "run the paper's study (sweep + figures + report.md), or rebuild its report"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "reproduce",
-        help="run the paper's study (sweep + figures + report.md), or rebuild its report",
+        help=HELP,
         description="Train the study's runs (studies/<scale>.toml: the four agents over seeds, lambda_e = 1, "
         "an extended grid), then write Figures 1-3, a Rerun recording and report.md with a verdict per "
         "finding into <out>/report. See docs/study.md.",
@@ -20,12 +22,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--scale",
         default="quick",
-        help=f"{' or '.join(SCALES)} (quick: <= 15 min on 2 cores; paper: the full design), or a study .toml",
+        help=f"{' or '.join(SCALES)} (quick: <= 15 min on 2 cores; paper: the full design), or a study .toml "
+        "(default: quick)",
     )
-    p.add_argument("--out", type=Path, default=None, help="sweep folder (default runs/study-<name>)")
+    p.add_argument("--out", type=OUT_FOLDER, default=None, help="sweep folder (default runs/study-<name>)")
     p.add_argument(
         "--report-only",
-        type=Path,
+        type=IN_FOLDER,
         default=None,
         metavar="DIR",
         help="only rebuild figures and report from the finished sweep (or folder of run folders) DIR, into "
@@ -38,6 +41,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from flightuq.workflows.reproduce import ReproduceOptions, reproduce
+
     reproduce(
         ReproduceOptions(
             scale=args.scale,

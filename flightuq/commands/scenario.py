@@ -8,9 +8,11 @@ import tomli_w
 
 from flightuq.scenario import bundled_scenarios, load_scenario
 
+HELP = "check or list scenario files"
+
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("scenario", help="check or list scenario files")
+    p = sub.add_parser("scenario", help=HELP)
     actions = p.add_subparsers(dest="action", required=True, metavar="ACTION")
     check = actions.add_parser("check", help="validate a scenario and print every key, defaults filled in")
     check.add_argument("scenario", help="bundled name (e.g. paper) or path to a .toml file")

@@ -14,6 +14,9 @@ from pathlib import Path
 from typing import Any
 
 from flightuq.commands.options import add_recording_options, recording_options
+from flightuq.commands.types import NON_NEGATIVE, OUT_FOLDER, RUN_FOLDER
+
+HELP = "train the uncertainty-aware SAC agent"
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -21,15 +24,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     p = subparsers.add_parser(
         "train",
-        help="train the uncertainty-aware SAC agent",
+        help=HELP,
         description="Train Soft Actor-Critic with an ensemble of Gaussian distributional critics. The run "
         "folder gets config, metrics.jsonl, checkpoints, the final model and replay buffer.",
     )
     add_config_options(p)
-    p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<scenario>-seed<seed>)")
+    p.add_argument(
+        "--out", type=OUT_FOLDER, default=None, help="run folder (default runs/<scenario>-seed<seed>)"
+    )
     p.add_argument(
         "--resume",
-        type=Path,
+        type=RUN_FOLDER,
         default=None,
         metavar="RUN",
         help="continue RUN from its newest readable checkpoint, with its saved config; options given with it "
@@ -38,7 +43,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_recording_options(p, default=False)
     p.add_argument(
         "--field-every",
-        type=int,
+        type=NON_NEGATIVE,
         default=25_000,
         help="env steps between u_e/u_a field snapshots in the recording (0: none; default 25000)",
     )
@@ -59,6 +64,9 @@ def run(args: argparse.Namespace) -> int:
     except TrainingDiverged as e:
         print(f"flightuq train: {e}", file=sys.stderr)
         return 3
+    except KeyboardInterrupt:
+        print(f"flightuq train: interrupted at step {trainer.step}; {_how_to_continue(out)}", file=sys.stderr)
+        return 130
     succ = last.get("success_rate")
     print(
         f"trained {trainer.step} steps in {trainer.elapsed_s:.0f} s: {trainer.episodes} episodes, "
@@ -70,6 +78,15 @@ def run(args: argparse.Namespace) -> int:
         )
     )
     return 0
+
+
+def _how_to_continue(out: Path) -> str:
+    from flightuq.agent.checkpoint import checkpoint_paths
+
+    found = checkpoint_paths(out)
+    if not found:
+        return f"no checkpoint was written yet: `flightuq train --out {out}` (with the same options) starts again"
+    return f"`flightuq train --resume {out}` continues from its checkpoint at step {found[0][0]}"
 
 
 @contextlib.contextmanager

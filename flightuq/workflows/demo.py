@@ -18,12 +18,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from flightuq.controllers import BUILT_IN, load_controller
-from flightuq.episodes.summary import outcome_table
 from flightuq.fileio import atomic_write
 from flightuq.scenario import DEFAULT_SCENARIO, load_scenario
-from flightuq.workflows.common import RecordingOptions, check_episodes, run_folder
-from flightuq.workflows.fly import fly_and_record
+from flightuq.workflows.common import RecordingOptions, check_episodes, run_folder, viewer_hint
 
 SHOWN = (
     "success_rate",
@@ -57,16 +54,23 @@ class DemoOptions:
 
 def demo(options: DemoOptions, say: Callable[[str], None] = print) -> Path:
     """Run the demo; returns its folder."""
+    # Here, not at the top: `flightuq demo --help` reads DemoOptions' defaults and should not load them.
+    from flightuq.controllers import BUILT_IN, load_controller
+    from flightuq.episodes.summary import outcome_table
+    from flightuq.workflows.fly import fly_and_record
+
     check_episodes(options.episodes)
     scenario = load_scenario(options.scenario)
-    folder = run_folder(options.out, "demo")
     spec = options.controller
     trained = spec == "train"
+    # A given controller is loaded (and checked against the scenario) before anything is written.
+    controller = None if trained else load_controller(spec, scenario)
+    folder = run_folder(options.out, "demo")
     if trained:
         spec = str(train_and_evaluate(options, folder, say))
+        controller = load_controller(spec, scenario)
     else:
         say(f"flying {spec} (no training)")
-    controller = load_controller(spec, scenario)
     say(f"\n{'[3/4] ' if trained else ''}{options.episodes} recorded episodes on the kinematic model\n")
     episodes, first = fly_and_record(
         scenario, controller, "kinematic", options.episodes, options.seed, folder, options.recording, "demo"
@@ -92,7 +96,7 @@ def demo(options: DemoOptions, say: Callable[[str], None] = print) -> Path:
         recordings.append(deploy_step(options, Path(spec), folder, say))
     say(f"\nrun folder: {folder}")
     if options.recording.record:
-        say("open the recordings: " + "  ".join(f".venv/bin/rerun {p}" for p in recordings if p))
+        say("open the recordings: " + "  ".join(viewer_hint(p) for p in recordings if p))
     return folder
 
 

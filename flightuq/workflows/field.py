@@ -15,7 +15,6 @@ from typing import Any
 
 import numpy as np
 
-from flightuq.agent.inference import UncertaintyKernel
 from flightuq.episodes.fields import (
     CHANNELS,
     FIELD_CHANNELS,
@@ -27,9 +26,8 @@ from flightuq.episodes.fields import (
     scenario_grid,
 )
 from flightuq.errors import ConfigError
-from flightuq.figures import plot_field
 from flightuq.scenario import Scenario
-from flightuq.workflows.common import RecordingOptions, open_recorder, run_folder, run_scenario
+from flightuq.workflows.common import RecordingOptions, open_recorder, run_folder, run_scenario, viewer_hint
 
 NORMALISATIONS = ("none", "minmax", "z", "gamma")
 MAX_CELLS_PER_AXIS = 2000
@@ -122,7 +120,7 @@ def check_calibration(options: FieldOptions) -> None:
                 f"--normalise {options.normalise}: needs flightuq.deployment's buffer statistics, not in this "
                 "build; allowed here: none, minmax"
             ) from None
-        check_run(options.run)
+        check_run(options.run, needed_by=f"--normalise {options.normalise}")
 
 
 def normaliser_for(
@@ -152,6 +150,8 @@ def normaliser_for(
 def agent_source(agent: Any) -> tuple[PolicyUncertainty, str]:
     """(obs -> (u_e, u_a) at (s, pi(s)), its name): the fused kernel where the agent's layout allows, else
     `uncertainty_at`, else `uncertainty(obs, act(obs))`."""
+    from flightuq.agent.inference import UncertaintyKernel  # torch: only once the arguments are known good
+
     kernel = UncertaintyKernel.of(agent.agent)
     if kernel is not None:
         return kernel, "ensemble-kernel"
@@ -199,6 +199,8 @@ def field_command(options: FieldOptions, say: Callable[[str], None] = print) -> 
     extra = {} if normalised is None else {"normalised": normalised}
     npz = save_field(folder / f"{FILE_STEM}.npz", raw, metadata, **extra)
     title = f"{Path(options.run).name} at step {agent.step}: {options.channel}, mean of {options.headings} headings"
+    from flightuq.figures import plot_field  # matplotlib: ~0.4 s, not for a bad option
+
     png = plot_field(
         raw if scored is None else scored,
         scenario,
@@ -220,7 +222,7 @@ def field_command(options: FieldOptions, say: Callable[[str], None] = print) -> 
     )
     say(f"wrote {png}")
     if recording is not None:
-        say(f"wrote {recording} (open it: rerun {recording})")
+        say(f"wrote {recording} (open it: {viewer_hint(recording)})")
     return FieldOutputs(folder, raw, normalised, metadata, npz, png, recording)
 
 

@@ -1,0 +1,98 @@
+"""Argument types every command uses: numbers with their allowed range, and paths checked for what they must be.
+
+Each type raises `argparse.ArgumentTypeError` with "VALUE: what is allowed"; the command line's parser turns
+that into one line naming the option (`flightuq.cli`). `tests/test_cli_inputs.py` walks every command's
+options and fails for a bare `int`, `float` or `Path` type, so a new option cannot skip these checks.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+
+@dataclass(frozen=True)
+class Integer:
+    """An integer (decimal digits, no '1e3') of at least `low` (None: any)."""
+
+    low: int | None = None
+    __name__ = "integer"  # argparse names the type in some messages
+
+    def __call__(self, text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            floor = "" if self.low is None else f" of at least {self.low}"
+            raise argparse.ArgumentTypeError(
+                f"{text}: must be an integer{floor} in digits, e.g. 1000"
+            ) from None
+        if self.low is not None and value < self.low:
+            raise argparse.ArgumentTypeError(f"{text}: must be at least {self.low}")
+        return value
+
+
+@dataclass(frozen=True)
+class Number:
+    """A finite number, greater than `low` (`strict`) or at least `low`; None: any finite number."""
+
+    low: float | None = None
+    strict: bool = False
+    __name__ = "number"
+
+    def __call__(self, text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text}: {self.allowed}") from None
+        below = self.low is not None and (value <= self.low if self.strict else value < self.low)
+        if not math.isfinite(value) or below:
+            raise argparse.ArgumentTypeError(f"{text}: {self.allowed}")
+        return value
+
+    @property
+    def allowed(self) -> str:
+        if self.low is None:
+            return "must be a finite number"
+        return f"must be a finite number {'>' if self.strict else '>='} {self.low:g}"
+
+
+@dataclass(frozen=True)
+class PathArg:
+    """A path that must be (or, for an output, may become) `kind`:
+    - "folder-out": a folder to write into, created if missing, so not an existing file;
+    - "file-out": a file to write, not an existing folder, in a folder that exists;
+    - "folder-in": an existing folder (a run); "file-in": an existing file."""
+
+    kind: str
+    noun: str = ""  # "run folder": no such run folder
+    __name__ = "path"
+
+    def __call__(self, text: str) -> Path:
+        path = Path(text)
+        noun = self.noun or ("folder" if self.kind.startswith("folder") else "file")
+        problem = {
+            "folder-out": path.exists()
+            and not path.is_dir()
+            and "is a file; allowed: a folder (new or existing)",
+            "file-out": (path.is_dir() and "is a folder; allowed: a file name")
+            or (not path.parent.is_dir() and f"no folder {path.parent} to write it in"),
+            "folder-in": not path.is_dir()
+            and (f"is a file; allowed: a {noun}" if path.exists() else f"no such {noun}"),
+            "file-in": not path.is_file()
+            and (f"is a folder; allowed: a {noun}" if path.exists() else f"no such {noun}"),
+        }[self.kind]
+        if problem:
+            raise argparse.ArgumentTypeError(f"{text}: {problem}")
+        return path
+
+
+SEED = Integer(0)  # numpy and Gymnasium take non-negative seeds only
+COUNT = Integer(1)
+NON_NEGATIVE = Integer(0)
+OUT_FOLDER = PathArg("folder-out")
+OUT_FILE = PathArg("file-out")
+RUN_FOLDER = PathArg("folder-in", "run folder")
+IN_FOLDER = PathArg("folder-in")
+IN_FILE = PathArg("file-in")
