@@ -1,13 +1,23 @@
-"""Atomic file writes: a crash or SIGKILL leaves the old file or the new one, never half of one."""
+"""Reading and writing the project's files.
+
+Writes are atomic: a crash or SIGKILL leaves the old file or the new one, never half of one. Reads
+(`read_text`, `read_json`, `read_jsonl`, `read_toml`) decode and parse behind one error: anything wrong with
+the file (missing, unreadable, not UTF-8, not valid JSON/TOML) is a `ConfigError` (or the `error` class
+given) naming the file, so a corrupt file is one line on the command line, never a traceback.
+"""
 
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import tempfile
+import tomllib
 from collections.abc import Iterator
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
+
+from flightuq.errors import ConfigError, FlightUQError
 
 
 @contextlib.contextmanager
@@ -17,7 +27,7 @@ def atomic_open(path: str | Path) -> Iterator[BinaryIO]:
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes it private; give it the usual permissions
+        os.fchmod(fd, default_file_mode())  # mkstemp makes it private; give it the usual permissions
         with os.fdopen(fd, "wb") as f:
             yield f
             f.flush()
@@ -34,7 +44,58 @@ def atomic_write(path: str | Path, data: bytes | str) -> None:
         f.write(data.encode() if isinstance(data, str) else data)
 
 
-def _umask() -> int:
+def default_file_mode() -> int:
+    """The mode `open()` would give a new file here (0o666 less the umask): for files made by mkstemp,
+    which are private (0o600), before they replace a user-facing file."""
     current = os.umask(0)
     os.umask(current)
-    return current
+    return 0o666 & ~current
+
+
+def read_text(path: str | Path, *, error: type[FlightUQError] = ConfigError) -> str:
+    """The file's text (UTF-8)."""
+    path = Path(path)
+    try:
+        return path.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise error(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise error(f"{path}: is a folder, not a file") from None
+    except OSError as e:
+        raise error(f"{path}: cannot read ({e.strerror})") from None
+    except UnicodeDecodeError as e:
+        raise error(
+            f"{path}: not UTF-8 text (byte {e.start}: {e.reason}); allowed: a UTF-8 text file"
+        ) from None
+
+
+def read_json(path: str | Path, *, error: type[FlightUQError] = ConfigError) -> Any:
+    """The file's JSON value."""
+    text = read_text(path, error=error)
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as e:
+        raise error(f"{path}: not valid JSON (line {e.lineno}, column {e.colno}: {e.msg})") from None
+
+
+def read_jsonl(path: str | Path, *, error: type[FlightUQError] = ConfigError) -> list[Any]:
+    """One JSON value per non-blank line; a last line cut short (a writer killed mid-line) is dropped."""
+    lines = [line for line in read_text(path, error=error).splitlines() if line.strip()]
+    records = []
+    for i, line in enumerate(lines, 1):
+        try:
+            records.append(json.loads(line))
+        except json.JSONDecodeError as e:
+            if i == len(lines):
+                break
+            raise error(f"{path}: line {i} is not valid JSON ({e.msg})") from None
+    return records
+
+
+def read_toml(path: str | Path, *, error: type[FlightUQError] = ConfigError) -> dict[str, Any]:
+    """The file's TOML table."""
+    text = read_text(path, error=error)
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise error(f"{path}: not valid TOML ({e})") from None

@@ -174,7 +174,7 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(run, tmp_path, capsy
         ([str(tmp_path / "missing")], "RUN", "no such run folder"),
         ([str(no_buffer)], "RUN", f"no {BUFFER_FILE}"),
         ([str(no_model)], "RUN", f"no {MODEL_FILE}"),
-        ([str(run), "--threshold", "0"], "--threshold 0.0", "must be a finite number > 0"),
+        ([str(run), "--threshold", "0"], "--threshold 0", "must be a finite number > 0"),
         ([str(run), "--threshold", "nan"], "--threshold nan", "must be a finite number > 0"),
         ([str(run), "--threshold", "1", "--release", "2"], "--release 2.0", "must be <= the threshold"),
         ([str(run), "--channel", "loud"], "--channel loud", "epistemic, aleatoric, both"),

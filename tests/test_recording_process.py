@@ -18,6 +18,7 @@ from support.synthetic import synthetic_episode
 
 from flightuq.cli import main
 from flightuq.errors import ConfigError
+from flightuq.fileio import default_file_mode
 from flightuq.recording import FlightRecorder, has_footer, partial_path, repair, verify
 from flightuq.recording.transport.files import rerun_executable
 from flightuq.scenario import load_scenario
@@ -117,6 +118,7 @@ def test_killed_run_leaves_a_readable_file_that_repair_completes(tmp_path, capsy
     assert capsys.readouterr().out == f"repaired {partial} -> {target}\n"
     fixed = target
     assert has_footer(fixed)
+    assert fixed.stat().st_mode & 0o777 == default_file_mode()  # like every other file, not mkstemp's 0600
     assert main(["recording", "verify", str(fixed)]) == 0
     assert capsys.readouterr().out == f"{fixed}: ok\n"
     fixed_rec = Recording(fixed)
@@ -295,15 +297,37 @@ def test_repair_command_refuses_bad_input_and_never_overwrites(tmp_path, capsys)
     assert main(["recording", "repair", str(partial), "--out", str(out), "--force"]) == 0
     capsys.readouterr()
 
+    (tmp_path / "notes.txt").write_text("not a recording\n")
     for args, message in (
-        ([str(tmp_path / "gone.partial.rrd")], f"recording {tmp_path / 'gone.partial.rrd'}: no such file; "),
-        ([str(tmp_path / "notes.txt")], f"recording {tmp_path / 'notes.txt'}: not a .rrd file; "),
-        ([str(partial), "--out", str(tmp_path / "x.json")], f"output {tmp_path / 'x.json'}: not a .rrd name"),
+        (
+            [str(tmp_path / "gone.partial.rrd")],
+            f"recording repair: error: FILE {tmp_path / 'gone.partial.rrd'}: no such file",
+        ),
+        (
+            [str(tmp_path / "notes.txt")],
+            f"recording: error: recording {tmp_path / 'notes.txt'}: not a .rrd file; ",
+        ),
+        (
+            [str(partial), "--out", str(tmp_path / "x.json")],
+            f"recording: error: output {tmp_path / 'x.json'}: not a .rrd name",
+        ),
     ):
         assert main(["recording", "repair", *args]) == 2
-        assert one_line_error(capsys).startswith(f"flightuq recording: error: {message}")
+        assert one_line_error(capsys).startswith(f"flightuq {message}")
     (tmp_path / "junk.rrd").write_text("tiny\n")  # Rerun reads it as an empty recording
     with pytest.raises(
         ConfigError, match=r"junk.rrd: holds no Rerun recording; allowed: a .rrd Rerun wrote$"
     ):
         repair(tmp_path / "junk.rrd")
+
+
+@pytest.mark.parametrize(
+    "content", [b"", b"0123456789", b"RRF2" + bytes(6)], ids=["empty", "10-bytes", "header"]
+)
+def test_verify_fails_a_file_rerun_reads_nothing_from(tmp_path, capsys, content):
+    """`rerun rrd verify` passes them ("0 files verified without error"); that is no recording."""
+    path = tmp_path / "nothing.rrd"
+    path.write_bytes(content)
+    assert main(["recording", "verify", str(path)]) == 1
+    out = capsys.readouterr().out
+    assert out.startswith(f"{path}: not valid: ") and "repair" not in out, out

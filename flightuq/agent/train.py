@@ -53,7 +53,7 @@ from flightuq.agent.runaway import RECORD_KEYS, q_bounds, return_range
 from flightuq.agent.sac import UPDATE_STATS, Batch, Diverged, EnsembleSAC
 from flightuq.agent.schedules import scheduled_value
 from flightuq.errors import ConfigError, FlightUQError
-from flightuq.fileio import atomic_write
+from flightuq.fileio import atomic_write, read_json, read_jsonl
 from flightuq.run_files import BUFFER_FILE, MODEL_FILE, RUNAWAY_FILE
 
 FIELDS_DIR = "fields"
@@ -169,10 +169,17 @@ class Trainer:
     # Run folder
 
     def _create_run_dir(self) -> None:
+        if self.out.exists() and not self.out.is_dir():
+            raise ConfigError(f"--out {self.out}: is a file; allowed: a folder (new or existing)")
         if (self.out / "config.json").exists():
-            raise ConfigError(
-                f"--out {self.out}: a run already exists there (use --resume {self.out} or a new --out)"
-            )
+            if not interrupted_start(self.out):
+                raise ConfigError(
+                    f"--out {self.out}: a run already exists there (use --resume {self.out} or a new --out)"
+                )
+            # Stopped before its first checkpoint: nothing to resume, nothing lost by starting again.
+            self.say(f"{self.out}: a start stopped before its first checkpoint; starting it again")
+            for name in (RUNAWAY_FILE, "diverged.json"):
+                (self.out / name).unlink(missing_ok=True)
         (self.out / CHECKPOINT_DIR).mkdir(parents=True, exist_ok=True)
         atomic_write(self.out / "config.json", json.dumps(self.config.to_dict(), indent=2))
         if self.scenario is not None:
@@ -182,6 +189,11 @@ class Trainer:
 
     def _resume(self) -> None:
         """Continue from the newest checkpoint that reads (one line for each newer one skipped)."""
+        if interrupted_start(self.out):
+            raise ConfigError(
+                f"--resume {self.out}: the run stopped before its first checkpoint, so there is nothing to "
+                f"resume; `flightuq train --out {self.out}` (with its options) starts it again"
+            )
         step, ckpt, tensors, meta, buffer = newest_readable(
             self.out,
             lambda step, ckpt, buf: (
@@ -197,6 +209,13 @@ class Trainer:
         conflicts = resume_conflicts(saved, self.config)
         if conflicts:
             raise ConfigError(f"--resume {self.out}: {conflicts[0]}")
+        # Checked before anything in the folder changes. A run killed between its last checkpoint and the
+        # final model (no MODEL_FILE yet) goes on: the resume writes the model.
+        if step >= self.config.total_steps and (self.out / MODEL_FILE).is_file():
+            raise ConfigError(
+                f"--steps {self.config.total_steps}: {self.out} has trained {step} steps already; give "
+                f"--steps above {step} to train it further"
+            )
         note = self.agent.load_state_tensors(tensors)
         if note is not None:
             self.say(f"resume: {note}")
@@ -219,15 +238,15 @@ class Trainer:
         window = meta.get("log_window", {})
         self.window = _LogWindow(step, self.agent.updates, window.get("sums"), window.get("n_updates", 0))
         # Records written after the checkpoint describe steps that will be trained again.
+        # (A line cut short by a kill mid-write is dropped by read_jsonl.)
         for name in ("metrics.jsonl", "evals.jsonl"):
             path = self.out / name
-            lines = path.read_text().splitlines() if path.exists() else []
-            kept = [ln for ln in lines if ln.strip() and json.loads(ln)["step"] <= step]
-            atomic_write(path, "".join(ln + "\n" for ln in kept))
+            kept = [r for r in (read_jsonl(path) if path.exists() else []) if r["step"] <= step]
+            atomic_write(path, "".join(json.dumps(r) + "\n" for r in kept))
         # Likewise a runaway flagged after the checkpoint: the retrained steps flag it again if it recurs.
         flagged = self.out / RUNAWAY_FILE
         if flagged.is_file():
-            record = json.loads(flagged.read_text())
+            record = read_json(flagged)
             if record["step"] <= step:
                 self.runaway = record
             else:
@@ -543,6 +562,12 @@ class Trainer:
 
     def _to_agent_action(self, env_action: np.ndarray) -> np.ndarray:
         return to_agent_action(env_action, self.act_low, self.act_high)
+
+
+def interrupted_start(out: Path) -> bool:
+    """A run folder whose training stopped before its first checkpoint: a config, but no checkpoint and no
+    final model (nothing to resume from)."""
+    return (out / "config.json").is_file() and not checkpoint_paths(out) and not (out / MODEL_FILE).is_file()
 
 
 def _next_multiple(step: int, interval: int) -> int:

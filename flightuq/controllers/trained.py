@@ -30,3 +30,49 @@ class AgentController(StatelessController):
         if hasattr(self.agent, "uncertainty_at"):
             return self.agent.uncertainty_at(batch)
         return self.agent.uncertainty(batch, np.atleast_2d(self.agent.act(batch, deterministic=True)))
+
+
+def policy_observation(agent: Any) -> list[str] | None:
+    """The observation names a trained run's policy takes: as the run recorded them, else those of the
+    scenario it trained on; None for a run without a scenario (a plain Gymnasium env)."""
+    names = agent.metadata.get("observation_names")
+    if names:
+        return list(names)
+    if agent.scenario is None:
+        return None
+    from flightuq.scenario import parse_scenario
+    from flightuq.task.observation import observation_names
+
+    return observation_names(parse_scenario(agent.scenario, source=f"{agent.source.parent}/scenario.json"))
+
+
+def check_scenario_fits(agent: Any, scenario: Any, option: str = "--scenario") -> None:
+    """ConfigError naming `option` and the scenario unless `scenario`'s observation is the one the policy of
+    `agent` (a `TrainedAgent`) takes: the same names in the same order, not just the same size, so that a
+    scenario with wind observations fails against a still-air policy even where the sizes agree."""
+    from flightuq.errors import ConfigError
+    from flightuq.task.observation import observation_names
+
+    names = observation_names(scenario)
+    expected = policy_observation(agent)
+    if expected is None:
+        if len(names) == agent.agent.obs_dim:
+            return
+        expected_text = f"{agent.agent.obs_dim} values"
+    elif names == expected:
+        return
+    else:
+        expected_text = _describe(expected)
+    raise ConfigError(
+        f"{option} {scenario.name}: observations of {_describe(names)}; the policy of {agent.source.parent} "
+        f"takes {expected_text} (fly it on a scenario with the observation it trained on)"
+    )
+
+
+def _describe(names: list[str]) -> str:
+    """ "11 values (2 detectors, wind)"."""
+    detectors = sum(n.startswith("detector") and n.endswith("_distance") for n in names)
+    parts = [f"{detectors} detector{'s' if detectors != 1 else ''}"]
+    if any(n.startswith("wind_") for n in names):
+        parts.append("wind")
+    return f"{len(names)} values ({', '.join(parts)})"

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from flightuq.agent.runaway import ReturnRange
+from flightuq.fileio import read_json
 from flightuq.study import runaway
 from flightuq.study.runs import FIELDS_DIR, MARKER, RUNAWAY_FILE, read_jsonl
 
@@ -182,7 +183,7 @@ def find_run_folders(root: Path) -> list[Path]:
 def load_run(folder: Path, root: Path | None = None) -> RunData:
     folder = Path(folder)
     key = str(folder.relative_to(root)) if root is not None and folder != root else folder.name
-    config = json.loads((folder / "config.json").read_text())
+    config = read_json(folder / "config.json")
     scenario = _json(folder / "scenario.json")
     fields = {}
     for path in sorted((folder / FIELDS_DIR).glob("step-*.npz")):

@@ -26,6 +26,7 @@ from typing import Any
 
 from flightuq.agent.config import AgentConfig, TrainConfig
 from flightuq.errors import ConfigError, FlightUQError
+from flightuq.fileio import read_text
 
 MAIN_GROUP = "main"
 TOP_KEYS = ("sweep", "train", "grid", "group", "study")
@@ -75,11 +76,9 @@ def field_types() -> dict[str, Any]:
 def load_plan(path: str | Path) -> SweepPlan:
     """Read and expand a sweep config (module docstring). Raises ConfigError on any bad key or value."""
     path = Path(path)
+    text = read_text(path)
     try:
-        text = path.read_text()
         data = tomllib.loads(text)
-    except OSError as e:
-        raise ConfigError(f"{path}: cannot read ({e.strerror})") from None
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{path}: not valid TOML ({e})") from None
     return parse_plan(data, path, text)

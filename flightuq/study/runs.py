@@ -16,6 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from flightuq import fileio
 from flightuq.agent.checkpoint import checkpoint_paths
 from flightuq.run_files import MODEL_FILE, RUNAWAY_FILE
 from flightuq.study.grid import RunSpec
@@ -27,9 +28,10 @@ TERMINAL = ("diverged", "runaway")
 
 
 def read_jsonl(path: Path) -> list[dict[str, Any]]:
+    """The records of a run's .jsonl file ([] if none); a last line cut short by a kill is dropped."""
     if not path.is_file():
         return []
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    return fileio.read_jsonl(path)
 
 
 def last_step(folder: Path) -> int:

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import shutil
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,8 +39,29 @@ class RecordingOptions:
 def run_folder(out: Path | None, command: str) -> Path:
     """`out`, or runs/<command>-<time>; created."""
     folder = out if out is not None else Path("runs") / f"{command}-{time.strftime('%Y%m%d-%H%M%S')}"
+    check_out_folder(folder)
     folder.mkdir(parents=True, exist_ok=True)
     return folder
+
+
+def check_out_folder(folder: Path, option: str = "--out") -> None:
+    """ConfigError unless `folder` is a folder or can become one (the command line checks the same as it
+    parses; this covers the Python API and default folders)."""
+    for part in (folder, *folder.parents):
+        if part.exists() and not part.is_dir():
+            raise ConfigError(f"{option} {folder}: {part} is a file; allowed: a folder (new or existing)")
+
+
+def viewer_hint(recording: Path) -> str:
+    """The command that opens `recording` here: `rerun` if it is on PATH, else the one installed beside
+    this Python (a virtualenv's bin/, which is not on PATH unless activated)."""
+    if shutil.which("rerun"):
+        return f"rerun {recording}"
+    beside = Path(sys.executable).parent / "rerun"
+    if beside.is_file():
+        shown = os.path.relpath(beside) if beside.is_relative_to(Path.cwd()) else str(beside)
+        return f"{shown} {recording}"
+    return f"{sys.executable} -m rerun {recording}"
 
 
 def check_backend(backend: str) -> str:
@@ -71,16 +95,13 @@ def open_recorder(
 
 def run_scenario(agent: Any, override: str | None) -> Scenario:
     """`override` if given, else the scenario the run trained on; its observation must fit the agent."""
+    from flightuq.controllers.trained import check_scenario_fits
+
     if override is not None:
         scenario = load_scenario(override)
     elif agent.scenario is not None:
         scenario = parse_scenario(agent.scenario, source=f"{agent.source.parent}/scenario.json")
     else:
         raise ConfigError("--scenario: the run records no scenario; give one (bundled name or .toml path)")
-    size = 5 + 3 * len(scenario.detectors)
-    if size != agent.agent.obs_dim:
-        raise ConfigError(
-            f"--scenario {scenario.name}: observations of {size} values, the run's agent takes "
-            f"{agent.agent.obs_dim} (a scenario with the run's number of detectors)"
-        )
+    check_scenario_fits(agent, scenario)
     return scenario

@@ -1,6 +1,7 @@
 """Deploy a trained run behind the uncertainty monitor: the same starts flown with and without it.
 
-Writes into the run folder (default RUN/deploy/<scenario>-<backend>-seed<seed>): deploy.json, deploy.md,
+Writes into the run folder (default RUN/deploy/<scenario>-<backend>-seed<seed>-<contingency>-<channel>-
+<normalise>-t<threshold>-r<release>-d<dwell>, `default_folder_name`): deploy.json, deploy.md,
 deploy.rrd (both flights, tracks coloured by controller, the controller lane, the normalised series against
 the threshold, the fields) and figure2.png (the paper's Figure 2). RUN/normalisation.json is computed
 beside the model on first use. Every option is checked before anything is loaded or written.
@@ -31,6 +32,7 @@ from flightuq.workflows.common import (
     open_recorder,
     run_folder,
     run_scenario,
+    viewer_hint,
 )
 
 FIGURE_FILE = "figure2.png"
@@ -79,13 +81,27 @@ def check_options(options: DeployOptions) -> tuple[float, float]:
     return check_thresholds(options.normalise, threshold, options.release, options.dwell)
 
 
-def check_run(run: Path) -> tuple[Path, Path]:
-    """The run's final model and its replay buffer."""
+def default_folder_name(scenario: str, options: DeployOptions, engage: float, release: float) -> str:
+    """Every setting that changes the flights is in the name, so that comparing contingencies (or channels,
+    scales, thresholds) keeps each one's results instead of overwriting the last."""
+    return (
+        f"{scenario}-{options.backend}-seed{options.seed}-{options.contingency}-{options.channel}-"
+        f"{options.normalise}-t{engage:g}-r{release:g}-d{options.dwell}"
+    )
+
+
+def check_run(run: Path, needed_by: str = "deploy") -> tuple[Path, Path]:
+    """The run's final model and its replay buffer; `needed_by` is what the user asked for that needs them."""
     run = Path(run)
     if not run.is_dir():
         raise ConfigError(f"RUN {run}: no such run folder")
     for name in (MODEL_FILE, BUFFER_FILE):
         if not (run / name).is_file():
+            if needed_by != "deploy":  # e.g. field --normalise z: name the option the user typed
+                raise ConfigError(
+                    f"{needed_by}: RUN {run} has no {name} (it needs a finished run's model and the replay "
+                    "buffer saved with it)"
+                )
             raise ConfigError(
                 f"RUN {run}: no {name} (deploy needs a finished run's model and the replay buffer saved with it)"
             )
@@ -183,8 +199,8 @@ def deploy(options: DeployOptions, say: Callable[[str], None] = print) -> Deploy
     engage, release = check_options(options)
     setup = prepare(options, engage, release, say)
     scenario = setup.scenario
-    folder = (
-        options.out or Path(options.run) / "deploy" / f"{scenario.name}-{options.backend}-seed{options.seed}"
+    folder = options.out or Path(options.run) / "deploy" / default_folder_name(
+        scenario.name, options, engage, release
     )
     run_folder(folder, "deploy")
     bare, monitored = fly_both(setup, options, folder)
@@ -219,5 +235,5 @@ def deploy(options: DeployOptions, say: Callable[[str], None] = print) -> Deploy
     )
     say(markdown_report(report, switches_per_episode=CONSOLE_SWITCHES))
     recording = folder / "deploy.rrd" if options.recording.record else None
-    say(f"run folder: {folder}" + (f"  (open the recording: rerun {recording})" if recording else ""))
+    say(f"run folder: {folder}" + (f"  (open the recording: {viewer_hint(recording)})" if recording else ""))
     return Deployment(folder, bare, monitored, report, recording, figure)

@@ -34,7 +34,7 @@ def evaluate(options: EvaluateOptions, say: Callable[[str], None] = print) -> di
     from flightuq.agent.trained import load_agent
     from flightuq.controllers.trained import AgentController
     from flightuq.episodes.evaluation import evaluate_policy
-    from flightuq.scenario import load_scenario
+    from flightuq.workflows.common import run_scenario
     from flightuq.workflows.fly import fly_and_record
 
     check_episodes(options.episodes)
@@ -44,16 +44,20 @@ def evaluate(options: EvaluateOptions, say: Callable[[str], None] = print) -> di
     if not Path(options.run).is_dir():
         raise ConfigError(f"{options.run}: no such run folder")
     agent = load_agent(options.run)
-    scenario = options.scenario or agent.config.scenario
-    if options.scenario is not None:
-        load_scenario(scenario)  # a bad name fails here with one line
     env_id = agent.config.env_id
-    if options.backend == "jsbsim" and not env_id.startswith("flightuq/"):
-        raise ConfigError(f"--backend jsbsim: the run was trained on {env_id}, not a flightuq task")
+    if not env_id.startswith("flightuq/"):
+        if options.backend == "jsbsim":
+            raise ConfigError(f"--backend jsbsim: the run was trained on {env_id}, not a flightuq task")
+        if options.scenario is not None:
+            raise ConfigError(f"--scenario: the run was trained on {env_id}, which has no scenario")
+        scenario = None
+    else:
+        # The scenario the run trained on (or the one given), checked against what the policy observes.
+        scenario = run_scenario(agent, options.scenario)
     result = evaluate_policy(
         agent.act,
         env_id,
-        scenario,
+        scenario if scenario is not None else agent.config.scenario,
         options.episodes,
         seed=options.seed,
         backend="jsbsim" if options.backend == "jsbsim" else "vector",
@@ -62,16 +66,16 @@ def evaluate(options: EvaluateOptions, say: Callable[[str], None] = print) -> di
     result = {
         "run": str(options.run),
         "step": agent.step,
-        "scenario": scenario,
+        "scenario": scenario.name if scenario is not None else None,
         "backend": options.backend,
         **result,
     }
-    if options.recording.wanted:
+    if options.recording.wanted and scenario is not None:  # a plain Gymnasium env has no track to draw
         folder = run_folder(
             Path(options.run) / "evaluate" / f"{options.backend}-seed{options.seed}", "evaluate"
         )
         _, recording = fly_and_record(
-            load_scenario(scenario),
+            scenario,
             AgentController(agent),
             options.backend,
             options.record_episodes,

@@ -22,6 +22,7 @@ from flightuq.workflows.common import (
     check_episodes,
     open_recorder,
     run_folder,
+    viewer_hint,
 )
 
 
@@ -73,7 +74,9 @@ def fly(options: FlyOptions, say: Callable[[str], None] = print) -> Flights:
         "episodes_detail": [e.summary() for e in episodes],
     }
     atomic_write(folder / "outcomes.json", json.dumps(report, indent=2) + "\n")
-    say(f"\nrun folder: {folder}" + (f"  (open the recording: rerun {recording})" if recording else ""))
+    say(
+        f"\nrun folder: {folder}" + (f"  (open the recording: {viewer_hint(recording)})" if recording else "")
+    )
     return Flights(folder, episodes, report, recording)
 
 

@@ -11,14 +11,13 @@ Report folder (default <sweep folder>/report):
 from __future__ import annotations
 
 import json
-import tomllib
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from flightuq.errors import ConfigError, FlightUQError
-from flightuq.fileio import atomic_write
+from flightuq.fileio import atomic_write, read_toml
 from flightuq.resources import bundled_dir
 from flightuq.run_files import MODEL_FILE
 
@@ -245,10 +244,7 @@ def _stored_settings(source: Path) -> tuple[StudySettings, str]:
         written = sorted({step for run in load_runs(source) for step in run.fields})
         steps = tuple(written[:4]) if len(written) >= 2 else StudySettings().field_steps
         return StudySettings(field_steps=steps), f"Study report: {source.resolve().name}"
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{path}: not valid TOML ({e})") from None
+    data = read_toml(path)
     name = data.get("sweep", {}).get("name", source.resolve().name)
     return StudySettings.from_table(data.get("study", {}), path), f"Study report: {name}"
 

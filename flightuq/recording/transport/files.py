@@ -7,6 +7,7 @@ without its footer; Rerun reads it as it is, and `repair` rewrites it as a compl
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -17,6 +18,7 @@ import rerun_cli
 from rerun.chunk import RrdReader
 
 from flightuq.errors import ConfigError
+from flightuq.fileio import default_file_mode
 
 _PARTIAL = ".partial"
 
@@ -72,10 +74,18 @@ def check_recording(path: str | Path, what: str = "recording") -> Path:
     return path
 
 
+EMPTY = "holds no Rerun recording"
+
+
 def verify(path: str | Path) -> tuple[bool, str]:
-    """`rerun rrd verify FILE`: (passed, its output)."""
+    """`rerun rrd verify FILE`: (passed, its output). A file Rerun reads nothing from (empty, a few bytes)
+    "verifies" as "0 files verified without error"; that is no pass: (False, "<path>: holds no ...")."""
     result = rerun_cli_run("rrd", "verify", str(path))
-    return result.returncode == 0, (result.stdout + result.stderr).strip()
+    output = (result.stdout + result.stderr).strip()
+    counted = re.search(r"(\d+) files? verified", output)
+    if result.returncode == 0 and counted is not None and int(counted[1]) == 0:
+        return False, f'"{path}": {EMPTY} (rerun rrd verify: {counted[0]})'
+    return result.returncode == 0, output
 
 
 def repaired_path(path: Path) -> Path:
@@ -113,6 +123,7 @@ def repair(path: str | Path, out: str | Path | None = None, *, overwrite: bool =
             raise ConfigError(f"recording {src}: Rerun cannot read it ({_last_line(result)})")
         if not RrdReader(tmp).recordings():  # Rerun reads a file of anything else as an empty one
             raise ConfigError(f"recording {src}: holds no Rerun recording; allowed: a .rrd Rerun wrote")
+        os.chmod(tmp, default_file_mode())  # mkstemp's 0600, else: the repaired file like every other
         tmp.replace(dst)
     finally:
         tmp.unlink(missing_ok=True)
