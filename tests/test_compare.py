@@ -179,6 +179,24 @@ def test_open_loop_replays_the_kinematic_actions_of_any_controller(tmp_path):
     assert position[0] == 0.0 and 0.0 < position[-1] < 0.05 * 6 * 250.0
 
 
+def test_the_still_air_flight_starts_as_the_others_and_jsbsim_replays_its_actions(tmp_path):
+    path = tiny_scenario_file(
+        tmp_path, max_decisions=3, wind="speed_mps = [5.0, 20.0]\nfrom_deg = [0.0, 360.0]"
+    )
+    scenario = load_scenario(path)
+    (c,) = run_comparison(scenario, BaselineController(scenario), episodes=1, seed=5)
+    flights = [c.kinematic, c.jsbsim, c.jsbsim_open_loop, c.kinematic_still_air, c.jsbsim_still_air_open_loop]
+    for key in ("lat_deg", "lon_deg", "heading_deg"):  # same reset seed: the same start on every flight
+        assert len({float(getattr(f, key)[0]) for f in flights}) == 1, key
+    np.testing.assert_array_equal(c.jsbsim_still_air_open_loop.actions, c.kinematic_still_air.actions)
+    assert set(c.jsbsim_still_air_open_loop.controller) == {"replay"}
+    assert c.kinematic_still_air.wind_mps == (0.0, 0.0)
+    if flies_wind(scenario):  # the drawn wind, the same on both backends and on the replay
+        assert (
+            c.kinematic.wind_mps == c.jsbsim.wind_mps == c.jsbsim_still_air_open_loop.wind_mps != (0.0, 0.0)
+        )
+
+
 def test_compare_command_writes_markdown_and_json_with_every_field(tmp_path, capsys):
     scenario = tiny_scenario_file(tmp_path)
     out = tmp_path / "run"
