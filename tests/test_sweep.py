@@ -4,6 +4,7 @@ the driver's folder from workers that train in their own folders."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -113,7 +114,10 @@ def model_tensors(folder: Path) -> dict[str, torch.Tensor]:
         ("[grid]\nlambda_e = 0.1\n", "grid.lambda_e: must be a non-empty list of values"),
         ("[train]\ntotal_steps = 'many'\n", "train.total_steps: must be an integer (got 'many')"),
         ("[trian]\n", "trian: unknown key; allowed: sweep, train, grid, group, study"),
-        ("[grid]\nlambda_e = [-1.0]\n", "--lambda-e: must be >= 0 (got -1.0)"),
+        ("[grid]\nlambda_e = [-1.0]\n", "grid.lambda_e: must be >= 0 (got -1.0"),
+        ("[train]\ntotal_steps = -5\n", "train.total_steps: must be a positive integer (got -5"),
+        ("", "[train], [grid] or [[group]]: none given"),
+        ("[sweep]\nname = 'x'\n[train]\n", "[train], [grid] or [[group]]: none given"),
         ("[grid]\nscenario = ['nowhere']\n", "scenario: nowhere: unknown scenario"),
         ("[[group]]\nname = 'a'\n[[group]]\nname = 'a'\n", "group[1].name: 'a' is used by two groups"),
         (
@@ -132,6 +136,35 @@ def test_a_bad_config_is_one_line_naming_the_file_and_key_and_exit_2(tmp_path, c
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and message in lines[0]
     assert not out.exists()  # nothing written
+
+
+def test_an_edited_config_fails_the_runs_it_no_longer_describes_and_the_summary_keeps_the_rest(tmp_path):
+    """ensemble_size 3 -> 2 after the runs exist: not "skipped" (they are not this config's runs); a run
+    skipped as done keeps its earlier outcome (wall time, step) in summary.json. Nothing is trained."""
+    config = write_config(tmp_path, TINY.replace("lambda_e = [0.0, 0.01]", "lambda_e = [0.0]"))
+    plan = specs(config)
+    out = tmp_path / "sweep"
+    for key, ensemble in (("main/lambda_e=0,seed=0", 3), ("main/lambda_e=0,seed=1", 2)):
+        folder = out / "runs" / key
+        folder.mkdir(parents=True)
+        saved = plan[key].config
+        saved = dataclasses.replace(saved, agent=dataclasses.replace(saved.agent, ensemble_size=ensemble))
+        (folder / "config.json").write_text(json.dumps(saved.to_dict()))
+        (folder / "model.safetensors").write_bytes(b"stands for a finished model")
+        (folder / "metrics.jsonl").write_text(json.dumps({"step": 400}) + "\n")
+        (folder / "sweep-run.json").write_text(
+            json.dumps({"status": "finished", "step": 400, "wall_s": 12.5})
+        )
+    model = (out / "runs" / "main/lambda_e=0,seed=0" / "model.safetensors").read_bytes()
+    result = sweep(SweepOptions(config, out, workers=1, progress=False), say=lambda _: None)
+    changed, done = result.outcomes["main/lambda_e=0,seed=0"], result.outcomes["main/lambda_e=0,seed=1"]
+    assert (
+        changed["status"] == "failed"
+        and "ensemble_size (--ensemble) is 3 in the run, 2 in the config" in (changed["message"])
+    )
+    assert done["status"] == "skipped" and done["wall_s"] == 12.5 and done["step"] == 400
+    assert json.loads((out / "summary.json").read_text()) == result.outcomes
+    assert (out / "runs" / "main/lambda_e=0,seed=0" / "model.safetensors").read_bytes() == model
 
 
 def test_keys_map_to_config_fields_and_the_grid_is_their_product(tmp_path):

@@ -45,13 +45,22 @@ def flag_of(f: dataclasses.Field) -> str:
     return f.metadata.get("flag") or "--" + f.name.replace("_", "-")
 
 
+class FieldError(ConfigError):
+    """A bad config value: the message names the field by its flag (the command line's word for it);
+    `field`, `allowed` and `value` let a sweep config name it by its key instead."""
+
+    def __init__(self, field_name: str, flag: str, allowed: str, value: Any) -> None:
+        super().__init__(f"{flag}: {allowed} (got {value!r})")
+        self.field, self.allowed, self.value = field_name, allowed, value
+
+
 class _Validated:
     """`_check` names the failing field by its command-line flag; `choices` fields are checked in one loop."""
 
     def _check(self, name: str, ok: bool, allowed: str) -> None:
         if not ok:
             f = next(f for f in dataclasses.fields(self) if f.name == name)  # type: ignore[arg-type]
-            raise ConfigError(f"{flag_of(f)}: {allowed} (got {getattr(self, name)!r})")
+            raise FieldError(name, flag_of(f), allowed, getattr(self, name))
 
     def _check_choices(self) -> None:
         for f in dataclasses.fields(self):  # type: ignore[arg-type]
@@ -268,19 +277,25 @@ class TrainConfig(_Validated):
         return cls(**{**data, "agent": AgentConfig(**agent)})
 
 
-def resume_conflicts(saved: TrainConfig, new: TrainConfig) -> list[str]:
-    """One line for each setting that differs between a run's saved config and `new` although a resume
-    may not change it (it would change the algorithm the run has been training with)."""
-    lines = []
+def fixed_changes(saved: TrainConfig, new: TrainConfig) -> list[tuple[dataclasses.Field, Any, Any]]:
+    """(field, saved value, new value) for each setting that differs between a run's saved config and `new`
+    although a resume may not change it (it would change the algorithm the run has been training with)."""
+    changes = []
     for old_cfg, new_cfg in ((saved, new), (saved.agent, new.agent)):
         for f in dataclasses.fields(old_cfg):
             old, given = getattr(old_cfg, f.name), getattr(new_cfg, f.name)
             if f.name != "agent" and not f.metadata.get("resumable") and old != given:
-                lines.append(
-                    f"{flag_of(f)} is {old!r} in this run and cannot change on resume (got {given!r}); "
-                    f"a resume may change {', '.join(resumable_flags())}"
-                )
-    return lines
+                changes.append((f, old, given))
+    return changes
+
+
+def resume_conflicts(saved: TrainConfig, new: TrainConfig) -> list[str]:
+    """One line for each of `fixed_changes`, in the command line's words."""
+    return [
+        f"{flag_of(f)} is {old!r} in this run and cannot change on resume (got {given!r}); "
+        f"a resume may change {', '.join(resumable_flags())}"
+        for f, old, given in fixed_changes(saved, new)
+    ]
 
 
 def resumable_flags() -> list[str]:

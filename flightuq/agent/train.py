@@ -149,6 +149,11 @@ class Trainer:
         self.window = _LogWindow(0, 0)
         self.last: dict[str, Any] = {}
         self.returns = return_range(self.scenario, acfg.gamma)
+        self._observation_names: list[str] | None = None
+        if self.scenario is not None:
+            from flightuq.task.observation import observation_names
+
+            self._observation_names = observation_names(self.scenario)
         self.runaway: dict[str, Any] | None = None  # the runaway.json record once flagged
         self._env_restored = False
         if resume:
@@ -277,6 +282,8 @@ class Trainer:
             "action_low": self.act_low.tolist(),
             "action_high": self.act_high.tolist(),
             "scenario": None if self.scenario is None else self.scenario.to_dict(),
+            # What the policy observes, by name: a scenario it is flown on later is checked against these.
+            "observation_names": self._observation_names,
             "versions": versions(),
         }
         return tensors, meta

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from flightuq.agent.config import AgentConfig, TrainConfig
+from flightuq.agent.config import AgentConfig, FieldError, TrainConfig
 from flightuq.errors import ConfigError, FlightUQError
 from flightuq.fileio import read_text
 
@@ -87,6 +87,9 @@ def load_plan(path: str | Path) -> SweepPlan:
 def parse_plan(data: dict[str, Any], source: Path, text: str = "") -> SweepPlan:
     fail = _failer(source)
     _known_keys(data, TOP_KEYS, "", fail)
+    if not any(data.get(k) for k in ("train", "grid", "group")):
+        # An empty file would train one run of every default (200 000 steps): surely not what was meant.
+        fail("[train], [grid] or [[group]]", "none given; a sweep needs at least one (see docs/study.md)")
     sweep = _table(data, "sweep", "", fail)
     _known_keys(sweep, ("name",), "sweep.", fail)
     hints = field_types()
@@ -137,6 +140,9 @@ def _expand(group: str, options: dict[str, Any], grid: dict[str, list[Any]], fai
         names.add(name)
         try:
             config = build_config({**options, **chosen})
+        except FieldError as e:  # named by its key in this file, not by train's flag for it
+            table = "grid" if e.field in chosen else "train"
+            fail(f"{table}.{e.field}", f"{e.allowed} (got {e.value!r}; run {group}/{name})")
         except FlightUQError as e:
             fail(f"run {group}/{name}", str(e))
         runs.append(RunSpec(group, name, config))

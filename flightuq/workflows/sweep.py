@@ -24,7 +24,7 @@ from flightuq.errors import ConfigError
 from flightuq.fileio import atomic_write
 
 BACKENDS = ("local", "ray")
-STATUSES = ("finished", "diverged", "runaway", "failed", "skipped")
+STATUSES = ("finished", "diverged", "runaway", "failed", "skipped", "interrupted", "pending")
 
 
 @dataclass
@@ -81,9 +81,24 @@ def sweep(options: SweepOptions, say: Callable[[str], None] = print) -> SweepRes
         current = state(folder, spec)
         done_before = {"done": spec.config.total_steps, "partial": last_step(folder)}.get(current, 0)
         progress.start(spec.key, done_before)
-        if current == "done":
-            previous = (read_marker(folder) or {}).get("status", "finished")
-            result.outcomes[spec.key] = {"status": "skipped", "previous": previous}
+        changed = changed_since(folder, spec)
+        if changed is not None:
+            # Skipping (or resuming) it would report a run of another config as this config's.
+            result.outcomes[spec.key] = {
+                "status": "failed",
+                "message": f"{options.config}: changed since this run trained: {changed}; give a new --out, "
+                f"or delete {folder} to train it again",
+            }
+            progress.finish(spec.key, ok=False)
+            progress.write(f"run {spec.key} failed: {result.outcomes[spec.key]['message']}")
+        elif current == "done":
+            marker = read_marker(folder) or {}
+            # The earlier outcome (step, wall time, where it ran) stays in the summary of this invocation.
+            result.outcomes[spec.key] = {
+                **marker,
+                "status": "skipped",
+                "previous": marker.get("status", "finished"),
+            }
             progress.finish(spec.key, ok=True)
         else:
             if current == "fresh" and folder.exists():
@@ -126,10 +141,54 @@ def sweep(options: SweepOptions, say: Callable[[str], None] = print) -> SweepRes
             run_local(jobs, workers, progress, on_done)
     finally:
         progress.close()
+        # Every planned run, also after an interrupt: one that ended before its result was collected is
+        # read from its folder, the others say how far they got.
+        for spec in plan.runs:
+            if spec.key not in result.outcomes:
+                result.outcomes[spec.key] = _uncollected(result.run_folder(spec.key), spec)
         atomic_write(out / "summary.json", json.dumps(result.outcomes, indent=2))
     counts = ", ".join(f"{result.count(s)} {s}" for s in STATUSES if result.count(s))
     say(f"sweep {plan.name}: {len(plan.runs)} runs ({counts}) in {out}")
     return result
+
+
+def changed_since(folder: Path, spec: Any) -> str | None:
+    """What in `spec`'s config differs from the config its existing run folder trained with, in a resume's
+    terms (a longer budget or another buffer size may change; the algorithm may not), by sweep key; None
+    for no run there or no such change."""
+    import dataclasses
+
+    from flightuq.agent.config import fixed_changes, flag_of
+    from flightuq.agent.options import read_config
+
+    path = folder / "config.json"
+    if not path.is_file():
+        return None
+    saved, planned = read_config(path), spec.config
+    if planned.agent.matmul_precision == "auto":  # the run recorded what "auto" chose on its machine
+        agent = dataclasses.replace(planned.agent, matmul_precision=saved.agent.matmul_precision)
+        planned = dataclasses.replace(planned, agent=agent)
+    changes = fixed_changes(saved, planned)
+    if not changes:
+        return None
+    return "; ".join(
+        f"{f.name} ({flag_of(f)}) is {old!r} in the run, {new!r} in the config" for f, old, new in changes
+    )
+
+
+def _uncollected(folder: Path, spec: Any) -> dict[str, Any]:
+    from flightuq.study.runs import last_step, read_marker, state
+
+    current = state(folder, spec)
+    if current == "done":
+        return {
+            **(read_marker(folder) or {"status": "finished"}),
+            "step": last_step(folder),
+            "collected": False,
+        }
+    if current == "partial":
+        return {"status": "interrupted", "step": last_step(folder)}
+    return {"status": "pending", "step": 0}
 
 
 def _check(options: SweepOptions) -> None:
