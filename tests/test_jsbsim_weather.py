@@ -94,7 +94,7 @@ def test_wind_is_there_from_the_first_frame_and_ground_velocity_is_air_velocity_
     assert s.heading_deg[0] == pytest.approx(-90.0, abs=0.05)  # it flies its heading, drifting with the wind
     assert s.track_deg[0] == pytest.approx(expected_track, abs=0.05)
     s = dyn.step(np.array([20.0]))  # and after a turn
-    assert air_plus_wind_error(dyn, wind) < 0.05
+    assert air_plus_wind_error(dyn, wind) < 0.01
     assert s.turbulence_level[0] == 0
 
 
