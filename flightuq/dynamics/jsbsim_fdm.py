@@ -111,8 +111,8 @@ class JSBSimDynamics:
         its heading at the true airspeed through the moving air, so its ground velocity is that plus the wind.
         """
         fdm, ac = self.fdm, self.scenario.aircraft
-        lat, lon, heading = (float(np.asarray(v).reshape(-1)[0]) for v in (lat_deg, lon_deg, heading_deg))
-        north, east = (0.0, 0.0) if wind is None else (float(wind[0]) + 0.0, float(wind[1]) + 0.0)
+        lat, lon, heading = (_first(v) for v in (lat_deg, lon_deg, heading_deg))
+        north, east = (0.0, 0.0) if wind is None else (_first(wind[0]) + 0.0, _first(wind[1]) + 0.0)
         self.wind_mps = (north, east)
         fdm["flightuq/ap/engage"] = 0
         if seed is not None:
@@ -186,7 +186,7 @@ class JSBSimDynamics:
         `disturbance` (the env's draws for the kinematic model's turbulence) is ignored: JSBSim flies its own.
         """
         fdm = self.fdm
-        change = float(np.asarray(heading_change_deg, dtype=float).reshape(-1)[0])
+        change = _first(heading_change_deg)
         current = fdm["attitude/psi-deg"]
         self.target_heading_deg = _wrap(current + change if math.isfinite(change) else current)
         fdm["flightuq/ap/heading-target-deg"] = self.target_heading_deg
@@ -370,6 +370,11 @@ def _set_initial_wind(
     fdm["ic/vn-fps"] = (tas_mps * math.cos(rad) + north) * FT_PER_M
     fdm["ic/ve-fps"] = (tas_mps * math.sin(rad) + east) * FT_PER_M
     fdm["ic/vd-fps"] = 0.0
+
+
+def _first(x: np.ndarray | float) -> float:
+    """The (only) aircraft's value of a float or a 1-element array."""
+    return float(np.asarray(x, dtype=float).reshape(-1)[0])
 
 
 def _wrap(deg: float) -> float:
