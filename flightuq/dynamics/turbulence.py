@@ -2,10 +2,11 @@
 
 Per MIL-F-8785C level, `tools/calibrate_turbulence.py` flies JSBSim's Dryden turbulence with our autopilot and
 measures, against the kinematic prediction from the same start, the spread of the heading at the decision's
-end, of the position along and across the track (in the frame of the heading at the decision's start), and
-how often the aircraft upsets (a JSBSim guard failure) per decision. It writes `turbulence_response.json`
-beside this file; the model here draws Gaussian disturbances with those spreads, and an upset with that
-probability, from the env's own uniform draws. Decisions are drawn independently (JSBSim's turbulence is
+end, of the position along and across the track (in the frame of the heading at the decision's start), the
+mean along-track shortfall (the autopilot loses airspeed in strong gusts), and how often the aircraft upsets
+(a JSBSim guard failure) per decision. It writes `turbulence_response.json` beside this file; the model here
+draws Gaussian disturbances with those spreads and that mean, and an upset with that probability, from the
+env's own uniform draws. Decisions are drawn independently (JSBSim's turbulence is
 correlated over ~L/V ≈ 10 s; docs/weather.md gives the correlation the calibration measured).
 """
 
@@ -34,6 +35,7 @@ class TurbulenceResponse:
     sd_along_m: np.ndarray
     sd_cross_m: np.ndarray
     upset_per_decision: np.ndarray
+    bias_along_m: np.ndarray  # mean along-track residual over calm air's (the model's own)
 
     @classmethod
     def for_scenario(cls, scenario: Scenario) -> TurbulenceResponse:
@@ -45,10 +47,12 @@ class TurbulenceResponse:
                 f"aircraft.model '{model}' (calibrated: {', '.join(sorted(_calibration()))}); "
                 "run tools/calibrate_turbulence.py"
             )
-        columns = {name: np.zeros(MAX_SEVERITY_LEVEL + 1) for name in _COLUMNS}
+        columns = {name: np.zeros(MAX_SEVERITY_LEVEL + 1) for name in (*_COLUMNS, "bias_along_m")}
+        calm_along = table["calm"]["mean_along_m"]
         for level, row in table["levels"].items():
             for name in _COLUMNS:
                 columns[name][int(level)] = row[name]
+            columns["bias_along_m"][int(level)] = row["mean_along_m"] - calm_along
         return cls(**columns)
 
     def disturbance(self, level: Any, draws: Any) -> tuple[Any, Any, Any, Any]:
@@ -61,14 +65,14 @@ class TurbulenceResponse:
             z = ndtri(u[:, :3])
             return (
                 self.sd_heading_deg[level] * z[:, 0],
-                self.sd_along_m[level] * z[:, 1],
+                self.bias_along_m[level] + self.sd_along_m[level] * z[:, 1],
                 self.sd_cross_m[level] * z[:, 2],
                 u[:, 3] < self.upset_per_decision[level],
             )
         z = ndtri(np.asarray(draws[:3], dtype=np.float64))
         return (
             float(self.sd_heading_deg[level] * z[0]),
-            float(self.sd_along_m[level] * z[1]),
+            float(self.bias_along_m[level] + self.sd_along_m[level] * z[1]),
             float(self.sd_cross_m[level] * z[2]),
             bool(draws[3] < self.upset_per_decision[level]),
         )
