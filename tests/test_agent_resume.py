@@ -183,7 +183,7 @@ def test_resume_with_every_checkpoint_unreadable_is_one_error(run_copy):
 def test_train_resume_command_reports_the_skipped_checkpoint(run_copy, capsys):
     _, ckpt, _ = checkpoint_paths(run_copy)[0]
     ckpt.write_bytes(ckpt.read_bytes()[:1000])
-    assert main(["train", "--resume", str(run_copy), "--steps", "600"]) == 0
+    assert main(["train", "--resume", str(run_copy), "--steps", "1100"]) == 0
     err = capsys.readouterr().err.splitlines()
     assert err[0].startswith(f"skipped checkpoint {ckpt.name}: ") and "step_0000000500" in err[1]
 

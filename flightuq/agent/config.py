@@ -208,7 +208,7 @@ class TrainConfig(_Validated):
     field_steps: tuple[int, ...] = option(
         (),
         "env steps at which to write RUN/fields/step-<N>.npz, the heading-averaged u_e/u_a field of the "
-        "policy (comma-separated, increasing, at most --steps; flightuq envs only)",
+        "policy (separated by commas or spaces, increasing, at most --steps; flightuq envs only)",
         resumable=True,
     )
     field_grid: str = option(

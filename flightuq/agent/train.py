@@ -214,13 +214,6 @@ class Trainer:
         conflicts = resume_conflicts(saved, self.config)
         if conflicts:
             raise ConfigError(f"--resume {self.out}: {conflicts[0]}")
-        # Checked before anything in the folder changes. A run killed between its last checkpoint and the
-        # final model (no MODEL_FILE yet) goes on: the resume writes the model.
-        if step >= self.config.total_steps and (self.out / MODEL_FILE).is_file():
-            raise ConfigError(
-                f"--steps {self.config.total_steps}: {self.out} has trained {step} steps already; give "
-                f"--steps above {step} to train it further"
-            )
         note = self.agent.load_state_tensors(tensors)
         if note is not None:
             self.say(f"resume: {note}")

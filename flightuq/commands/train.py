@@ -55,6 +55,8 @@ def run(args: argparse.Namespace) -> int:
     from flightuq.agent.train import Trainer, TrainingDiverged
 
     config, out, resume = configure(args)
+    if resume:
+        _check_steps_left(config, out, steps_given="total_steps" in vars(args))
     trainer = Trainer(config, out, resume=resume)
     if resume:
         print(f"resuming {out} from {trainer.resumed_from.name} (step {trainer.step})", file=sys.stderr)
@@ -78,6 +80,43 @@ def run(args: argparse.Namespace) -> int:
         )
     )
     return 0
+
+
+def _check_steps_left(config: Any, out: Path, *, steps_given: bool) -> None:
+    """A finished run resumed with --steps at or below the steps it has done would "train" nothing and
+    rewrite its model and checkpoint: refused before the folder changes. (A run killed between its last
+    checkpoint and its final model, no model file yet, goes on: the resume writes the model.) A setting a
+    resume may not change is the first thing to say, as the trainer would."""
+    from flightuq.agent.config import resume_conflicts
+    from flightuq.agent.options import read_config
+    from flightuq.errors import ConfigError
+    from flightuq.run_files import MODEL_FILE
+
+    conflicts = resume_conflicts(read_config(out / "config.json"), config)
+    if conflicts:
+        raise ConfigError(f"--resume {out}: {conflicts[0]}")
+    done = _saved_step(out / MODEL_FILE)
+    if done is not None and done >= config.total_steps:
+        what = f"--steps {config.total_steps}" if steps_given else f"--resume {out}"
+        raise ConfigError(
+            f"{what}: {out} has trained {done} steps already (a finished run); give --steps above {done} "
+            "to train it further"
+        )
+
+
+def _saved_step(model: Path) -> int | None:
+    """The step in a checkpoint's JSON header (safetensors: 8-byte length, then the header), without
+    loading its tensors; None if there is none or it does not read (the resume then says why)."""
+    import json
+
+    from flightuq.agent.checkpoint import _META_KEY
+
+    try:
+        with model.open("rb") as f:
+            header = json.loads(f.read(int.from_bytes(f.read(8), "little")))
+        return int(json.loads(header["__metadata__"][_META_KEY])["step"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
 
 
 def _how_to_continue(out: Path) -> str:
