@@ -8,7 +8,6 @@ key and what is allowed.
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,6 +15,7 @@ from typing import Any
 
 from flightuq.dynamics.aircraft import SUPPORTED_AIRCRAFT
 from flightuq.errors import ScenarioError
+from flightuq.fileio import read_toml
 from flightuq.resources import bundled_dir
 
 DEFAULT_SCENARIO = "paper"
@@ -415,13 +415,7 @@ def load_scenario(name_or_path: str | Path | Scenario = DEFAULT_SCENARIO) -> Sce
     if isinstance(name_or_path, Scenario):
         return name_or_path
     path = resolve_path(name_or_path)
-    try:
-        with path.open("rb") as f:
-            data = tomllib.load(f)
-    except tomllib.TOMLDecodeError as e:
-        raise ScenarioError(f"{path}: not valid TOML ({e})") from None
-    except OSError as e:
-        raise ScenarioError(f"{path}: cannot read ({e.strerror})") from None
+    data = read_toml(path, error=ScenarioError)  # unreadable, not UTF-8, not TOML: one line naming the file
     return parse_scenario(data, source=str(path), default_name=path.stem)
 
 

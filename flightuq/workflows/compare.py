@@ -13,7 +13,7 @@ from flightuq.controllers import load_controller
 from flightuq.episodes.compare import STILL_AIR, EpisodeComparison, markdown_report, timed_comparison
 from flightuq.fileio import atomic_write
 from flightuq.scenario import DEFAULT_SCENARIO, load_scenario
-from flightuq.workflows.common import RecordingOptions, check_episodes, open_recorder, run_folder
+from flightuq.workflows.common import RecordingOptions, check_episodes, open_recorder, run_folder, viewer_hint
 
 
 @dataclass
@@ -74,6 +74,10 @@ def compare(options: CompareOptions, say: Callable[[str], None] = print) -> dict
     say(text)
     say(
         f"run folder: {folder}"
-        + (f"  (open the recording: rerun {folder / 'compare.rrd'})" if options.recording.record else "")
+        + (
+            f"  (open the recording: {viewer_hint(folder / 'compare.rrd')})"
+            if options.recording.record
+            else ""
+        )
     )
     return report
