@@ -154,5 +154,8 @@ def test_cli_check_prints_resolved_scenario_and_exits_2_on_bad_file(tmp_path):
 def test_a_file_that_is_not_utf8_is_one_line_naming_it(tmp_path):
     bad = tmp_path / "latin1.toml"
     bad.write_bytes(b'name = "caf\xe9"\n[[detectors]]\nlat_deg = 0.0\nlon_deg = 1.5\n')
-    with pytest.raises(ScenarioError, match=r"latin1\.toml: not UTF-8 text \(byte 11: invalid continuation byte\); allowed: a UTF-8 text file$"):
+    with pytest.raises(
+        ScenarioError,
+        match=r"latin1\.toml: not UTF-8 text \(byte 11: invalid continuation byte\); allowed: a UTF-8 text file$",
+    ):
         load_scenario(bad)

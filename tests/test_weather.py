@@ -200,7 +200,11 @@ def test_the_disturbance_is_the_calibrated_spread_times_the_normal_quantile():
     assert dh == pytest.approx(r.sd_heading_deg[level] * ndtri(draws[:, 0]))
     assert da == pytest.approx(r.bias_along_m[level] + r.sd_along_m[level] * ndtri(draws[:, 1]))
     assert r.bias_along_m[6] < -10.0  # severe gusts cost the c172p's airspeed hold distance
-    assert dc[1] == 0.0 and da[1] == r.bias_along_m[3] and upset.tolist() == [False, r.upset_per_decision[3] > 0.0]
+    assert (
+        dc[1] == 0.0
+        and da[1] == r.bias_along_m[3]
+        and upset.tolist() == [False, r.upset_per_decision[3] > 0.0]
+    )
     # the scalar path gives the same numbers as the array path
     assert r.disturbance(6, draws[0].tolist()) == pytest.approx((dh[0], da[0], dc[0], bool(upset[0])))
 
