@@ -257,3 +257,20 @@ def test_rerun_mode_opens_nothing_until_the_first_step(tmp_path):
     env.close()
     env.close()  # twice is fine
     assert list(tmp_path.iterdir()) == []
+
+
+def test_rerun_mode_records_the_weather_flown(tmp_path):
+    """In a steady wind the live stream carries the drift per state and the episode's wind arrow."""
+    path = tmp_path / "windy.rrd"
+    env = gym.make(KINEMATIC_ID, scenario="paper-wind", render_mode="rerun", render_options={"path": path})
+    _, info = env.reset(seed=0)
+    drifts = [info["drift_deg"]]
+    for _ in range(5):
+        *_, info = env.step(np.zeros(1, np.float32))
+        drifts.append(info["drift_deg"])
+    env.close()
+    r = Recording(path)
+    _, recorded = r.scalars("/series/drift_deg/ep0000")
+    np.testing.assert_allclose(recorded, drifts)
+    assert abs(drifts[-1]) > 1.0  # a 15 m/s wind off the nose-right quarter: the track is not the heading
+    assert "/map/wind/ep0000" in r.entities("/map")

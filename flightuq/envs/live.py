@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from flightuq.envs.heading_env import STATE_KEYS
+from flightuq.episodes.episode import WEATHER_SERIES
 from flightuq.errors import ConfigError
 from flightuq.scenario import Scenario
 
@@ -92,6 +93,7 @@ class LiveRecording:
 
     def _row(self, info: dict[str, Any], reward: float) -> dict[str, Any]:
         row: dict[str, Any] = {key: float(info[key]) for key in ROW_KEYS}
+        row.update({key: info[key] for key in WEATHER_SERIES if key in info})
         row.update(
             step=int(info["decision"]),
             reward=float(reward),

@@ -8,7 +8,7 @@ from typing import Any, Self
 
 import numpy as np
 
-from flightuq.episodes.episode import ALL_SERIES, Episode, SwitchEvent
+from flightuq.episodes.episode import ALL_SERIES, WEATHER_SERIES, Episode, SwitchEvent
 from flightuq.recording.content.canvas import Drawing
 from flightuq.recording.content.colors import RGBA
 from flightuq.recording.content.events import EpisodeEvents, LogEvent
@@ -16,6 +16,7 @@ from flightuq.recording.content.flight import EpisodeBlock, FinalTrack
 
 _SWITCH_VALUES = ("u_e", "u_a", "u_e_norm", "u_a_norm", "threshold")
 _TERMS = len(ALL_SERIES)  # where a row keeps its reward terms, after its `ALL_SERIES` values
+_ROW_SERIES = (*ALL_SERIES, "reward_terms", *WEATHER_SERIES)  # a row's values in order
 
 
 class EpisodeBuffer:
@@ -76,9 +77,14 @@ class EpisodeBuffer:
         u_a_norm: float | None = None,
         threshold: float | None = None,
         reward_terms: Mapping[str, float] | None = None,
+        track_deg: float | None = None,
+        drift_deg: float | None = None,
+        turbulence_level: int | None = None,
+        wind_north_mps: float | None = None,
+        wind_east_mps: float | None = None,
     ) -> None:
         """One state; see `Episode` for the meaning of each value (`reward_terms`: this state's reward per
-        term; a term left out of a state counts 0 there)."""
+        term; a term left out of a state counts 0 there; the weather series: None where not flown)."""
         row = (
             step,
             sim_time_s,
@@ -99,6 +105,11 @@ class EpisodeBuffer:
             u_a_norm,
             threshold,
             reward_terms,
+            track_deg,
+            drift_deg,
+            turbulence_level,
+            wind_north_mps,
+            wind_east_mps,
         )
         if self._auto_switch_events and self._last_controller not in (None, controller):
             self._events.append(LogEvent.switch(self._switch(row)))
@@ -138,7 +149,9 @@ class EpisodeBuffer:
         """The rows as an `Episode` of consecutive states; raises ValueError for a series given on some
         steps only (the block is dropped; the episode goes on)."""
         columns = {}
-        for name, values in zip(ALL_SERIES, zip(*rows, strict=True), strict=False):
+        for name, values in zip(_ROW_SERIES, zip(*rows, strict=True), strict=True):
+            if name == "reward_terms":
+                continue
             missing = values.count(None)
             if missing == 0:
                 columns[name] = values
