@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from flightuq.scenario import REQUIRED, Key, schema
+from flightuq.scenario import CALIBRATED, REQUIRED, Key, schema
 from flightuq.task.observation import __doc__ as observation_doc
 
 
@@ -11,7 +11,13 @@ def scenario_reference() -> str:
     rows = ["| section | key | type | unit | default | allowed | meaning |", "|---|---|---|---|---|---|---|"]
     for section, keys in schema().items():
         for key in keys:
-            default = "required" if key.default is REQUIRED else _show(key.default)
+            default = (
+                "required"
+                if key.default is REQUIRED
+                else "calibrated"
+                if key.default is CALIBRATED
+                else _show(key.default)
+            )
             rows.append(
                 f"| `[{'[' + section + ']' if section in _ARRAYS else section}]` | `{key.name}` | "
                 f"{key.kind} | {key.unit or '-'} | {default} | {_allowed(key)} | {key.doc} |"

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from flightuq.dynamics.aircraft import SUPPORTED_AIRCRAFT
+from flightuq.dynamics.aircraft import CALIBRATED_TURN_LAG_S, SUPPORTED_AIRCRAFT
 from flightuq.errors import ScenarioError
 from flightuq.fileio import read_toml
 from flightuq.resources import bundled_dir
@@ -149,6 +149,16 @@ def _plain(v: Any) -> Any:
 # Schema: (key, kind, default, check, unit, doc). default=REQUIRED means the key must be present.
 
 REQUIRED = object()
+
+
+class _Calibrated:
+    """Default of a key whose value is measured per aircraft (resolved once the aircraft is known)."""
+
+    def __repr__(self) -> str:
+        return "calibrated"
+
+
+CALIBRATED = _Calibrated()
 Check = Callable[[Any], str | None]  # returns what is allowed when the value is bad, else None
 
 
@@ -278,11 +288,18 @@ _SCHEMA: dict[str, tuple[Key, ...]] = {
             "r = exp(-(h / scale)^2), h = heading off the goal direction",
         ),
         Key("success_bonus", "float", 100.0, _range(0.0, None), "", "added once when the goal is crossed"),
-        Key("detection_penalty", "float", 100.0, _range(0.0, None), "", "the cost of a detection"),
+        Key(
+            "detection_penalty",
+            "float",
+            200.0,
+            _range(0.0, None),
+            "",
+            "the cost of a detection (200: see why below)",
+        ),
         Key(
             "detection_penalty_charge",
             "str",
-            "on_detection",
+            "expected",
             _one_of("on_detection", "expected"),
             "",
             "on_detection: the penalty once, on the decision detected; expected: p_d x penalty every "
@@ -317,7 +334,16 @@ _SCHEMA: dict[str, tuple[Key, ...]] = {
             "coordinated: bank-limited turn rate after a lag (matches JSBSim); uniform: the paper's "
             "constant rate over the whole interval",
         ),
-        Key("turn_lag_s", "float", 0.0, _range(0.0, None), "s", "delay before the turn starts (coordinated)"),
+        Key(
+            "turn_lag_s",
+            "float",
+            CALIBRATED,
+            _range(0.0, None),
+            "s",
+            "delay before the turn starts (coordinated); default: calibrated against JSBSim for the aircraft ("
+            + ", ".join(f"{model} {lag:g} s" for model, lag in CALIBRATED_TURN_LAG_S.items())
+            + ")",
+        ),
     ),
     "wind": (
         Key(
@@ -457,6 +483,9 @@ def parse_scenario(data: dict[str, Any], *, source: str = "<dict>", default_name
         for i, d in enumerate(raw_detectors)
     )
 
+    if sections["kinematic"].turn_lag_s is CALIBRATED:
+        lag = CALIBRATED_TURN_LAG_S[sections["aircraft"].model]
+        sections["kinematic"] = Kinematic(sections["kinematic"].turn_model, lag)
     raw_zones = data.get("turbulence_zones", [])
     if not isinstance(raw_zones, list) or not all(isinstance(z, dict) for z in raw_zones):
         fail("turbulence_zones", "must be an array of tables ([[turbulence_zones]])", raw_zones)
@@ -481,6 +510,14 @@ def parse_scenario(data: dict[str, Any], *, source: str = "<dict>", default_name
         )
     if goal.line == "parallel" and abs(goal.at_deg) > 89.0:
         fail("goal.at_deg", "a parallel goal line needs a latitude within ±89", goal.at_deg)
+    start: Start = sections["start"]
+    if max(_ahead_of_goal(start, goal)) <= 0.0:
+        fail(
+            "start",
+            f"the start box lies on or past the goal line ({goal.line} at {goal.at_deg:g}°, crossed going "
+            f"{goal.direction}): every episode would succeed at its first decision; start before the line",
+            show_value=False,
+        )
     return Scenario(
         name=name,
         description=description,
@@ -489,6 +526,58 @@ def parse_scenario(data: dict[str, Any], *, source: str = "<dict>", default_name
         source=source,
         **sections,
     )
+
+
+def _ahead_of_goal(start: Start, goal: Goal) -> list[float]:
+    """Degrees still to fly to the goal line from the start box's two edges (<= 0: on or past it)."""
+    if goal.line == "meridian":
+        sign = 1.0 if goal.direction == "west" else -1.0
+        return [sign * ((lon - goal.at_deg + 180.0) % 360.0 - 180.0) for lon in start.lon_deg]
+    sign = 1.0 if goal.direction == "south" else -1.0
+    return [sign * (lat - goal.at_deg) for lat in start.lat_deg]
+
+
+def scenario_warnings(scenario: Scenario) -> list[str]:
+    """What is allowed but probably not meant (printed by `scenario check`): a start box that reaches the goal
+    line, a detector that covers the start box, and kinematic turbulence far from the conditions it was
+    calibrated at."""
+    from flightuq.geodesy import inverse
+
+    out = []
+    if min(_ahead_of_goal(scenario.start, scenario.goal)) <= 0.0:
+        out.append(
+            "part of the start box lies on or past the goal line: episodes started there succeed at once"
+        )
+    corners = [(lat, lon) for lat in scenario.start.lat_deg for lon in scenario.start.lon_deg]
+    for j, d in enumerate(scenario.detectors):
+        nearest = min(inverse(lat, lon, d.lat_deg, d.lon_deg)[0] for lat, lon in corners)
+        if nearest < d.range_m:
+            p_d = math.exp(-((nearest / d.range_m) ** 2))
+            out.append(
+                f"detectors[{j}] is {nearest / 1e3:.1f} km from the start box, inside its range_m: p_d up to "
+                f"{p_d:.0%} at the first decision"
+            )
+    if scenario.turbulence.severity or scenario.turbulence_zones:
+        from flightuq.dynamics.turbulence import calibration_conditions
+
+        calibrated = calibration_conditions(scenario.aircraft.model) or {}
+        here = {
+            "altitude_m": scenario.aircraft.altitude_m,
+            "airspeed_mps": scenario.aircraft.airspeed_mps,
+            "decision_interval_s": scenario.timing.decision_interval_s,
+        }
+        off = [
+            f"{k} {here[k]:g} (calibrated at {calibrated[k]:g})"
+            for k in here
+            if k in calibrated and abs(here[k] - calibrated[k]) > 0.1 * abs(calibrated[k])
+        ]
+        if off:
+            out.append(
+                "the kinematic model's turbulence was calibrated at other conditions: "
+                + ", ".join(off)
+                + "; recalibrate with tools/calibrate_turbulence.py for numbers that hold here"
+            )
+    return out
 
 
 def _parse_table(raw: dict[str, Any], keys: tuple[Key, ...], prefix: str, fail: Callable[..., None]) -> dict:

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from flightuq.errors import ScenarioError
-from flightuq.scenario import bundled_scenarios, load_scenario, parse_scenario, schema
+from flightuq.scenario import bundled_scenarios, load_scenario, parse_scenario, scenario_warnings, schema
 
 PAPER = Path(__file__).resolve().parents[1] / "scenarios" / "paper.toml"
 
@@ -159,3 +159,55 @@ def test_a_file_that_is_not_utf8_is_one_line_naming_it(tmp_path):
         match=r"latin1\.toml: not UTF-8 text \(byte 11: invalid continuation byte\); allowed: a UTF-8 text file$",
     ):
         load_scenario(bad)
+
+
+def test_a_minimal_scenario_gets_the_calibrated_and_bundled_defaults():
+    """No silent zero lag or noisy penalty: the turn lag calibrated for the aircraft, the penalty as in the
+    bundled scenarios."""
+    c172 = parse_scenario({"detectors": [{"lat_deg": 0.0, "lon_deg": 1.5}]})
+    jet = parse_scenario(
+        {"aircraft": {"model": "737", "airspeed_mps": 140.0}, "detectors": [{"lat_deg": 0.0, "lon_deg": 1.5}]}
+    )
+    assert c172.kinematic.turn_lag_s == load_scenario("paper").kinematic.turn_lag_s == 1.1
+    assert jet.kinematic.turn_lag_s == load_scenario("paper-737").kinematic.turn_lag_s == 2.1
+    assert (c172.reward.detection_penalty, c172.reward.detection_penalty_charge) == (200.0, "expected")
+    assert parse_scenario(c172.to_dict()) == c172
+
+
+@pytest.mark.parametrize(
+    ("start", "direction"),
+    [
+        ({"lon_deg": -0.5}, "west"),
+        ({"lon_deg": [-1.0, 0.0]}, "west"),
+        ({"lon_deg": 0.0}, "west"),
+        ({}, "east"),
+    ],
+)
+def test_a_start_on_or_past_the_goal_line_is_an_error(start, direction):
+    with pytest.raises(ScenarioError, match=r"^s\.toml: key 'start': the start box lies on or past the goal"):
+        parse_scenario(
+            {
+                "start": start,
+                "goal": {"direction": direction},
+                "detectors": [{"lat_deg": 0.0, "lon_deg": 1.5}],
+            },
+            source="s.toml",
+        )
+
+
+def test_scenario_check_warns_of_a_detector_on_the_start_and_still_passes(tmp_path):
+    path = tmp_path / "hot.toml"
+    path.write_text("[[detectors]]\nlat_deg = 0.0\nlon_deg = 3.05\n")
+    r = subprocess.run(
+        [sys.executable, "-m", "flightuq.cli", "scenario", "check", str(path)], capture_output=True, text=True
+    )
+    assert r.returncode == 0 and r.stdout.startswith(f"# {path}: valid")
+    assert r.stderr.strip() == (
+        f"flightuq scenario: warning: {path}: detectors[0] is 5.6 km from the start box, inside its range_m: "
+        "p_d up to 73% at the first decision"
+    )
+    assert not scenario_warnings(load_scenario("paper"))
+    partly = parse_scenario(
+        {"start": {"lon_deg": [-1.0, 2.0]}, "detectors": [{"lat_deg": 0.0, "lon_deg": 1.5}]}
+    )
+    assert scenario_warnings(partly)[0].startswith("part of the start box lies on or past the goal line")

@@ -1,12 +1,14 @@
-"""`flightuq scenario check FILE|NAME` validates a scenario and prints it resolved; `scenario list` names the bundled."""
+"""`flightuq scenario check FILE|NAME` validates a scenario and prints it resolved (and, on stderr, what is allowed
+but probably not meant); `scenario list` names the bundled."""
 
 from __future__ import annotations
 
 import argparse
+import sys
 
 import tomli_w
 
-from flightuq.scenario import bundled_scenarios, load_scenario
+from flightuq.scenario import bundled_scenarios, load_scenario, scenario_warnings
 
 HELP = "check or list scenario files"
 
@@ -24,6 +26,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _check(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     print(f"# {scenario.source}: valid")
+    for warning in scenario_warnings(scenario):
+        print(f"flightuq scenario: warning: {scenario.source}: {warning}", file=sys.stderr)
     print(tomli_w.dumps(scenario.to_dict()), end="")
     return 0
 

@@ -12,3 +12,7 @@ SUPPORTED_AIRCRAFT: tuple[str, ...] = ("c172p", "737")
 
 # The bundled scenario that flies each supported aircraft (its altitude, speed and calibrated turn lag).
 BUNDLED_SCENARIO: dict[str, str] = {"c172p": "paper", "737": "paper-737"}
+
+# The kinematic model's turn lag (roll-in before the heading moves) measured against JSBSim with our autopilot
+# on each aircraft's bundled scenario by tools/calibrate_turn.py: a scenario that gives none gets this one.
+CALIBRATED_TURN_LAG_S: dict[str, float] = {"c172p": 1.1, "737": 2.1}

@@ -78,6 +78,12 @@ class TurbulenceResponse:
         )
 
 
+def calibration_conditions(model: str) -> dict[str, float] | None:
+    """The altitude, airspeed and decision interval `model`'s table was measured at (None: not calibrated)."""
+    table = _calibration().get(model)
+    return None if table is None else dict(table["conditions"])
+
+
 _COLUMNS = ("sd_heading_deg", "sd_along_m", "sd_cross_m", "upset_per_decision")
 
 
