@@ -1,0 +1,280 @@
+"""Where a JSBSim vector env's slices run: worker processes, Ray actors, or this process.
+
+Every transport holds one `JSBSimSlice` per worker and offers the same three calls: `call(method, args)`
+starts `slice.method(*args[w])` on every worker w without waiting, `gather()` waits for all their results
+(in worker order), `close()` ends the workers. A worker that raises is reported by `gather` as one
+`WorkerError` line naming the worker, its aircraft and the error, after every other worker's result has been
+read (so the next call starts in step); a worker that dies is reported so too, never waited on forever.
+
+- `ProcessWorkers`: one daemon process per slice, commands and results pickled through a `multiprocessing`
+  pipe (a step's message is a few kilobytes of numpy arrays). The workers ignore SIGINT (Ctrl-C reaches the
+  whole process group: the parent decides, and `close()` ends them), and each leaves when its pipe closes,
+  so a parent that dies, even by SIGKILL, leaves no worker behind: with "fork" each worker closes the
+  parent's ends of its own and the earlier workers' pipes.
+- `RayWorkers`: one Ray actor (1 CPU) per slice, on a local Ray started for the purpose (W CPUs) or on the
+  cluster at `address`; an instance this process already joined is used as it is. Ray is imported only here.
+- `InlineWorkers`: the slices in this process, run at `gather` (for debugging, and the reference the
+  transports are measured against).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing as mp
+import signal
+import socket
+import time
+from multiprocessing.connection import Connection
+from typing import Any
+
+from flightuq.envs.jsbsim_slice import JSBSimSlice, where
+from flightuq.errors import ConfigError, FlightUQError
+from flightuq.scenario import Scenario
+
+POLL_S = 0.5  # how often a waiting parent checks that its workers are alive
+READY_TIMEOUT_S = 120.0  # building the slices (loading the FDMs), or Ray placing its actors
+CLOSE_TIMEOUT_S = 5.0
+
+
+class WorkerError(FlightUQError):
+    """A worker of a JSBSim vector env raised, died, or could not be started."""
+
+
+def describe(e: BaseException) -> str:
+    """An exception as one line: its type and message."""
+    text = " ".join(str(e).split())
+    return f"{type(e).__name__}: {text}" if text else type(e).__name__
+
+
+class _Workers:
+    def __init__(self, slices: list[tuple[int, int]]) -> None:
+        self.slices = slices  # (first aircraft, count) per worker
+        self.places: list[dict[str, Any]] = []  # `where()` of each worker, once started
+
+    def name(self, w: int) -> str:
+        first, count = self.slices[w]
+        return f"JSBSim worker {w} (aircraft {first}-{first + count - 1})"
+
+
+class InlineWorkers(_Workers):
+    def __init__(self, scenario: Scenario, slices: list[tuple[int, int]]) -> None:
+        super().__init__(slices)
+        self._slices = []
+        for w, (first, count) in enumerate(slices):
+            try:
+                self._slices.append(JSBSimSlice(scenario, first, count))
+            except Exception as e:
+                raise WorkerError(f"{self.name(w)}: {describe(e)}") from e
+        self.places = [where() for _ in slices]
+        self._pending: tuple[str, list[tuple[Any, ...]]] | None = None
+
+    def call(self, method: str, args: list[tuple[Any, ...]]) -> None:
+        self._pending = (method, args)
+
+    def gather(self) -> list[Any]:
+        assert self._pending is not None, "call() first"
+        (method, args), self._pending = self._pending, None
+        results = []
+        for w, (s, a) in enumerate(zip(self._slices, args, strict=True)):
+            try:
+                results.append(getattr(s, method)(*a))
+            except Exception as e:
+                raise WorkerError(f"{self.name(w)}: {describe(e)}") from e
+        return results
+
+    def close(self) -> None:
+        for s in self._slices:
+            s.close()
+        self._slices = []
+
+
+def _serve(conn: Connection, inherited: list[Connection], scenario: Scenario, first: int, count: int) -> None:
+    """A worker process: build the slice, then run the parent's commands until "close" or the pipe closes."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for c in inherited:  # the parent's pipe ends a forked child holds: closed, so EOF means the parent left
+        c.close()
+    try:
+        try:
+            sl = JSBSimSlice(scenario, first, count)
+        except Exception as e:
+            conn.send(("error", describe(e)))
+            return
+        conn.send(("ok", where()))
+        while True:
+            try:
+                method, args = conn.recv()
+            except (EOFError, OSError):
+                return  # the parent is gone
+            if method == "close":
+                sl.close()
+                conn.send(("ok", None))
+                return
+            try:
+                result = ("ok", getattr(sl, method)(*args))
+            except Exception as e:
+                result = ("error", describe(e))
+            conn.send(result)
+    except (BrokenPipeError, EOFError, OSError):
+        return  # the parent left while this worker answered
+
+
+class ProcessWorkers(_Workers):
+    def __init__(self, scenario: Scenario, slices: list[tuple[int, int]], start_method: str) -> None:
+        super().__init__(slices)
+        ctx = mp.get_context(start_method)
+        self._conns: list[Connection] = []
+        self._procs: list[Any] = []
+        try:
+            for w, (first, count) in enumerate(slices):
+                parent, child = ctx.Pipe()
+                # Only a forked child inherits the parent's ends (spawn and forkserver pass `child` alone).
+                inherited = [*self._conns, parent] if start_method == "fork" else []
+                proc = ctx.Process(
+                    target=_serve,
+                    args=(child, inherited, scenario, first, count),
+                    name=f"flightuq-jsbsim-{w}",
+                    daemon=True,  # ended with the parent's interpreter at the latest
+                )
+                proc.start()
+                child.close()
+                self._conns.append(parent)
+                self._procs.append(proc)
+            self.places = self._receive(READY_TIMEOUT_S)
+        except BaseException:
+            self.close()
+            raise
+
+    @property
+    def pids(self) -> list[int]:
+        return [p.pid for p in self._procs]
+
+    def call(self, method: str, args: list[tuple[Any, ...]]) -> None:
+        for w, (conn, a) in enumerate(zip(self._conns, args, strict=True)):
+            try:
+                conn.send((method, a))
+            except (BrokenPipeError, OSError) as e:
+                raise WorkerError(f"{self.name(w)}: exited ({describe(e)})") from None
+
+    def gather(self) -> list[Any]:
+        return self._receive(None)
+
+    def _receive(self, timeout_s: float | None) -> list[Any]:
+        results: list[Any] = []
+        error: WorkerError | None = None
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        for w, (conn, proc) in enumerate(zip(self._conns, self._procs, strict=True)):
+            try:
+                while not conn.poll(POLL_S):
+                    if not proc.is_alive():
+                        raise WorkerError(f"{self.name(w)}: exited with code {proc.exitcode}")
+                    if deadline is not None and time.monotonic() > deadline:
+                        raise WorkerError(f"{self.name(w)}: no answer within {timeout_s:.0f} s")
+                status, payload = conn.recv()
+            except (EOFError, OSError):
+                proc.join(CLOSE_TIMEOUT_S)
+                raise WorkerError(f"{self.name(w)}: exited with code {proc.exitcode}") from None
+            if status == "error":
+                error = error or WorkerError(f"{self.name(w)}: {payload}")
+            results.append(payload)
+        if error is not None:
+            raise error
+        return results
+
+    def close(self) -> None:
+        for conn in self._conns:
+            with contextlib.suppress(OSError):
+                conn.send(("close", ()))
+        deadline = time.monotonic() + CLOSE_TIMEOUT_S
+        for proc in self._procs:
+            proc.join(max(0.0, deadline - time.monotonic()))
+            if proc.is_alive():
+                proc.terminate()
+                proc.join(CLOSE_TIMEOUT_S)
+        for conn in self._conns:
+            conn.close()
+        self._conns, self._procs = [], []
+
+
+def import_ray() -> Any:
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError("workers_on 'ray': Ray is not installed (pip install flightuq[ray])") from None
+    return ray
+
+
+def check_reachable(address: str) -> None:
+    """A cluster address ("host:port" or "ray://host:port") that no one answers on: one ConfigError line
+    now, instead of `ray.init` retrying for minutes. "auto" and "local" are Ray's to resolve."""
+    if address in ("auto", "local"):
+        return
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not port.isdigit():
+        raise ConfigError(
+            f"address {address!r}: not a Ray cluster address; allowed: host:port, ray://host:port"
+        )
+    try:
+        socket.create_connection((host, int(port)), timeout=5.0).close()
+    except OSError as e:
+        raise ConfigError(f"address {address!r}: cannot reach a Ray cluster there ({describe(e)})") from None
+
+
+class RayWorkers(_Workers):
+    def __init__(self, scenario: Scenario, slices: list[tuple[int, int]], address: str | None) -> None:
+        super().__init__(slices)
+        ray = self._ray = import_ray()
+        self._started = not ray.is_initialized()
+        if self._started:
+            if address is not None:
+                check_reachable(address)
+            try:
+                ray.init(
+                    address=address,
+                    num_cpus=None if address else len(slices),
+                    include_dashboard=False,
+                    log_to_driver=False,
+                    logging_level="ERROR",
+                )
+            except Exception as e:
+                raise ConfigError(f"address {address!r}: cannot start or join Ray ({describe(e)})") from None
+        actor = ray.remote(num_cpus=1, max_restarts=0)(JSBSimSlice)
+        self._actors = [actor.remote(scenario, first, count) for first, count in slices]
+        self._refs: list[Any] = []
+        try:
+            self._refs = [a.where.remote() for a in self._actors]
+            self.places = self._get(READY_TIMEOUT_S)
+        except BaseException:
+            self.close()
+            raise
+
+    def call(self, method: str, args: list[tuple[Any, ...]]) -> None:
+        self._refs = [getattr(a, method).remote(*x) for a, x in zip(self._actors, args, strict=True)]
+
+    def gather(self) -> list[Any]:
+        return self._get(None)
+
+    def _get(self, timeout_s: float | None) -> list[Any]:
+        ray, refs, self._refs = self._ray, self._refs, []
+        results: list[Any] = []
+        error: WorkerError | None = None
+        for w, ref in enumerate(refs):
+            try:
+                results.append(ray.get(ref, timeout=timeout_s))
+            except ray.exceptions.GetTimeoutError:
+                error = error or WorkerError(
+                    f"{self.name(w)}: no Ray actor of 1 CPU started within {timeout_s:.0f} s (is the cluster full?)"
+                )
+            except ray.exceptions.RayError as e:  # the method raised (Ray wraps it) or the actor died
+                error = error or WorkerError(f"{self.name(w)}: {describe(getattr(e, 'cause', None) or e)}")
+        if error is not None:
+            raise error
+        return results
+
+    def close(self) -> None:
+        ray = self._ray
+        for a in self._actors:
+            with contextlib.suppress(Exception):
+                ray.kill(a)
+        self._actors = []
+        if self._started and ray.is_initialized():
+            ray.shutdown()
