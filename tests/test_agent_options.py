@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import types
 import typing
 from pathlib import Path
 
@@ -43,6 +44,10 @@ def other_value(f: dataclasses.Field, hint) -> tuple[list[str], object]:
         return [flag, value], value
     if typing.get_origin(hint) is tuple:
         return [flag, "7", "9"], (7, 9)
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):  # X | None
+        hint = next(t for t in typing.get_args(hint) if t is not type(None))
+        if hint is int and default is None:
+            return [flag, "2"], 2
     if hint is int:
         return [flag, str(default + 3)], default + 3
     if hint is str:

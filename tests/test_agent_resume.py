@@ -24,7 +24,7 @@ from flightuq.errors import ConfigError
 
 torch.set_num_threads(1)
 REPO = Path(__file__).resolve().parents[1]
-TIMING = {"wall_s", "env_steps_per_s", "grad_steps_per_s", "train_wall_s"}
+TIMING = {"wall_s", "env_steps_per_s", "grad_steps_per_s", "train_wall_s", "learner_wait_share"}
 
 
 def read_jsonl(path: Path) -> list[dict]:

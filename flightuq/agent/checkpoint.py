@@ -19,6 +19,7 @@ from safetensors.torch import save as save_bytes
 
 from flightuq.errors import ConfigError
 from flightuq.fileio import atomic_write
+from flightuq.run_files import BUFFER_FILE, MODEL_FILE
 
 _META_KEY = "flightuq"
 CHECKPOINT_DIR = "checkpoints"
@@ -80,3 +81,24 @@ def newest_readable(
             skipped.append(ckpt.name)
     what = f"none of {', '.join(skipped)} is readable" if skipped else "none found"
     raise ConfigError(f"{option} {run_dir}: no usable checkpoint in {run_dir / CHECKPOINT_DIR} ({what})")
+
+
+def final_or_newest(
+    run_dir: Path, say: Callable[[str], None], option: str = "run"
+) -> tuple[Path, Path, dict[str, torch.Tensor], dict[str, Any]]:
+    """(model file, buffer file, tensors, metadata) of a run: its final model, or its newest readable
+    checkpoint if training did not finish (said, never silent). ConfigError naming the folder otherwise."""
+    if (run_dir / MODEL_FILE).is_file() and (run_dir / BUFFER_FILE).is_file():
+        model, buffer = run_dir / MODEL_FILE, run_dir / BUFFER_FILE
+        return model, buffer, *load_checkpoint(model)
+    if not checkpoint_paths(run_dir):
+        raise ConfigError(f"{run_dir}: not a flightuq run folder (no {MODEL_FILE} and no checkpoints)")
+    model, buffer, tensors, meta = newest_readable(
+        run_dir, lambda _, ckpt, buf: (ckpt, buf, *load_checkpoint(ckpt)), say, option
+    )
+    missing = MODEL_FILE if not (run_dir / MODEL_FILE).is_file() else BUFFER_FILE
+    say(
+        f"{run_dir}: no {missing} (training did not finish); using checkpoint "
+        f"{model.relative_to(run_dir)} (step {meta['step']})"
+    )
+    return model, buffer, tensors, meta

@@ -3,11 +3,16 @@
 The collector's state (current observations, episodes in progress, the env's own state where it can be
 saved) goes into every checkpoint, so a resumed run continues the very episodes the interrupted one was
 flying. Reset steps of the next-step autoreset are not transitions: they are neither stored nor counted.
+
+`collect(..., while_stepping=work)` overlaps `work` with the env's step: `step_async(actions)`, then `work`,
+then `step_wait()` (an env whose workers step the FDMs in other processes, the JSBSim vector env). `wait_s`
+adds up the time the caller was blocked on the env (all of `step` without overlap).
 """
 
 from __future__ import annotations
 
 import math
+import time
 from collections import deque
 from collections.abc import Callable
 from typing import Any
@@ -33,6 +38,7 @@ class Collector:
         self.recent: deque[tuple[float, float, float]] = deque(maxlen=100)  # (return, success, detected)
         self.step = 0  # transitions stored so far
         self.episodes = 0
+        self.wait_s = 0.0  # time blocked on the env's step
 
     def reset(self, seed: int) -> None:
         """Fresh episodes in every env (episodes in progress are dropped)."""
@@ -40,13 +46,28 @@ class Collector:
         self.autoreset[:] = False
         self.ep_return[:] = 0.0
 
-    def collect(self, policy: Callable[[np.ndarray], np.ndarray], buffer: ReplayBuffer) -> int:
-        """One env step for every env; returns the number of transitions stored."""
+    def collect(
+        self,
+        policy: Callable[[np.ndarray], np.ndarray],
+        buffer: ReplayBuffer,
+        while_stepping: Callable[[int, int], None] | None = None,
+    ) -> int:
+        """One env step for every env; returns the number of transitions stored. `while_stepping(n_new,
+        step)`, given, runs between `step_async` and `step_wait` with the transitions this step will store and
+        the step count after it; the buffer it sees does not hold them yet."""
         assert self.obs is not None, "reset() or load_state() first"
         action = policy(self.obs)
-        next_obs, reward, terminated, truncated, info = self.env.step(
-            to_env_action(action, self.act_low, self.act_high)
-        )
+        env_action = to_env_action(action, self.act_low, self.act_high)
+        if while_stepping is None:
+            started = time.perf_counter()
+            next_obs, reward, terminated, truncated, info = self.env.step(env_action)
+        else:
+            self.env.step_async(env_action)
+            n_new = int((~self.autoreset).sum())
+            while_stepping(n_new, self.step + n_new)
+            started = time.perf_counter()
+            next_obs, reward, terminated, truncated, info = self.env.step_wait()
+        self.wait_s += time.perf_counter() - started
         real = ~self.autoreset
         # `terminated` alone zeroes the bootstrap: a truncated episode's next state still has a value.
         buffer.add(self.obs[real], action[real], reward[real], next_obs[real], terminated[real])

@@ -25,6 +25,11 @@ MEAN_LOSSES = ("mse", "huber")
 MATMUL_PRECISIONS = ("auto", "float32", "bfloat16")
 DEVICES = ("cpu", "cuda", "auto")
 
+# `--backend` names and their Gymnasium ids (flightuq.registration.BACKENDS; not imported, so that the command
+# line's parser imports no gymnasium).
+BACKEND_IDS = {"kinematic": "flightuq/HeadingKinematic-v0", "jsbsim": "flightuq/HeadingJSBSim-v0"}
+WORKER_PLACES = ("local", "ray")
+
 
 def option(
     default: Any,
@@ -64,9 +69,13 @@ class _Validated:
 
     def _check_choices(self) -> None:
         for f in dataclasses.fields(self):  # type: ignore[arg-type]
-            allowed = f.metadata.get("choices")
-            if allowed:
-                self._check(f.name, getattr(self, f.name) in allowed, "must be one of " + ", ".join(allowed))
+            self._check_choices_of(f.name)
+
+    def _check_choices_of(self, name: str) -> None:
+        f = next(f for f in dataclasses.fields(self) if f.name == name)  # type: ignore[arg-type]
+        allowed = f.metadata.get("choices")
+        if allowed:
+            self._check(f.name, getattr(self, f.name) in allowed, "must be one of " + ", ".join(allowed))
 
 
 @dataclass
@@ -184,12 +193,30 @@ class TrainConfig(_Validated):
     """The training loop around the agent: environment, budget, logging and checkpoints."""
 
     scenario: str = option("paper", "bundled scenario name or path to a .toml")
+    # None until resolved (`resolved`): given alone, --backend sets --env and --env sets the backend.
+    backend: str | None = option(
+        None,
+        "dynamics of the flightuq task: kinematic or jsbsim (sets --env to its id); none: the backend of --env",
+        choices=tuple(BACKEND_IDS),
+    )
     env_id: str = option(
         "flightuq/HeadingKinematic-v0",
         "Gymnasium id; the flightuq ids run on their native vector env",
         flag="--env",
     )
     num_envs: int = option(8, "aircraft flown in parallel by the vector env")
+    init_from: str | None = option(
+        None,
+        "start from RUN's weights (actor, critics, targets, entropy coefficient; its final model, else its "
+        "newest checkpoint) with a fresh optimiser; the run records its parent in parent.json",
+        flag="--init-from",
+    )
+    init_buffer: bool = option(
+        False, "with --init-from: also start from its replay buffer (the new run's capacity)"
+    )
+    init_optimiser: bool = option(
+        False, "with --init-from: also carry its optimiser state (Adam moments) instead of a fresh one"
+    )
     total_steps: int = option(
         200_000, "environment steps to train for (summed over the vector env)", flag="--steps", resumable=True
     )
@@ -221,11 +248,40 @@ class TrainConfig(_Validated):
         "outside what the scenario's returns allow (flightuq/agent/runaway.py)",
         resumable=True,
     )
+    # Where the FDMs run changes no transition (same seed and W: the same run), so a resume may move them.
+    env_workers: int | None = option(
+        None,
+        "JSBSim FDM worker processes W, 1..--num-envs (none: the cores this process may use, at most "
+        "--num-envs); --backend jsbsim only",
+        resumable=True,
+    )
+    env_workers_on: str = option(
+        "local",
+        "where the JSBSim workers run: local processes, or ray actors (the learner stays on the driver)",
+        choices=WORKER_PLACES,
+        resumable=True,
+    )
+    env_address: str | None = option(
+        None,
+        "Ray cluster address of --env-workers-on ray (none: a local Ray instance)",
+        flag="--address",
+        resumable=True,
+    )
     agent: AgentConfig = field(default_factory=AgentConfig)
+
+    def with_backend_resolved(self) -> TrainConfig:
+        """This config with `backend` read from `env_id` where not given (None for a non-flightuq id)."""
+        backend = self.backend if self.backend is not None else backend_of(self.env_id)
+        return dataclasses.replace(self, backend=backend)
+
+    def resolved(self) -> TrainConfig:
+        """`with_backend_resolved`, and the agent's "auto" settings resolved on this machine."""
+        return dataclasses.replace(self.with_backend_resolved(), agent=self.agent.resolved())
 
     def validate(self) -> TrainConfig:
         c = self._check
         c("num_envs", self.num_envs >= 1, "must be >= 1")
+        self._validate_backend()
         c("total_steps", self.total_steps >= 1, "must be a positive integer")
         c("checkpoint_interval", self.checkpoint_interval >= 1, "must be >= 1")
         c("keep_checkpoints", self.keep_checkpoints >= 1, "must be >= 1")
@@ -247,8 +303,36 @@ class TrainConfig(_Validated):
         )
         c("field_grid", field_grid_shape(self.field_grid) is not None, "must be NLATxNLON, each 2..2000")
         c("field_headings", self.field_headings >= 1, "must be >= 1")
+        c("init_buffer", self.init_from is not None or not self.init_buffer, "needs --init-from RUN")
+        c("init_optimiser", self.init_from is not None or not self.init_optimiser, "needs --init-from RUN")
         self.agent.validate()
         return self
+
+    def _validate_backend(self) -> None:
+        c = self._check
+        c("backend", self.backend is None or self.backend in BACKEND_IDS, "must be one of kinematic, jsbsim")
+        if self.backend is not None:
+            c(
+                "backend",
+                self.env_id == BACKEND_IDS[self.backend],
+                f"conflicts with --env {self.env_id} (the {self.backend} backend is {BACKEND_IDS[self.backend]}); "
+                "give one of them",
+            )
+        jsbsim = (self.backend or backend_of(self.env_id)) == "jsbsim"
+        only = "only with --backend jsbsim (the kinematic env steps every aircraft in one numpy batch)"
+        c("env_workers", self.env_workers is None or jsbsim, only)
+        c("env_workers_on", self.env_workers_on == "local" or jsbsim, only)
+        self._check_choices_of("env_workers_on")
+        c(
+            "env_workers",
+            self.env_workers is None or 1 <= self.env_workers <= self.num_envs,
+            f"must be an integer from 1 to --num-envs ({self.num_envs} aircraft; a worker flies one or more)",
+        )
+        c(
+            "env_address",
+            self.env_address is None or self.env_workers_on == "ray",
+            "only with --env-workers-on ray",
+        )
 
     def field_shape(self) -> tuple[int, int]:
         """`field_grid` as (n_lat, n_lon); call on a validated config."""
@@ -274,7 +358,24 @@ class TrainConfig(_Validated):
             _known(k in known_agent, f"config agent.{k}")
         for k in data:
             _known(k in known_train, f"config {k}")
+        if "backend" not in data and "env_id" in data:  # a run from before --backend: its env's
+            data["backend"] = backend_of(data["env_id"])
         return cls(**{**data, "agent": AgentConfig(**agent)})
+
+
+def backend_of(env_id: str) -> str | None:
+    """The `--backend` name of a flightuq env id; None for any other Gymnasium id."""
+    return next((name for name, id_ in BACKEND_IDS.items() if id_ == env_id), None)
+
+
+def with_backend(config: TrainConfig, given: set[str]) -> TrainConfig:
+    """`config` after the options named in `given` were put in: --backend given without --env sets the env
+    id; --env given without --backend makes the backend follow it. Both given must agree (`validate`)."""
+    if "backend" in given and "env_id" not in given and config.backend in BACKEND_IDS:
+        return dataclasses.replace(config, env_id=BACKEND_IDS[config.backend])
+    if "env_id" in given and "backend" not in given:
+        return dataclasses.replace(config, backend=backend_of(config.env_id))
+    return config
 
 
 def fixed_changes(saved: TrainConfig, new: TrainConfig) -> list[tuple[dataclasses.Field, Any, Any]]:

@@ -2,11 +2,39 @@
 
 from __future__ import annotations
 
+import inspect
+from typing import TYPE_CHECKING
+
 import gymnasium as gym
 import numpy as np
 
+from flightuq import registration
 from flightuq.errors import ConfigError
 from flightuq.registration import make_vector_env
+
+if TYPE_CHECKING:
+    from flightuq.agent.config import TrainConfig
+
+
+def make_training_env(config: TrainConfig) -> gym.vector.VectorEnv:
+    """The vector env a run trains on: JSBSim's with its W workers (local processes or Ray actors), any
+    other id as `make_vector_env` builds it."""
+    if config.backend != "jsbsim":
+        return registration.make_vector_env(config.env_id, config.num_envs, config.scenario)
+    params = inspect.signature(registration.make_vector_env).parameters
+    if "workers" not in params and not any(p.kind is p.VAR_KEYWORD for p in params.values()):
+        raise ConfigError(
+            "--backend jsbsim: this flightuq has no JSBSim vector env yet (flightuq.registration.make_vector_env "
+            "takes no workers)"
+        )
+    return registration.make_vector_env(
+        config.env_id,
+        config.num_envs,
+        config.scenario,
+        workers=config.env_workers,
+        workers_on=config.env_workers_on,
+        address=config.env_address,
+    )
 
 
 def check_spaces(env: gym.vector.VectorEnv) -> tuple[int, int, np.ndarray, np.ndarray]:
@@ -29,7 +57,7 @@ def to_env_action(action: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.n
     return (low + 0.5 * (action + 1.0) * (high - low)).astype(np.float32)
 
 
-__all__ = ["check_spaces", "make_vector_env", "to_agent_action", "to_env_action"]
+__all__ = ["check_spaces", "make_training_env", "make_vector_env", "to_agent_action", "to_env_action"]
 
 
 def to_agent_action(action: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:

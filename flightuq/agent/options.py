@@ -7,7 +7,8 @@ applies them to the dataclass defaults, a resumed run to its saved config (where
 ones a resume may not change). Boolean fields are switches that flip the field's default (`--fixed-entropy`,
 `--no-progress`). Tuple fields take their values as separate words, comma-separated, or both (`--hidden 64 64`,
 `--field-steps 100000,200000`). `--lr` sets the three learning rates at once; `--actor-lr`, `--critic-lr` or
-`--entropy-lr` given with it wins for its own rate. Numbers are parsed by `flightuq.commands.types` (an integer
+`--entropy-lr` given with it wins for its own rate. `--backend` given alone sets `--env` to its id, `--env` given alone sets the
+backend (both given must agree). Numbers are parsed by `flightuq.commands.types` (an integer
 in digits, a finite float); their ranges are the config's `validate`, which `Trainer` runs before it writes.
 """
 
@@ -20,7 +21,7 @@ import typing
 from pathlib import Path
 from typing import Any
 
-from flightuq.agent.config import AgentConfig, TrainConfig, flag_of
+from flightuq.agent.config import AgentConfig, TrainConfig, flag_of, with_backend
 from flightuq.commands.types import Integer, Number
 from flightuq.errors import ConfigError
 from flightuq.fileio import read_json
@@ -93,7 +94,8 @@ def apply_options(config: TrainConfig, args: argparse.Namespace) -> TrainConfig:
         for f in dataclasses.fields(TrainConfig)
         if f.name in given and f.name != "agent"
     }
-    return dataclasses.replace(config, **train, agent=dataclasses.replace(config.agent, **agent))
+    config = dataclasses.replace(config, **train, agent=dataclasses.replace(config.agent, **agent))
+    return with_backend(config, set(train))
 
 
 def _kind(f: dataclasses.Field, hint: Any) -> dict[str, Any]:

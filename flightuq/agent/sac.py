@@ -287,6 +287,14 @@ class EnsembleSAC:
                 out[f"optim.{idx}.{key}"] = torch.as_tensor(t)
         return {k: v.detach().cpu().contiguous().clone() for k, v in out.items()}
 
+    def load_weights(self, tensors: dict[str, torch.Tensor], *, optimiser: bool = False) -> None:
+        """Start from another run's `state_tensors`: the networks, targets, alpha and `mean_sigma` (the
+        critics' running sigma belongs to their weights), with `optimiser` its Adam moments too. The update
+        count and the noise generator stay this run's own (it counts from 0 on its own seed)."""
+        chosen = {k: v for k, v in tensors.items() if optimiser or not k.startswith("optim.")}
+        own = {"updates": torch.tensor(self.updates, dtype=torch.int64), "noise_rng": self.noise.get_state()}
+        self.load_state_tensors({**chosen, **own})
+
     def load_state_tensors(
         self, tensors: dict[str, torch.Tensor], *, for_training: bool = True
     ) -> str | None:

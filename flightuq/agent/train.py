@@ -12,19 +12,34 @@ Run folder layout (`out`):
     fields/step-<N>.npz  for each N of field_steps, the policy's heading-averaged u_e/u_a field at the first
                          step >= N (`flightuq.episodes.fields.save_field`; arrays step, target_step too)
 
+parent.json          with --init-from: the run it started from {run, model, model_sha256, step, buffer,
+                     buffer_sha256, optimiser} (also in every checkpoint's metadata as "parent")
+
 Every metrics record carries q_mean (the critics' mean mu over the interval's batches), q_low, q_high and
 u_e_high (the bounds of `runaway.q_bounds`; None without a scenario) and runaway (the record left them).
 
 Steps are environment transitions (summed over the vector env's aircraft; reset steps of the next-step
-autoreset are not transitions and are not stored).
+autoreset are not transitions and are not stored): one transition is one aircraft's decision, so
+env_steps_per_s is decisions/s. learner_wait_share is the interval's share of wall time the learner was
+blocked on the env's step; episodes_restarted counts the episodes in flight at a resume that could not
+restore the env (JSBSim: an FDM's state in flight cannot be saved), which start again from a reset.
+
+Order of data and updates. Kinematic backend (and any env without step_async/step_wait): step t is collected
+and stored, then the gradient steps it earns run, sampling a buffer that holds step t. An env that steps in
+workers (the JSBSim vector env) overlaps them: step_async(actions of t), the gradient steps t earns, then
+step_wait() and storing t, so those gradient steps sample transitions up to t - 1 only. Everything else is
+the same in both: the policy acting at t + 1 has had t's updates, the number of updates, their lambda_e and
+the generator's draws are those of the same step.
 """
 
 from __future__ import annotations
 
 import ctypes
 import dataclasses
+import hashlib
 import json
 import math
+import os
 import platform
 import sys
 import time
@@ -42,13 +57,14 @@ from flightuq.agent.checkpoint import (
     buffer_file,
     checkpoint_file,
     checkpoint_paths,
+    final_or_newest,
     load_checkpoint,
     newest_readable,
     save_checkpoint,
 )
 from flightuq.agent.collector import Collector
 from flightuq.agent.config import TrainConfig, resume_conflicts
-from flightuq.agent.envs import check_spaces, make_vector_env, to_agent_action, to_env_action
+from flightuq.agent.envs import check_spaces, make_training_env, to_agent_action, to_env_action
 from flightuq.agent.runaway import RECORD_KEYS, q_bounds, return_range
 from flightuq.agent.sac import UPDATE_STATS, Batch, Diverged, EnsembleSAC
 from flightuq.agent.schedules import scheduled_value
@@ -57,6 +73,7 @@ from flightuq.fileio import atomic_write, read_json, read_jsonl
 from flightuq.run_files import BUFFER_FILE, MODEL_FILE, RUNAWAY_FILE
 
 FIELDS_DIR = "fields"
+PARENT_FILE = "parent.json"
 OnLog = Callable[[dict[str, Any]], None]
 
 
@@ -100,12 +117,19 @@ def versions() -> dict[str, str]:
 
 
 class _LogWindow:
-    """One log interval: the sum of the update statistics and where its throughput clock started."""
+    """One log interval: the sum of the update statistics and where its throughput and wait clocks started."""
 
-    def __init__(self, step: int, updates: int, sums: list[float] | None = None, n_updates: int = 0) -> None:
+    def __init__(
+        self,
+        step: int,
+        updates: int,
+        sums: list[float] | None = None,
+        n_updates: int = 0,
+        wait_s: float = 0.0,
+    ) -> None:
         self.sums = np.zeros(len(UPDATE_STATS)) if sums is None else np.array(sums, dtype=float)
         self.n_updates = n_updates
-        self.t, self.step, self.updates = time.perf_counter(), step, updates
+        self.t, self.step, self.updates, self.wait_s = time.perf_counter(), step, updates, wait_s
 
     def add(self, stats: list[float]) -> None:
         self.sums += stats
@@ -115,7 +139,9 @@ class _LogWindow:
 class Trainer:
     """Owns the env, agent, buffer and run folder of one training run; `run()` trains to total_steps.
 
-    Messages about the run (a skipped checkpoint, a re-seeded generator, a resized buffer) go to `say`."""
+    Messages about the run (a skipped checkpoint, a re-seeded generator, a resized buffer) go to `say`.
+    `overlap` (None: where the env has step_async/step_wait and is not the kinematic vector env) overlaps the
+    gradient steps with the env's step (module docstring)."""
 
     def __init__(
         self,
@@ -125,9 +151,11 @@ class Trainer:
         resume: bool = False,
         env: Any = None,
         say: Callable[[str], None] | None = None,
+        overlap: bool | None = None,
     ) -> None:
-        # "auto" settings are resolved once, so config.json names the precision the run trains in.
-        self.config = dataclasses.replace(config, agent=config.agent.resolved()).validate()
+        # "auto" settings are resolved once, so config.json names the backend, the precision and the worker
+        # count the run trains with.
+        self.config = resolve_workers(config.resolved().validate())
         self.out = Path(out)
         self.say = say or (lambda line: print(line, file=sys.stderr))
         cfg, acfg = self.config, self.config.agent
@@ -137,8 +165,24 @@ class Trainer:
             from flightuq.scenario import load_scenario
 
             self.scenario = load_scenario(cfg.scenario)
-        self.env = env if env is not None else make_vector_env(cfg.env_id, cfg.num_envs, cfg.scenario)
+            check_backend_fits(cfg, self.scenario)
+        # Everything that can refuse the run (a parent that does not read, an unreachable Ray cluster) comes
+        # before the run folder is touched.
+        parent = read_parent(Path(cfg.init_from), self.say) if cfg.init_from and not resume else None
+        self.env = env if env is not None else make_training_env(cfg)
+        try:
+            self._build(resume, parent, overlap)
+        except BaseException:
+            if env is None:  # ours: its workers go too
+                self.env.close()
+            raise
+
+    def _build(self, resume: bool, parent: _Parent | None, overlap: bool | None) -> None:
+        acfg = self.config.agent
         self.num_envs = self.env.num_envs
+        self.overlap = supports_overlap(self.env) if overlap is None else overlap
+        if self.overlap and not supports_overlap(self.env, kinematic_too=True):
+            raise ConfigError(f"overlap: {type(self.env).__name__} has no step_async/step_wait")
         self.obs_dim, self.act_dim, self.act_low, self.act_high = check_spaces(self.env)
         self.agent = EnsembleSAC(self.obs_dim, self.act_dim, acfg)
         self.buffer = ReplayBuffer(acfg.buffer_capacity, self.obs_dim, self.act_dim)
@@ -156,10 +200,18 @@ class Trainer:
             self._observation_names = observation_names(self.scenario)
         self.runaway: dict[str, Any] | None = None  # the runaway.json record once flagged
         self._env_restored = False
+        self.episodes_restarted = 0  # in flight at resumes that could not restore the env
+        self.parent: dict[str, Any] | None = None
         if resume:
             self._resume()
         else:
+            if parent is not None:
+                self._init_from(parent)
             self._create_run_dir()
+
+    def close(self) -> None:
+        """Close the env (the JSBSim vector env's worker processes or Ray actors)."""
+        self.env.close()
 
     @property
     def step(self) -> int:
@@ -189,8 +241,32 @@ class Trainer:
         atomic_write(self.out / "config.json", json.dumps(self.config.to_dict(), indent=2))
         if self.scenario is not None:
             atomic_write(self.out / "scenario.json", json.dumps(self.scenario.to_dict(), indent=2))
+        if self.parent is not None:
+            atomic_write(self.out / PARENT_FILE, json.dumps(self.parent, indent=2))
+        else:
+            (self.out / PARENT_FILE).unlink(missing_ok=True)  # left by a start stopped before its checkpoint
         for name in ("metrics.jsonl", "evals.jsonl"):
             (self.out / name).write_text("")
+
+    def _init_from(self, parent: _Parent) -> None:
+        """Start from the parent's weights (and buffer, optimiser where asked), after checking they fit."""
+        cfg = self.config
+        what = parent.misfit(self.obs_dim, self.act_dim, self._observation_names, cfg)
+        if what is not None:
+            raise ConfigError(f"--init-from {cfg.init_from}: {what}")
+        self.agent.load_weights(parent.tensors, optimiser=cfg.init_optimiser)
+        if cfg.init_buffer:
+            self.buffer = ReplayBuffer.load(parent.buffer, cfg.agent.buffer_capacity)
+        self.parent = {
+            "run": str(cfg.init_from),
+            "model": str(parent.model),
+            "model_sha256": _sha256(parent.model),
+            "step": parent.meta["step"],
+            "buffer": str(parent.buffer) if cfg.init_buffer else None,
+            "buffer_sha256": _sha256(parent.buffer) if cfg.init_buffer else None,
+            "transitions_carried": len(self.buffer) if cfg.init_buffer else 0,
+            "optimiser": "carried" if cfg.init_optimiser else "fresh",
+        }
 
     def _resume(self) -> None:
         """Continue from the newest checkpoint that reads (one line for each newer one skipped)."""
@@ -228,10 +304,18 @@ class Trainer:
         collector = meta.get("collector") or _collector_meta_v0(meta)
         arrays = {k.split(".", 1)[1]: t.numpy() for k, t in tensors.items() if k.startswith("collector.")}
         self._env_restored = self.collector.load_state(arrays, collector)
+        self.episodes_restarted = meta.get("episodes_restarted", 0)
+        self.parent = meta.get("parent")
         if not self._env_restored:
+            # The episodes in flight: every aircraft but those whose episode had just ended.
+            in_flight = (
+                int((~arrays["autoreset"].astype(bool)).sum()) if "autoreset" in arrays else self.num_envs
+            )
+            self.episodes_restarted += in_flight
             self.say(
-                f"resume: the state of {type(self.env.unwrapped).__name__} is not in the checkpoint; "
-                "the episodes in progress at it start again"
+                f"resume: the state of {type(self.env.unwrapped).__name__} is not in the checkpoint (an FDM's "
+                f"state in flight cannot be saved); the {in_flight} episodes in progress at step {step} start "
+                "again (metrics: episodes_restarted)"
             )
         window = meta.get("log_window", {})
         self.window = _LogWindow(step, self.agent.updates, window.get("sums"), window.get("n_updates", 0))
@@ -269,6 +353,8 @@ class Trainer:
             "numpy_rng": self.rng.bit_generator.state,
             "collector": collector,
             "log_window": {"sums": self.window.sums.tolist(), "n_updates": self.window.n_updates},
+            "episodes_restarted": self.episodes_restarted,
+            "parent": self.parent,
             "config": self.config.to_dict(),
             "obs_dim": self.obs_dim,
             "act_dim": self.act_dim,
@@ -327,9 +413,12 @@ class Trainer:
         self._start()
         try:
             while self.step < cfg.total_steps:
-                n_new = self.collector.collect(self._policy, self.buffer)
+                if self.overlap:  # the gradient steps while the workers step (module docstring)
+                    n_new = self.collector.collect(self._policy, self.buffer, while_stepping=self._train)
+                else:
+                    n_new = self.collector.collect(self._policy, self.buffer)
+                    self._train(n_new, self.step)
                 self._bar.update(n_new)
-                self._train(n_new)
                 if self._fields_due and self.step >= self._fields_due[0]:
                     self._paused(self._write_fields)
                 if self.step >= self._next_log or self.step >= cfg.total_steps:
@@ -354,7 +443,7 @@ class Trainer:
         self._next_checkpoint = _next_multiple(self.step, cfg.checkpoint_interval)
         self._next_eval = _next_multiple(self.step, cfg.eval_interval) if cfg.eval_interval else math.inf
         self._t_start = time.perf_counter() - self.elapsed_s
-        self.window.t = time.perf_counter()
+        self.window.t, self.window.wait_s = time.perf_counter(), self.collector.wait_s
         self._bar = _progress(cfg, self.step)
         # Snapshots already in the folder stay as written; one whose step a resume has passed is not taken.
         self._fields_due = [s for s in cfg.field_steps if not field_file(self.out, s).exists()]
@@ -372,13 +461,14 @@ class Trainer:
             return self.rng.uniform(-1.0, 1.0, (self.num_envs, self.act_dim)).astype(np.float32)
         return self.agent.act(obs)
 
-    def _train(self, n_new: int) -> None:
-        """The gradient steps that `n_new` new transitions earn at the update-to-data ratio."""
+    def _train(self, n_new: int, step: int) -> None:
+        """The gradient steps that `n_new` new transitions earn at the update-to-data ratio; `step` is the
+        step count with them (with overlap they are not in the buffer yet)."""
         acfg = self.config.agent
-        if self.step < acfg.learning_starts or len(self.buffer) == 0:
+        if step < acfg.learning_starts or len(self.buffer) == 0:
             return
         self.update_credit += n_new * acfg.updates_per_step
-        lam_e = self.lambda_e()
+        lam_e = self.lambda_e_at(step)
         while self.update_credit >= 1.0:
             batch = Batch.from_numpy(self.buffer.sample(acfg.batch_size, self.rng), self.agent.device)
             try:
@@ -398,6 +488,7 @@ class Trainer:
             (self.step - w.step) / dt,
             (self.agent.updates - w.updates) / dt,
             now - self._t_start,
+            (self.collector.wait_s - w.wait_s) / dt,
         )
         # The weight at the log boundary that opened this interval: the schedules only decrease, so it is the
         # largest the interval's updates used, and a resume (its window opens at the checkpoint) sees it too.
@@ -414,7 +505,7 @@ class Trainer:
                 f"training ran away at step {self.step} (gradient step {self.agent.updates}): {verdict} "
                 f"(lambda_e = {self.last['lambda_e']:g}); last good checkpoint: {self._last_good()}"
             )
-        self.window = _LogWindow(self.step, self.agent.updates)
+        self.window = _LogWindow(self.step, self.agent.updates, wait_s=self.collector.wait_s)
         self._next_log = _next_multiple(self.step, self.config.log_interval)
 
     def _check_runaway(self, rec: dict[str, Any], lambda_e: float) -> str | None:
@@ -524,7 +615,13 @@ class Trainer:
         self._next_checkpoint = _next_multiple(self.step, self.config.checkpoint_interval)
 
     def _record(
-        self, sums: np.ndarray, n_updates: int, steps_per_s: float, updates_per_s: float, wall_s: float
+        self,
+        sums: np.ndarray,
+        n_updates: int,
+        steps_per_s: float,
+        updates_per_s: float,
+        wall_s: float,
+        wait_share: float,
     ) -> dict[str, Any]:
         rec: dict[str, Any] = {"step": self.step, "episodes": self.episodes, "updates": self.agent.updates}
         recent = self.collector.recent
@@ -541,7 +638,9 @@ class Trainer:
         rec["lambda_a"] = self.config.agent.lambda_a
         rec["env_steps_per_s"] = steps_per_s
         rec["grad_steps_per_s"] = updates_per_s
+        rec["learner_wait_share"] = min(1.0, wait_share)
         rec["wall_s"] = wall_s
+        rec["episodes_restarted"] = self.episodes_restarted
         return rec
 
     def _evaluate(self, train_wall_s: float) -> None:
@@ -554,6 +653,8 @@ class Trainer:
             cfg.scenario,
             cfg.eval_episodes,
             seed=10_000 + cfg.agent.seed,
+            # JSBSim: one by one on the single env here (the training workers keep their episodes).
+            backend="jsbsim" if cfg.backend == "jsbsim" else "vector",
             uncertainty=self.agent.uncertainty,
             to_agent_action=self._to_agent_action,
         )
@@ -591,7 +692,7 @@ def _progress(cfg: TrainConfig, initial: int):
     return tqdm(
         total=cfg.total_steps,
         initial=initial,
-        unit="step",
+        unit="dec",  # a transition is one aircraft's decision
         disable=not cfg.progress,
         mininterval=1.0,
         dynamic_ncols=True,
@@ -602,11 +703,112 @@ def _progress(cfg: TrainConfig, initial: int):
 def _postfix(rec: dict[str, Any]) -> str:
     succ = "-" if rec["success_rate"] is None else f"{100 * rec['success_rate']:.0f}%"
     ue = "-" if rec["u_e"] is None else f"{rec['u_e']:.3g}"
-    rates = f"{rec['env_steps_per_s']:.0f} env/s {rec['grad_steps_per_s']:.0f} upd/s"
+    wait = f"wait {100 * rec['learner_wait_share']:.0f}%"
+    rates = f"{rec['env_steps_per_s']:.0f} dec/s {rec['grad_steps_per_s']:.0f} upd/s {wait}"
     flag = " RUNAWAY" if rec.get("runaway") else ""
     return f"{rates} ep={rec['episodes']} succ={succ} u_e={ue}{flag}"
 
 
 def train(config: TrainConfig, out: str | Path, *, resume: bool = False) -> dict[str, Any]:
     """Train (or continue) a run in folder `out`; returns the last metrics record with `runaway_step`."""
-    return Trainer(config, out, resume=resume).run()
+    trainer = Trainer(config, out, resume=resume)
+    try:
+        return trainer.run()
+    finally:
+        trainer.close()
+
+
+def resolve_workers(config: TrainConfig) -> TrainConfig:
+    """A JSBSim config with `env_workers` None gets the cores this process may use, at most one a aircraft."""
+    if config.backend != "jsbsim" or config.env_workers is not None:
+        return config
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    return dataclasses.replace(config, env_workers=max(1, min(cores, config.num_envs)))
+
+
+def check_backend_fits(config: TrainConfig, scenario: Any) -> None:
+    """Refuse a JSBSim run of a scenario whose task is set by a kinematic-only option."""
+    if config.backend == "jsbsim" and scenario.kinematic.turn_model == "uniform":
+        raise ConfigError(
+            f'--backend jsbsim: scenario {scenario.name} sets kinematic.turn_model = "uniform" (the paper\'s '
+            "constant-rate turn, a kinematic-model option; JSBSim's autopilot flies coordinated turns); use "
+            '--backend kinematic or a scenario with turn_model = "coordinated"'
+        )
+
+
+def supports_overlap(env: Any, *, kinematic_too: bool = False) -> bool:
+    """Whether the env steps asynchronously (step_async/step_wait). The kinematic vector env is excluded
+    unless `kinematic_too`: its step is one numpy batch in this process, nothing to overlap with, and its
+    runs keep the order they were trained (and tested) in."""
+    if not (callable(getattr(env, "step_async", None)) and callable(getattr(env, "step_wait", None))):
+        return False
+    from flightuq.envs.vector_env import KinematicVectorEnv
+
+    return kinematic_too or not isinstance(env.unwrapped, KinematicVectorEnv)
+
+
+@dataclasses.dataclass
+class _Parent:
+    """The run an --init-from starts from: its model file, buffer file, tensors and metadata."""
+
+    model: Path
+    buffer: Path
+    tensors: dict[str, torch.Tensor]
+    meta: dict[str, Any]
+
+    def misfit(
+        self, obs_dim: int, act_dim: int, observation_names: list[str] | None, config: TrainConfig
+    ) -> str | None:
+        """Why the parent's weights do not fit this run (None: they do)."""
+        meta = self.meta
+        if (meta["obs_dim"], meta["act_dim"]) != (obs_dim, act_dim):
+            return (
+                f"its policy observes {meta['obs_dim']} values and sets {meta['act_dim']} actions; this run's "
+                f"env ({config.env_id}, scenario {config.scenario}) has {obs_dim} and {act_dim}"
+            )
+        theirs = meta.get("observation_names")
+        if theirs is not None and observation_names is not None and theirs != observation_names:
+            first = next(i for i, (a, b) in enumerate(zip(theirs, observation_names, strict=True)) if a != b)
+            return (
+                f"its observation {first} is {theirs[first]!r}, this run's scenario observes "
+                f"{observation_names[first]!r} there"
+            )
+        saved = TrainConfig.from_dict(meta["config"]).agent
+        mine = config.agent
+        if (saved.ensemble_size, tuple(saved.hidden_sizes)) != (mine.ensemble_size, tuple(mine.hidden_sizes)):
+            return (
+                f"its networks are {saved.ensemble_size} critics of hidden {list(saved.hidden_sizes)}, this run's "
+                f"{mine.ensemble_size} of {list(mine.hidden_sizes)} (--ensemble, --hidden)"
+            )
+        if config.init_optimiser and saved.autotune_entropy != mine.autotune_entropy:
+            return (
+                "--init-optimiser: one of the two runs tunes the entropy coefficient and the other does not"
+            )
+        return None
+
+
+def read_parent(run: Path, say: Callable[[str], None]) -> _Parent:
+    """The parent of --init-from RUN (its final model, else its newest checkpoint); ConfigError naming it."""
+    if not run.is_dir():
+        raise ConfigError(f"--init-from {run}: no such run folder")
+    try:
+        model, buffer, tensors, meta = final_or_newest(run, say, "--init-from")
+    except ConfigError as e:
+        message = str(e)
+        raise ConfigError(
+            message if message.startswith("--init-from") else f"--init-from {message}"
+        ) from None
+    missing = [k for k in ("obs_dim", "act_dim", "config", "step") if k not in meta]
+    if missing:
+        raise ConfigError(
+            f"--init-from {run}: {model.name} has no {missing[0]} (not a flightuq training run)"
+        )
+    return _Parent(model, buffer, tensors, meta)
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()

@@ -10,13 +10,12 @@ from typing import Any
 import numpy as np
 
 from flightuq.agent.buffer import ReplayBuffer
-from flightuq.agent.checkpoint import checkpoint_paths, load_checkpoint, newest_readable
+from flightuq.agent.checkpoint import final_or_newest
 from flightuq.agent.config import TrainConfig
 from flightuq.agent.envs import to_agent_action, to_env_action
 from flightuq.agent.sac import EnsembleSAC
-from flightuq.agent.train import BUFFER_FILE, MODEL_FILE, configure_runtime
+from flightuq.agent.train import configure_runtime
 from flightuq.agent.uncertainty import CHUNK_SIZE, policy_uncertainty, policy_uncertainty_gradient
-from flightuq.errors import ConfigError
 
 
 class TrainedAgent:
@@ -87,20 +86,7 @@ def load_agent(
     stood in for a missing final model is said (`say`, default stderr), never silently."""
     run_dir = Path(run_dir)
     say = say or (lambda line: print(line, file=sys.stderr))
-    if (run_dir / MODEL_FILE).is_file() and (run_dir / BUFFER_FILE).is_file():
-        model, buffer = run_dir / MODEL_FILE, run_dir / BUFFER_FILE
-        tensors, meta = load_checkpoint(model)
-    elif checkpoint_paths(run_dir):
-        model, buffer, tensors, meta = newest_readable(
-            run_dir, lambda _, ckpt, buf: (ckpt, buf, *load_checkpoint(ckpt)), say, "run"
-        )
-        missing = MODEL_FILE if not (run_dir / MODEL_FILE).is_file() else BUFFER_FILE
-        say(
-            f"{run_dir}: no {missing} (training did not finish); using checkpoint "
-            f"{model.relative_to(run_dir)} (step {meta['step']})"
-        )
-    else:
-        raise ConfigError(f"{run_dir}: not a flightuq run folder (no {MODEL_FILE} and no checkpoints)")
+    model, buffer, tensors, meta = final_or_newest(run_dir, say)
     config = TrainConfig.from_dict(meta["config"])
     config.agent.device = device
     configure_runtime(config.agent.torch_threads)  # tiny per-decision batches: more threads only contend

@@ -38,7 +38,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         metavar="RUN",
         help="continue RUN from its newest readable checkpoint, with its saved config; options given with it "
-        "may change the budget, logging, buffer size and device",
+        "may change the budget, logging, buffer size, device and where the JSBSim workers run (their "
+        "episodes in flight start again: an FDM's state cannot be saved)",
     )
     add_recording_options(p, default=False)
     p.add_argument(
@@ -69,6 +70,8 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         print(f"flightuq train: interrupted at step {trainer.step}; {_how_to_continue(out)}", file=sys.stderr)
         return 130
+    finally:
+        trainer.close()
     succ = last.get("success_rate")
     print(
         f"trained {trainer.step} steps in {trainer.elapsed_s:.0f} s: {trainer.episodes} episodes, "

@@ -44,7 +44,18 @@ _NOT_DESIGN = {
     "field_steps",
     "stop_on_runaway",
     "matmul_precision",
+    # Where the JSBSim FDMs run: the same seed and worker count fly the same transitions anywhere.
+    "env_workers",
+    "env_workers_on",
+    "env_address",
 }
+
+
+def _train_defaults(env_id: str | None) -> dict[str, Any]:
+    from flightuq.agent.config import TrainConfig, backend_of
+
+    defaults = {k: v for k, v in TrainConfig().to_dict().items() if k != "agent"}
+    return {**defaults, "backend": backend_of(env_id or defaults["env_id"])}
 
 
 @dataclass(frozen=True)
@@ -129,7 +140,9 @@ class RunData:
 
     def design(self) -> str:
         """What the run learns with, but for seed and lambda_e: runs equal in it form one design."""
-        train = {k: v for k, v in self.config.items() if k not in _NOT_DESIGN and k != "agent"}
+        # A run written before a training setting existed trained with its default: a missing key reads as it.
+        config = {**_train_defaults(self.config.get("env_id")), **self.config}
+        train = {k: v for k, v in config.items() if k not in _NOT_DESIGN and k != "agent"}
         agent = {k: v for k, v in self.agent.items() if k not in _NOT_DESIGN}
         return json.dumps({**train, **agent}, sort_keys=True)
 

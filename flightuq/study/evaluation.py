@@ -74,6 +74,7 @@ def evaluate_run(folder: str, want: dict[str, Any]) -> dict[str, Any]:
     from flightuq.agent.train import configure_runtime
     from flightuq.agent.trained import load_agent
     from flightuq.episodes.evaluation import evaluate_policy
+    from flightuq.registration import KINEMATIC_ID
     from flightuq.scenario import load_scenario, parse_scenario
 
     configure_runtime(1)
@@ -84,7 +85,8 @@ def evaluate_run(folder: str, want: dict[str, Any]) -> dict[str, Any]:
         else load_scenario(agent.config.scenario)
     )
     common = {"seed": want["seed"], "uncertainty": agent.uncertainty}
-    env_id = agent.config.env_id
+    # The kinematic figures fly the kinematic env whichever backend the agent trained on.
+    env_id = KINEMATIC_ID if agent.config.env_id.startswith("flightuq/") else agent.config.env_id
     out = {"kinematic": evaluate_policy(agent.act, env_id, scenario, want["episodes"], **common)}
     k = want["jsbsim_episodes"]
     if k:

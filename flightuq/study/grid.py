@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from flightuq.agent.config import AgentConfig, FieldError, TrainConfig
+from flightuq.agent.config import AgentConfig, FieldError, TrainConfig, with_backend
 from flightuq.errors import ConfigError, FlightUQError
 from flightuq.fileio import read_text
 
@@ -125,7 +125,9 @@ def build_config(options: dict[str, Any]) -> TrainConfig:
     options = {**options, **FORCED}
     agent = {k: v for k, v in options.items() if k in agent_names}
     train = {k: v for k, v in options.items() if k not in agent_names}
-    return TrainConfig(**train, agent=AgentConfig(**agent)).validate()
+    # The backend key sets the env id as --backend does (and an env_id key the backend).
+    config = with_backend(TrainConfig(**train, agent=AgentConfig(**agent)), set(train))
+    return config.with_backend_resolved().validate()
 
 
 def _expand(group: str, options: dict[str, Any], grid: dict[str, list[Any]], fail: Any) -> list[RunSpec]:

@@ -112,6 +112,8 @@ def execute(
             status, message = "runaway", str(e)
         except TrainingDiverged as e:
             status, message = "diverged", str(e)
+        finally:
+            trainer.close()  # a JSBSim run's workers: the pool process trains the next run
         say(f"{status} at step {trainer.step}" + (f": {message}" if message else ""))
         return {
             "status": status,
