@@ -32,7 +32,7 @@ def make_vector_env(env_id: str, num_envs: int, scenario: object, **kwargs: obje
     in a SyncVectorEnv (next-step autoreset either way).
 
     `kwargs` are backend options, passed to the JSBSim vector env (`flightuq.envs.jsbsim_vector_env`):
-    `workers`, `workers_on` ("processes" | "ray" | "inline"), `address` (a Ray cluster's), `start_method`.
+    `workers`, `workers_on` ("local" | "ray" | "inline"), `address` (a Ray cluster's), `start_method`.
     One given as None is left at its default; one given for an env that steps in this process is a
     `ConfigError`."""
     register_envs()

@@ -8,7 +8,7 @@ vectorization_mode="vector_entry_point", scenario=..., workers=W)` or `flightuq.
 The M aircraft are split into W contiguous slices (`numpy.array_split` of 0 … M-1); each worker holds one
 `JSBSimSlice` (`flightuq.envs.jsbsim_slice`: its aircraft's `HeadingJSBSimEnv`s, stepped one after another,
 with next-step autoreset), the same code whatever runs it (`flightuq.envs.workers`):
-- `workers_on="processes"` (default): W daemon processes on this machine, commands and results through pipes.
+- `workers_on="local"` (default): W daemon processes on this machine, commands and results through pipes.
   Start method `start_method`: "fork" (the cheapest start-up: nothing is imported again; the workers use
   neither torch nor Ray, so those libraries' native threads in the parent are harmless) unless this process
   runs other Python threads or has joined Ray, then "forkserver": a fork can copy a lock another thread
@@ -72,11 +72,11 @@ from flightuq.errors import ConfigError
 from flightuq.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
 from flightuq.task.observation import observation_space
 
-WORKERS_ON = ("processes", "ray", "inline")
+WORKERS_ON = ("local", "ray", "inline")
 
 
 def default_start_method() -> str:
-    """"fork" unless this process runs other Python threads or has joined Ray (module docstring); then
+    """ "fork" unless this process runs other Python threads or has joined Ray (module docstring); then
     "forkserver" ("spawn" where neither exists)."""
     methods = mp.get_all_start_methods()
     ray = sys.modules.get("ray")
@@ -94,7 +94,7 @@ class JSBSimVectorEnv(VectorEnv):
         num_envs: int,
         scenario: str | Scenario = DEFAULT_SCENARIO,
         workers: int | None = None,
-        workers_on: str = "processes",
+        workers_on: str = "local",
         address: str | None = None,
         start_method: str | None = None,
         render_mode: str | None = None,
@@ -115,9 +115,9 @@ class JSBSimVectorEnv(VectorEnv):
         if address is not None and workers_on != "ray":
             raise ConfigError(f"address {address!r}: a Ray cluster's; allowed only with workers_on 'ray'")
         methods = mp.get_all_start_methods()
-        if start_method is not None and (workers_on != "processes" or start_method not in methods):
+        if start_method is not None and (workers_on != "local" or start_method not in methods):
             raise ConfigError(
-                f"start_method {start_method!r}: allowed with workers_on 'processes': {', '.join(methods)}"
+                f"start_method {start_method!r}: allowed with workers_on 'local': {', '.join(methods)}"
             )
         if render_mode is not None:
             raise ConfigError(
@@ -134,8 +134,8 @@ class JSBSimVectorEnv(VectorEnv):
         parts = np.array_split(np.arange(num_envs), workers)
         self.slices = [(int(p[0]), len(p)) for p in parts]
         self.workers_on = workers_on
-        self.start_method = (start_method or default_start_method()) if workers_on == "processes" else None
-        if workers_on == "processes":
+        self.start_method = (start_method or default_start_method()) if workers_on == "local" else None
+        if workers_on == "local":
             assert self.start_method is not None
             self.workers: Any = ProcessWorkers(self.scenario, self.slices, self.start_method)
         elif workers_on == "ray":
