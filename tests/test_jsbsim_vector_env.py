@@ -212,6 +212,10 @@ def test_a_worker_that_raises_is_one_line_and_the_env_goes_on(scenario):
         with pytest.raises(gym.error.AlreadyPendingCallError):
             vec.step_async(np.zeros((2, 1), dtype=np.float32))
         vec.step_wait()
+        vec.step_async(np.zeros((2, 1), dtype=np.float32))
+        vec._pending = False  # what a step_wait interrupted (Ctrl-C) before it read the answers leaves
+        again, _ = vec.reset(seed=1)  # the stale step answers are read first: these are the reset's
+        np.testing.assert_array_equal(again, obs)
         os.kill(vec.workers.pids[1], signal.SIGKILL)
         with pytest.raises(WorkerError, match=r"^JSBSim worker 1 \(aircraft 1-1\): exited"):
             vec.step(np.zeros((2, 1), dtype=np.float32))

@@ -124,6 +124,7 @@ class ProcessWorkers(_Workers):
         ctx = mp.get_context(start_method)
         self._conns: list[Connection] = []
         self._procs: list[Any] = []
+        self._owed = [1] * len(slices)  # answers each worker will send that are not read yet: "ready"
         try:
             for w, (first, count) in enumerate(slices):
                 parent, child = ctx.Pipe()
@@ -149,14 +150,28 @@ class ProcessWorkers(_Workers):
         return [p.pid for p in self._procs]
 
     def call(self, method: str, args: list[tuple[Any, ...]]) -> None:
+        if any(self._owed):
+            # A gather interrupted (Ctrl-C caught by the caller): read the stale answers first, so this
+            # call's answers are the next ones read.
+            self._drain()
         for w, (conn, a) in enumerate(zip(self._conns, args, strict=True)):
             try:
                 conn.send((method, a))
             except (BrokenPipeError, OSError) as e:
                 raise WorkerError(f"{self.name(w)}: exited ({describe(e)})") from None
+            self._owed[w] += 1
 
     def gather(self) -> list[Any]:
         return self._receive(None)
+
+    def _drain(self) -> None:
+        for w, conn in enumerate(self._conns):
+            while self._owed[w] > 0:
+                try:
+                    conn.recv()
+                except (EOFError, OSError):
+                    raise WorkerError(f"{self.name(w)}: exited") from None
+                self._owed[w] -= 1
 
     def _receive(self, timeout_s: float | None) -> list[Any]:
         results: list[Any] = []
@@ -170,6 +185,7 @@ class ProcessWorkers(_Workers):
                     if deadline is not None and time.monotonic() > deadline:
                         raise WorkerError(f"{self.name(w)}: no answer within {timeout_s:.0f} s")
                 status, payload = conn.recv()
+                self._owed[w] = max(0, self._owed[w] - 1)
             except (EOFError, OSError):
                 proc.join(CLOSE_TIMEOUT_S)
                 raise WorkerError(f"{self.name(w)}: exited with code {proc.exitcode}") from None
