@@ -75,6 +75,7 @@ class Detector:
 @dataclass(frozen=True)
 class Reward:
     heading_scale_deg: float
+    heading_weight: float
     success_bonus: float
     detection_penalty: float
     detection_penalty_charge: str  # "on_detection" or "expected" (p_d x penalty every decision)
@@ -286,6 +287,14 @@ _SCHEMA: dict[str, tuple[Key, ...]] = {
             _range(0.0, None, lo_open=True),
             "deg",
             "r = exp(-(h / scale)^2), h = heading off the goal direction",
+        ),
+        Key(
+            "heading_weight",
+            "float",
+            1.0,
+            _range(0.0, None),
+            "",
+            "the heading reward's weight: 1 the paper's, 0 switches the shaping off (sparse: terminal terms only)",
         ),
         Key("success_bonus", "float", 100.0, _range(0.0, None), "", "added once when the goal is crossed"),
         Key(

@@ -145,3 +145,18 @@ def test_vector_env_terms_are_arrays_that_sum_to_the_reward_across_ends_and_rese
         seen.update(info["outcome"][info["_outcome"]])
         restarting = terminated | truncated
     assert {"detected", "success"} <= seen
+
+
+def test_heading_weight_scales_the_shaping_and_zero_makes_the_task_sparse():
+    base = load_scenario("paper").to_dict()
+    env = {}
+    for w in (1.0, 0.5, 0.0):
+        data = {**base, "reward": {**base["reward"], "heading_weight": w}}
+        env[w] = gym.make("flightuq/HeadingKinematic-v0", scenario=parse_scenario(data))
+    got = {}
+    for w, e in env.items():
+        e.reset(seed=4, options={"lat_deg": 0.6, "heading_deg": -60.0})
+        got[w] = e.step(np.zeros(1, np.float32))[4]["reward_terms"]
+    assert got[1.0]["heading"] == pytest.approx(np.exp(-((30.0 / 60.0) ** 2)), abs=1e-3)
+    assert got[0.5]["heading"] == 0.5 * got[1.0]["heading"] and got[0.0]["heading"] == 0.0
+    assert got[0.0]["detection_penalty"] == got[1.0]["detection_penalty"]

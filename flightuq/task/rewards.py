@@ -19,17 +19,21 @@ class RewardTerm(Protocol):
 
 
 class HeadingReward:
-    """The paper's per-decision reward r = exp(-(h / scale)^2), h = heading off the goal direction (deg)."""
+    """The paper's per-decision reward r = w·exp(-(h / scale)^2), h = heading off the goal direction (deg).
+
+    The weight w is 1 in the paper; 0 switches the shaping off (a sparse task: only the terminal terms)."""
 
     name = "heading"
 
-    def __init__(self, goal_heading_deg: float, scale_deg: float) -> None:
+    def __init__(self, goal_heading_deg: float, scale_deg: float, weight: float = 1.0) -> None:
         self.goal_heading_deg = goal_heading_deg
         self.scale_deg = scale_deg
+        self.weight = weight
 
     def __call__(self, ctx: DecisionContext) -> Any:
         h = wrap_deg(ctx.state.heading_deg - self.goal_heading_deg) / self.scale_deg
-        return namespace(h).exp(-(h * h))
+        r = namespace(h).exp(-(h * h))
+        return r if self.weight == 1.0 else self.weight * r  # the paper's reward untouched by a multiply
 
 
 class SuccessBonus:

@@ -65,7 +65,9 @@ class Task:
             else DetectionPenalty
         )
         self.reward_terms: tuple[RewardTerm, ...] = (
-            HeadingReward(scenario.goal.heading_deg, scenario.reward.heading_scale_deg),
+            HeadingReward(
+                scenario.goal.heading_deg, scenario.reward.heading_scale_deg, scenario.reward.heading_weight
+            ),
             SuccessBonus(scenario.reward.success_bonus),
             penalty(scenario.reward.detection_penalty),
         )
