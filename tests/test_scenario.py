@@ -39,7 +39,8 @@ def test_paper_scenario_is_the_papers_task():
 @pytest.mark.parametrize("name", bundled_scenarios())
 def test_bundled_scenarios_are_flyable(name):
     """A full heading change fits in one decision at the bank limit (after the roll-in lag), and a straight
-    flight to the goal takes 100-400 decisions, inside the step limit."""
+    flight to the goal takes 100-400 decisions, inside the step limit (the exploration study's near rungs,
+    sparse-0.5 at 56, are short on purpose: a goal a random policy reaches by chance)."""
     s = load_scenario(name)
     turn_rate = math.degrees(
         9.80665 * math.tan(math.radians(s.aircraft.bank_limit_deg)) / s.aircraft.airspeed_mps
@@ -48,7 +49,7 @@ def test_bundled_scenarios_are_flyable(name):
     lat = sum(s.start.lat_deg) / 2
     distance = 111_319.49 * math.cos(math.radians(lat)) * abs(sum(s.start.lon_deg) / 2 - s.goal.at_deg)
     decisions = distance / (s.aircraft.airspeed_mps * s.timing.decision_interval_s)
-    assert 100 <= decisions <= 400
+    assert (50 if name.startswith("sparse-") else 100) <= decisions <= 400
     assert decisions < s.timing.max_decisions
 
 
