@@ -21,7 +21,7 @@ from flightuq.cli import build_parser, main
 from flightuq.episodes.fields import load_field
 
 torch.set_num_threads(1)
-TIMING = ("env_steps_per_s", "grad_steps_per_s", "wall_s")
+TIMING = ("env_steps_per_s", "grad_steps_per_s", "wall_s", "learner_wait_share")
 FIELDS = dict(field_steps=(301, 302, 700), field_grid="5x9", field_headings=4)
 
 
