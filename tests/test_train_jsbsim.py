@@ -409,3 +409,26 @@ def test_where_the_workers_run_is_not_part_of_the_design_and_the_backend_is():
     # A run folder from before --backend reads as the kinematic backend's.
     old = {k: v for k, v in kinematic.items() if k not in ("backend", "init_from", "init_buffer")}
     assert RunData("old", old, []).design() == design[2]
+
+
+# --------------------------------------------------------------------------------------------------
+# The real JSBSim vector env
+
+
+def test_train_on_the_jsbsim_vector_env_with_two_workers_and_resume(tmp_path, short_scenario, capsys):
+    """`flightuq train --backend jsbsim --env-workers 2` end to end (~10 s): the run overlaps, records the
+    backend and W, and a resume (with W = 1) restarts the episodes in flight and continues the count."""
+    out = tmp_path / "j"
+    argv = ["train", "--backend", "jsbsim", "--scenario", str(short_scenario), "--num-envs", "4",
+            "--env-workers", "2", "--steps", "240", "--learning-starts", "80", "--checkpoint-every", "120",
+            "--log-every", "120", *TINY, "--out", str(out)]  # fmt: skip
+    assert main(argv) == 0, capsys.readouterr().err
+    saved = json.loads((out / "config.json").read_text())
+    assert (saved["backend"], saved["env_workers"]) == ("jsbsim", 2)
+    assert main(["train", "--resume", str(out), "--steps", "360", "--env-workers", "1", "--no-progress"]) == 0
+    assert "episodes in progress at step 240 start again" in capsys.readouterr().err
+    records = read_jsonl(out / "metrics.jsonl")
+    assert [r["step"] for r in records] == [120, 240, 360]
+    assert [r["episodes_restarted"] for r in records] == [0, 0, 4]
+    assert all(r["updates"] > 0 and 0.0 < r["learner_wait_share"] <= 1.0 for r in records)
+    assert len(ReplayBuffer.load(out / "buffer.npz")) == 360
