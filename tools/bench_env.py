@@ -53,15 +53,20 @@ def main() -> None:
 
 
 def vector_rate(name: str, m: int, seconds: float, rng: np.random.Generator) -> tuple[float, float]:
-    """(aircraft-steps/s, ratio to the pyproj floor) of the vector env on scenario `name` with m aircraft."""
+    """(aircraft-steps/s, ratio to the pyproj floor) of the vector env on scenario `name` with m aircraft.
+
+    The env and the floor are timed in turns, three rounds, each keeping its best: a burst of load from
+    another process then costs both alike instead of whichever ran during it."""
     scenario = load_scenario(name)
     geodesics = len(scenario.detectors) + len(scenario.turbulence_zones)  # inverse geodesics per aircraft
     venv = gym.make_vec(KINEMATIC_ID, num_envs=m, vectorization_mode="vector_entry_point", scenario=name)
     venv.reset(seed=0)
     actions = rng.uniform(-0.2, 0.2, (m, 1)).astype(np.float32)
-    steps = rate(lambda: venv.step(actions), seconds) * m
+    steps = geo = 0.0
+    for _ in range(3):
+        steps = max(steps, rate(lambda: venv.step(actions), seconds / 3) * m)
+        geo = max(geo, geodesic_rate(m, geodesics, seconds / 3, rng))
     venv.close()
-    geo = geodesic_rate(m, geodesics, seconds, rng)
     return steps, geo / steps
 
 
