@@ -26,6 +26,7 @@ _COMMANDS = (
     "field",
     "sweep",
     "reproduce",
+    "explore",
     "recording",
 )
 

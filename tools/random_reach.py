@@ -15,12 +15,7 @@ from __future__ import annotations
 import argparse
 import math
 
-import numpy as np
-
-from flightuq.controllers.base import FunctionController
-from flightuq.episodes.batched import fly_batch
-from flightuq.registration import KINEMATIC_ID, make_vector_env
-from flightuq.scenario import load_scenario
+from flightuq.workflows.explore import random_reach
 
 LADDER = ("sparse-0.5", "sparse-1", "sparse-3")
 WARM_UP_STEPS = 2_000  # AgentConfig.learning_starts' default
@@ -37,27 +32,11 @@ def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
 
 
 def reach(scenario: str, episodes: int, seed: int) -> dict[str, float]:
-    rng = np.random.default_rng(seed)
-    policy = FunctionController(lambda obs: rng.uniform(-1.0, 1.0, size=(len(obs), 1)), name="random")
-    env = make_vector_env(KINEMATIC_ID, episodes, load_scenario(scenario))
-    try:
-        flown = fly_batch(env, policy, seed=seed)
-    finally:
-        env.close()
-    outcomes = [e.outcome for e in flown]
-    decisions = np.array([e.decisions for e in flown], dtype=float)
-    n_success = outcomes.count("success")
+    r = random_reach(scenario, episodes, seed)
+    n_success = round(r["success"] * episodes)
     low, high = wilson(n_success, episodes)
-    per_decision = n_success / decisions.sum()
-    return {
-        "success": n_success / episodes,
-        "success_low": low,
-        "success_high": high,
-        "detected": outcomes.count("detected") / episodes,
-        "truncated": outcomes.count("truncated") / episodes,
-        "mean_decisions": float(decisions.mean()),
-        "warm_up_successes": per_decision * WARM_UP_STEPS,
-    }
+    per_decision = n_success / (r["mean_decisions"] * episodes)
+    return {**r, "success_low": low, "success_high": high, "warm_up_successes": per_decision * WARM_UP_STEPS}
 
 
 def main() -> None:

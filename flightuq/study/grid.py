@@ -229,7 +229,8 @@ def _failer(source: Path) -> Any:
 
 def _shown(key: str, value: Any) -> str:
     if key == "scenario":
-        return Path(value).stem
+        # A file's stem; a bundled name as it is (Path("sparse-0.5").stem would cut it to "sparse-0").
+        return Path(value).stem if value.endswith(".toml") else value.replace("/", "-")
     if isinstance(value, float):
         return f"{value:g}"
     if isinstance(value, tuple):

@@ -1,0 +1,221 @@
+"""The exploration study's figures as PNG (matplotlib, Agg), drawn from `flightuq.study.exploration`'s
+measures only:
+
+    success    evaluation success against env steps, one panel per goal distance: per lambda_e the median
+               over seeds with its min-max band, target rules as line styles, a cross where a run was stopped
+               as a runaway
+    coverage   the states of the replay buffer per 0.05 deg cell, lambda_e = 0 beside the best lambda_e, at the
+               same step, one row per goal distance
+    steps      steps to 90 % success against the goal distance, per lambda_e, each seed a point; a seed that
+               never reached it is an open triangle at the budget
+Each function returns the file and the arrays it drew, so a test can check a figure shows its data.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flightuq.fileio import atomic_open
+from flightuq.study.exploration import SUCCESS_TARGET, RunMeasures
+
+DPI = 110
+RULE_STYLES = {"pair_min": "-", "mean": "--", "mean_minus_std": ":"}
+LAMBDA_COLOURS = {0.0: "black", 1.0: "tab:blue", 10.0: "tab:orange"}
+_MORE_COLOURS = ("tab:green", "tab:red", "tab:purple", "tab:brown")
+
+
+@dataclass
+class Drawn:
+    path: Path
+    data: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class CoverageMap:
+    """One panel of the coverage figure: buffer states per cell over the study's grid."""
+
+    distance_deg: float
+    label: str  # e.g. "lambda_e = 10, pair_min, seed 0"
+    step: int  # transitions the map holds (the first `step` of the buffer)
+    counts: np.ndarray  # (n_lat, n_lon)
+    lat_edges: np.ndarray
+    lon_edges: np.ndarray
+    coverage: float
+    goal_lon_deg: float
+    start: tuple[float, float]  # (lat, lon)
+    detector: tuple[float, float, float]  # (lat, lon, range in m)
+
+
+def lambda_colour(lam: float, all_lambdas: Sequence[float]) -> str:
+    if lam in LAMBDA_COLOURS:
+        return LAMBDA_COLOURS[lam]
+    others = sorted(x for x in all_lambdas if x not in LAMBDA_COLOURS)
+    return _MORE_COLOURS[others.index(lam) % len(_MORE_COLOURS)]
+
+
+def success_band(runs: Sequence[RunMeasures]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(steps, median, min, max) of evaluation success over runs, at every step any run evaluated; a run
+    counts at the steps it reached (a run stopped early drops out of the later steps)."""
+    steps = np.unique(np.concatenate([np.asarray(r.eval_steps, dtype=float) for r in runs] or [np.zeros(0)]))
+    stack = np.full((len(runs), len(steps)), np.nan)
+    for i, r in enumerate(runs):
+        index = np.searchsorted(steps, np.asarray(r.eval_steps, dtype=float))
+        stack[i, index] = r.eval_success
+    if not len(steps):
+        return steps, steps, steps, steps
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a step no run reached: NaN, not drawn
+        return steps, np.nanmedian(stack, 0), np.nanmin(stack, 0), np.nanmax(stack, 0)
+
+
+def success_figure(measures: Sequence[RunMeasures], out: Path) -> Drawn:
+    plt = _pyplot()
+    distances = sorted({m.distance_deg for m in measures})
+    lambdas = sorted({m.lambda_e for m in measures})
+    rules = sorted({m.rule for m in measures}, key=lambda r: (r != "pair_min", r))
+    fig, axes = plt.subplots(
+        1, max(1, len(distances)), figsize=(4.6 * max(1, len(distances)), 3.6), sharey=True, squeeze=False
+    )
+    drawn: dict[str, Any] = {}
+    for ax, d in zip(axes[0], distances, strict=False):
+        for lam in lambdas:
+            for rule in rules:
+                runs = [m for m in measures if m.distance_deg == d and m.lambda_e == lam and m.rule == rule]
+                if not runs:
+                    continue
+                steps, median, low, high = success_band(runs)
+                colour = lambda_colour(lam, lambdas)
+                label = f"λe={lam:g} {rule} (n={len(runs)})"
+                ax.plot(steps, median, RULE_STYLES.get(rule, "-."), color=colour, label=label, lw=1.6)
+                if len(runs) > 1:
+                    ax.fill_between(steps, low, high, color=colour, alpha=0.15, lw=0)
+                for r in runs:
+                    if r.runaway and r.eval_steps:
+                        ax.plot(r.eval_steps[-1], r.eval_success[-1], "x", color=colour, ms=8, mew=2)
+                drawn[f"{d:g}/{lam:g}/{rule}"] = (steps, median)
+        ax.axhline(SUCCESS_TARGET, color="grey", lw=0.8, ls=":")
+        ax.set_title(f"goal {d:g}° west (sparse reward)")
+        ax.set_xlabel("env steps")
+        ax.set_ylim(-0.03, 1.03)
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("evaluation success (median, min–max over seeds)")
+    axes[0][-1].legend(fontsize=7, loc="lower right")
+    fig.suptitle(
+        "Success against steps per λe (x: stopped as a runaway; dotted: the 90 % target)", fontsize=10
+    )
+    return Drawn(_save(fig, out), drawn)
+
+
+def coverage_figure(maps: Sequence[CoverageMap], out: Path) -> Drawn:
+    """Rows of maps, two per goal distance (lambda_e = 0 first), one colour scale per row, every panel over
+    the same lon/lat range (the widest grid's), the panel's own grid outlined."""
+    plt = _pyplot()
+    from matplotlib.colors import LogNorm
+    from matplotlib.patches import Circle, Rectangle
+
+    distances = sorted({m.distance_deg for m in maps})
+    rows = [[m for m in maps if m.distance_deg == d] for d in distances]
+    ncols = max((len(r) for r in rows), default=1)
+    lon_lo = min((float(m.lon_edges[0]) for m in maps), default=0.0)
+    lon_hi = max((float(m.lon_edges[-1]) for m in maps), default=1.0)
+    lat_lo = min((float(m.lat_edges[0]) for m in maps), default=0.0)
+    lat_hi = max((float(m.lat_edges[-1]) for m in maps), default=1.0)
+    aspect = (lat_hi - lat_lo) / max(lon_hi - lon_lo, 1e-9)
+    fig, axes = plt.subplots(
+        max(1, len(rows)),
+        ncols,
+        figsize=(4.4 * ncols, 0.4 + 4.4 * min(aspect, 2.0) * max(1, len(rows)) * 0.85),
+        squeeze=False,
+        layout="constrained",
+    )
+    for row, panels in zip(axes, rows, strict=False):
+        top = max(float(p.counts.max()) for p in panels) or 1.0
+        mesh = None
+        for ax, p in zip(row, panels, strict=False):
+            shown = np.where(p.counts > 0, p.counts, np.nan)
+            mesh = ax.pcolormesh(
+                p.lon_edges, p.lat_edges, shown, norm=LogNorm(vmin=1, vmax=max(top, 2.0)), cmap="viridis"
+            )
+            box = (p.lon_edges[0], p.lat_edges[0])
+            width, height = p.lon_edges[-1] - p.lon_edges[0], p.lat_edges[-1] - p.lat_edges[0]
+            ax.add_patch(Rectangle(box, width, height, fill=False, ls="--", lw=0.6, color="grey"))
+            ax.axvline(p.goal_lon_deg, color="tab:green", lw=1.2)
+            lat, lon, range_m = p.detector
+            ax.add_patch(Circle((lon, lat), 2 * range_m / 111_320, fill=False, color="tab:red", lw=1.0))
+            ax.plot(p.start[1], p.start[0], "w*", ms=9, mec="black")
+            ax.set_xlim(lon_lo, lon_hi)  # as a map: west on the left
+            ax.set_ylim(lat_lo, lat_hi)
+            ax.set_aspect("equal")
+            ax.set_title(f"{p.label}\nstep {p.step:,}: {100 * p.coverage:.1f} % of cells visited", fontsize=8)
+            ax.set_xlabel("lon (deg)", fontsize=8)
+            ax.set_ylabel("lat (deg)", fontsize=8)
+        for ax in row[len(panels) :]:
+            ax.axis("off")
+        if mesh is not None:
+            fig.colorbar(mesh, ax=list(row), shrink=0.8, label="buffer states per cell")
+    fig.suptitle(
+        "Replay-buffer coverage (green: goal line; red: detector, 2 ranges; star: start; dashed: the grid)",
+        fontsize=9,
+    )
+    return Drawn(_save(fig, out), {f"{m.distance_deg:g}/{m.label}": m.counts for m in maps})
+
+
+def steps_figure(measures: Sequence[RunMeasures], out: Path) -> Drawn:
+    """Steps to 90 % against goal distance, one panel per rule; lambda_e side by side at each distance."""
+    plt = _pyplot()
+    rules = sorted({m.rule for m in measures}, key=lambda r: (r != "pair_min", r))
+    lambdas = sorted({m.lambda_e for m in measures})
+    distances = sorted({m.distance_deg for m in measures})
+    fig, axes = plt.subplots(1, max(1, len(rules)), figsize=(5.0 * max(1, len(rules)), 3.8), squeeze=False)
+    drawn: dict[str, Any] = {}
+    width = 0.6 / max(1, len(lambdas))
+    for ax, rule in zip(axes[0], rules, strict=False):
+        budget = max((m.budget for m in measures if m.rule == rule), default=1)
+        for j, lam in enumerate(lambdas):
+            colour = lambda_colour(lam, lambdas)
+            xs, ys, cx, cy = [], [], [], []
+            for i, d in enumerate(distances):
+                runs = [m for m in measures if m.rule == rule and m.lambda_e == lam and m.distance_deg == d]
+                for k, r in enumerate(sorted(runs, key=lambda m: m.seed)):
+                    x = i + (j - (len(lambdas) - 1) / 2) * width + (k - (len(runs) - 1) / 2) * width * 0.25
+                    if r.to_target is None:
+                        cx.append(x)
+                        cy.append(r.budget)
+                    else:
+                        xs.append(x)
+                        ys.append(r.to_target)
+            ax.plot(xs, ys, "o", color=colour, label=f"λe={lam:g}")
+            ax.plot(cx, cy, "^", color=colour, mfc="none", ms=8)
+            drawn[f"{rule}/{lam:g}"] = {"reached": (xs, ys), "censored": (cx, cy)}
+        ax.axhline(budget, color="grey", lw=0.8, ls=":")
+        ax.set_xticks(range(len(distances)), [f"{d:g}°" for d in distances])
+        ax.set_xlabel("goal distance west of the start")
+        ax.set_ylabel("env steps to 90 % success")
+        ax.set_ylim(0, budget * 1.08)
+        ax.set_title(f"target rule {rule} (open ▲: not reached by the budget)", fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="upper left")
+    return Drawn(_save(fig, out), drawn)
+
+
+def _pyplot() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig: Any, out: Path) -> Path:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_open(out) as f:
+        fig.savefig(f, format="png", dpi=DPI, bbox_inches="tight")
+    _pyplot().close(fig)
+    return out
