@@ -82,6 +82,7 @@ def rollouts(scenario):
     runs = {
         "local W=1": vec_rollout(JSBSimVectorEnv(M, scenario, workers=1)),
         "local W=2": vec_rollout(JSBSimVectorEnv(M, scenario, workers=2)),
+        "forkserver W=2": vec_rollout(JSBSimVectorEnv(M, scenario, workers=2, start_method="forkserver")),
         "inline W=2": vec_rollout(JSBSimVectorEnv(M, scenario, workers=2, workers_on="inline")),
     }
     singles = [single_rollout(scenario, SEED + i, ACTIONS[:, i]) for i in range(M)]

@@ -6,8 +6,9 @@ for M = 2 and M = 4 aircraft on W = 1 and W = 2 local workers:
 - W2/W1: dec/s with 2 workers over 1 worker, same M (goal >= 1.8 on a 2-core machine);
 - overhead: the wall time of the steps over the FDMs' own time on the critical path (per step, the largest
   of the workers' seconds inside `JSBSimDynamics.step`, i.e. the `fdm.run()` loops and the state read), minus
-  one (goal <= 5 %); split into `task` (the heading env and the slice around the FDMs, in the workers) and
-  `transport` (pipes, batching the info in the parent, waiting for the slower worker);
+  one (goal <= 5 %); split into `workers` (in the workers, around the FDMs: the heading env's task, its
+  observation and info, and the slice batching them) and `transport` (pipes, pickling, merging the info in
+  the parent, waiting for the slower worker);
 - async: `gymnasium.vector.AsyncVectorEnv` (shared memory, one process per aircraft) on the same M, the
   alternative the vector env was measured against, and its dec/s over W = 2's.
 Then the start-up (construction until the workers are ready, and the first reset) of M = 2, W = 2 under
@@ -98,7 +99,7 @@ def main(argv: list[str] | None = None) -> None:
             vec.close()
     best = {key: min(times) for key, times in runs.items()}  # the least disturbed run (by its wall time)
     print(
-        f"{'M':>2} {'W':>2} {'dec/s':>7} {'W2/W1':>6} {'overhead':>8} {'task':>6} {'transport':>9} "
+        f"{'M':>2} {'W':>2} {'dec/s':>7} {'W2/W1':>6} {'overhead':>8} {'workers':>7} {'transport':>9} "
         f"{'async dec/s':>11} {'async/W2':>8}"
     )
     for m, w in SIZES:
@@ -107,7 +108,7 @@ def main(argv: list[str] | None = None) -> None:
         ratio = f"{best[(m, 1)][0] / wall:6.2f}" if w == 2 else f"{'':>6}"
         a = f"{m / best[m][0]:11.1f} {best[(m, 2)][0] / best[m][0]:8.2f}" if w == 2 else ""
         print(
-            f"{m:>2} {w:>2} {rate:7.1f} {ratio} {wall / fdm - 1:8.1%} {busy / fdm - 1:6.1%} "
+            f"{m:>2} {w:>2} {rate:7.1f} {ratio} {wall / fdm - 1:8.1%} {busy / fdm - 1:7.1%} "
             f"{(wall - busy) / fdm:9.1%} {a}"
         )
     print(f"{'start method':>12} {'start s':>7} {'reset s':>7}   (M = 2, W = 2)")

@@ -6,8 +6,9 @@ starts `slice.method(*args[w])` on every worker w without waiting, `gather()` wa
 `WorkerError` line naming the worker, its aircraft and the error, after every other worker's result has been
 read (so the next call starts in step); a worker that dies is reported so too, never waited on forever.
 
-- `ProcessWorkers`: one daemon process per slice, commands and results pickled through a `multiprocessing`
-  pipe (a step's message is a few kilobytes of numpy arrays). The workers ignore SIGINT (Ctrl-C reaches the
+- `ProcessWorkers`: one daemon process per slice; commands (the actions) go pickled through a
+  `multiprocessing` pipe, results into shared memory (`_Board`), the pipe carrying a few bytes to say they
+  are there (pickling a step's ~20 small arrays cost 0.1 ms a step; the board 0.03 ms). The workers ignore SIGINT (Ctrl-C reaches the
   whole process group: the parent decides, and `close()` ends them), and each leaves when its pipe closes,
   so a parent that dies, even by SIGKILL, leaves no worker behind: with "fork" each worker closes the
   parent's ends of its own and the earlier workers' pipes.
@@ -27,9 +28,13 @@ import time
 from multiprocessing.connection import Connection
 from typing import Any
 
-from flightuq.envs.jsbsim_slice import JSBSimSlice, where
+import numpy as np
+
+from flightuq.envs.jsbsim_slice import INFO_DTYPES, JSBSimSlice, SliceStep, SliceTiming, where
 from flightuq.errors import ConfigError, FlightUQError
 from flightuq.scenario import Scenario
+from flightuq.task.observation import observation_space
+from flightuq.task.task import Task
 
 POLL_S = 0.5  # how often a waiting parent checks that its workers are alive
 READY_TIMEOUT_S = 120.0  # building the slices (loading the FDMs), or Ray placing its actors
@@ -88,7 +93,61 @@ class InlineWorkers(_Workers):
         self._slices = []
 
 
-def _serve(conn: Connection, inherited: list[Connection], scenario: Scenario, first: int, count: int) -> None:
+class _Board:
+    """One worker's `SliceStep` in shared memory: a float64 row per aircraft (observation, reward,
+    terminated, truncated, the info's `INFO_DTYPES` keys, its reward terms), then the two timings. Every
+    value survives the float64 round trip exactly (float32 observations, bools, int64 counters < 2**53);
+    only `outcome` and `failure`, where an aircraft has one, still go through the pipe."""
+
+    def __init__(self, raw: Any, count: int, obs_dim: int, terms: list[str]) -> None:
+        self.raw, self.count, self.obs_dim, self.terms = raw, count, obs_dim, terms
+        self.width = obs_dim + 3 + len(INFO_DTYPES) + len(terms)
+        self.flat = np.frombuffer(raw, dtype=np.float64)
+        self.rows = self.flat[: count * self.width].reshape(count, self.width)
+
+    @staticmethod
+    def size(count: int, obs_dim: int, terms: list[str]) -> int:
+        return count * (obs_dim + 3 + len(INFO_DTYPES) + len(terms)) + 2
+
+    def write(self, step: SliceStep) -> tuple[bool, dict[str, np.ndarray]]:
+        m, c, info = self.rows, self.obs_dim, step.info
+        m[:, :c] = step.observation
+        m[:, c], m[:, c + 1], m[:, c + 2] = step.reward, step.terminated, step.truncated
+        c += 3
+        for j, key in enumerate(INFO_DTYPES):
+            m[:, c + j] = info[key]
+        c += len(INFO_DTYPES)
+        for j, name in enumerate(self.terms):
+            m[:, c + j] = info["reward_terms"][name]
+        self.flat[-2:] = step.timing
+        stepped = "outcome" in info
+        objects = {
+            k: info[k] for k in ("outcome", "failure") if stepped and any(v is not None for v in info[k])
+        }
+        return stepped, objects
+
+    def read(self, stepped: bool, objects: dict[str, np.ndarray]) -> SliceStep:
+        m, c = self.rows, self.obs_dim
+        obs = m[:, :c].astype(np.float32)
+        reward, terminated, truncated = m[:, c].copy(), m[:, c + 1] != 0, m[:, c + 2] != 0
+        c += 3
+        info: dict[str, Any] = {k: m[:, c + j].astype(t) for j, (k, t) in enumerate(INFO_DTYPES.items())}
+        c += len(INFO_DTYPES)
+        info["reward_terms"] = {name: m[:, c + j].copy() for j, name in enumerate(self.terms)}
+        if stepped:
+            for key in ("outcome", "failure"):
+                info[key] = objects.get(key, np.full(self.count, None, dtype=object))
+        return SliceStep(obs, reward, terminated, truncated, info, SliceTiming(*self.flat[-2:].tolist()))
+
+
+def _serve(
+    conn: Connection,
+    inherited: list[Connection],
+    scenario: Scenario,
+    first: int,
+    count: int,
+    board: tuple[Any, int, list[str]],
+) -> None:
     """A worker process: build the slice, then run the parent's commands until "close" or the pipe closes."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     for c in inherited:  # the parent's pipe ends a forked child holds: closed, so EOF means the parent left
@@ -100,6 +159,7 @@ def _serve(conn: Connection, inherited: list[Connection], scenario: Scenario, fi
             conn.send(("error", describe(e)))
             return
         conn.send(("ok", where()))
+        shared = _Board(board[0], count, board[1], board[2])
         while True:
             try:
                 method, args = conn.recv()
@@ -110,7 +170,8 @@ def _serve(conn: Connection, inherited: list[Connection], scenario: Scenario, fi
                 conn.send(("ok", None))
                 return
             try:
-                result = ("ok", getattr(sl, method)(*args))
+                value = getattr(sl, method)(*args)
+                result = ("board", shared.write(value)) if isinstance(value, SliceStep) else ("ok", value)
             except Exception as e:
                 result = ("error", describe(e))
             conn.send(result)
@@ -125,14 +186,19 @@ class ProcessWorkers(_Workers):
         self._conns: list[Connection] = []
         self._procs: list[Any] = []
         self._owed = [1] * len(slices)  # answers each worker will send that are not read yet: "ready"
+        obs_dim = int(np.prod(observation_space(scenario).shape))
+        terms = list(Task(scenario).zero_terms())
+        self._boards: list[_Board] = []
         try:
             for w, (first, count) in enumerate(slices):
+                raw = ctx.RawArray("d", _Board.size(count, obs_dim, terms))
+                self._boards.append(_Board(raw, count, obs_dim, terms))
                 parent, child = ctx.Pipe()
                 # Only a forked child inherits the parent's ends (spawn and forkserver pass `child` alone).
                 inherited = [*self._conns, parent] if start_method == "fork" else []
                 proc = ctx.Process(
                     target=_serve,
-                    args=(child, inherited, scenario, first, count),
+                    args=(child, inherited, scenario, first, count, (raw, obs_dim, terms)),
                     name=f"flightuq-jsbsim-{w}",
                     daemon=True,  # ended with the parent's interpreter at the latest
                 )
@@ -191,7 +257,7 @@ class ProcessWorkers(_Workers):
                 raise WorkerError(f"{self.name(w)}: exited with code {proc.exitcode}") from None
             if status == "error":
                 error = error or WorkerError(f"{self.name(w)}: {payload}")
-            results.append(payload)
+            results.append(self._boards[w].read(*payload) if status == "board" else payload)
         if error is not None:
             raise error
         return results
