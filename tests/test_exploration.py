@@ -40,6 +40,12 @@ def test_a_target_never_reached_is_none_not_the_budget():
     assert ex.steps_to_target(_evals((1000, 0.9))) == 1000  # exactly 90 % counts
 
 
+def test_sustained_90_percent_is_the_first_step_that_holds_to_the_end():
+    assert ex.steps_to_sustained(_evals((1000, 0.9), (2000, 0.5), (3000, 0.95), (4000, 1.0))) == 3000
+    assert ex.steps_to_sustained(_evals((1000, 0.95), (2000, 0.5))) is None  # touched 90 % and collapsed
+    assert ex.steps_to_sustained([]) is None
+
+
 def test_median_steps_counts_not_reached_as_infinite():
     assert ex.median_steps([1000, None, None]) == float("inf")
     assert ex.median_steps([1000, 2000, None]) == 2000

@@ -4,6 +4,8 @@ lambda_e u_e simplify reward design, i.e. let an agent learn a task whose headin
 Measures of one run, each a pure function of its evaluations (`evals.jsonl`) or its replay buffer:
     steps to the first success   the first evaluation with any success
     steps to 90 % success        the first evaluation at >= SUCCESS_TARGET
+    steps to sustained 90 %      the first from which every later evaluation is >= SUCCESS_TARGET too
+                                 (reported beside it, not a verdict input)
     final success                the last evaluation's success rate
     coverage                     the share of COVERAGE_CELL_DEG cells of the study's lat/lon box holding at
                                  least one state of the buffer (at a third of the budget and at the end)
@@ -71,6 +73,22 @@ def steps_to_first_success(evals: Sequence[Mapping[str, Any]]) -> int | None:
 
 def steps_to_target(evals: Sequence[Mapping[str, Any]], target: float = SUCCESS_TARGET) -> int | None:
     return first_step_at(evals, target)
+
+
+def steps_to_sustained(
+    evaluations: Sequence[Mapping[str, Any]], target: float = SUCCESS_TARGET
+) -> int | None:
+    """Step of the first evaluation from which every later one is >= `target` too; None if the last is below.
+    Reported beside steps to the target (not a verdict input): a curve that touches 90 % once and collapses
+    is told apart from one that stays."""
+    found = None
+    for rec in sorted(evaluations, key=lambda r: r["step"]):
+        value = rec.get("success_rate")
+        if value is not None and value >= target:
+            found = int(rec["step"]) if found is None else found
+        else:
+            found = None
+    return found
 
 
 def final_success(evals: Sequence[Mapping[str, Any]]) -> float | None:
@@ -230,6 +248,7 @@ class RunMeasures:
     steps_done: int
     first_success: int | None
     to_target: int | None
+    sustained: int | None  # steps to 90 % that held to the end (reported, not a verdict input)
     final_success: float | None
     runaway: bool
     runaway_step: int | None
@@ -291,6 +310,7 @@ def measure_run(run: Any) -> RunMeasures:
         steps_done=run.steps_done,
         first_success=steps_to_first_success(run.evals),
         to_target=steps_to_target(run.evals),
+        sustained=steps_to_sustained(run.evals),
         final_success=final_success(run.evals),
         runaway=run.runaway is not None,
         runaway_step=None if run.runaway is None else int(run.runaway["step"]),

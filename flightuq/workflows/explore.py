@@ -353,17 +353,20 @@ def _measures_table(measures: Sequence[RunMeasures]) -> list[str]:
     lines = [
         "## Measures per cell (median [min–max] over seeds)",
         "",
-        "| goal | λe | rule | seeds | first success | steps to 90 % (reached) | final success | "
-        "coverage at ⅓ budget | coverage at end | runaways |",
-        "|---:|---:|:---|---:|---:|---:|---:|---:|---:|---:|",
+        "| goal | λe | rule | seeds | first success | steps to 90 % (reached) | 90 % held to the end "
+        "(reached) | final success | coverage at ⅓ budget | coverage at end | runaways |",
+        "|---:|---:|:---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for (d, lam, rule), runs in sorted(groups.items()):
         first = [m.first_success for m in runs]
         target = [m.to_target for m in runs]
+        held = [m.sustained for m in runs]
         reached = sum(t is not None for t in target)
+        kept = sum(t is not None for t in held)
         lines.append(
             f"| {d:g}° | {lam:g} | {rule} | {len(runs)} | {_spread_steps(first, median_steps(first))} | "
             f"{_spread_steps(target, median_steps(target))} ({reached}/{len(runs)}) | "
+            f"{_spread_steps(held, median_steps(held))} ({kept}/{len(runs)}) | "
             f"{_spread([m.final_success for m in runs], pct=True)} | "
             f"{_spread([m.coverage_third for m in runs], pct=True)} | "
             f"{_spread([m.coverage_final for m in runs], pct=True)} | {sum(m.runaway for m in runs)} |"
@@ -420,16 +423,23 @@ def _take_away(measures: Sequence[RunMeasures], verdicts: StudyVerdicts) -> list
     for d in verdicts.by_distance:
         base = [m.to_target for m in measures if m.distance_deg == d and m.lambda_e == 0.0]
         med = ex.median_steps(base)
+        finals = {
+            lam: _spread(
+                [m.final_success for m in measures if m.distance_deg == d and m.lambda_e == lam], pct=True
+            )
+            for lam in sorted({m.lambda_e for m in measures if m.distance_deg == d})
+        }
+        ends = ", ".join(f"λe = {lam:g}: {shown}" for lam, shown in finals.items())
         if d in never:
             what = "no agent, with the bonus or without, reached 90 % success within the budget"
         elif d in alone:
-            what = (
-                f"λe = 0 already reaches 90 % success on the sparse reward (median {med:,.0f} steps), so the "
-                "bonus had little to add"
-            )
+            what = f"λe = 0 reaches 90 % success at some evaluation on every seed (median {med:,.0f} steps)"
         else:
             what = "λe = 0 does not reach 90 % success on every seed"
-        lines.append(f"- At {d:g}°: {what}. Verdict: the bonus **{verdicts.by_distance[d]}**.")
+        lines.append(
+            f"- At {d:g}°: {what}. Verdict: the bonus **{verdicts.by_distance[d]}**. Final success (all rules, "
+            f"median over runs): {ends}."
+        )
     lines.append("")
     if verdicts.overall == ex.CLAIM_HELD:
         lines.append(
@@ -455,6 +465,13 @@ def _take_away(measures: Sequence[RunMeasures], verdicts: StudyVerdicts) -> list
             + ") and not at others (hurt or mixed at "
             + (", ".join(f"{d:g}°" for d in hurt) or "none")
             + "): whether λe u_e simplifies the reward depends on the task; check it on the task at hand."
+        )
+    touched = [m for m in measures if m.to_target is not None]
+    lost = [m for m in touched if m.sustained is None]
+    if lost:
+        lines.append(
+            f"{len(lost)} of the {len(touched)} runs that reached 90 % did not hold it to the end: there, steps "
+            "to 90 % (the verdicts' measure) dates a peak, not a learned task; read the final success beside it."
         )
     runaways = sum(m.runaway for m in measures)
     if runaways:
