@@ -26,10 +26,11 @@ def _evals(*pairs: tuple[int, float]) -> list[dict]:
 
 
 def test_steps_to_the_target_and_first_success_read_the_first_evaluation_there():
-    evals = _evals((3000, 0.95), (1000, 0.0), (2000, 0.3), (4000, 0.85))  # out of order on purpose
-    assert ex.steps_to_first_success(evals) == 2000
-    assert ex.steps_to_target(evals) == 3000  # the first >= 90 %, though a later one fell back
-    assert ex.final_success(evals) == 0.85  # the last by step, not by position in the file
+    evals = _evals((3000, 0.95), (1000, 0.0), (2000, 0.3), (4000, 0.85), (5000, 0.9), (6000, 1.0))
+    assert ex.steps_to_first_success(evals) == 2000  # out of order on purpose: read by step
+    assert ex.steps_to_target(evals) == 5000  # 3000 alone fell back at 4000: two in a row count
+    assert ex.steps_to_target(evals, consecutive=1) == 3000
+    assert ex.final_success(evals) == 1.0  # the last by step, not by position in the file
 
 
 def test_a_target_never_reached_is_none_not_the_budget():
@@ -37,7 +38,8 @@ def test_a_target_never_reached_is_none_not_the_budget():
     assert ex.steps_to_target(evals) is None
     assert ex.steps_to_first_success(_evals((1000, 0.0), (2000, 0.0))) is None
     assert ex.final_success([]) is None
-    assert ex.steps_to_target(_evals((1000, 0.9))) == 1000  # exactly 90 % counts
+    assert ex.steps_to_target(_evals((1000, 0.9), (2000, 0.9))) == 1000  # exactly 90 % counts
+    assert ex.steps_to_target(_evals((1000, 0.9))) is None  # once is not twice
 
 
 def test_sustained_90_percent_is_the_first_step_that_holds_to_the_end():

@@ -3,7 +3,9 @@ lambda_e u_e simplify reward design, i.e. let an agent learn a task whose headin
 
 Measures of one run, each a pure function of its evaluations (`evals.jsonl`) or its replay buffer:
     steps to the first success   the first evaluation with any success
-    steps to 90 % success        the first evaluation at >= SUCCESS_TARGET
+    steps to 90 % success        the first of CONSECUTIVE evaluations in a row at >= SUCCESS_TARGET (one lucky
+                                 evaluation of 20 episodes is not a learned task: a probe touched 90 % once
+                                 and collapsed to 0 %; decided before the full run)
     steps to sustained 90 %      the first from which every later evaluation is >= SUCCESS_TARGET too
                                  (reported beside it, not a verdict input)
     final success                the last evaluation's success rate
@@ -40,6 +42,7 @@ from flightuq.geodesy import forward, wrap_deg
 
 # ---- thresholds (fixed before the full run; docs/exploration.md says if any changed, and why)
 SUCCESS_TARGET = 0.9  # "steps to 90 % success"
+CONSECUTIVE = 2  # evaluations in a row at the target that count as reaching it
 SPEEDUP = 0.75  # faster: <= 0.75x lambda_e = 0's steps to the target (a quarter fewer, over the eval spacing)
 MAJORITY = 0.5  # a cell's verdict needs strictly more than half of its seeds
 # Coverage grid: 0.05 deg (5.6 km) cells, about five decisions of flight across, over the box an agent can
@@ -71,8 +74,17 @@ def steps_to_first_success(evals: Sequence[Mapping[str, Any]]) -> int | None:
     return first_step_at(evals, 0.0, strictly=True)
 
 
-def steps_to_target(evals: Sequence[Mapping[str, Any]], target: float = SUCCESS_TARGET) -> int | None:
-    return first_step_at(evals, target)
+def steps_to_target(
+    evals: Sequence[Mapping[str, Any]], target: float = SUCCESS_TARGET, consecutive: int = CONSECUTIVE
+) -> int | None:
+    """Step of the first of `consecutive` evaluations in a row at >= `target`; None if never."""
+    run: list[int] = []
+    for rec in sorted(evals, key=lambda r: r["step"]):
+        value = rec.get("success_rate")
+        run = [*run, int(rec["step"])] if value is not None and value >= target else []
+        if len(run) >= consecutive:
+            return run[0]
+    return None
 
 
 def steps_to_sustained(
