@@ -234,6 +234,6 @@ def test_the_shipped_studies_plan_the_design():
             assert load_scenario(r.config.scenario).reward.heading_weight == 0.0
     assert {r.name.split(",")[0] for r in full.runs} == {
         "scenario=sparse-0.5",
-        "scenario=sparse-1",
+        "scenario=sparse-2",
         "scenario=sparse-3",
     }
