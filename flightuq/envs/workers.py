@@ -39,6 +39,7 @@ from flightuq.task.task import Task
 POLL_S = 0.5  # how often a waiting parent checks that its workers are alive
 READY_TIMEOUT_S = 120.0  # building the slices (loading the FDMs), or Ray placing its actors
 CLOSE_TIMEOUT_S = 5.0
+SPIN_S = 0.002  # how long a parent that has one worker's answer polls for the next before it sleeps
 
 
 class WorkerError(FlightUQError):
@@ -244,6 +245,12 @@ class ProcessWorkers(_Workers):
         error: WorkerError | None = None
         deadline = None if timeout_s is None else time.monotonic() + timeout_s
         for w, (conn, proc) in enumerate(zip(self._conns, self._procs, strict=True)):
+            if w > 0:
+                # The worker before has answered, so its core is free: wait on this one there, awake for a
+                # moment first (a process woken from sleep in this VM takes 0.1-0.3 ms to run again).
+                until = time.perf_counter() + SPIN_S
+                while not conn.poll(0) and time.perf_counter() < until:
+                    pass
             try:
                 while not conn.poll(POLL_S):
                     if not proc.is_alive():
