@@ -333,8 +333,9 @@ def _design(measures: Sequence[RunMeasures], source: Path) -> list[str]:
         f"- Budget {', '.join(f'{b:,}' for b in budgets)} env steps per run; evaluations every "
         f"{config.get('eval_interval', 0):,} steps of {config.get('eval_episodes', 0)} episodes "
         "(deterministic policy).",
-        f"- Measures: steps to the first evaluation with a success and to the first at ≥ "
-        f'{100 * ex.SUCCESS_TARGET:.0f} % ("not reached" when never, censored at the budget), final success '
+        f"- Measures: steps to the first evaluation with a success and to the first of {ex.CONSECUTIVE} "
+        f'evaluations in a row at ≥ {100 * ex.SUCCESS_TARGET:.0f} % ("not reached" when never, censored at '
+        "the budget), final success "
         f"(the last evaluation), the share of {ex.COVERAGE_CELL_DEG:g}° cells holding a replay-buffer state "
         f"over lat [{lat_edges[0]:g}, {lat_edges[-1]:g}] × lon [goal − {ex.COVERAGE_PAST_GOAL_DEG:g}, "
         f"{ex.COVERAGE_EAST_DEG:g}] (positions rebuilt from the observations), at a third of the budget and at "
@@ -433,7 +434,10 @@ def _take_away(measures: Sequence[RunMeasures], verdicts: StudyVerdicts) -> list
         if d in never:
             what = "no agent, with the bonus or without, reached 90 % success within the budget"
         elif d in alone:
-            what = f"λe = 0 reaches 90 % success at some evaluation on every seed (median {med:,.0f} steps)"
+            what = (
+                f"λe = 0 reaches 90 % success ({ex.CONSECUTIVE} evaluations in a row) on every seed "
+                f"(median {med:,.0f} steps)"
+            )
         else:
             what = "λe = 0 does not reach 90 % success on every seed"
         lines.append(
