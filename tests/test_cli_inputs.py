@@ -17,8 +17,8 @@ from pathlib import Path
 import pytest
 import tomli_w
 
+from flightuq.arguments import Integer, Number, PathArg
 from flightuq.cli import build_parser, main
-from flightuq.commands.types import Integer, Number, PathArg
 
 
 def parsers() -> Iterator[tuple[list[str], argparse.ArgumentParser]]:
@@ -69,7 +69,7 @@ def call(words: list[str], action: argparse.Action, value: str) -> list[str]:
 
 
 def test_no_option_takes_an_unchecked_number_or_path():
-    """Every number and path goes through `flightuq.commands.types` (bare int/float/Path would let -1, nan,
+    """Every number and path goes through `flightuq.arguments` (bare int/float/Path would let -1, nan,
     1e3 or a file where a folder belongs through to a traceback)."""
     unchecked = [f"{' '.join(w)} {flag(a)}" for w, a in actions() if a.type in (int, float, Path)]
     assert not unchecked, unchecked

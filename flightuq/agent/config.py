@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from flightuq.agent.schedules import SCHEDULES
+from flightuq.arguments import MAX_GRID_POINTS, grid_shape
 from flightuq.errors import ConfigError
 
 # The losses' choices (implemented in `losses`; named here so that the config imports no torch).
@@ -420,17 +421,10 @@ def auto_matmul_precision(device: str) -> str:
     return "bfloat16" if has_amx is not None and has_amx() else "float32"
 
 
-# Per axis, as `flightuq field --grid` allows.
-MAX_FIELD_POINTS = 2000
-
-
 def field_grid_shape(text: str) -> tuple[int, int] | None:
-    """ "61x121" -> (61, 121); None unless two integers in 2..MAX_FIELD_POINTS joined by an x."""
-    parts = str(text).lower().split("x")
-    if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
-        return None
-    n_lat, n_lon = (int(p) for p in parts)
-    return (n_lat, n_lon) if all(2 <= n <= MAX_FIELD_POINTS for n in (n_lat, n_lon)) else None
+    """ "61x121" -> (61, 121); None unless two integers in 2..MAX_GRID_POINTS joined by an x."""
+    shape = grid_shape(text)
+    return shape if shape is not None and all(2 <= n <= MAX_GRID_POINTS for n in shape) else None
 
 
 def _positive(v: float) -> bool:

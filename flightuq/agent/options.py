@@ -8,7 +8,7 @@ ones a resume may not change). Boolean fields are switches that flip the field's
 `--no-progress`). Tuple fields take their values as separate words, comma-separated, or both (`--hidden 64 64`,
 `--field-steps 100000,200000`). `--lr` sets the three learning rates at once; `--actor-lr`, `--critic-lr` or
 `--entropy-lr` given with it wins for its own rate. `--backend` given alone sets `--env` to its id, `--env` given alone sets the
-backend (both given must agree). Numbers are parsed by `flightuq.commands.types` (an integer
+backend (both given must agree). Numbers are parsed by `flightuq.arguments` (an integer
 in digits, a finite float); their ranges are the config's `validate`, which `Trainer` runs before it writes.
 """
 
@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from flightuq.agent.config import AgentConfig, TrainConfig, flag_of, with_backend
-from flightuq.commands.types import Integer, Number
+from flightuq.arguments import Integer, Number
 from flightuq.errors import ConfigError
 from flightuq.fileio import read_json
 

@@ -644,7 +644,7 @@ class Trainer:
         return rec
 
     def _evaluate(self, train_wall_s: float) -> None:
-        from flightuq.episodes.evaluation import evaluate_policy
+        from flightuq.episodes.evaluation import evaluate_policy, evaluation_seed
 
         cfg = self.config
         result = evaluate_policy(
@@ -652,7 +652,7 @@ class Trainer:
             cfg.env_id,
             cfg.scenario,
             cfg.eval_episodes,
-            seed=10_000 + cfg.agent.seed,
+            seed=evaluation_seed(cfg.agent.seed),
             # JSBSim: one by one on the single env here (the training workers keep their episodes).
             backend="jsbsim" if cfg.backend == "jsbsim" else "vector",
             uncertainty=self.agent.uncertainty,

@@ -14,6 +14,7 @@ import numpy as np
 import torch
 
 from flightuq.agent.networks import GaussianCriticEnsemble, SquashedGaussianActor
+from flightuq.channels import CHANNELS
 from flightuq.errors import ConfigError
 
 
@@ -35,7 +36,6 @@ def ensemble_uncertainty(
     return u_e.cpu().numpy(), u_a.cpu().numpy()
 
 
-CHANNELS = ("epistemic", "aleatoric")
 # Rows per forward: each critic layer then holds N x 16384 x width floats (84 MB at N = 5, width 256).
 CHUNK_SIZE = 16_384
 

@@ -8,31 +8,22 @@ from __future__ import annotations
 
 import argparse
 
-from flightuq.commands import options
+from flightuq.commands.options import add_options, options_from
 
 HELP = "fly the same episodes on both backends and report how they diverge"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from flightuq.workflows.options import CompareOptions
+
     p = sub.add_parser("compare", help=HELP)
-    options.add_scenario_option(p)
-    options.add_controller_option(p)
-    options.add_episodes_options(p, episodes=5, command="compare")
-    options.add_recording_options(p, default=True)
+    add_options(p, CompareOptions)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from flightuq.workflows.compare import CompareOptions, compare
+    from flightuq.workflows.compare import compare
+    from flightuq.workflows.options import CompareOptions
 
-    compare(
-        CompareOptions(
-            scenario=args.scenario,
-            controller=args.controller,
-            episodes=args.episodes,
-            seed=args.seed,
-            out=args.out,
-            recording=options.recording_options(args),
-        )
-    )
+    compare(options_from(args, CompareOptions))
     return 0

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import argparse
 
-from flightuq.commands.sweep import add_backend_options
-from flightuq.commands.types import IN_FOLDER, OUT_FOLDER
+from flightuq.commands.options import add_options, options_from
 
 HELP = "run the exploration study (sparse rewards x lambda_e: sweep + verdicts + report.md), or rebuild its report"
-SCALES = ("quick", "full")  # flightuq.workflows.explore.SCALES' keys (not imported: the parser stays light)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from flightuq.workflows.options import ExploreOptions
+
     p = sub.add_parser(
         "explore",
         help=HELP,
@@ -21,38 +21,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         "a verdict per goal distance and overall, and write the figures and report.md into the study folder. "
         "Resumable: finished runs are skipped. See docs/exploration.md.",
     )
-    p.add_argument(
-        "--scale",
-        default="quick",
-        help=f"{' or '.join(SCALES)} (quick: <= 15 min on 2 cores, a pipeline check; full: 54 runs), or a "
-        "study .toml (default: quick)",
-    )
-    p.add_argument("--out", type=OUT_FOLDER, default=None, help="study folder (default runs/explore-<scale>)")
-    p.add_argument(
-        "--report-only",
-        type=IN_FOLDER,
-        default=None,
-        metavar="DIR",
-        help="only rebuild measures, figures and report from the finished study folder DIR, into --out or DIR",
-    )
-    add_backend_options(p)
-    p.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
+    add_options(p, ExploreOptions)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from flightuq.workflows.explore import ExploreOptions, explore
+    from flightuq.workflows.explore import explore
+    from flightuq.workflows.options import ExploreOptions
 
-    result = explore(
-        ExploreOptions(
-            scale=args.scale,
-            out=args.out,
-            report_only=args.report_only,
-            backend=args.backend,
-            workers=args.workers,
-            address=args.address,
-            cpus_per_run=args.cpus_per_run,
-            progress=args.progress,
-        )
-    )
+    result = explore(options_from(args, ExploreOptions))
     return 1 if result.failed else 0

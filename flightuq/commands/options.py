@@ -1,13 +1,82 @@
-"""Argument groups several commands share, and turning them into workflow options."""
+"""A command's options from its workflow's options dataclass (`flightuq.workflows.options`), and back.
+
+`add_options(parser, Options)` adds one option per field declared with `option(...)`: its flag, argument
+type, choices or action, help and default all come from the field. `options_from(args, Options)` builds
+the dataclass from the parsed arguments (a field's `parse` turns the text given into its value). The
+recording options are shared with `flightuq train`, whose config options come from `TrainConfig` /
+`AgentConfig` instead (`flightuq.agent.options`).
+"""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+from collections.abc import Callable
+from typing import Any
 
-from flightuq.commands.types import COUNT, OUT_FOLDER, SEED
-from flightuq.registration import BACKENDS
-from flightuq.scenario import DEFAULT_SCENARIO
 from flightuq.workflows.common import RecordingOptions
+
+
+def add_options(
+    p: argparse.ArgumentParser,
+    cls: type,
+    before: dict[str, Callable[[argparse.ArgumentParser], Any]] | None = None,
+) -> None:
+    """One option per field of the options dataclass `cls` that has a help (see the module docstring);
+    `before[name](p)` adds a command's own options in front of field `name`'s."""
+    for f in dataclasses.fields(cls):
+        if before and f.name in before:
+            before[f.name](p)
+        m = f.metadata
+        if m.get("recording"):
+            add_recording_options(p, default=RecordingOptions().record)
+            continue
+        if "help" not in m:
+            continue  # a setting for the Python API only
+        default = _default(f)
+        text = m["help"]() if callable(m["help"]) else m["help"]
+        shown = m["shown"] or _shown
+        kw: dict[str, Any] = {"help": text.replace("{default}", shown(default))}
+        if m["type"] is not None:
+            kw["type"] = m["type"]
+        if m["choices"] is not None:
+            kw["choices"] = m["choices"]
+        if m["metavar"] is not None:
+            kw["metavar"] = m["metavar"]
+        if default is dataclasses.MISSING:  # a required field: a positional argument
+            p.add_argument(f.name, **kw)
+            continue
+        action = m["action"]
+        if action is not None:
+            kw["action"] = argparse.BooleanOptionalAction if action == "boolean" else action
+        p.add_argument(m["flag"] or "--" + f.name.replace("_", "-"), dest=f.name, default=default, **kw)
+
+
+def options_from(args: argparse.Namespace, cls: type, **given: Any) -> Any:
+    """`cls` from the parsed arguments of its options (and `given`, for fields the command sets itself)."""
+    values: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        if f.metadata.get("recording"):
+            values[f.name] = recording_options(args)
+        elif "help" in f.metadata and f.name not in given:
+            value = getattr(args, f.name)
+            parse = f.metadata["parse"]
+            values[f.name] = parse(value) if parse is not None and isinstance(value, str) else value
+    return cls(**values, **given)
+
+
+def _default(f: dataclasses.Field) -> Any:
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    return f.default
+
+
+def _shown(default: Any) -> str:
+    if isinstance(default, bool):
+        return "on" if default else "off"
+    if isinstance(default, float):
+        return f"{default:g}"
+    return str(default)
 
 
 def add_recording_options(p: argparse.ArgumentParser, *, default: bool) -> None:
@@ -31,33 +100,3 @@ def add_recording_options(p: argparse.ArgumentParser, *, default: bool) -> None:
 
 def recording_options(args: argparse.Namespace) -> RecordingOptions:
     return RecordingOptions(record=args.record, connect=args.rerun_connect, spawn=args.rerun_spawn)
-
-
-def add_scenario_option(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scenario", default=DEFAULT_SCENARIO, help="bundled name or .toml path (default: paper)")
-
-
-def add_backend_option(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--backend", choices=sorted(BACKENDS), default="kinematic", help="dynamics (default: kinematic)"
-    )
-
-
-def add_controller_option(p: argparse.ArgumentParser, default: str = "baseline") -> None:
-    p.add_argument(
-        "--controller",
-        default=default,
-        help="'baseline', 'hold-heading' or a training run folder / checkpoint (default: %(default)s)",
-    )
-
-
-def add_episodes_options(p: argparse.ArgumentParser, *, episodes: int, command: str) -> None:
-    p.add_argument("--episodes", type=COUNT, default=episodes, help=f"episodes to fly (default: {episodes})")
-    add_seed_option(p, 0, "episode k is reset with seed + k")
-    p.add_argument(
-        "--out", type=OUT_FOLDER, default=None, help=f"run folder (default: runs/{command}-<time>)"
-    )
-
-
-def add_seed_option(p: argparse.ArgumentParser, default: int, what: str) -> None:
-    p.add_argument("--seed", type=SEED, default=default, help=f"{what}, >= 0 (default: {default})")

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from flightuq.commands.types import IN_FILE, OUT_FILE
+from flightuq.arguments import IN_FILE, OUT_FILE
 
 HELP = "repair or verify a Rerun recording (.rrd)"
 

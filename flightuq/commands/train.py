@@ -13,8 +13,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from flightuq.arguments import NON_NEGATIVE, OUT_FOLDER, RUN_FOLDER
 from flightuq.commands.options import add_recording_options, recording_options
-from flightuq.commands.types import NON_NEGATIVE, OUT_FOLDER, RUN_FOLDER
 
 HELP = "train the uncertainty-aware SAC agent"
 

@@ -18,7 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from flightuq.deployment.normalisation import CHANNELS, RAW_NAME, Normaliser, buffer_stats, field_range
+from flightuq.channels import CHANNELS, RAW_NAME
+from flightuq.deployment.normalisation import Normaliser, buffer_stats, field_range
 from flightuq.episodes.fields import UncertaintyField, policy_field, scenario_grid
 from flightuq.fileio import atomic_write
 from flightuq.scenario import Scenario

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flightuq.channels import scores
 from flightuq.controllers.base import Controller, HoldHeading
 from flightuq.controllers.baseline import BaselineController
 from flightuq.deployment.monitor import Monitor
@@ -182,7 +183,7 @@ class ConfidentAction:
         row = np.asarray(obs, dtype=np.float32).reshape(1, -1)
         risk, u_e, u_a = self.candidates(np.repeat(row, len(self.actions), axis=0), self.actions)
         s_e, s_a = self.normaliser.score(np.asarray(u_e, np.float64), np.asarray(u_a, np.float64))
-        score = {"epistemic": s_e, "aleatoric": s_a, "both": np.maximum(s_e, s_a)}[self.monitor.channel]
+        score = scores(self.monitor.channel, s_e, s_a)
         ok = score < self.monitor.release
         self.allowed = int(ok.sum())
         if not ok.any():

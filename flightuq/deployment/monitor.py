@@ -15,9 +15,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from flightuq.channels import WATCHED, deciding
 from flightuq.errors import ConfigError
 
-WATCHED = ("epistemic", "aleatoric", "both")
 # Defaults from the paper: a z-score of one standard deviation ("no more than a single standard deviation
 # above the norm"), 0.6 on the Figure 2 min-max scale; for the Gamma CDF, Phi(1) = 0.841, the fraction of a
 # normal sample below one standard deviation, so gamma and z mean the same where u is Gaussian.
@@ -99,11 +99,7 @@ class Monitor:
     def watched(self, s_e: float, s_a: float) -> tuple[str, float]:
         """The channel that decides and its score (for "both" the larger; NaN counts as above any
         threshold)."""
-        if self.channel != "both":
-            return self.channel, float(s_e if self.channel == "epistemic" else s_a)
-        if math.isnan(s_e) or (not math.isnan(s_a) and s_e >= s_a):
-            return "epistemic", float(s_e)
-        return "aleatoric", float(s_a)
+        return deciding(self.channel, s_e, s_a)
 
     def step(self, s_e: float, s_a: float) -> Verdict:
         """Advance one decision with this decision's scores."""

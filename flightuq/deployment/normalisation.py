@@ -24,8 +24,6 @@ from scipy import special
 from flightuq.errors import ConfigError
 
 METHODS = ("z", "gamma", "minmax")
-CHANNELS = ("epistemic", "aleatoric")
-RAW_NAME = {"epistemic": "u_e", "aleatoric": "u_a"}
 
 # Smallest std / range used as a divisor: a constant channel scores 0 instead of dividing by zero.
 _TINY = 1e-300

@@ -6,10 +6,9 @@ from collections import Counter
 from collections.abc import Sequence
 from typing import Any
 
+from flightuq.channels import POLICY
 from flightuq.episodes.episode import Episode
 from flightuq.episodes.summary import summarize
-
-POLICY = "policy"
 
 
 def flight_summary(episodes: Sequence[Episode]) -> dict[str, Any]:

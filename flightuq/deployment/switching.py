@@ -17,13 +17,13 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from flightuq.channels import POLICY
 from flightuq.controllers.base import Controller
 from flightuq.deployment.contingencies import UncertaintySource
 from flightuq.deployment.monitor import Monitor, Verdict
 from flightuq.deployment.normalisation import Normaliser
 from flightuq.episodes.episode import SwitchEvent
 
-POLICY = "policy"
 SwitchCallback = Callable[[SwitchEvent], None]
 
 

@@ -34,10 +34,9 @@ from flightuq.episodes.loop import fly_episode
 from flightuq.episodes.summary import summarize
 from flightuq.episodes.wind import describe_weather
 from flightuq.geodesy import inverse, wrap_deg
-from flightuq.registration import JSBSIM_ID, KINEMATIC_ID
+from flightuq.registration import BACKENDS, JSBSIM_ID, KINEMATIC_ID
 from flightuq.scenario import Scenario, load_scenario
 
-BACKENDS = ("kinematic", "jsbsim")
 STILL_AIR = "kinematic_still_air"  # the kinematic model flown without the scenario's weather
 REPORT_DECISIONS = (1, 5, 10, 25, 50, 100, 200, 400)
 # The kinematic model counts as calibrated when the median open-loop divergence after this many decisions is

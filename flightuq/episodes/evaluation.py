@@ -22,7 +22,7 @@ from flightuq.errors import ConfigError
 from flightuq.registration import JSBSIM_ID, make_vector_env
 
 Policy = Callable[[np.ndarray], np.ndarray]  # batch of observations -> batch of env actions
-BACKENDS = ("vector", "jsbsim")
+MODES = ("vector", "jsbsim")  # all aircraft at once in the vector env, or one by one on JSBSim
 
 
 def evaluation_episodes(
@@ -40,8 +40,8 @@ def evaluation_episodes(
 
     backend "vector" flies them at once in `env_id`'s vector env; "jsbsim" one by one on
     flightuq/HeadingJSBSim-v0. With `uncertainty(obs, agent_action)` each decision's (u_e, u_a) is kept."""
-    if backend not in BACKENDS:
-        raise ConfigError(f"backend {backend!r}: must be one of {', '.join(BACKENDS)}")
+    if backend not in MODES:
+        raise ConfigError(f"backend {backend!r}: must be one of {', '.join(MODES)}")
     controller = FunctionController(policy, uncertainty=uncertainty, to_agent_action=to_agent_action)
     if backend == "jsbsim":
         env = gym.make(JSBSIM_ID, scenario=scenario)
@@ -56,6 +56,11 @@ def evaluation_episodes(
         )
     finally:
         vector.close()
+
+
+def evaluation_seed(train_seed: int) -> int:
+    """The first start seed of a trained agent's evaluation: apart from the seeds its training reset with."""
+    return 10_000 + train_seed
 
 
 def evaluate_policy(

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from flightuq.channels import WATCHED, scores
 from flightuq.fileio import atomic_open
 from flightuq.scenario import Scenario
 from flightuq.task.geometry import Geometry
@@ -31,9 +32,6 @@ Uncertainty = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]] 
 # (B, obs) -> (u_e (B,), u_a (B,)) at (s, pi(s)): e.g. `TrainedAgent.uncertainty_at`.
 PolicyUncertainty = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
-CHANNELS = ("epistemic", "aleatoric")
-FIELD_CHANNELS = (*CHANNELS, "both")  # "both": the larger of the two (normalised) scores per cell
-RAW_NAME = {"epistemic": "u_e", "aleatoric": "u_a"}
 # Rows (cells x headings) per call of the uncertainty source in `policy_field`; the source chunks its own
 # network forward, this only bounds the observation memory (65 536 x 8 float32 = 2 MB).
 FIELD_BATCH = 65_536
@@ -52,11 +50,9 @@ class UncertaintyField:
     def channel(self, name: str) -> np.ndarray:
         """The map of "epistemic" (u_e), "aleatoric" (u_a), or "both": the larger of the two per cell (for
         fields of normalised scores, where the two share a scale)."""
-        if name == "both":
-            return np.maximum(self.u_e, self.u_a)
-        if name not in RAW_NAME:
-            raise ValueError(f"channel {name!r}: must be one of {', '.join(FIELD_CHANNELS)}")
-        return getattr(self, RAW_NAME[name])
+        if name not in WATCHED:
+            raise ValueError(f"channel {name!r}: must be one of {', '.join(WATCHED)}")
+        return scores(name, self.u_e, self.u_a)
 
     def scored(
         self, score: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]

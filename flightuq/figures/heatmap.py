@@ -13,8 +13,9 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import QuadMesh
 from matplotlib.figure import Figure
 
+from flightuq.channels import RAW_NAME, WATCHED
 from flightuq.episodes.episode import Episode
-from flightuq.episodes.fields import FIELD_CHANNELS, RAW_NAME, UncertaintyField
+from flightuq.episodes.fields import UncertaintyField
 from flightuq.figures.overlays import draw_scenario, draw_tracks
 from flightuq.fileio import atomic_open
 from flightuq.scenario import Scenario
@@ -28,8 +29,8 @@ MAP_HEIGHT_IN = (1.2, 7.0)  # the map's height follows its aspect, within these
 def field_panels(field: UncertaintyField, channel: str, scale: str | None) -> list[tuple[np.ndarray, str]]:
     """(map, colour-bar label) per panel: one channel; for "both", the two raw maps side by side, or on a
     normalised `scale` the larger score per cell."""
-    if channel not in FIELD_CHANNELS:
-        raise ValueError(f"channel {channel!r}: must be one of {', '.join(FIELD_CHANNELS)}")
+    if channel not in WATCHED:
+        raise ValueError(f"channel {channel!r}: must be one of {', '.join(WATCHED)}")
     shown = scale or "raw"
     if channel == "both" and scale is None:
         return [(field.channel(c), f"{RAW_NAME[c]} {c} ({shown})") for c in ("epistemic", "aleatoric")]

@@ -5,25 +5,14 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 from flightuq.controllers import load_controller
 from flightuq.episodes.compare import STILL_AIR, EpisodeComparison, markdown_report, timed_comparison
 from flightuq.fileio import atomic_write
-from flightuq.scenario import DEFAULT_SCENARIO, load_scenario
-from flightuq.workflows.common import RecordingOptions, check_episodes, open_recorder, run_folder, viewer_hint
-
-
-@dataclass
-class CompareOptions:
-    scenario: str = DEFAULT_SCENARIO
-    controller: str = "baseline"
-    episodes: int = 5
-    seed: int = 0
-    out: Path | None = None
-    recording: RecordingOptions = field(default_factory=RecordingOptions)
+from flightuq.scenario import load_scenario
+from flightuq.workflows.common import check_episodes, open_recorder, run_folder, viewer_hint
+from flightuq.workflows.options import CompareOptions
 
 
 def compare(options: CompareOptions, say: Callable[[str], None] = print) -> dict[str, Any]:

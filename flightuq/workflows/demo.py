@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 
 from flightuq.fileio import atomic_write
-from flightuq.scenario import DEFAULT_SCENARIO, load_scenario
-from flightuq.workflows.common import RecordingOptions, check_episodes, run_folder, viewer_hint
+from flightuq.scenario import load_scenario
+from flightuq.workflows.common import check_episodes, run_folder, viewer_hint
+from flightuq.workflows.options import DemoOptions
 
 SHOWN = (
     "success_rate",
@@ -33,28 +33,9 @@ SHOWN = (
 )
 
 
-@dataclass
-class DemoOptions:
-    scenario: str = DEFAULT_SCENARIO
-    controller: str = "train"
-    episodes: int = 3
-    seed: int = 0
-    out: Path | None = None
-    steps: int = 40_000
-    lambda_e: float = 1e-3
-    eval_episodes: int = 100
-    jsbsim: bool = True
-    deploy_scenario: str | None = "paper-north"  # None: no deployment step
-    deploy_episodes: int = 3
-    # The baseline flies to the goal around the detector. The paper's descend-uncertainty turns back at the goal
-    # line, where u_e rises (no data lies past it): the demo agent then never crossed (3 of 3 truncated).
-    deploy_contingency: str = "baseline"
-    recording: RecordingOptions = field(default_factory=RecordingOptions)
-
-
 def demo(options: DemoOptions, say: Callable[[str], None] = print) -> Path:
     """Run the demo; returns its folder."""
-    # Here, not at the top: `flightuq demo --help` reads DemoOptions' defaults and should not load them.
+    # Here, not at the top: the workflows import their options, whose module the command line loads.
     from flightuq.controllers import BUILT_IN, load_controller
     from flightuq.episodes.summary import outcome_table
     from flightuq.workflows.fly import fly_and_record
@@ -104,7 +85,7 @@ def train_and_evaluate(options: DemoOptions, folder: Path, say: Callable[[str], 
     """Train the demo agent into folder/agent and evaluate it; returns the run folder."""
     from flightuq.agent import AgentConfig, TrainConfig, load_agent
     from flightuq.agent.train import train
-    from flightuq.episodes.evaluation import evaluate_policy
+    from flightuq.episodes.evaluation import evaluate_policy, evaluation_seed
 
     run_dir = folder / "agent"
     config = TrainConfig(
@@ -125,7 +106,7 @@ def train_and_evaluate(options: DemoOptions, folder: Path, say: Callable[[str], 
         config.env_id,
         options.scenario,
         options.eval_episodes,
-        seed=10_000 + options.seed,
+        seed=evaluation_seed(options.seed),
         uncertainty=agent.uncertainty,
     )
     atomic_write(folder / "evaluation.json", json.dumps(result, indent=2) + "\n")

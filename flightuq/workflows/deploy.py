@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -20,13 +20,12 @@ import gymnasium as gym
 from flightuq.deployment.contingencies import check_contingency
 from flightuq.deployment.monitor import DEFAULT_THRESHOLD, check_channel, check_thresholds
 from flightuq.deployment.normalisation import Normaliser, check_method
-from flightuq.episodes.episode import Episode, SwitchEvent
+from flightuq.episodes.episode import Episode
 from flightuq.errors import ConfigError
 from flightuq.fileio import atomic_write
 from flightuq.run_files import BUFFER_FILE, MODEL_FILE
 from flightuq.scenario import Scenario
 from flightuq.workflows.common import (
-    RecordingOptions,
     check_backend,
     check_episodes,
     open_recorder,
@@ -34,28 +33,11 @@ from flightuq.workflows.common import (
     run_scenario,
     viewer_hint,
 )
+from flightuq.workflows.options import DeployOptions
 
 FIGURE_FILE = "figure2.png"
 CONSOLE_SWITCHES = 3  # switches printed per episode (the files keep every one)
 FIELD_HEADINGS = 8  # headings of the min-max field, as descend-uncertainty averages
-
-
-@dataclass
-class DeployOptions:
-    run: Path
-    scenario: str | None = None  # None: the run's own
-    backend: str = "kinematic"
-    episodes: int = 10
-    seed: int = 0
-    channel: str = "both"
-    normalise: str = "z"
-    threshold: float | None = None  # None: DEFAULT_THRESHOLD[normalise]
-    release: float | None = None  # None: half the threshold (monitor.DEFAULT_RELEASE_FRACTION)
-    dwell: int = 3
-    contingency: str = "descend-uncertainty"
-    out: Path | None = None
-    recording: RecordingOptions = field(default_factory=RecordingOptions)
-    on_switch: list[Callable[[SwitchEvent], None]] = field(default_factory=list)
 
 
 @dataclass

@@ -4,25 +4,13 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from flightuq.errors import ConfigError
 from flightuq.fileio import atomic_write
-from flightuq.workflows.common import RecordingOptions, check_backend, check_episodes, run_folder
-
-
-@dataclass
-class EvaluateOptions:
-    run: Path
-    episodes: int = 100
-    backend: str = "kinematic"
-    scenario: str | None = None  # None: the run's own
-    seed: int = 12345
-    output: Path | None = None
-    record_episodes: int = 5
-    recording: RecordingOptions = field(default_factory=RecordingOptions)
+from flightuq.workflows.common import check_backend, check_episodes, run_folder
+from flightuq.workflows.options import EvaluateOptions
 
 
 def evaluate(options: EvaluateOptions, say: Callable[[str], None] = print) -> dict[str, Any]:

@@ -20,12 +20,12 @@ from typing import TYPE_CHECKING, Any
 from flightuq.errors import ConfigError
 from flightuq.fileio import atomic_write, read_toml
 from flightuq.resources import bundled_dir
+from flightuq.workflows.options import EXPLORE_SCALES, ExploreOptions
 
 if TYPE_CHECKING:  # the study's modules load numpy, matplotlib and the envs; the command line imports this
     from flightuq.study.exploration import RunMeasures, StudyVerdicts
     from flightuq.study.exploration_figures import CoverageMap
 
-SCALES = {"quick": "exploration-quick", "full": "exploration"}
 RANDOM_EPISODES = 200  # random-policy reach per rung in the report (tools/random_reach.py's default)
 FIGURES = {
     "success": "exploration-success.png",
@@ -35,29 +35,19 @@ FIGURES = {
 
 
 @dataclass
-class ExploreOptions:
-    scale: str = "quick"  # "quick", "full" or the path of a study .toml
-    out: Path | None = None  # the study folder (default runs/explore-<scale>); with report_only, the report's
-    report_only: Path | None = None
-    backend: str = "local"
-    workers: int | None = None
-    address: str | None = None
-    cpus_per_run: float = 1.0
-    progress: bool = True
-
-
-@dataclass
 class ExploreResult:
     report: Path
     failed: list[str]
 
 
 def study_config(scale: str) -> Path:
-    if scale in SCALES:
-        return bundled_dir("studies") / f"{SCALES[scale]}.toml"
+    if scale in EXPLORE_SCALES:
+        return bundled_dir("studies") / f"{EXPLORE_SCALES[scale]}.toml"
     path = Path(scale)
     if path.suffix != ".toml" or not path.is_file():
-        raise ConfigError(f"--scale {scale}: must be one of {', '.join(SCALES)} or a study .toml file")
+        raise ConfigError(
+            f"--scale {scale}: must be one of {', '.join(EXPLORE_SCALES)} or a study .toml file"
+        )
     return path
 
 
@@ -75,7 +65,8 @@ def explore(options: ExploreOptions, say: Callable[[str], None] = print) -> Expl
     config = study_config(options.scale)
     plan = load_plan(config)  # a bad config fails here, before anything is written
     folder = (
-        options.out or Path("runs") / f"explore-{options.scale if options.scale in SCALES else plan.name}"
+        options.out
+        or Path("runs") / f"explore-{options.scale if options.scale in EXPLORE_SCALES else plan.name}"
     )
     result = sweep(
         SweepOptions(

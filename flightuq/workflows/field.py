@@ -9,15 +9,15 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from flightuq.arguments import MAX_GRID_POINTS
+from flightuq.channels import CHANNELS, WATCHED
 from flightuq.episodes.fields import (
-    CHANNELS,
-    FIELD_CHANNELS,
     PolicyUncertainty,
     UncertaintyField,
     minmax,
@@ -27,28 +27,11 @@ from flightuq.episodes.fields import (
 )
 from flightuq.errors import ConfigError
 from flightuq.scenario import Scenario
-from flightuq.workflows.common import RecordingOptions, open_recorder, run_folder, run_scenario, viewer_hint
+from flightuq.workflows.common import open_recorder, run_folder, run_scenario, viewer_hint
+from flightuq.workflows.options import FIELD_NORMALISATIONS, FieldOptions
 
-NORMALISATIONS = ("none", "minmax", "z", "gamma")
-MAX_CELLS_PER_AXIS = 2000
 MAX_HEADINGS = 360
 FILE_STEM = "field"
-
-
-@dataclass
-class FieldOptions:
-    """`grid` is (n_lat, n_lon); `bounds` (lat0, lat1, lon0, lon1) in degrees, None: the scenario's area;
-    `scenario` None: the run's own scenario."""
-
-    run: Path
-    channel: str = "both"
-    grid: tuple[int, int] = (200, 200)
-    headings: int = 36
-    bounds: tuple[float, float, float, float] | None = None
-    normalise: str = "none"
-    scenario: str | None = None
-    out: Path | None = None
-    recording: RecordingOptions = field(default_factory=RecordingOptions)
 
 
 @dataclass
@@ -66,14 +49,16 @@ class FieldOutputs:
 
 def check_field_options(options: FieldOptions) -> None:
     """ConfigError naming the option and what is allowed, for anything out of range."""
-    if options.channel not in FIELD_CHANNELS:
-        raise ConfigError(f"--channel {options.channel}: must be one of {', '.join(FIELD_CHANNELS)}")
-    if options.normalise not in NORMALISATIONS:
-        raise ConfigError(f"--normalise {options.normalise}: must be one of {', '.join(NORMALISATIONS)}")
-    n_lat, n_lon = options.grid
-    if not all(2 <= n <= MAX_CELLS_PER_AXIS for n in (n_lat, n_lon)):
+    if options.channel not in WATCHED:
+        raise ConfigError(f"--channel {options.channel}: must be one of {', '.join(WATCHED)}")
+    if options.normalise not in FIELD_NORMALISATIONS:
         raise ConfigError(
-            f"--grid {n_lat}x{n_lon}: each of NLATxNLON must be an integer in 2..{MAX_CELLS_PER_AXIS}"
+            f"--normalise {options.normalise}: must be one of {', '.join(FIELD_NORMALISATIONS)}"
+        )
+    n_lat, n_lon = options.grid
+    if not all(2 <= n <= MAX_GRID_POINTS for n in (n_lat, n_lon)):
+        raise ConfigError(
+            f"--grid {n_lat}x{n_lon}: each of NLATxNLON must be an integer in 2..{MAX_GRID_POINTS}"
         )
     if not 1 <= options.headings <= MAX_HEADINGS:
         raise ConfigError(f"--headings {options.headings}: must be an integer in 1..{MAX_HEADINGS}")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -15,7 +15,7 @@ from flightuq.episodes.episode import Episode
 from flightuq.episodes.loop import fly_episode
 from flightuq.episodes.summary import outcome_table, summarize
 from flightuq.fileio import atomic_write
-from flightuq.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
+from flightuq.scenario import Scenario, load_scenario
 from flightuq.workflows.common import (
     RecordingOptions,
     check_backend,
@@ -24,17 +24,7 @@ from flightuq.workflows.common import (
     run_folder,
     viewer_hint,
 )
-
-
-@dataclass
-class FlyOptions:
-    scenario: str = DEFAULT_SCENARIO
-    backend: str = "kinematic"
-    controller: str = "baseline"
-    episodes: int = 5
-    seed: int = 0
-    out: Path | None = None
-    recording: RecordingOptions = field(default_factory=RecordingOptions)
+from flightuq.workflows.options import FlyOptions
 
 
 @dataclass

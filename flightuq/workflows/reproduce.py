@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -20,36 +20,22 @@ from flightuq.errors import ConfigError, FlightUQError
 from flightuq.fileio import atomic_write, read_toml
 from flightuq.resources import bundled_dir
 from flightuq.run_files import MODEL_FILE
+from flightuq.workflows.options import STUDY_SCALES, ReproduceOptions
 
 if TYPE_CHECKING:  # the study's modules load torch; the command line imports this module
     from flightuq.study.data import FieldSnapshot, RunData, StudyData
     from flightuq.study.settings import StudySettings
     from flightuq.study.verdicts import Verdict
 
-SCALES = ("quick", "paper")
 AGENT_3 = 1e-3  # the agent the paper deploys and maps (Figures 2 and 3)
 
 
-@dataclass
-class ReproduceOptions:
-    scale: str = "quick"  # a shipped study (SCALES) or the path of a study .toml
-    # The sweep folder (default runs/study-<name>); with report_only the report folder (default DIR/report).
-    out: Path | None = None
-    report_only: Path | None = None
-    backend: str = "local"
-    workers: int | None = None
-    address: str | None = None
-    cpus_per_run: float = 1.0
-    progress: bool = True
-    deploy: bool = True
-
-
 def study_config(scale: str) -> Path:
-    if scale in SCALES:
+    if scale in STUDY_SCALES:
         return bundled_dir("studies") / f"{scale}.toml"
     path = Path(scale)
     if path.suffix != ".toml" or not path.is_file():
-        raise ConfigError(f"--scale {scale}: must be one of {', '.join(SCALES)} or a study .toml file")
+        raise ConfigError(f"--scale {scale}: must be one of {', '.join(STUDY_SCALES)} or a study .toml file")
     return path
 
 

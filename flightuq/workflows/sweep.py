@@ -22,20 +22,9 @@ from typing import Any
 
 from flightuq.errors import ConfigError
 from flightuq.fileio import atomic_write
+from flightuq.workflows.options import RUN_PLACES, SweepOptions
 
-BACKENDS = ("local", "ray")
 STATUSES = ("finished", "diverged", "runaway", "failed", "skipped", "interrupted", "pending")
-
-
-@dataclass
-class SweepOptions:
-    config: Path
-    out: Path | None = None  # None: runs/sweep-<name>
-    backend: str = "local"
-    workers: int | None = None  # None: the cores this process may use
-    address: str | None = None  # Ray: an existing cluster; None: a local instance
-    cpus_per_run: float = 1.0
-    progress: bool = True
 
 
 @dataclass
@@ -192,8 +181,8 @@ def _uncollected(folder: Path, spec: Any) -> dict[str, Any]:
 
 
 def _check(options: SweepOptions) -> None:
-    if options.backend not in BACKENDS:
-        raise ConfigError(f"--backend {options.backend}: must be one of {', '.join(BACKENDS)}")
+    if options.backend not in RUN_PLACES:
+        raise ConfigError(f"--backend {options.backend}: must be one of {', '.join(RUN_PLACES)}")
     if options.workers is not None and options.workers < 1:
         raise ConfigError(f"--workers {options.workers}: must be at least 1")
     if not options.cpus_per_run > 0:

@@ -88,6 +88,18 @@ class PathArg:
         return path
 
 
+MAX_GRID_POINTS = 2000  # per axis of a field's grid (`flightuq field --grid`, `flightuq train --field-grid`)
+
+
+def grid_shape(text: str) -> tuple[int, int] | None:
+    """ "61x121" -> (61, 121); None unless two integers in digits joined by an x (spaces allowed). The
+    range, 2..MAX_GRID_POINTS per axis, is the caller's to check and word."""
+    parts = str(text).lower().split("x")
+    if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
+        return None
+    return int(parts[0]), int(parts[1])
+
+
 SEED = Integer(0)  # numpy and Gymnasium take non-negative seeds only
 COUNT = Integer(1)
 NON_NEGATIVE = Integer(0)
