@@ -62,12 +62,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"flightuq {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in _COMMANDS:
-        try:
-            module = importlib.import_module(f"flightuq.commands.{name}")
-        except ModuleNotFoundError as e:
-            if e.name == f"flightuq.commands.{name}":
-                continue  # not built yet
-            raise
+        module = importlib.import_module(f"flightuq.commands.{name}")
         if only is None or name == only:
             module.register(sub)
         else:

@@ -16,9 +16,10 @@ from test_agent_training import tiny as training_run
 
 from flightuq.agent.config import TrainConfig
 from flightuq.agent.options import configure
-from flightuq.agent.train import Trainer, field_file
+from flightuq.agent.train import Trainer
 from flightuq.cli import build_parser, main
 from flightuq.episodes.fields import load_field
+from flightuq.run_files import field_file
 
 torch.set_num_threads(1)
 TIMING = ("env_steps_per_s", "grad_steps_per_s", "wall_s", "learner_wait_share")

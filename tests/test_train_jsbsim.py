@@ -20,9 +20,10 @@ from flightuq.agent.buffer import ReplayBuffer
 from flightuq.agent.checkpoint import checkpoint_paths, load_checkpoint
 from flightuq.agent.config import BACKEND_IDS, AgentConfig, TrainConfig
 from flightuq.agent.stand_in import WorkerSteppedEnv
-from flightuq.agent.train import PARENT_FILE, Trainer, _postfix
+from flightuq.agent.train import Trainer, _postfix
 from flightuq.agent.trained import load_agent
 from flightuq.cli import main
+from flightuq.run_files import PARENT_FILE
 from flightuq.study.data import RunData
 from flightuq.study.grid import parse_plan
 

@@ -25,6 +25,7 @@ from flightuq.agent.config import AgentConfig, TrainConfig, flag_of, with_backen
 from flightuq.arguments import Integer, Number
 from flightuq.errors import ConfigError
 from flightuq.fileio import read_json
+from flightuq.run_files import CONFIG_FILE
 
 LR_FIELDS = ("actor_lr", "critic_lr", "entropy_lr")
 
@@ -57,9 +58,9 @@ def configure(args: argparse.Namespace) -> tuple[TrainConfig, Path, bool]:
         return config, out, False
     if args.out is not None and Path(args.out) != Path(args.resume):
         raise ConfigError(f"--out {args.out}: a resumed run stays in its folder; give --resume RUN alone")
-    path = args.resume / "config.json"
+    path = args.resume / CONFIG_FILE
     if not path.is_file():
-        raise ConfigError(f"--resume {args.resume}: not a run folder (no config.json)")
+        raise ConfigError(f"--resume {args.resume}: not a run folder (no {CONFIG_FILE})")
     saved = read_config(path)
     # Whether to draw a progress bar is this invocation's business, not the run's.
     config = apply_options(dataclasses.replace(saved, progress=TrainConfig().progress), args)

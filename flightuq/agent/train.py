@@ -70,10 +70,19 @@ from flightuq.agent.sac import UPDATE_STATS, Batch, Diverged, EnsembleSAC
 from flightuq.agent.schedules import scheduled_value
 from flightuq.errors import ConfigError, FlightUQError
 from flightuq.fileio import atomic_write, read_json, read_jsonl
-from flightuq.run_files import BUFFER_FILE, MODEL_FILE, RUNAWAY_FILE
+from flightuq.run_files import (
+    BUFFER_FILE,
+    CONFIG_FILE,
+    DIVERGED_FILE,
+    EVALS_FILE,
+    FIELDS_DIR,
+    METRICS_FILE,
+    MODEL_FILE,
+    PARENT_FILE,
+    RUNAWAY_FILE,
+    field_file,
+)
 
-FIELDS_DIR = "fields"
-PARENT_FILE = "parent.json"
 OnLog = Callable[[dict[str, Any]], None]
 
 
@@ -83,11 +92,6 @@ class TrainingDiverged(FlightUQError):
 
 class TrainingRunaway(TrainingDiverged):
     """`stop_on_runaway` stopped training: the critics left the bounds the scenario allows while finite."""
-
-
-def field_file(out: str | Path, target_step: int) -> Path:
-    """The field snapshot of `field_steps` entry `target_step` in run folder `out`."""
-    return Path(out) / FIELDS_DIR / f"step-{target_step}.npz"
 
 
 def configure_runtime(threads: int) -> None:
@@ -228,24 +232,24 @@ class Trainer:
     def _create_run_dir(self) -> None:
         if self.out.exists() and not self.out.is_dir():
             raise ConfigError(f"--out {self.out}: is a file; allowed: a folder (new or existing)")
-        if (self.out / "config.json").exists():
+        if (self.out / CONFIG_FILE).exists():
             if not interrupted_start(self.out):
                 raise ConfigError(
                     f"--out {self.out}: a run already exists there (use --resume {self.out} or a new --out)"
                 )
             # Stopped before its first checkpoint: nothing to resume, nothing lost by starting again.
             self.say(f"{self.out}: a start stopped before its first checkpoint; starting it again")
-            for name in (RUNAWAY_FILE, "diverged.json"):
+            for name in (RUNAWAY_FILE, DIVERGED_FILE):
                 (self.out / name).unlink(missing_ok=True)
         (self.out / CHECKPOINT_DIR).mkdir(parents=True, exist_ok=True)
-        atomic_write(self.out / "config.json", json.dumps(self.config.to_dict(), indent=2))
+        atomic_write(self.out / CONFIG_FILE, json.dumps(self.config.to_dict(), indent=2))
         if self.scenario is not None:
             atomic_write(self.out / "scenario.json", json.dumps(self.scenario.to_dict(), indent=2))
         if self.parent is not None:
             atomic_write(self.out / PARENT_FILE, json.dumps(self.parent, indent=2))
         else:
             (self.out / PARENT_FILE).unlink(missing_ok=True)  # left by a start stopped before its checkpoint
-        for name in ("metrics.jsonl", "evals.jsonl"):
+        for name in (METRICS_FILE, EVALS_FILE):
             (self.out / name).write_text("")
 
     def _init_from(self, parent: _Parent) -> None:
@@ -321,7 +325,7 @@ class Trainer:
         self.window = _LogWindow(step, self.agent.updates, window.get("sums"), window.get("n_updates", 0))
         # Records written after the checkpoint describe steps that will be trained again.
         # (A line cut short by a kill mid-write is dropped by read_jsonl.)
-        for name in ("metrics.jsonl", "evals.jsonl"):
+        for name in (METRICS_FILE, EVALS_FILE):
             path = self.out / name
             kept = [r for r in (read_jsonl(path) if path.exists() else []) if r["step"] <= step]
             atomic_write(path, "".join(json.dumps(r) + "\n" for r in kept))
@@ -334,7 +338,7 @@ class Trainer:
             else:
                 flagged.unlink()
         # The resumed run's config (total_steps may have been extended) is the run's config from now on.
-        atomic_write(self.out / "config.json", json.dumps(self.config.to_dict(), indent=2))
+        atomic_write(self.out / CONFIG_FILE, json.dumps(self.config.to_dict(), indent=2))
         self.resumed_from = ckpt
 
     def _state(self) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
@@ -388,7 +392,7 @@ class Trainer:
     def _diverged(self, what: str) -> None:
         last = self._last_good()
         record = {"step": self.step, "update": self.agent.updates, "what": what, "last_good_checkpoint": last}
-        atomic_write(self.out / "diverged.json", json.dumps(record, indent=2))
+        atomic_write(self.out / DIVERGED_FILE, json.dumps(record, indent=2))
         raise TrainingDiverged(
             f"training diverged at step {self.step} (gradient step {self.agent.updates}): {what}; "
             f"last good checkpoint: {last}"
@@ -494,7 +498,7 @@ class Trainer:
         # largest the interval's updates used, and a resume (its window opens at the checkpoint) sees it too.
         opened = max(0, self._next_log - self.config.log_interval)
         verdict = self._check_runaway(self.last, self.lambda_e_at(opened))
-        _append_jsonl(self.out / "metrics.jsonl", self.last)
+        _append_jsonl(self.out / METRICS_FILE, self.last)
         if verdict is not None and self.runaway is None:
             self._flag_runaway(self.last, verdict)
         self._bar.set_postfix_str(_postfix(self.last), refresh=False)
@@ -659,7 +663,7 @@ class Trainer:
             to_agent_action=self._to_agent_action,
         )
         result = {"step": self.step, "train_wall_s": train_wall_s, **result}
-        _append_jsonl(self.out / "evals.jsonl", result)
+        _append_jsonl(self.out / EVALS_FILE, result)
 
     def _to_agent_action(self, env_action: np.ndarray) -> np.ndarray:
         return to_agent_action(env_action, self.act_low, self.act_high)
@@ -668,7 +672,7 @@ class Trainer:
 def interrupted_start(out: Path) -> bool:
     """A run folder whose training stopped before its first checkpoint: a config, but no checkpoint and no
     final model (nothing to resume from)."""
-    return (out / "config.json").is_file() and not checkpoint_paths(out) and not (out / MODEL_FILE).is_file()
+    return (out / CONFIG_FILE).is_file() and not checkpoint_paths(out) and not (out / MODEL_FILE).is_file()
 
 
 def _next_multiple(step: int, interval: int) -> int:

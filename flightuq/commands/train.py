@@ -93,9 +93,9 @@ def _check_steps_left(config: Any, out: Path, *, steps_given: bool) -> None:
     from flightuq.agent.config import resume_conflicts
     from flightuq.agent.options import read_config
     from flightuq.errors import ConfigError
-    from flightuq.run_files import MODEL_FILE
+    from flightuq.run_files import CONFIG_FILE, MODEL_FILE
 
-    conflicts = resume_conflicts(read_config(out / "config.json"), config)
+    conflicts = resume_conflicts(read_config(out / CONFIG_FILE), config)
     if conflicts:
         raise ConfigError(f"--resume {out}: {conflicts[0]}")
     done = _saved_step(out / MODEL_FILE)

@@ -19,10 +19,6 @@ class UniformStreams:
         self._buf = np.empty((len(generators), block))
         self._pos = np.full(len(generators), block)  # empty: refilled on first use
 
-    def reseed(self, i: int, generator: np.random.Generator) -> None:
-        self.generators[i] = generator
-        self._pos[i] = self.block
-
     def get_state(self) -> tuple[dict[str, np.ndarray], list[dict]]:
         """(buffered draws and positions, the generators' states): what `from_state` rebuilds exactly."""
         return {"uniforms": self._buf.copy(), "uniform_pos": self._pos.copy()}, [

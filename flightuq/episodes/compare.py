@@ -104,9 +104,6 @@ class EpisodeComparison:
     def open_loop_divergence(self) -> tuple[np.ndarray, np.ndarray]:
         return self.case_divergence(CASES[0])
 
-    def closed_loop_divergence(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.case_divergence(CASES[1])
-
 
 def divergence(a: Episode, b: Episode, limit: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Geodesic distance (m) and absolute heading difference (deg) at each decision both flights reached."""

@@ -13,7 +13,6 @@ here is plain data, so the findings are pure functions of it and tests build it 
 from __future__ import annotations
 
 import json
-from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -22,8 +21,9 @@ import numpy as np
 
 from flightuq.agent.runaway import ReturnRange
 from flightuq.fileio import read_json
+from flightuq.run_files import CONFIG_FILE, DIVERGED_FILE, EVALS_FILE, FIELDS_DIR, METRICS_FILE, RUNAWAY_FILE
 from flightuq.study import runaway
-from flightuq.study.runs import FIELDS_DIR, MARKER, RUNAWAY_FILE, read_jsonl
+from flightuq.study.runs import MARKER, read_jsonl
 
 PAPER_LAMBDAS = (0.0, 1e-2, 1e-3, 1e-4)
 DIVERGING_LAMBDA = 1.0
@@ -183,12 +183,12 @@ class StudyData:
 def find_run_folders(root: Path) -> list[Path]:
     """Folders under `root` (or `root` itself) holding a run's config.json, not inside another run."""
     root = Path(root)
-    if (root / "config.json").is_file() and (root / "metrics.jsonl").is_file():
+    if (root / CONFIG_FILE).is_file() and (root / METRICS_FILE).is_file():
         return [root]
     found = []
-    for config in sorted(root.rglob("config.json")):
+    for config in sorted(root.rglob(CONFIG_FILE)):
         folder = config.parent
-        if (folder / "metrics.jsonl").is_file() and not any(p in found for p in folder.parents):
+        if (folder / METRICS_FILE).is_file() and not any(p in found for p in folder.parents):
             found.append(folder)
     return found
 
@@ -196,7 +196,7 @@ def find_run_folders(root: Path) -> list[Path]:
 def load_run(folder: Path, root: Path | None = None) -> RunData:
     folder = Path(folder)
     key = str(folder.relative_to(root)) if root is not None and folder != root else folder.name
-    config = read_json(folder / "config.json")
+    config = read_json(folder / CONFIG_FILE)
     scenario = _json(folder / "scenario.json")
     fields = {}
     for path in sorted((folder / FIELDS_DIR).glob("step-*.npz")):
@@ -205,12 +205,12 @@ def load_run(folder: Path, root: Path | None = None) -> RunData:
     run = RunData(
         key=key,
         config=config,
-        metrics=read_jsonl(folder / "metrics.jsonl"),
-        evals=read_jsonl(folder / "evals.jsonl"),
+        metrics=read_jsonl(folder / METRICS_FILE),
+        evals=read_jsonl(folder / EVALS_FILE),
         fields=fields,
         scenario=scenario,
         folder=folder,
-        diverged=_json(folder / "diverged.json"),
+        diverged=_json(folder / DIVERGED_FILE),
         status=(_json(folder / MARKER) or {}).get("status"),
     )
     run.runaway = _json(folder / RUNAWAY_FILE) or runaway.first_runaway(
@@ -221,11 +221,6 @@ def load_run(folder: Path, root: Path | None = None) -> RunData:
 
 def load_runs(root: Path) -> list[RunData]:
     return [load_run(f, Path(root)) for f in find_run_folders(root)]
-
-
-def add_fields(run: RunData, snapshots: Iterable[FieldSnapshot]) -> None:
-    for snap in snapshots:
-        run.fields.setdefault(snap.step, snap)
 
 
 def _json(path: Path) -> dict[str, Any] | None:

@@ -51,9 +51,9 @@ def fill_fields(
 
 def compute_field(run: RunData, checkpoint: Path, buffer: Path, out: Path, step: int) -> Path:
     from flightuq.agent.config import TrainConfig, field_grid_shape
-    from flightuq.agent.train import BUFFER_FILE, MODEL_FILE
     from flightuq.agent.trained import load_agent
     from flightuq.episodes.fields import policy_field, save_field, scenario_grid
+    from flightuq.run_files import BUFFER_FILE, MODEL_FILE
     from flightuq.scenario import parse_scenario
 
     assert run.scenario is not None

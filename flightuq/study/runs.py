@@ -18,12 +18,11 @@ from typing import Any
 
 from flightuq import fileio
 from flightuq.agent.checkpoint import checkpoint_paths
-from flightuq.run_files import MODEL_FILE, RUNAWAY_FILE
+from flightuq.run_files import DIVERGED_FILE, METRICS_FILE, MODEL_FILE, RUNAWAY_FILE
 from flightuq.study.grid import RunSpec
 
 MARKER = "sweep-run.json"
 LOG = "sweep.log"
-FIELDS_DIR = "fields"  # flightuq.agent.train's names, without importing torch here
 TERMINAL = ("diverged", "runaway")
 
 
@@ -36,7 +35,7 @@ def read_jsonl(path: Path) -> list[dict[str, Any]]:
 
 def last_step(folder: Path) -> int:
     """Step of the last metrics record (0 if none), read from the file's end."""
-    path = folder / "metrics.jsonl"
+    path = folder / METRICS_FILE
     if not path.is_file():
         return 0
     with path.open("rb") as f:
@@ -61,7 +60,7 @@ def read_marker(folder: Path) -> dict[str, Any] | None:
 def state(folder: Path, spec: RunSpec) -> str:
     """The run's state: "done", "partial" or "fresh" (module docstring)."""
     marker = read_marker(folder) or {}
-    if marker.get("status") in TERMINAL or (folder / "diverged.json").is_file():
+    if marker.get("status") in TERMINAL or (folder / DIVERGED_FILE).is_file():
         return "done"
     if spec.config.stop_on_runaway and (folder / RUNAWAY_FILE).is_file():
         return "done"

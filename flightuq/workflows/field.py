@@ -98,13 +98,8 @@ def check_calibration(options: FieldOptions) -> None:
     """For z and gamma: the run's model and replay buffer must be there (the statistics come from the
     buffer, through `flightuq.deployment`); checked before anything is loaded or written."""
     if options.normalise in ("z", "gamma"):
-        try:
-            from flightuq.workflows.deploy import check_run
-        except ImportError:
-            raise ConfigError(
-                f"--normalise {options.normalise}: needs flightuq.deployment's buffer statistics, not in this "
-                "build; allowed here: none, minmax"
-            ) from None
+        from flightuq.workflows.deploy import check_run
+
         check_run(options.run, needed_by=f"--normalise {options.normalise}")
 
 

@@ -114,7 +114,7 @@ def build_report(
     verdicts = all_findings(study, {s: d["episodes"] for s, d in deployments.items()}, deploy_note)
     rows = extended.grid_rows(study)
 
-    outputs = _draw(study, deployments, out, cache, f"study-{source.resolve().name}", notes, say)
+    outputs = _draw(study, deployments, out, cache, notes, say)
     if deploy_note:
         notes.append(f"finding 6: {deploy_note}")
     report = render(ReportInputs(title, source, study, verdicts, rows, outputs, notes, settings.description))
@@ -130,7 +130,6 @@ def _draw(
     deployments: dict[int, dict[str, Any]],
     out: Path,
     cache: Path,
-    recording_id: str,
     notes: list[str],
     say: Callable[[str], None],
 ) -> dict[str, Path]:
@@ -162,11 +161,9 @@ def _draw(
 
 def _deploy(study: StudyData, settings: StudySettings, out: Path) -> tuple[dict[int, dict[str, Any]], str]:
     """Finding 6: each seed's Agent-3 behind the aleatoric monitor (min-max, threshold 0.6), kinematic."""
-    try:
-        from flightuq.workflows.common import RecordingOptions
-        from flightuq.workflows.deploy import DeployOptions, deploy
-    except ImportError as e:
-        return {}, f"not run: flightuq.workflows.deploy is not available ({e})"
+    from flightuq.workflows.common import RecordingOptions
+    from flightuq.workflows.deploy import DeployOptions, deploy
+
     if settings.deploy_episodes == 0:
         return {}, "not run: study.deploy_episodes = 0"
     found: dict[int, dict[str, Any]] = {}
@@ -186,7 +183,7 @@ def _deploy(study: StudyData, settings: StudySettings, out: Path) -> tuple[dict[
         )
         try:
             result = deploy(options, say=lambda _line: None)
-        except (FlightUQError, ImportError, AttributeError, TypeError, ValueError) as e:
+        except FlightUQError as e:  # a run the deployment refuses (its message says why); a bug fails
             errors.append(f"{run.key}: {type(e).__name__}: {e}".splitlines()[0])
             continue
         found[seed] = {"episodes": result.monitored, "figure": result.figure, "run": run}

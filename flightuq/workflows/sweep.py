@@ -22,6 +22,7 @@ from typing import Any
 
 from flightuq.errors import ConfigError
 from flightuq.fileio import atomic_write
+from flightuq.run_files import CONFIG_FILE
 from flightuq.workflows.options import RUN_PLACES, SweepOptions
 
 STATUSES = ("finished", "diverged", "runaway", "failed", "skipped", "interrupted", "pending")
@@ -150,7 +151,7 @@ def changed_since(folder: Path, spec: Any) -> str | None:
     from flightuq.agent.config import fixed_changes, flag_of
     from flightuq.agent.options import read_config
 
-    path = folder / "config.json"
+    path = folder / CONFIG_FILE
     if not path.is_file():
         return None
     saved, planned = read_config(path), spec.config
