@@ -3,17 +3,16 @@
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
-from flightuq.commands.options import add_options, options_from
+from flightuq.commands.options import workflow_command
 
 HELP = "the main job: train, evaluate and fly an agent on the default scenario"
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def _add_deploy_option(p: argparse.ArgumentParser) -> None:
     from flightuq.workflows.options import DemoOptions
 
-    p = sub.add_parser("demo", help=HELP)
-    add_options(p, DemoOptions)
     p.add_argument(
         "--deploy",
         action=argparse.BooleanOptionalAction,
@@ -21,14 +20,19 @@ def register(sub: argparse._SubParsersAction) -> None:
         help=f"also deploy the agent behind its uncertainty monitor on {DemoOptions.deploy_scenario} "
         "(default: on)",
     )
-    p.set_defaults(func=run)
 
 
-def run(args: argparse.Namespace) -> int:
-    from flightuq.workflows.demo import demo
+def _deploy_scenario(args: argparse.Namespace) -> dict[str, Any]:
     from flightuq.workflows.options import DemoOptions
 
-    demo(
-        options_from(args, DemoOptions, deploy_scenario=DemoOptions.deploy_scenario if args.deploy else None)
-    )
-    return 0
+    return {"deploy_scenario": DemoOptions.deploy_scenario if args.deploy else None}
+
+
+register, run = workflow_command(
+    "demo",
+    HELP,
+    "DemoOptions",
+    "flightuq.workflows.demo:demo",
+    after=_add_deploy_option,
+    given=_deploy_scenario,
+)

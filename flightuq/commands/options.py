@@ -11,10 +11,53 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib
 from collections.abc import Callable
 from typing import Any
 
 from flightuq.workflows.common import RecordingOptions
+
+Adder = Callable[[argparse.ArgumentParser], None]
+
+
+def workflow_command(
+    name: str,
+    help: str,
+    options: str,
+    workflow: str,
+    *,
+    description: str | None = None,
+    before: dict[str, Adder] | None = None,
+    after: Adder | None = None,
+    given: Callable[[argparse.Namespace], dict[str, Any]] | None = None,
+    status: Callable[[Any], int] | None = None,
+) -> tuple[Callable[[argparse._SubParsersAction], None], Callable[[argparse.Namespace], int]]:
+    """(register, run) of a command that calls `workflow` ("module:function") with its options dataclass
+    `options` (a name in `flightuq.workflows.options`), both imported only when the command is built or run.
+    `before` / `after` add the command's own options (in front of a field's, or last), `given(args)` sets
+    fields from them, `status(result)` is the exit code (default 0)."""
+
+    def register(sub: argparse._SubParsersAction) -> None:
+        p = sub.add_parser(name, help=help, **({"description": description} if description else {}))
+        add_options(p, _options_class(options), before)
+        if after is not None:
+            after(p)
+        p.set_defaults(func=run)
+
+    def run(args: argparse.Namespace) -> int:
+        module, function = workflow.split(":")
+        result = getattr(importlib.import_module(module), function)(
+            options_from(args, _options_class(options), **(given(args) if given else {}))
+        )
+        return status(result) if status is not None else 0
+
+    return register, run
+
+
+def _options_class(name: str) -> type:
+    from flightuq.workflows import options
+
+    return getattr(options, name)
 
 
 def add_options(

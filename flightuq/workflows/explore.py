@@ -19,7 +19,6 @@ from typing import TYPE_CHECKING, Any
 
 from flightuq.errors import ConfigError
 from flightuq.fileio import atomic_write, read_toml
-from flightuq.resources import bundled_dir
 from flightuq.workflows.options import EXPLORE_SCALES, ExploreOptions
 
 if TYPE_CHECKING:  # the study's modules load numpy, matplotlib and the envs; the command line imports this
@@ -41,24 +40,17 @@ class ExploreResult:
 
 
 def study_config(scale: str) -> Path:
-    if scale in EXPLORE_SCALES:
-        return bundled_dir("studies") / f"{EXPLORE_SCALES[scale]}.toml"
-    path = Path(scale)
-    if path.suffix != ".toml" or not path.is_file():
-        raise ConfigError(
-            f"--scale {scale}: must be one of {', '.join(EXPLORE_SCALES)} or a study .toml file"
-        )
-    return path
+    from flightuq.workflows.sweep import shipped_or_file
+
+    return shipped_or_file(scale, EXPLORE_SCALES)
 
 
 def explore(options: ExploreOptions, say: Callable[[str], None] = print) -> ExploreResult:
     """Sweep (unless report_only), then measure and report."""
-    from flightuq.workflows.sweep import SweepOptions, sweep
+    from flightuq.workflows.sweep import report_source, sweep_study
 
     if options.report_only is not None:
-        source = Path(options.report_only)
-        if not source.is_dir():
-            raise ConfigError(f"--report-only {source}: no such folder")
+        source = report_source(options.report_only)
         return ExploreResult(build_report(source, options.out or source, say), [])
     from flightuq.study.grid import load_plan
 
@@ -68,18 +60,7 @@ def explore(options: ExploreOptions, say: Callable[[str], None] = print) -> Expl
         options.out
         or Path("runs") / f"explore-{options.scale if options.scale in EXPLORE_SCALES else plan.name}"
     )
-    result = sweep(
-        SweepOptions(
-            config=config,
-            out=folder,
-            backend=options.backend,
-            workers=options.workers,
-            address=options.address,
-            cpus_per_run=options.cpus_per_run,
-            progress=options.progress,
-        ),
-        say,
-    )
+    result = sweep_study(config, folder, options, say)
     return ExploreResult(build_report(folder, folder, say), result.failed)
 
 

@@ -18,7 +18,6 @@ from typing import TYPE_CHECKING, Any
 
 from flightuq.errors import ConfigError, FlightUQError
 from flightuq.fileio import atomic_write, read_toml
-from flightuq.resources import bundled_dir
 from flightuq.run_files import MODEL_FILE
 from flightuq.workflows.options import STUDY_SCALES, ReproduceOptions
 
@@ -31,42 +30,26 @@ AGENT_3 = 1e-3  # the agent the paper deploys and maps (Figures 2 and 3)
 
 
 def study_config(scale: str) -> Path:
-    if scale in STUDY_SCALES:
-        return bundled_dir("studies") / f"{scale}.toml"
-    path = Path(scale)
-    if path.suffix != ".toml" or not path.is_file():
-        raise ConfigError(f"--scale {scale}: must be one of {', '.join(STUDY_SCALES)} or a study .toml file")
-    return path
+    from flightuq.workflows.sweep import shipped_or_file
+
+    return shipped_or_file(scale, {s: s for s in STUDY_SCALES})
 
 
 def reproduce(options: ReproduceOptions, say: Callable[[str], None] = print) -> Path:
     """Sweep (unless report_only) and report; returns report.md's path."""
     from flightuq.study.grid import load_plan
     from flightuq.study.settings import StudySettings
-    from flightuq.workflows.sweep import SweepOptions, sweep
+    from flightuq.workflows.sweep import report_source, sweep_study
 
     if options.report_only is not None:
-        source = Path(options.report_only)
-        if not source.is_dir():
-            raise ConfigError(f"--report-only {source}: no such folder")
+        source = report_source(options.report_only)
         settings, title = _stored_settings(source)
         return build_report(source, options.out or source / "report", settings, title, options, say)
     config = study_config(options.scale)
     plan = load_plan(config)
     settings = StudySettings.from_table(plan.study, config)
     folder = options.out or Path("runs") / f"study-{plan.name}"
-    sweep(
-        SweepOptions(
-            config=config,
-            out=folder,
-            backend=options.backend,
-            workers=options.workers,
-            address=options.address,
-            cpus_per_run=options.cpus_per_run,
-            progress=options.progress,
-        ),
-        say,
-    )
+    sweep_study(config, folder, options, say)
     return build_report(folder, folder / "report", settings, f"Study report: {plan.name}", options, say)
 
 

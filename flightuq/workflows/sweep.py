@@ -44,6 +44,31 @@ class SweepResult:
         return self.folder / "runs" / key
 
 
+def shipped_or_file(scale: str, shipped: dict[str, str]) -> Path:
+    """A study's config: studies/<shipped[scale]>.toml, or `scale` as the path of a study .toml."""
+    from flightuq.resources import bundled_dir
+
+    if scale in shipped:
+        return bundled_dir("studies") / f"{shipped[scale]}.toml"
+    path = Path(scale)
+    if path.suffix != ".toml" or not path.is_file():
+        raise ConfigError(f"--scale {scale}: must be one of {', '.join(shipped)} or a study .toml file")
+    return path
+
+
+def report_source(report_only: Path) -> Path:
+    source = Path(report_only)
+    if not source.is_dir():
+        raise ConfigError(f"--report-only {source}: no such folder")
+    return source
+
+
+def sweep_study(config: Path, folder: Path, options: Any, say: Callable[[str], None]) -> SweepResult:
+    """`sweep` of a study's config into `folder`, placed as a study command's `options` say."""
+    places = ("backend", "workers", "address", "cpus_per_run", "progress")
+    return sweep(SweepOptions(config=config, out=folder, **{k: getattr(options, k) for k in places}), say)
+
+
 def sweep(options: SweepOptions, say: Callable[[str], None] = print) -> SweepResult:
     """Train every run of the sweep config that is not done yet (module docstring)."""
     from flightuq.study.grid import load_plan
