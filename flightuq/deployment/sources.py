@@ -1,6 +1,6 @@
 """The trained agent as the monitor's uncertainty source and as confident-action's candidate scorer.
 
-`AgentSource(agent)(obs)` gives (u_e, u_a) at (s, pi(s)) through the field command's inference kernel (the
+`AgentSource(agent)(obs)` gives (u_e, u_a) at (s, pi(s)) through `flightuq.agent.inference.UncertaintyKernel` (the
 actor and the critics with the same operations, per member, in cache-friendly order): on one row it costs
 ~0.55x the networks' module forward, on the 32 rows of descend-uncertainty ~0.8x (tools/bench_monitor.py).
 Where the networks are not that kernel's layout it falls back to `TrainedAgent.uncertainty_at`.
