@@ -8,7 +8,7 @@ ones a resume may not change). Boolean fields are switches that flip the field's
 `--no-progress`). Tuple fields take their values as separate words, comma-separated, or both (`--hidden 64 64`,
 `--field-steps 100000,200000`). `--lr` sets the three learning rates at once; `--actor-lr`, `--critic-lr` or
 `--entropy-lr` given with it wins for its own rate. `--backend` given alone sets `--env` to its id, `--env` given alone sets the
-backend (both given must agree). Numbers are parsed by `flightuq.commands.types` (an integer
+backend (both given must agree). Numbers are parsed by `flightuq.arguments` (an integer
 in digits, a finite float); their ranges are the config's `validate`, which `Trainer` runs before it writes.
 """
 
@@ -22,9 +22,10 @@ from pathlib import Path
 from typing import Any
 
 from flightuq.agent.config import AgentConfig, TrainConfig, flag_of, with_backend
-from flightuq.commands.types import Integer, Number
+from flightuq.arguments import Integer, Number
 from flightuq.errors import ConfigError
 from flightuq.fileio import read_json
+from flightuq.run_files import CONFIG_FILE
 
 LR_FIELDS = ("actor_lr", "critic_lr", "entropy_lr")
 
@@ -57,9 +58,9 @@ def configure(args: argparse.Namespace) -> tuple[TrainConfig, Path, bool]:
         return config, out, False
     if args.out is not None and Path(args.out) != Path(args.resume):
         raise ConfigError(f"--out {args.out}: a resumed run stays in its folder; give --resume RUN alone")
-    path = args.resume / "config.json"
+    path = args.resume / CONFIG_FILE
     if not path.is_file():
-        raise ConfigError(f"--resume {args.resume}: not a run folder (no config.json)")
+        raise ConfigError(f"--resume {args.resume}: not a run folder (no {CONFIG_FILE})")
     saved = read_config(path)
     # Whether to draw a progress bar is this invocation's business, not the run's.
     config = apply_options(dataclasses.replace(saved, progress=TrainConfig().progress), args)

@@ -12,75 +12,44 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from flightuq.errors import ConfigError, FlightUQError
 from flightuq.fileio import atomic_write, read_toml
-from flightuq.resources import bundled_dir
 from flightuq.run_files import MODEL_FILE
+from flightuq.workflows.options import STUDY_SCALES, ReproduceOptions
 
 if TYPE_CHECKING:  # the study's modules load torch; the command line imports this module
     from flightuq.study.data import FieldSnapshot, RunData, StudyData
     from flightuq.study.settings import StudySettings
     from flightuq.study.verdicts import Verdict
 
-SCALES = ("quick", "paper")
 AGENT_3 = 1e-3  # the agent the paper deploys and maps (Figures 2 and 3)
 
 
-@dataclass
-class ReproduceOptions:
-    scale: str = "quick"  # a shipped study (SCALES) or the path of a study .toml
-    # The sweep folder (default runs/study-<name>); with report_only the report folder (default DIR/report).
-    out: Path | None = None
-    report_only: Path | None = None
-    backend: str = "local"
-    workers: int | None = None
-    address: str | None = None
-    cpus_per_run: float = 1.0
-    progress: bool = True
-    deploy: bool = True
-
-
 def study_config(scale: str) -> Path:
-    if scale in SCALES:
-        return bundled_dir("studies") / f"{scale}.toml"
-    path = Path(scale)
-    if path.suffix != ".toml" or not path.is_file():
-        raise ConfigError(f"--scale {scale}: must be one of {', '.join(SCALES)} or a study .toml file")
-    return path
+    from flightuq.workflows.sweep import shipped_or_file
+
+    return shipped_or_file(scale, {s: s for s in STUDY_SCALES})
 
 
 def reproduce(options: ReproduceOptions, say: Callable[[str], None] = print) -> Path:
     """Sweep (unless report_only) and report; returns report.md's path."""
     from flightuq.study.grid import load_plan
     from flightuq.study.settings import StudySettings
-    from flightuq.workflows.sweep import SweepOptions, sweep
+    from flightuq.workflows.sweep import report_source, sweep_study
 
     if options.report_only is not None:
-        source = Path(options.report_only)
-        if not source.is_dir():
-            raise ConfigError(f"--report-only {source}: no such folder")
+        source = report_source(options.report_only)
         settings, title = _stored_settings(source)
         return build_report(source, options.out or source / "report", settings, title, options, say)
     config = study_config(options.scale)
     plan = load_plan(config)
     settings = StudySettings.from_table(plan.study, config)
     folder = options.out or Path("runs") / f"study-{plan.name}"
-    sweep(
-        SweepOptions(
-            config=config,
-            out=folder,
-            backend=options.backend,
-            workers=options.workers,
-            address=options.address,
-            cpus_per_run=options.cpus_per_run,
-            progress=options.progress,
-        ),
-        say,
-    )
+    sweep_study(config, folder, options, say)
     return build_report(folder, folder / "report", settings, f"Study report: {plan.name}", options, say)
 
 
@@ -128,7 +97,7 @@ def build_report(
     verdicts = all_findings(study, {s: d["episodes"] for s, d in deployments.items()}, deploy_note)
     rows = extended.grid_rows(study)
 
-    outputs = _draw(study, deployments, out, cache, f"study-{source.resolve().name}", notes, say)
+    outputs = _draw(study, deployments, out, cache, notes, say)
     if deploy_note:
         notes.append(f"finding 6: {deploy_note}")
     report = render(ReportInputs(title, source, study, verdicts, rows, outputs, notes, settings.description))
@@ -144,7 +113,6 @@ def _draw(
     deployments: dict[int, dict[str, Any]],
     out: Path,
     cache: Path,
-    recording_id: str,
     notes: list[str],
     say: Callable[[str], None],
 ) -> dict[str, Path]:
@@ -176,11 +144,9 @@ def _draw(
 
 def _deploy(study: StudyData, settings: StudySettings, out: Path) -> tuple[dict[int, dict[str, Any]], str]:
     """Finding 6: each seed's Agent-3 behind the aleatoric monitor (min-max, threshold 0.6), kinematic."""
-    try:
-        from flightuq.workflows.common import RecordingOptions
-        from flightuq.workflows.deploy import DeployOptions, deploy
-    except ImportError as e:
-        return {}, f"not run: flightuq.workflows.deploy is not available ({e})"
+    from flightuq.workflows.common import RecordingOptions
+    from flightuq.workflows.deploy import DeployOptions, deploy
+
     if settings.deploy_episodes == 0:
         return {}, "not run: study.deploy_episodes = 0"
     found: dict[int, dict[str, Any]] = {}
@@ -200,7 +166,7 @@ def _deploy(study: StudyData, settings: StudySettings, out: Path) -> tuple[dict[
         )
         try:
             result = deploy(options, say=lambda _line: None)
-        except (FlightUQError, ImportError, AttributeError, TypeError, ValueError) as e:
+        except FlightUQError as e:  # a run the deployment refuses (its message says why); a bug fails
             errors.append(f"{run.key}: {type(e).__name__}: {e}".splitlines()[0])
             continue
         found[seed] = {"episodes": result.monitored, "figure": result.figure, "run": run}

@@ -22,20 +22,10 @@ from typing import Any
 
 from flightuq.errors import ConfigError
 from flightuq.fileio import atomic_write
+from flightuq.run_files import CONFIG_FILE
+from flightuq.workflows.options import RUN_PLACES, SweepOptions
 
-BACKENDS = ("local", "ray")
 STATUSES = ("finished", "diverged", "runaway", "failed", "skipped", "interrupted", "pending")
-
-
-@dataclass
-class SweepOptions:
-    config: Path
-    out: Path | None = None  # None: runs/sweep-<name>
-    backend: str = "local"
-    workers: int | None = None  # None: the cores this process may use
-    address: str | None = None  # Ray: an existing cluster; None: a local instance
-    cpus_per_run: float = 1.0
-    progress: bool = True
 
 
 @dataclass
@@ -52,6 +42,31 @@ class SweepResult:
 
     def run_folder(self, key: str) -> Path:
         return self.folder / "runs" / key
+
+
+def shipped_or_file(scale: str, shipped: dict[str, str]) -> Path:
+    """A study's config: studies/<shipped[scale]>.toml, or `scale` as the path of a study .toml."""
+    from flightuq.resources import bundled_dir
+
+    if scale in shipped:
+        return bundled_dir("studies") / f"{shipped[scale]}.toml"
+    path = Path(scale)
+    if path.suffix != ".toml" or not path.is_file():
+        raise ConfigError(f"--scale {scale}: must be one of {', '.join(shipped)} or a study .toml file")
+    return path
+
+
+def report_source(report_only: Path) -> Path:
+    source = Path(report_only)
+    if not source.is_dir():
+        raise ConfigError(f"--report-only {source}: no such folder")
+    return source
+
+
+def sweep_study(config: Path, folder: Path, options: Any, say: Callable[[str], None]) -> SweepResult:
+    """`sweep` of a study's config into `folder`, placed as a study command's `options` say."""
+    places = ("backend", "workers", "address", "cpus_per_run", "progress")
+    return sweep(SweepOptions(config=config, out=folder, **{k: getattr(options, k) for k in places}), say)
 
 
 def sweep(options: SweepOptions, say: Callable[[str], None] = print) -> SweepResult:
@@ -161,7 +176,7 @@ def changed_since(folder: Path, spec: Any) -> str | None:
     from flightuq.agent.config import fixed_changes, flag_of
     from flightuq.agent.options import read_config
 
-    path = folder / "config.json"
+    path = folder / CONFIG_FILE
     if not path.is_file():
         return None
     saved, planned = read_config(path), spec.config
@@ -192,8 +207,8 @@ def _uncollected(folder: Path, spec: Any) -> dict[str, Any]:
 
 
 def _check(options: SweepOptions) -> None:
-    if options.backend not in BACKENDS:
-        raise ConfigError(f"--backend {options.backend}: must be one of {', '.join(BACKENDS)}")
+    if options.backend not in RUN_PLACES:
+        raise ConfigError(f"--backend {options.backend}: must be one of {', '.join(RUN_PLACES)}")
     if options.workers is not None and options.workers < 1:
         raise ConfigError(f"--workers {options.workers}: must be at least 1")
     if not options.cpus_per_run > 0:
