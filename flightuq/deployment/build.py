@@ -5,8 +5,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+from flightuq.callables import PolicyUncertainty
 from flightuq.controllers.base import Controller
-from flightuq.deployment.contingencies import ContingencyContext, UncertaintySource, make_contingency
+from flightuq.deployment.contingencies import ContingencyContext, make_contingency
 from flightuq.deployment.monitor import Monitor
 from flightuq.deployment.normalisation import Normaliser
 from flightuq.deployment.position import Locator
@@ -16,7 +17,7 @@ from flightuq.scenario import Scenario
 
 def monitored_controller(
     scenario: Scenario,
-    source: UncertaintySource,
+    source: PolicyUncertainty,
     normaliser: Normaliser,
     *,
     policy: Controller,

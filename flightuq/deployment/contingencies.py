@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flightuq.callables import PolicyUncertainty
 from flightuq.channels import scores
 from flightuq.controllers.base import Controller, HoldHeading
 from flightuq.controllers.baseline import BaselineController
@@ -39,8 +40,6 @@ from flightuq.scenario import Scenario
 from flightuq.task.geometry import Geometry
 from flightuq.task.observation import Observer
 
-# obs (n, size) -> (u_e (n,), u_a (n,)) at (s, pi(s)): the agent's, or a synthetic field in tests.
-UncertaintySource = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 # obs (n, size), env actions (n, 1) -> (risk value, u_e, u_a), each (n,), at those (s, a).
 CandidateSource = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
@@ -52,7 +51,7 @@ class ContingencyContext:
     """What a contingency factory may use: the monitor's scenario, source, scale and state."""
 
     scenario: Scenario
-    source: UncertaintySource
+    source: PolicyUncertainty
     normaliser: Normaliser
     monitor: Monitor
     candidates: CandidateSource | None = None
@@ -67,7 +66,7 @@ class DescendUncertainty:
     def __init__(
         self,
         scenario: Scenario,
-        source: UncertaintySource,
+        source: PolicyUncertainty,
         normaliser: Normaliser,
         channel: str,
         *,

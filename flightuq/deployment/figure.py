@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flightuq.deployment.contingencies import UncertaintySource
+from flightuq.callables import PolicyUncertainty
 from flightuq.deployment.normalisation import Normaliser
 from flightuq.episodes.episode import Episode
 from flightuq.episodes.fields import policy_field, scenario_grid
@@ -18,7 +18,7 @@ MAX_CELLS = 200  # per axis
 
 
 def plot_deployment(
-    source: UncertaintySource,
+    source: PolicyUncertainty,
     normaliser: Normaliser,
     channel: str,
     scenario: Scenario,

@@ -17,9 +17,9 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from flightuq.callables import PolicyUncertainty
 from flightuq.channels import POLICY
 from flightuq.controllers.base import Controller
-from flightuq.deployment.contingencies import UncertaintySource
 from flightuq.deployment.monitor import Monitor, Verdict
 from flightuq.deployment.normalisation import Normaliser
 from flightuq.episodes.episode import SwitchEvent
@@ -39,7 +39,7 @@ class SwitchingController:
         self,
         policy: Controller,
         contingency: Controller,
-        source: UncertaintySource,
+        source: PolicyUncertainty,
         normaliser: Normaliser,
         monitor: Monitor,
         *,

@@ -14,11 +14,10 @@ from typing import Any
 
 import numpy as np
 
+from flightuq.callables import Uncertainty
 from flightuq.controllers.base import Controller
 from flightuq.episodes.episode import Episode
 from flightuq.episodes.loop import STATE_KEYS, WEATHER_KEYS, weather_value
-
-Uncertainty = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
 def fly_batch(

@@ -13,15 +13,15 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from flightuq.callables import Policy, Uncertainty
 from flightuq.controllers.base import FunctionController
-from flightuq.episodes.batched import Uncertainty, fly_batch
+from flightuq.episodes.batched import fly_batch
 from flightuq.episodes.episode import Episode
 from flightuq.episodes.loop import fly_episode
 from flightuq.episodes.summary import summarize
 from flightuq.errors import ConfigError
 from flightuq.registration import JSBSIM_ID, make_vector_env
 
-Policy = Callable[[np.ndarray], np.ndarray]  # batch of observations -> batch of env actions
 MODES = ("vector", "jsbsim")  # all aircraft at once in the vector env, or one by one on JSBSim
 
 

@@ -21,16 +21,12 @@ from typing import Any
 
 import numpy as np
 
+from flightuq.callables import Policy, PolicyUncertainty, Uncertainty
 from flightuq.channels import WATCHED, scores
 from flightuq.fileio import atomic_open
 from flightuq.scenario import Scenario
 from flightuq.task.geometry import Geometry
 from flightuq.task.observation import Observer
-
-Policy = Callable[[np.ndarray], np.ndarray]  # (B, obs) -> (B, act)
-Uncertainty = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]  # -> u_e (B,), u_a (B,)
-# (B, obs) -> (u_e (B,), u_a (B,)) at (s, pi(s)): e.g. `TrainedAgent.uncertainty_at`.
-PolicyUncertainty = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 # Rows (cells x headings) per call of the uncertainty source in `policy_field`; the source chunks its own
 # network forward, this only bounds the observation memory (65 536 x 8 float32 = 2 MB).

@@ -12,7 +12,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
-from flightuq.episodes.fields import Policy, Uncertainty, scenario_grid, uncertainty_field
+from flightuq.callables import Policy, Uncertainty
+from flightuq.episodes.fields import scenario_grid, uncertainty_field
 from flightuq.scenario import Scenario
 
 if TYPE_CHECKING:

@@ -16,9 +16,9 @@ from typing import Any
 import numpy as np
 
 from flightuq.arguments import MAX_GRID_POINTS
+from flightuq.callables import PolicyUncertainty
 from flightuq.channels import CHANNELS, WATCHED
 from flightuq.episodes.fields import (
-    PolicyUncertainty,
     UncertaintyField,
     minmax,
     policy_field,
