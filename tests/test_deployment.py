@@ -432,3 +432,26 @@ def test_a_user_contingency_registered_by_name(monkeypatch):
     assert controller.act(obs)[0] == -1.0 and controller.decided_by() == "turn-left"
     with pytest.raises(ConfigError, match=r"--contingency nope: must be one of .*turn-left"):
         contingencies.check_contingency("nope")
+
+
+def test_the_agent_source_leaves_the_shared_critic_as_loaded():
+    """Deployment scores with float32 critics through a view of the agent's critic, not by changing it."""
+    import copy
+    from types import SimpleNamespace
+
+    import torch
+
+    from flightuq.agent.config import AgentConfig
+    from flightuq.agent.sac import EnsembleSAC
+    from flightuq.deployment.sources import AgentSource
+
+    sac = EnsembleSAC(8, 1, AgentConfig(hidden_sizes=(16, 16), ensemble_size=3))
+    sac.critic.hidden_matmul_dtype = torch.bfloat16
+    before = copy.deepcopy(sac.critic.state_dict())
+    # the parts of a TrainedAgent the source reads
+    agent = SimpleNamespace(agent=sac, config=SimpleNamespace(agent=AgentConfig()), uncertainty_at=None)
+    source = AgentSource(agent)
+    assert sac.critic.hidden_matmul_dtype is torch.bfloat16  # untouched
+    assert source.critic.hidden_matmul_dtype is None and source.critic.weights[0] is sac.critic.weights[0]
+    source(np.zeros((2, 8), np.float32))
+    assert all(torch.equal(before[k], v) for k, v in sac.critic.state_dict().items())

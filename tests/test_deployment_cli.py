@@ -65,7 +65,9 @@ def test_normalisation_file_against_the_buffer_at_the_policy_action(run):
     nf = NormalisationFile(run, run / MODEL_FILE, run / BUFFER_FILE)
     doc = nf.ensure(source, agent.buffer_observations, step=agent.step)
     obs = agent.buffer_observations()
-    # Directly: the critics at (s, pi(s)) through the module forward, not the stored exploratory actions.
+    # Directly: the critics at (s, pi(s)) through the module forward, not the stored exploratory actions, in
+    # float32 as the source scores (sources.py); the agent's own critic runs at the run's matmul precision.
+    agent.agent.critic.hidden_matmul_dtype = None
     u_e, u_a = agent.uncertainty(obs, agent.act(obs))
     assert doc["computed_from"]["rows"] == len(obs)
     assert doc["epistemic"]["mean"] == pytest.approx(float(np.mean(u_e)), rel=1e-3)

@@ -57,10 +57,11 @@ class UncertaintyKernel:
         self._work: dict[int, dict[str, Any]] = {}
 
     @classmethod
-    def of(cls, sac: Any, chunk_size: int = KERNEL_ROWS) -> UncertaintyKernel | None:
-        """The kernel for an `EnsembleSAC`, or None when its networks are not the layout this knows."""
+    def of(cls, sac: Any, chunk_size: int = KERNEL_ROWS, critic: Any = None) -> UncertaintyKernel | None:
+        """The kernel for an `EnsembleSAC` (with `critic` in place of its own, e.g. a float32 view of it), or
+        None when its networks are not the layout this knows."""
         try:
-            critic, actor = sac.critic, sac.actor
+            critic, actor = sac.critic if critic is None else critic, sac.actor
             # >= 1 hidden layer each, and the critic's output is (mu, raw sigma) (`GaussianCriticEnsemble`)
             known = len(critic.weights) >= 2 and critic.weights[-1].shape[2] == 2 and len(actor.hidden) >= 1
             return cls(actor, critic, chunk_size) if known else None

@@ -6,11 +6,13 @@ actor and the critics with the same operations, per member, in cache-friendly or
 Where the networks are not that kernel's layout it falls back to `TrainedAgent.uncertainty_at`.
 
 The critics run with float32 matmuls: the bfloat16 hidden layers that `auto` picks for training batches
-cost ~2-5x more than float32 on a single row on this CPU, and deployment scores one row at a time.
+cost ~2-5x more than float32 on a single row on this CPU, and deployment scores one row at a time. They run
+on a float32 view of the agent's critic (the same weights), so the agent itself is left as it was loaded.
 """
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 import numpy as np
@@ -25,12 +27,13 @@ class AgentSource:
 
     def __init__(self, agent: Any) -> None:
         self.agent = agent
-        self.critic = agent.agent.critic
-        self.critic.hidden_matmul_dtype = None  # float32 inference (module docstring); before the kernel
+        # A shallow copy shares the parameters; only its matmul type differs (float32: module docstring).
+        self.critic = copy.copy(agent.agent.critic)
+        self.critic.hidden_matmul_dtype = None
         self.cvar_alpha = float(agent.config.agent.cvar_alpha)
         from flightuq.agent.inference import UncertaintyKernel
 
-        self._kernel = UncertaintyKernel.of(agent.agent) or agent.uncertainty_at
+        self._kernel = UncertaintyKernel.of(agent.agent, critic=self.critic) or agent.uncertainty_at
 
     def __call__(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return self._kernel(np.asarray(obs, dtype=np.float32).reshape(-1, self.critic.obs_dim))

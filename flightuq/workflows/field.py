@@ -155,7 +155,7 @@ def field_command(options: FieldOptions, say: Callable[[str], None] = print) -> 
     started = time.perf_counter()
     raw = policy_field(source, scenario, lat, lon, options.headings)
     wall_s = time.perf_counter() - started
-    scorer, scale_params = normaliser_for(agent, options, say)  # after the field: it may set fp32 critics
+    scorer, scale_params = normaliser_for(agent, options, say)
     scored = None if scorer is None else raw.scored(scorer)
     normalised = None if scored is None else scored.channel(options.channel)
 
