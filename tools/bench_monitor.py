@@ -11,8 +11,8 @@ times the parts (scoring one row with float32 vs bfloat16 hidden matmuls, locati
 checks descend-uncertainty's central-difference direction against the autograd gradient chained through
 the observation's Jacobian (angle between the two, and the autograd route's cost).
 
-    nice .venv/bin/python tools/bench_monitor.py /tmp/agent40k
-    nice .venv/bin/python tools/bench_monitor.py /tmp/agent40k --decisions 400 --repeats 7
+    nice .venv/bin/python tools/bench_monitor.py runs/agent40k
+    nice .venv/bin/python tools/bench_monitor.py runs/agent40k --decisions 400 --repeats 7
 """
 
 from __future__ import annotations

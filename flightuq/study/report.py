@@ -4,6 +4,7 @@ the thresholds the verdicts used; and what was not produced, with why."""
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -33,7 +34,7 @@ def render(inputs: ReportInputs) -> str:
     parts = [
         f"# {inputs.title}",
         "",
-        f"Built {time.strftime('%Y-%m-%d %H:%M')} from `{inputs.source}`: {len(study.runs)} runs, "
+        f"Built {time.strftime('%Y-%m-%d %H:%M')} from `{os.path.relpath(inputs.source)}`: {len(study.runs)} runs, "
         f"{len(study.main)} of them the paper's four agents ({len(study.seeds())} seed(s)), "
         f"{len(study.lambda_one)} with lambda_e = 1, {len(study.extended)} in the extended grid.",
     ]
