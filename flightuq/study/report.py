@@ -207,7 +207,10 @@ def _backends(study: StudyData) -> list[str]:
 
 def _thresholds() -> list[str]:
     return [
-        "## Verdict thresholds (fixed in code before the runs)",
+        "## Verdict thresholds",
+        "",
+        "Fixed in code (flightuq/study/verdicts.py) with their reasons; the rules of findings 2 and 3 were made "
+        "stricter after the long and the quick run, to demand what the paper claims (docs/reproduction).",
         "",
         *(f"- {t.name} = {t.value:.3g}: {t.reason}" for t in THRESHOLDS.values()),
     ]

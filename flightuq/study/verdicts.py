@@ -1,6 +1,8 @@
 """Verdicts: a finding's measured numbers over seeds, what each seed says, and held / did not hold /
-inconclusive. Every threshold is fixed here, with its reason, before any run is looked at; none is tuned to
-make a finding hold."""
+inconclusive. Every threshold is fixed here with its reason, and none is tuned to make a finding hold. Two
+rules were changed after runs had been looked at, both to demand what the paper claims: finding 2 now needs
+an actual reduction (after the long run, where a slower rise had been counted as the claimed faster decay)
+and finding 3 a reduction that exists (after the quick run); docs/reproduction/README.md says so too."""
 
 from __future__ import annotations
 
