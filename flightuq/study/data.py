@@ -12,10 +12,12 @@ here is plain data, so the findings are pure functions of it and tests build it 
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -25,37 +27,28 @@ from flightuq.run_files import CONFIG_FILE, DIVERGED_FILE, EVALS_FILE, FIELDS_DI
 from flightuq.study import runaway
 from flightuq.study.runs import MARKER, read_jsonl
 
+if TYPE_CHECKING:
+    from flightuq.agent.config import TrainConfig
+
 PAPER_LAMBDAS = (0.0, 1e-2, 1e-3, 1e-4)
 DIVERGING_LAMBDA = 1.0
-# Settings that do not change what a run learns, and the two the design varies.
-_NOT_DESIGN = {
-    "seed",
-    "lambda_e",
-    "total_steps",
-    "progress",
-    "checkpoint_interval",
-    "keep_checkpoints",
-    "log_interval",
-    "eval_interval",
-    "eval_episodes",
-    "buffer_capacity",
-    "device",
-    "torch_threads",
-    "field_steps",
-    "stop_on_runaway",
-    "matmul_precision",
-    # Where the JSBSim FDMs run: the same seed and worker count fly the same transitions anywhere.
-    "env_workers",
-    "env_workers_on",
-    "env_address",
-}
+# Runs equal in every other setting form one design. Left out: the two settings a design varies (seed, lambda_e),
+# every setting `--resume` may change (the config declares them: they do not change what a run learns), and
+# the matmul precision ("auto" resolves per CPU: it changes the rounding, not the design).
+_VARIED = ("seed", "lambda_e")
+_MACHINE = ("matmul_precision",)
 
 
-def _train_defaults(env_id: str | None) -> dict[str, Any]:
-    from flightuq.agent.config import TrainConfig, backend_of
+def _not_design() -> frozenset[str]:
+    from flightuq.agent.config import AgentConfig, TrainConfig
 
-    defaults = {k: v for k, v in TrainConfig().to_dict().items() if k != "agent"}
-    return {**defaults, "backend": backend_of(env_id or defaults["env_id"])}
+    resumable = {
+        f.name
+        for cls in (TrainConfig, AgentConfig)
+        for f in dataclasses.fields(cls)
+        if f.metadata.get("resumable")
+    }
+    return frozenset({*resumable, *_VARIED, *_MACHINE})
 
 
 @dataclass(frozen=True)
@@ -93,25 +86,33 @@ class RunData:
     def agent(self) -> dict[str, Any]:
         return self.config.get("agent", {})
 
+    @functools.cached_property
+    def train_config(self) -> TrainConfig:
+        """The run's config read as the trainer reads it: a setting its config.json lacks (a run written
+        before the setting existed) is the default it trained with."""
+        from flightuq.agent.config import TrainConfig
+
+        return TrainConfig.from_dict(self.config)
+
     @property
     def lambda_e(self) -> float:
-        return float(self.agent.get("lambda_e", 0.0))
+        return self.train_config.agent.lambda_e
 
     @property
     def seed(self) -> int:
-        return int(self.agent.get("seed", 0))
+        return self.train_config.agent.seed
 
     @property
     def schedule(self) -> str:
-        return str(self.agent.get("lambda_e_schedule", "exp"))
+        return self.train_config.agent.lambda_e_schedule
 
     @property
     def target_rule(self) -> str:
-        return str(self.agent.get("target_rule", "pair_min"))
+        return self.train_config.agent.target_rule
 
     @property
     def total_steps(self) -> int:
-        return int(self.config.get("total_steps", 0))
+        return self.train_config.total_steps
 
     @property
     def steps_done(self) -> int:
@@ -135,20 +136,24 @@ class RunData:
         if not self.fields:
             return None
         nearest = min(self.fields, key=lambda s: abs(s - step))
-        tolerance = max(int(self.config.get("log_interval", 1000)), 0.02 * step)
-        return self.fields[nearest] if abs(nearest - step) <= tolerance else None
+        return self.fields[nearest] if abs(nearest - step) <= self.snapshot_tolerance(step) else None
+
+    def snapshot_tolerance(self, step: int) -> int:
+        """How far from `step` a snapshot or checkpoint may lie and still stand for it: a log interval, or 2 %
+        of the step where that is more."""
+        return max(self.train_config.log_interval, int(0.02 * step))
 
     def design(self) -> str:
         """What the run learns with, but for seed and lambda_e: runs equal in it form one design."""
-        # A run written before a training setting existed trained with its default: a missing key reads as it.
-        config = {**_train_defaults(self.config.get("env_id")), **self.config}
-        train = {k: v for k, v in config.items() if k not in _NOT_DESIGN and k != "agent"}
-        agent = {k: v for k, v in self.agent.items() if k not in _NOT_DESIGN}
+        config = self.train_config.to_dict()
+        left_out = _not_design()
+        train = {k: v for k, v in config.items() if k not in left_out and k != "agent"}
+        agent = {k: v for k, v in config["agent"].items() if k not in left_out}
         return json.dumps({**train, **agent}, sort_keys=True)
 
     def returns(self) -> ReturnRange | None:
         """The agent's range of the scenario's returns (`flightuq.agent.runaway`), None without a scenario."""
-        return runaway.returns_of(self.scenario, float(self.agent.get("gamma", 0.99)))
+        return runaway.returns_of(self.scenario, self.train_config.agent.gamma)
 
 
 @dataclass

@@ -33,7 +33,7 @@ def fill_fields(
     for step in steps:
         if run.snapshot(step) is not None:
             continue
-        tolerance = max(int(run.config.get("log_interval", 1000)), int(0.02 * step))
+        tolerance = run.snapshot_tolerance(step)
         cached = sorted(cache.glob("step-*.npz"))
         hit = next((p for p in cached if abs(_step_of(p) - step) <= tolerance), None)
         if hit is None and run.folder is not None and run.scenario is not None:
