@@ -23,9 +23,10 @@ one `flightuq.envs.workers.WorkerError` line; `close()` ends the workers (a pare
 
 Why not `gymnasium.vector.AsyncVectorEnv`: it runs one process per aircraft, so M aircraft need M processes
 (M FDMs either way, but M > W processes compete for W cores), and its info batching is Gymnasium's (not the
-kinematic vector env's masks, which the trainer reads). `tools/bench_jsbsim_vector.py` measures both:
-on 2 cores, M = 4, W = 2 slices and the 4-process AsyncVectorEnv (shared memory) collect at the same rate
-(within the machine's noise), and the slices' own overhead is under 1 % of the FDMs' time; so the slices.
+kinematic vector env's masks, which the trainer reads). `tools/bench_jsbsim_vector.py` measured both on
+this project's 2-core machine (idle): M = 2, W = 2 collects 99 decisions/s against AsyncVectorEnv's 105
+(2 processes either way, within the machine's noise), M = 4, W = 2 collects 107 against its 4 processes'
+94; so the slices.
 
 ## Stepping
 `step_async(actions)` sends every worker its aircraft's actions and returns at once (a learner can run
