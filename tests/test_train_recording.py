@@ -26,8 +26,8 @@ def test_train_record_holds_the_metrics_and_field_snapshots(tmp_path):
         "--log-every",
         "500",
         "--record",
-        "--field-every",
-        "2000",
+        "--field-steps",
+        "2000,4000",
         "--no-progress",
         "--out",
         str(out),
@@ -43,8 +43,9 @@ def test_train_record_holds_the_metrics_and_field_snapshots(tmp_path):
     alpha_steps, _ = rec.scalars("/train/alpha/alpha", timeline="train_step")
     assert len(alpha_steps) == len(logged)  # entropy_coef is logged as α
     snapshots = rec.images("/fields/u_e", timeline="train_step")
-    # A snapshot at the first logged step at or past each multiple of 2000 (steps that reset an aircraft
-    # are not counted, so a logged step can be a few past its interval's end).
-    log_steps = [r["step"] for r in rows]
-    expected = [min(s for s in log_steps if s >= k) for k in (2000, 4000)]
-    assert [int(s) for s in snapshots[0]] == expected
+    # The trainer's own --field-steps snapshots, each at the step it was taken (the first at or past its
+    # target: steps that reset an aircraft are not counted, so it can be a few past), none computed twice.
+    taken = [int(np.load(out / "fields" / f"step-{k}.npz")["step"]) for k in (2000, 4000)]
+    assert [int(s) for s in snapshots[0]] == taken and taken[0] >= 2000
+    # drawn on the trainer's grid (--field-grid), not a grid of the recorder's own
+    assert snapshots[1][0].shape == np.load(out / "fields" / "step-2000.npz")["u_e"].shape

@@ -13,7 +13,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from flightuq.arguments import NON_NEGATIVE, OUT_FOLDER, RUN_FOLDER
+from flightuq.arguments import OUT_FOLDER, RUN_FOLDER
 from flightuq.commands.options import add_recording_options, recording_options
 
 HELP = "train the uncertainty-aware SAC agent"
@@ -42,12 +42,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "episodes in flight start again: an FDM's state cannot be saved)",
     )
     add_recording_options(p, default=False)
-    p.add_argument(
-        "--field-every",
-        type=NON_NEGATIVE,
-        default=25_000,
-        help="env steps between u_e/u_a field snapshots in the recording (0: none; default 25000)",
-    )
     p.set_defaults(func=run)
 
 
@@ -133,14 +127,15 @@ def _how_to_continue(out: Path) -> str:
 
 @contextlib.contextmanager
 def _training_stream(args: argparse.Namespace, trainer: Any, out: Path) -> Iterator[Any]:
-    """With --record / --rerun-connect / --rerun-spawn: the trainer's metrics and fields go to Rerun."""
+    """With --record / --rerun-connect / --rerun-spawn: the trainer's metrics and its --field-steps snapshots
+    go to Rerun."""
     if not (args.record or args.rerun_connect is not None or args.rerun_spawn):
         yield None
         return
     from flightuq.recording import TrainingRecorder
     from flightuq.recording.training_stream import TrainingStream
+    from flightuq.run_files import FIELDS_DIR
 
-    agent = trainer.agent
     recorder = TrainingRecorder(
         out / "training.rrd" if args.record else None,
         recording_id=f"train-{out.name}-step{trainer.step}",
@@ -149,12 +144,6 @@ def _training_stream(args: argparse.Namespace, trainer: Any, out: Path) -> Itera
         spawn=args.rerun_spawn,
     )
     try:
-        yield TrainingStream(
-            recorder,
-            trainer.scenario,
-            lambda obs: agent.act(obs, deterministic=True),
-            agent.uncertainty,
-            args.field_every,
-        )
+        yield TrainingStream(recorder, out / FIELDS_DIR)
     finally:
         recorder.close()
