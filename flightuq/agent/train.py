@@ -39,7 +39,6 @@ import dataclasses
 import hashlib
 import json
 import math
-import os
 import platform
 import sys
 import time
@@ -726,8 +725,9 @@ def resolve_workers(config: TrainConfig) -> TrainConfig:
     """A JSBSim config with `env_workers` None gets the cores this process may use, at most one a aircraft."""
     if config.backend != "jsbsim" or config.env_workers is not None:
         return config
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-    return dataclasses.replace(config, env_workers=max(1, min(cores, config.num_envs)))
+    from flightuq.envs.jsbsim_vector_env import default_workers
+
+    return dataclasses.replace(config, env_workers=default_workers(config.num_envs))
 
 
 def check_backend_fits(config: TrainConfig, scenario: Any) -> None:

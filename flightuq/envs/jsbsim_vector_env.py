@@ -18,7 +18,7 @@ with next-step autoreset), the same code whatever runs it (`flightuq.envs.worker
   "ray://host:port", "auto"), or on a local Ray started with W CPUs when `address` is None; a Ray this process
   already joined is used as it is. Ray is imported only then.
 - `workers_on="inline"`: the slices in this process, stepped at `step_wait` (debugging, reference timings).
-`workers` defaults to the machine's cores (`os.cpu_count()`) capped at M. A worker that raises or dies is
+`workers` defaults to the cores this process may use (`default_workers`) capped at M. A worker that raises or dies is
 one `flightuq.envs.workers.WorkerError` line; `close()` ends the workers (a parent that dies leaves none).
 
 Why not `gymnasium.vector.AsyncVectorEnv`: it runs one process per aircraft, so M aircraft need M processes
@@ -87,6 +87,13 @@ def default_start_method() -> str:
     return "forkserver" if "forkserver" in methods else "spawn"
 
 
+def default_workers(num_envs: int) -> int:
+    """The cores this process may use (its CPU affinity, e.g. inside a container or a Ray task), at most one a
+    aircraft: the worker count when none is given."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    return max(1, min(cores, num_envs))
+
+
 class JSBSimVectorEnv(VectorEnv):
     metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.NEXT_STEP}  # noqa: RUF012
 
@@ -105,11 +112,11 @@ class JSBSimVectorEnv(VectorEnv):
         if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
             raise ConfigError(f"num_envs {num_envs!r}: the number of aircraft; allowed: an integer >= 1")
         if workers is None:
-            workers = min(os.cpu_count() or 1, num_envs)
+            workers = default_workers(num_envs)
         if not isinstance(workers, int) or isinstance(workers, bool) or not 1 <= workers <= num_envs:
             raise ConfigError(
                 f"workers {workers!r}: allowed an integer from 1 to num_envs ({num_envs}); "
-                "default the machine's cores capped at num_envs"
+                "default the cores this process may use, capped at num_envs"
             )
         if workers_on not in WORKERS_ON:
             raise ConfigError(f"workers_on {workers_on!r}: allowed: {', '.join(WORKERS_ON)}")
