@@ -68,6 +68,7 @@ from gymnasium.vector.utils import batch_space
 
 from flightuq.dynamics.jsbsim_overlay import check_model
 from flightuq.envs.jsbsim_slice import SliceStep, SliceTiming, merge_info
+from flightuq.envs.vector_env import sub_env_seeds
 from flightuq.envs.workers import InlineWorkers, ProcessWorkers, RayWorkers
 from flightuq.errors import ConfigError
 from flightuq.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
@@ -164,12 +165,7 @@ class JSBSimVectorEnv(VectorEnv):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         if self._pending:
             raise AlreadyPendingCallError("reset() while a step is in flight: step_wait() first", "step")
-        if seed is None or isinstance(seed, int):
-            seeds = [None if seed is None else seed + i for i in range(self.num_envs)]
-        else:
-            if len(seed) != self.num_envs:
-                raise ValueError(f"reset(seed=...) needs {self.num_envs} seeds, got {len(seed)}")
-            seeds = list(seed)
+        seeds = sub_env_seeds(seed, self.num_envs)
         self.workers.call("reset", [(seeds[f : f + n], options) for f, n in self.slices])
         results: list[SliceStep] = self.workers.gather()
         self._reset_done = True

@@ -46,6 +46,15 @@ STATE_FIELDS = (
 )  # AircraftState's arrays
 
 
+def sub_env_seeds(seed: int | list[int | None] | None, num_envs: int) -> list[int | None]:
+    """Each sub-env's reset seed: seed + i for an int (as Gymnasium's own vector envs), a list as given."""
+    if seed is None or isinstance(seed, int):
+        return [None if seed is None else seed + i for i in range(num_envs)]
+    if len(seed) != num_envs:
+        raise ValueError(f"reset(seed=...) needs {num_envs} seeds, got {len(seed)}")
+    return list(seed)
+
+
 class KinematicVectorEnv(VectorEnv):
     metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.NEXT_STEP}  # noqa: RUF012
 
@@ -82,12 +91,7 @@ class KinematicVectorEnv(VectorEnv):
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        if seed is None or isinstance(seed, int):
-            seeds = [None if seed is None else seed + i for i in range(self.num_envs)]
-        else:
-            if len(seed) != self.num_envs:
-                raise ValueError(f"reset(seed=...) needs {self.num_envs} seeds, got {len(seed)}")
-            seeds = list(seed)
+        seeds = sub_env_seeds(seed, self.num_envs)
         if self._streams is None or any(s is not None for s in seeds):
             self._streams = UniformStreams([seeding.np_random(s)[0] for s in seeds])
         self._state = self._start(self._all)

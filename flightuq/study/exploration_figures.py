@@ -21,10 +21,9 @@ from typing import Any
 
 import numpy as np
 
-from flightuq.fileio import atomic_open
 from flightuq.study.exploration import SUCCESS_TARGET, RunMeasures
+from flightuq.study.figures import pyplot, save_figure
 
-DPI = 110
 RULE_STYLES = {"pair_min": "-", "mean": "--", "mean_minus_std": ":"}
 LAMBDA_COLOURS = {0.0: "black", 1.0: "tab:blue", 10.0: "tab:orange"}
 _MORE_COLOURS = ("tab:green", "tab:red", "tab:purple", "tab:brown")
@@ -75,7 +74,7 @@ def success_band(runs: Sequence[RunMeasures]) -> tuple[np.ndarray, np.ndarray, n
 
 
 def success_figure(measures: Sequence[RunMeasures], out: Path) -> Drawn:
-    plt = _pyplot()
+    plt = pyplot()
     distances = sorted({m.distance_deg for m in measures})
     lambdas = sorted({m.lambda_e for m in measures})
     rules = sorted({m.rule for m in measures}, key=lambda r: (r != "pair_min", r))
@@ -109,13 +108,13 @@ def success_figure(measures: Sequence[RunMeasures], out: Path) -> Drawn:
     fig.suptitle(
         "Success against steps per λe (x: stopped as a runaway; dotted: the 90 % target)", fontsize=10
     )
-    return Drawn(_save(fig, out), drawn)
+    return Drawn(save_figure(fig, out), drawn)
 
 
 def coverage_figure(maps: Sequence[CoverageMap], out: Path) -> Drawn:
     """Rows of maps, two per goal distance (lambda_e = 0 first), one colour scale per row, every panel over
     the same lon/lat range (the widest grid's), the panel's own grid outlined."""
-    plt = _pyplot()
+    plt = pyplot()
     from matplotlib.colors import LogNorm
     from matplotlib.patches import Circle, Rectangle
 
@@ -163,12 +162,12 @@ def coverage_figure(maps: Sequence[CoverageMap], out: Path) -> Drawn:
         "Replay-buffer coverage (green: goal line; red: detector, 2 ranges; star: start; dashed: the grid)",
         fontsize=9,
     )
-    return Drawn(_save(fig, out), {f"{m.distance_deg:g}/{m.label}": m.counts for m in maps})
+    return Drawn(save_figure(fig, out), {f"{m.distance_deg:g}/{m.label}": m.counts for m in maps})
 
 
 def steps_figure(measures: Sequence[RunMeasures], out: Path) -> Drawn:
     """Steps to 90 % against goal distance, one panel per rule; lambda_e side by side at each distance."""
-    plt = _pyplot()
+    plt = pyplot()
     rules = sorted({m.rule for m in measures}, key=lambda r: (r != "pair_min", r))
     lambdas = sorted({m.lambda_e for m in measures})
     distances = sorted({m.distance_deg for m in measures})
@@ -201,21 +200,4 @@ def steps_figure(measures: Sequence[RunMeasures], out: Path) -> Drawn:
         ax.set_title(f"target rule {rule} (open ▲: not reached by the budget)", fontsize=9)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="upper left")
-    return Drawn(_save(fig, out), drawn)
-
-
-def _pyplot() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(fig: Any, out: Path) -> Path:
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_open(out) as f:
-        fig.savefig(f, format="png", dpi=DPI, bbox_inches="tight")
-    _pyplot().close(fig)
-    return out
+    return Drawn(save_figure(fig, out), drawn)

@@ -28,7 +28,8 @@ class Drawn:
     data: dict[str, Any] = field(default_factory=dict)
 
 
-def _pyplot() -> Any:
+def pyplot() -> Any:
+    """matplotlib's pyplot on the headless Agg backend, imported only when a study draws."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -37,11 +38,12 @@ def _pyplot() -> Any:
     return plt
 
 
-def _save(fig: Any, out: Path) -> Path:
+def save_figure(fig: Any, out: Path) -> Path:
+    """Write `fig` as PNG to `out` atomically and close it (pyplot keeps every open figure)."""
     out.parent.mkdir(parents=True, exist_ok=True)
     with atomic_open(out) as f:
         fig.savefig(f, format="png", dpi=DPI, bbox_inches="tight")
-    _pyplot().close(fig)
+    pyplot().close(fig)
     return out
 
 
@@ -64,7 +66,7 @@ def seed_band(runs: Sequence[RunData], metric: str, smoothed: bool) -> tuple[np.
 
 
 def figure_1(study: StudyData, out: Path) -> Drawn:
-    plt = _pyplot()
+    plt = pyplot()
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True, height_ratios=(2, 1))
     drawn: dict[str, Any] = {}
     for lam, by_seed in study.agents().items():
@@ -92,7 +94,7 @@ def figure_1(study: StudyData, out: Path) -> Drawn:
         bottom.set_yscale("log")
     for ax in (top, bottom):
         ax.grid(alpha=0.3)
-    return Drawn(_save(fig, out), drawn)
+    return Drawn(save_figure(fig, out), drawn)
 
 
 def _field(snap: FieldSnapshot, u_e: np.ndarray | None = None, u_a: np.ndarray | None = None) -> Any:
@@ -158,16 +160,16 @@ def figure_2(
 
 
 def _placeholder(out: Path, text: str) -> Path:
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 2))
     ax.text(0.5, 0.5, text, ha="center", va="center", wrap=True)
     ax.set_axis_off()
-    return _save(fig, out)
+    return save_figure(fig, out)
 
 
 def figure_extended(runs: Sequence[RunData], out: Path) -> Drawn:
     """Batch u_e and mean Q of every run outside the paper's four agents: where the critics run away."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
     drawn: dict[str, Any] = {}
     colours = plt.get_cmap("plasma")
@@ -191,4 +193,4 @@ def figure_extended(runs: Sequence[RunData], out: Path) -> Drawn:
         top.legend(fontsize=6, ncol=2)
     for ax in (top, bottom):
         ax.grid(alpha=0.3)
-    return Drawn(_save(fig, out), drawn)
+    return Drawn(save_figure(fig, out), drawn)
