@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from flightuq.agent.config import AgentConfig, TrainConfig
-from flightuq.agent.inference import UncertaintyKernel
+from flightuq.agent.inference import UncertaintyKernel, policy_uncertainty_source
 from flightuq.agent.sac import EnsembleSAC
 from flightuq.agent.train import Trainer
 from flightuq.agent.uncertainty import policy_uncertainty
@@ -28,7 +28,6 @@ from flightuq.episodes.fields import (
 )
 from flightuq.scenario import load_scenario, parse_scenario
 from flightuq.task.observation import Observer
-from flightuq.workflows.field import agent_source
 
 torch.set_num_threads(1)
 
@@ -108,16 +107,14 @@ def test_kernel_equals_the_agents_policy_uncertainty(precision, hidden):
     np.testing.assert_allclose(got_a, want_a, rtol=1e-5)
 
 
-def test_agent_source_falls_back_to_uncertainty_at_for_unknown_layouts():
-    class Agent:
-        agent = object()  # no actor/critic the kernel knows
-
-        def uncertainty_at(self, obs):
-            return obs[:, 0], obs[:, 1]
-
-    source, name = agent_source(Agent())
-    assert name == "uncertainty_at"
-    np.testing.assert_array_equal(source(np.eye(8, dtype=np.float32))[1], np.eye(8)[:, 1])
+def test_the_source_falls_back_to_the_module_forward_for_layouts_the_kernel_does_not_know():
+    linear = EnsembleSAC(8, 1, AgentConfig(ensemble_size=3, hidden_sizes=()))  # no hidden layer
+    source, name = policy_uncertainty_source(linear)
+    assert name == "policy_uncertainty" and UncertaintyKernel.of(linear) is None
+    obs = np.random.default_rng(1).normal(size=(5, 8)).astype(np.float32)
+    for got, want in zip(source(obs), policy_uncertainty(linear.actor, linear.critic, obs), strict=True):
+        np.testing.assert_array_equal(got, want)
+    assert policy_uncertainty_source(EnsembleSAC(8, 1, AgentConfig(ensemble_size=3)))[1] == "ensemble-kernel"
 
 
 def test_save_and_load_round_trip_atomically(tmp_path):

@@ -141,3 +141,16 @@ def _row_mean(x: Any) -> Any:
     for row in x[1:]:
         total += row
     return total.div_(x.shape[0])
+
+
+def policy_uncertainty_source(sac: Any, critic: Any = None) -> tuple[Any, str]:
+    """(obs -> (u_e, u_a) at (s, pi(s)), its name) for an `EnsembleSAC` (with `critic` in place of its own):
+    the fused kernel where its networks are the layout it knows, else the module forward
+    (`agent.uncertainty.policy_uncertainty`). The one place that choice is made."""
+    kernel = UncertaintyKernel.of(sac, critic=critic)
+    if kernel is not None:
+        return kernel, "ensemble-kernel"
+    from flightuq.agent.uncertainty import policy_uncertainty
+
+    actor, critic = sac.actor, sac.critic if critic is None else critic
+    return (lambda obs: policy_uncertainty(actor, critic, obs)), "policy_uncertainty"

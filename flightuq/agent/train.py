@@ -595,22 +595,20 @@ class Trainer:
         """(the heading-mean u_e/u_a field of the deterministic policy on the scenario's grid, evaluator).
         Reads the networks only: no generator draws, no gradients, and the modules' modes as they were, so
         a run trains the same with snapshots as without."""
-        from flightuq.agent.inference import UncertaintyKernel
-        from flightuq.agent.uncertainty import policy_uncertainty
+        from flightuq.agent.inference import policy_uncertainty_source
         from flightuq.episodes.fields import policy_field, scenario_grid
 
         agent, cfg = self.agent, self.config
         modes = [(m, m.training) for m in (agent.actor, agent.critic, agent.target_critic)]
         try:
-            kernel = UncertaintyKernel.of(agent)
-            source = kernel or (lambda obs: policy_uncertainty(agent.actor, agent.critic, obs))
+            source, evaluator = policy_uncertainty_source(agent)
             lat, lon = scenario_grid(self.scenario, *cfg.field_shape())
             with torch.inference_mode():
                 field = policy_field(source, self.scenario, lat, lon, headings=cfg.field_headings)
         finally:
             for module, training in modes:
                 module.train(training)
-        return field, "ensemble-kernel" if kernel is not None else "policy_uncertainty"
+        return field, evaluator
 
     def _checkpoint(self) -> None:
         self.elapsed_s = time.perf_counter() - self._t_start

@@ -3,7 +3,8 @@
 `AgentSource(agent)(obs)` gives (u_e, u_a) at (s, pi(s)) through `flightuq.agent.inference.UncertaintyKernel` (the
 actor and the critics with the same operations, per member, in cache-friendly order): on one row it costs
 ~0.55x the networks' module forward, on the 32 rows of descend-uncertainty ~0.8x (tools/bench_monitor.py).
-Where the networks are not that kernel's layout it falls back to `TrainedAgent.uncertainty_at`.
+Where the networks are not that kernel's layout it falls back to the module forward
+(`agent.inference.policy_uncertainty_source` makes that choice for every caller).
 
 The critics run with float32 matmuls: the bfloat16 hidden layers that `auto` picks for training batches
 cost ~2-5x more than float32 on a single row on this CPU, and deployment scores one row at a time. They run
@@ -31,9 +32,9 @@ class AgentSource:
         self.critic = copy.copy(agent.agent.critic)
         self.critic.hidden_matmul_dtype = None
         self.cvar_alpha = float(agent.config.agent.cvar_alpha)
-        from flightuq.agent.inference import UncertaintyKernel
+        from flightuq.agent.inference import policy_uncertainty_source
 
-        self._kernel = UncertaintyKernel.of(agent.agent, critic=self.critic) or agent.uncertainty_at
+        self._kernel, _ = policy_uncertainty_source(agent.agent, critic=self.critic)
 
     def __call__(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return self._kernel(np.asarray(obs, dtype=np.float32).reshape(-1, self.critic.obs_dim))

@@ -2,7 +2,7 @@
 
 Everything the user gave is checked (and the run loaded) before the output folder is made, so bad input
 writes nothing. The network part goes through `UncertaintyKernel` when the agent has the ensemble layout
-it knows, else through `TrainedAgent.uncertainty_at` (see `agent_source`).
+it knows, else through the module forward (`agent.inference.policy_uncertainty_source`).
 """
 
 from __future__ import annotations
@@ -128,16 +128,10 @@ def normaliser_for(
 
 
 def agent_source(agent: Any) -> tuple[PolicyUncertainty, str]:
-    """(obs -> (u_e, u_a) at (s, pi(s)), its name): the fused kernel where the agent's layout allows, else
-    `uncertainty_at`, else `uncertainty(obs, act(obs))`."""
-    from flightuq.agent.inference import UncertaintyKernel  # torch: only once the arguments are known good
+    """(obs -> (u_e, u_a) at (s, pi(s)), its name) for a loaded run: `policy_uncertainty_source`'s choice."""
+    from flightuq.agent.inference import policy_uncertainty_source  # torch: once the arguments are known good
 
-    kernel = UncertaintyKernel.of(agent.agent)
-    if kernel is not None:
-        return kernel, "ensemble-kernel"
-    if hasattr(agent, "uncertainty_at"):
-        return agent.uncertainty_at, "uncertainty_at"
-    return (lambda obs: agent.uncertainty(obs, agent.act(obs))), "uncertainty"
+    return policy_uncertainty_source(agent.agent)
 
 
 def field_command(options: FieldOptions, say: Callable[[str], None] = print) -> FieldOutputs:
