@@ -456,6 +456,8 @@ def load_scenario(name_or_path: str | Path | Scenario = DEFAULT_SCENARIO) -> Sce
 
 def parse_scenario(data: dict[str, Any], *, source: str = "<dict>", default_name: str = "custom") -> Scenario:
     """Validate already-parsed TOML data into a `Scenario`."""
+    # One pass over the file (over 80 lines): the checks that span sections (wind against airspeed, the goal
+    # against the start) need every section parsed first, and each failure names its key in the same way.
 
     def fail(key: str, allowed: str, value: Any = None, *, show_value: bool = True) -> None:
         got = f" (got {value!r})" if show_value else ""

@@ -152,6 +152,8 @@ class EnsembleSAC:
     def update(self, batch: Batch, lambda_e: float, lambda_a: float) -> list[float]:
         """One gradient step (module docstring); returns the UPDATE_STATS values. Raises `Diverged`
         before touching any parameter if a loss or uncertainty is not finite."""
+        # One function on purpose (over 80 lines): it reads top to bottom against the algorithm's equations,
+        # in their order (targets, critic, actor, entropy, Polyak), as CleanRL's SAC does.
         cfg = self.config
         B = batch.obs.shape[0]
         entropy_coef = self.log_entropy_coef.detach().exp()

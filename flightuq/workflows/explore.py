@@ -377,6 +377,8 @@ def _figures(figures: dict[str, Path], maps: Sequence[CoverageMap], out: Path) -
 def _take_away(measures: Sequence[RunMeasures], verdicts: StudyVerdicts) -> list[str]:
     """What a user should take from it, in sentences built from the verdicts and measures (no number typed
     here)."""
+    # One function (over 80 lines): one sentence per goal distance and one for the whole, in report order,
+    # each reading the same per-distance groups of measures.
     from flightuq.study import exploration as ex
 
     seeds = len({m.seed for m in measures})

@@ -71,6 +71,8 @@ def sweep_study(config: Path, folder: Path, options: Any, say: Callable[[str], N
 
 def sweep(options: SweepOptions, say: Callable[[str], None] = print) -> SweepResult:
     """Train every run of the sweep config that is not done yet (module docstring)."""
+    # One function (over 80 lines): plan, then per run skip / resume / refuse / train, then the summary,
+    # all reading and updating the same plan and summary records; split, each piece would pass them all.
     from flightuq.study.grid import load_plan
     from flightuq.study.pool import Job, default_workers, run_local
     from flightuq.study.progress import SweepProgress
