@@ -1,0 +1,446 @@
+"""The transfer experiment (docs/transfer.md): kinematic-trained agents on JSBSim, fine-tuned, and from scratch.
+
+Per scenario (paper, paper-storm) and seed, each evaluated on JSBSim (8 episodes, seeds 30000 + k, the JSBSim
+vector env with 2 workers):
+
+- (a) a kinematic agent trained 40 k steps on `paper` (still air), flown on JSBSim as it is;
+- (b) (a) fine-tuned on JSBSim on the scenario for 10 k steps (`--init-from`, `--learning-starts 0`, no
+  `--init-buffer`: the buffer holds JSBSim transitions of the scenario only);
+- (c) JSBSim from scratch on the scenario, stopped at its first checkpoint at or past (b)'s training wall time;
+- (d) a kinematic agent trained 40 k steps on `paper-wind-random` (randomised wind, light turbulence);
+- (e) paper-storm only: a kinematic agent trained 40 k steps on `paper-storm` itself.
+
+(b) and (c) are evaluated at their first checkpoint past each `--eval-every` steps and their last. Wall time is
+the trainer's own (`elapsed_s` of each checkpoint or final model: training only); (b)'s curve
+starts at (a)'s kinematic wall time. Runs train one after another (their wall times are the comparison).
+Resumable: finished runs and evaluations are skipped, an unfinished run starts again.
+
+    python tools/transfer_study.py --out DIR [--seeds 1] [--report-only]
+
+writes DIR/transfer.json, DIR/transfer.png and DIR/report.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+SCENARIOS = ("paper", "paper-storm")
+EVAL_SEED = 30_000
+FLIGHTUQ = str(Path(sys.executable).with_name("flightuq"))
+METHODS = {
+    "a": "(a) kinematic, flown on JSBSim",
+    "b": "(b) (a) fine-tuned on JSBSim",
+    "c": "(c) JSBSim from scratch",
+    "d": "(d) kinematic, randomised wind",
+    "e": "(e) kinematic, trained on paper-storm",
+}
+COLOURS = {"a": "tab:blue", "b": "tab:orange", "c": "tab:green", "d": "tab:purple", "e": "tab:red"}
+
+
+@dataclass
+class Settings:
+    out: Path
+    seeds: list[int]
+    kinematic_steps: int = 40_000
+    fine_steps: int = 10_000
+    checkpoint_every: int = 3_334
+    scratch_checkpoint_every: int = 1_667
+    eval_every: int = 5_000
+    episodes: int = 8
+    workers: int = 2
+    env_workers: int = 1
+    log: list[str] = field(default_factory=list)
+
+
+def say(line: str) -> None:
+    print(f"[{time.strftime('%H:%M:%S')}] {line}", flush=True)
+
+
+def run_dir(s: Settings, name: str) -> Path:
+    return s.out / "runs" / name
+
+
+def model_meta(path: Path) -> dict[str, Any]:
+    """The flightuq metadata of a model or checkpoint file (its header only)."""
+    from safetensors import safe_open
+
+    with safe_open(str(path), "pt") as f:
+        return json.loads(f.metadata()["flightuq"])
+
+
+def checkpoints(run: Path) -> list[tuple[int, Path]]:
+    from flightuq.agent.checkpoint import checkpoint_paths
+
+    return sorted((step, ckpt) for step, ckpt, _ in checkpoint_paths(run))
+
+
+def train(s: Settings, name: str, args: list[str], *, stop_after_s: float | None = None) -> Path:
+    """`flightuq train ... --out DIR/runs/NAME`, skipped if finished. With `stop_after_s`, the run is
+    interrupted (SIGINT) once a checkpoint with training wall time >= stop_after_s is on disk."""
+    out = run_dir(s, name)
+    done = out / "done.json"
+    if done.is_file():
+        return out
+    if out.exists():
+        say(f"{name}: unfinished, starting again")
+        shutil.rmtree(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    cmd = [FLIGHTUQ, "train", *args, "--no-progress", "--keep-checkpoints", "1000", "--out", str(out)]
+    say(f"{name}: {' '.join(cmd[1:])}")
+    t0 = time.perf_counter()
+    with open(s.out / "runs" / f"{name}.log", "w") as log:
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        stopped_at = None
+        while proc.poll() is None:
+            time.sleep(2)
+            if stop_after_s is None or stopped_at is not None:
+                continue
+            for step, ckpt in reversed(checkpoints(out)):
+                try:
+                    elapsed = model_meta(ckpt)["elapsed_s"]
+                except Exception:  # being written
+                    continue
+                if elapsed >= stop_after_s:
+                    stopped_at = step
+                    proc.send_signal(signal.SIGINT)
+                break
+        rc = proc.wait()
+    if rc != 0 and not (stopped_at is not None and rc == 130):
+        raise SystemExit(f"{name}: flightuq train exited {rc} (see {s.out / 'runs' / (name + '.log')})")
+    done.write_text(
+        json.dumps({"command": cmd[1:], "process_wall_s": time.perf_counter() - t0, "stopped_at": stopped_at})
+    )
+    say(f"{name}: done in {time.perf_counter() - t0:.0f} s")
+    return out
+
+
+def final_file(run: Path) -> Path:
+    from flightuq.run_files import MODEL_FILE
+
+    model = run / MODEL_FILE
+    return model if model.is_file() else checkpoints(run)[-1][1]
+
+
+def evaluate(s: Settings, model: Path, scenario: str) -> dict[str, Any]:
+    """Success of the deterministic policy in `model` (a final model or checkpoint) over s.episodes JSBSim
+    episodes seeded EVAL_SEED + k, flown side by side in the JSBSim vector env; cached beside the model."""
+    cache = model.parent / f"{model.stem}.eval-{scenario}-{s.episodes}.json"
+    if cache.is_file():
+        return json.loads(cache.read_text())
+    from flightuq.agent.checkpoint import load_checkpoint
+    from flightuq.agent.config import TrainConfig
+    from flightuq.agent.envs import to_env_action
+    from flightuq.agent.sac import EnsembleSAC
+    from flightuq.controllers.base import FunctionController
+    from flightuq.episodes.batched import fly_batch
+    from flightuq.episodes.summary import summarize
+    from flightuq.registration import JSBSIM_ID, make_vector_env
+
+    tensors, meta = load_checkpoint(model)
+    config = TrainConfig.from_dict(meta["config"])
+    config.agent.device = "cpu"
+    agent = EnsembleSAC(meta["obs_dim"], meta["act_dim"], config.agent, for_training=False)
+    agent.load_state_tensors(tensors, for_training=False)
+    for module in (agent.actor, agent.critic, agent.target_critic):
+        module.eval().requires_grad_(False)
+    low = np.asarray(meta["action_low"], dtype=np.float32)
+    high = np.asarray(meta["action_high"], dtype=np.float32)
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        return to_env_action(agent.act(np.asarray(obs, dtype=np.float32), deterministic=True), low, high)
+
+    t0 = time.perf_counter()
+    env = make_vector_env(JSBSIM_ID, s.episodes, scenario, workers=s.workers)
+    try:
+        flown = fly_batch(env, FunctionController(policy), seed=EVAL_SEED)
+    finally:
+        env.close()
+    summary = summarize(flown)
+    result = {
+        "model": str(model.relative_to(s.out)),
+        "scenario": scenario,
+        "step": meta["step"],
+        "train_wall_s": meta["elapsed_s"],
+        "success_rate": summary["success_rate"],
+        "detection_rate": summary["detection_rate"],
+        "failure_rate": summary["failure_rate"],
+        "outcomes": [e.outcome for e in flown],
+        "mean_decisions": summary["mean_decisions"],
+        "eval_wall_s": time.perf_counter() - t0,
+    }
+    cache.write_text(json.dumps(result, indent=1) + "\n")
+    say(f"eval {result['model']} on {scenario}: {result['success_rate']:.0%} ({result['eval_wall_s']:.0f} s)")
+    return result
+
+
+def run_study(s: Settings) -> dict[str, Any]:
+    k_steps = ["--steps", str(s.kinematic_steps)]
+    jsb = ["--backend", "jsbsim", "--env-workers", str(s.env_workers)]
+    runs: dict[str, Path] = {}
+    for seed in s.seeds:  # kinematic trainings first: (b) needs (a)
+        for key, scenario in (("a", "paper"), ("d", "paper-wind-random"), ("e", "paper-storm")):
+            name = f"{key}-{scenario}-s{seed}"
+            runs[name] = train(s, name, ["--scenario", scenario, *k_steps, "--seed", str(seed)])
+    for seed in s.seeds:
+        for scenario in SCENARIOS:
+            parent = runs[f"a-paper-s{seed}"]
+            b = f"b-{scenario}-s{seed}"
+            runs[b] = train(
+                s,
+                b,
+                [
+                    "--scenario", scenario, *jsb, "--init-from", str(parent), "--learning-starts", "0",
+                    "--steps", str(s.fine_steps), "--checkpoint-every", str(s.checkpoint_every),
+                    "--seed", str(seed),
+                ],
+            )  # fmt: skip
+            wall_b = model_meta(final_file(runs[b]))["elapsed_s"]
+            c = f"c-{scenario}-s{seed}"
+            runs[c] = train(
+                s,
+                c,
+                [
+                    "--scenario", scenario, *jsb, "--steps", str(4 * s.fine_steps),
+                    "--checkpoint-every", str(s.scratch_checkpoint_every), "--seed", str(seed),
+                ],
+                stop_after_s=wall_b,
+            )  # fmt: skip
+    rows: list[dict[str, Any]] = []
+
+    def add(method: str, scenario: str, seed: int, run: Path, model: Path, offset_s: float = 0.0) -> None:
+        r = evaluate(s, model, scenario)
+        rows.append(
+            {"method": method, "seed": seed, "run": run.name, **r, "wall_s": offset_s + r["train_wall_s"]}
+        )
+
+    for seed in s.seeds:
+        a = runs[f"a-paper-s{seed}"]
+        wall_a = model_meta(final_file(a))["elapsed_s"]
+        for scenario in SCENARIOS:
+            add("a", scenario, seed, a, final_file(a))
+            add(
+                "d",
+                scenario,
+                seed,
+                runs[f"d-paper-wind-random-s{seed}"],
+                final_file(runs[f"d-paper-wind-random-s{seed}"]),
+            )
+            if scenario == "paper-storm":
+                e = runs[f"e-paper-storm-s{seed}"]
+                add("e", scenario, seed, e, final_file(e))
+            b = runs[f"b-{scenario}-s{seed}"]
+            for ckpt in curve_points(b, s.eval_every):
+                add("b", scenario, seed, b, ckpt, offset_s=wall_a)
+            c = runs[f"c-{scenario}-s{seed}"]
+            for ckpt in curve_points(c, s.eval_every):
+                add("c", scenario, seed, c, ckpt)
+    train_info = {name: run_summary(run) for name, run in runs.items()}
+    return {"settings": settings_dict(s), "runs": train_info, "rows": rows}
+
+
+def curve_points(run: Path, every: int) -> list[Path]:
+    """A run's checkpoints to evaluate: the first one at or past each multiple of `every` steps (a vector
+    env's steps come in num_envs), and its last one."""
+    found = checkpoints(run)
+    chosen: list[Path] = []
+    last_bucket = 0
+    for step, ckpt in found:
+        if step // every > last_bucket:
+            chosen.append(ckpt)
+            last_bucket = step // every
+    if found and found[-1][1] not in chosen:
+        chosen.append(found[-1][1])
+    return chosen
+
+
+def run_summary(run: Path) -> dict[str, Any]:
+    meta = model_meta(final_file(run))
+    done = json.loads((run / "done.json").read_text())
+    parent = run / "parent.json"
+    return {
+        "command": "flightuq " + " ".join(done["command"]),
+        "steps": meta["step"],
+        "train_wall_s": meta["elapsed_s"],
+        "decisions_per_s": meta["step"] / meta["elapsed_s"],
+        "process_wall_s": done["process_wall_s"],
+        "stopped_at": done["stopped_at"],
+        "parent": json.loads(parent.read_text())["run"] if parent.is_file() else None,
+    }
+
+
+def settings_dict(s: Settings) -> dict[str, Any]:
+    return {
+        "seeds": s.seeds,
+        "kinematic_steps": s.kinematic_steps,
+        "fine_steps": s.fine_steps,
+        "checkpoint_every": s.checkpoint_every,
+        "scratch_checkpoint_every": s.scratch_checkpoint_every,
+        "eval_every": s.eval_every,
+        "episodes": s.episodes,
+        "eval_seeds": f"{EVAL_SEED} + k, k < {s.episodes}",
+        "eval_workers": s.workers,
+        "env_workers": s.env_workers,
+    }
+
+
+def curves(rows: list[dict[str, Any]], method: str, scenario: str) -> dict[int, list[tuple[float, float]]]:
+    """Per seed, (wall s, success) points of a method on a scenario, in wall order; (b) starts at (a)."""
+    out: dict[int, list[tuple[float, float]]] = {}
+    for r in rows:
+        if r["method"] == method and r["scenario"] == scenario:
+            out.setdefault(r["seed"], []).append((r["wall_s"], r["success_rate"]))
+    if method == "b":
+        for r in rows:
+            if r["method"] == "a" and r["scenario"] == scenario and r["seed"] in out:
+                out[r["seed"]].append((r["wall_s"], r["success_rate"]))
+    return {seed: sorted(points) for seed, points in out.items()}
+
+
+def figure(study: dict[str, Any], path: Path) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    rows = study["rows"]
+    n = study["settings"]["episodes"]
+    fig = Figure(figsize=(11, 4.6), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, len(SCENARIOS), sharey=True)
+    for ax, scenario in zip(axes, SCENARIOS, strict=True):
+        for method, label in METHODS.items():
+            per_seed = curves(rows, method, scenario)
+            if not per_seed:
+                continue
+            colour = COLOURS[method]
+            if method in ("b", "c"):
+                for i, points in enumerate(per_seed.values()):
+                    x, y = np.array(points).T
+                    ax.plot(x / 60, 100 * y, "-o", color=colour, lw=1 if len(per_seed) > 1 else 1.8, ms=3.5,
+                            alpha=0.6 if len(per_seed) > 1 else 1.0, label=label if i == 0 else None)  # fmt: skip
+                if len(per_seed) > 1:  # mean and spread over seeds at their shared checkpoints
+                    m = min(len(p) for p in per_seed.values())
+                    xs = np.array([[p[j][0] for j in range(m)] for p in per_seed.values()]).mean(0)
+                    ys = 100 * np.array([[p[j][1] for j in range(m)] for p in per_seed.values()])
+                    ax.fill_between(xs / 60, ys.min(0), ys.max(0), color=colour, alpha=0.15, lw=0)
+            else:
+                pts = np.array([p for points in per_seed.values() for p in points])
+                ax.scatter(pts[:, 0] / 60, 100 * pts[:, 1], color=colour, marker="s", s=45, zorder=3,
+                           label=label, edgecolor="k", lw=0.5)  # fmt: skip
+        ax.set_title(f"{scenario} (flown on JSBSim, {n} episodes per point)")
+        ax.set_xlabel("training wall time [min] (kinematic + JSBSim)")
+        ax.set_ylim(-5, 105)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("success rate on JSBSim [%]")
+    handles, labels = axes[-1].get_legend_handles_labels()  # the storm panel has every method
+    fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), fontsize=8, frameon=False)
+    seeds = study["settings"]["seeds"]
+    fig.suptitle(
+        f"Transfer kinematic → JSBSim (c172p); seed{'s' if len(seeds) > 1 else ''} {seeds}", fontsize=10
+    )
+    fig.savefig(path, dpi=110)
+
+
+def report(study: dict[str, Any]) -> str:
+    rows, runs, st = study["rows"], study["runs"], study["settings"]
+    n = st["episodes"]
+    lines = [
+        "# Transfer study: report",
+        "",
+        f"Seeds {st['seeds']}; success over {n} JSBSim episodes (reset seeds {st['eval_seeds']}, the same for "
+        "every model); wall time is training wall time (the trainer's `elapsed_s`), kinematic included for "
+        "(b). (b) and (c): the last checkpoint; the curve is in transfer.json and transfer.png.",
+        "",
+        "| scenario | method | seed | success | detected | failure | steps (kinematic + JSBSim) | wall s "
+        "| decisions/s (JSBSim part) |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for scenario in SCENARIOS:
+        for method, label in METHODS.items():
+            picked = [r for r in rows if r["method"] == method and r["scenario"] == scenario]
+            for seed in sorted({r["seed"] for r in picked}):
+                r = max((r for r in picked if r["seed"] == seed), key=lambda r: r["wall_s"])
+                info = runs[r["run"]]
+                steps = f"{info['steps']:,}"
+                rate = f"{info['decisions_per_s']:.0f}"
+                if method == "b":
+                    parent = runs[f"a-paper-s{seed}"]
+                    steps = f"{parent['steps']:,} + {info['steps']:,}"
+                    rate = f"{parent['decisions_per_s']:.0f} ({info['decisions_per_s']:.0f})"
+                lines.append(
+                    f"| {scenario} | {label} | {seed} | {r['success_rate']:.0%} | {r['detection_rate']:.0%} "
+                    f"| {r['failure_rate']:.0%} | {steps} | {r['wall_s']:.0f} | {rate} |"
+                )
+    lines += ["", "Every evaluated point (method, seed, training step, wall s, success):", ""]
+    lines += [
+        "| scenario | method | seed | step | wall s | success | outcomes |",
+        "|---|---|---:|---:|---:|---:|---|",
+    ]
+    for scenario in SCENARIOS:
+        for r in sorted(
+            (r for r in rows if r["scenario"] == scenario),
+            key=lambda r: (r["method"], r["seed"], r["wall_s"]),
+        ):
+            counts = {o: r["outcomes"].count(o) for o in sorted(set(r["outcomes"]))}
+            lines.append(
+                f"| {scenario} | {r['method']} | {r['seed']} | {r['step']:,} | {r['wall_s']:.0f} "
+                f"| {r['success_rate']:.0%} | {', '.join(f'{k} {v}' for k, v in counts.items())} |"
+            )
+    lines += ["", "Runs:", ""]
+    for name, info in runs.items():
+        stop = f", stopped at its checkpoint of step {info['stopped_at']}" if info["stopped_at"] else ""
+        lines.append(
+            f"- `{name}`: {info['steps']:,} steps in {info['train_wall_s']:.0f} s ({info['decisions_per_s']:.0f} "
+            f"decisions/s{stop}): `{info['command']}`"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument(
+        "--out", type=Path, required=True, help="study folder (runs/, transfer.json/png, report.md)"
+    )
+    ap.add_argument("--seeds", type=int, default=1, help="seeds 0..N-1 (default 1)")
+    ap.add_argument("--report-only", action="store_true", help="redraw from OUT/transfer.json, run nothing")
+    ap.add_argument("--kinematic-steps", type=int, default=40_000)
+    ap.add_argument("--fine-steps", type=int, default=10_000)
+    ap.add_argument("--checkpoint-every", type=int, default=3_334, help="(b)'s checkpoints; (c)'s: half")
+    ap.add_argument("--eval-every", type=int, default=5_000, help="steps between evaluated checkpoints")
+    ap.add_argument("--episodes", type=int, default=8, help="JSBSim evaluation episodes per point")
+    args = ap.parse_args()
+    s = Settings(
+        out=args.out,
+        seeds=list(range(args.seeds)),
+        kinematic_steps=args.kinematic_steps,
+        fine_steps=args.fine_steps,
+        checkpoint_every=args.checkpoint_every,
+        eval_every=args.eval_every,
+        scratch_checkpoint_every=max(args.checkpoint_every // 2, 8),
+        episodes=args.episodes,
+    )
+    s.out.mkdir(parents=True, exist_ok=True)
+    path = s.out / "transfer.json"
+    if args.report_only:
+        study = json.loads(path.read_text())
+    else:
+        t0 = time.perf_counter()
+        study = run_study(s)
+        study["study_wall_s"] = time.perf_counter() - t0
+        path.write_text(json.dumps(study, indent=1) + "\n")
+    figure(study, s.out / "transfer.png")
+    (s.out / "report.md").write_text(report(study))
+    say(f"wrote {path}, {s.out / 'transfer.png'}, {s.out / 'report.md'}")
+
+
+if __name__ == "__main__":
+    main()
