@@ -263,3 +263,13 @@ def test_vector_env_state_round_trip_includes_the_weather():
     for _ in range(30):
         ra, rb = a.step(np.full((3, 1), -0.4, np.float32)), b.step(np.full((3, 1), -0.4, np.float32))
         assert np.array_equal(ra[0], rb[0]) and np.array_equal(ra[4]["track_deg"], rb[4]["track_deg"])
+
+
+def test_fields_over_a_wind_observing_scenario_see_its_nominal_wind():
+    from flightuq.episodes.fields import GridObserver
+
+    s = scenario(observation={"wind": True}, wind={"speed_mps": [0.0, 20.0], "from_deg": 90.0})
+    grid = GridObserver(s, np.array([0.2]), np.array([2.0, 2.5]), np.array([-90.0, 0.0]))
+    want = Observer(s).observe([0.2, 0.2, 0.2, 0.2], [2.0, 2.0, 2.5, 2.5], [-90.0, 0.0, -90.0, 0.0])
+    np.testing.assert_allclose(grid.observe(), want, atol=1e-6)
+    assert grid.observe()[0, -2] == pytest.approx(10.0 / 50.0)  # westbound in a 10 m/s easterly: tailwind

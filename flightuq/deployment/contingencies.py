@@ -33,11 +33,10 @@ from flightuq.controllers.baseline import BaselineController
 from flightuq.deployment.monitor import Monitor
 from flightuq.deployment.normalisation import Normaliser
 from flightuq.deployment.position import Locator
-from flightuq.episodes.fields import heading_angles
+from flightuq.episodes.fields import heading_angles, observe_at_headings
 from flightuq.errors import ConfigError
 from flightuq.geodesy import forward, wrap_deg
 from flightuq.scenario import Scenario
-from flightuq.task.geometry import Geometry
 from flightuq.task.observation import Observer
 
 # obs (n, size), env actions (n, 1) -> (risk value, u_e, u_a), each (n,), at those (s, a).
@@ -108,15 +107,9 @@ class DescendUncertainty:
     def rows_around(self, lat: float, lon: float) -> np.ndarray:
         """Observations at `step_m` north, south, east and west of (lat, lon), each at the H headings (the
         geodesics measured once per point)."""
-        n, h = len(_COMPASS), len(self.headings)
+        n = len(_COMPASS)
         plat, plon, _ = forward(np.full(n, lat), np.full(n, lon), _COMPASS.copy(), np.full(n, self.step_m))
-        g = self.observer.geometry.measure(plat, plon)
-        repeated = Geometry(
-            np.repeat(g.goal_distance_m, h),
-            np.repeat(g.detector_distance_m, h, axis=1),
-            np.repeat(g.detector_bearing_deg, h, axis=1),
-        )
-        return self.observer.from_geometry(repeated, np.tile(self.headings, n))
+        return observe_at_headings(self.observer, self.observer.geometry.measure(plat, plon), self.headings)
 
     def descent_azimuth(self, lat: float, lon: float) -> float | None:
         """Azimuth (deg) of steepest descent at (lat, lon), or None where the field is flat there."""
