@@ -43,11 +43,10 @@ class UniformStreams:
         for i in short:  # a block runs out every `block` draws: rare, so a loop is fine
             self._buf[i] = self.generators[i].random(self.block)
             self._pos[i] = 0
-        cols = self._pos[idx, None] + np.arange(count)
+        # Positions in the flattened buffer: one flat gather costs half of a (row, column) one.
+        flat = (idx * self.block + self._pos[idx])[:, None] + np.arange(count)
         self._pos[idx] += count
-        if len(idx) == len(self._pos):  # every stream (idx sorted and unique): no row gather needed
-            return np.take_along_axis(self._buf, cols, axis=1)
-        return self._buf[idx[:, None], cols]
+        return np.take(self._buf, flat)
 
 
 class UniformStream:
