@@ -102,6 +102,8 @@ class Weather:
     def level(self, lat_deg: Any, lon_deg: Any) -> Any:
         """MIL-F-8785C level at positions: an int64 array for arrays, an int for floats."""
         if not isinstance(lat_deg, np.ndarray):
+            if not self.zones:  # the single env's every decision: no arrays where nothing varies
+                return self.background_level
             return int(self.level(np.array([lat_deg], float), np.array([lon_deg], float))[0])
         out = np.full(lat_deg.shape, self.background_level, dtype=np.int64)
         if not self.zones:
