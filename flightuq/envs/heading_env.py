@@ -24,8 +24,9 @@ every decision.
 
 ## Starting state
 Latitude, longitude and heading uniform in the scenario's `[start]` ranges (paper: lat 0°, lon 3°, heading
-uniform in [-180°, 180°]). `reset(options={"lat_deg": …, "lon_deg": …, "heading_deg": …})` sets any of them. A wind given as a
-[min, max] range is drawn uniformly with them (speed, then direction), from the same generator.
+uniform in [-180°, 180°]). `reset(options={"lat_deg": …, "lon_deg": …, "heading_deg": …})` sets any of
+them. A wind given as a [min, max] range is drawn uniformly with them (speed, then direction), from the same
+generator.
 
 ## Episode end
 Terminated on detection (sampled each decision from the env's own generator with p_d = 1 - Π(1 - p_j),
@@ -39,8 +40,8 @@ by term, `{"heading": …, "success_bonus": …, "detection_penalty": …}` (the
 `flightuq.task.rewards`; the penalty is ≤ 0), adding up in that order to the step's reward exactly, all 0.0
 after `reset`. The weather: `wind_north_mps`, `wind_east_mps` (the episode's steady wind, as the vector
 it blows towards; 0.0 in calm air), `track_deg` (ground track), `drift_deg` (track - heading) and
-`turbulence_level` (the MIL-F-8785C level flown through in the decision, 0 = none). On the last step `outcome` ("success" | "detected" | "truncated" | "failure") and, for a
-failure, `failure` (the reason).
+`turbulence_level` (the MIL-F-8785C level flown through in the decision, 0 = none). On the last step
+`outcome` ("success" | "detected" | "truncated" | "failure") and, for a failure, `failure` (the reason).
 
 ## Rendering
 `gym.make(id, render_mode=…, render_options={…})`; `metadata["render_fps"]` = 30 (one frame per decision).
