@@ -16,6 +16,7 @@ class AgentController(StatelessController):
 
     def __init__(self, agent: Any) -> None:
         self.agent = agent
+        self._at_policy: Any = None  # obs -> (u_e, u_a) at (s, pi(s)), built on first use
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         return self.agent.act(obs, deterministic=True)
@@ -27,9 +28,21 @@ class AgentController(StatelessController):
     def uncertainty_at(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(u_e, u_a) at (s, π(s)) for a batch of observations."""
         batch = np.atleast_2d(obs)
-        if hasattr(self.agent, "uncertainty_at"):
-            return self.agent.uncertainty_at(batch)
-        return self.agent.uncertainty(batch, np.atleast_2d(self.agent.act(batch, deterministic=True)))
+        if self._at_policy is None:
+            self._at_policy = _at_policy_source(self.agent)
+        return self._at_policy(batch)
+
+
+def _at_policy_source(agent: Any) -> Any:
+    """(u_e, u_a) at (s, pi(s)): through the fused inference kernel for a `TrainedAgent` (a field of
+    thousands of rows ran ~3x faster than the module forward), else what the agent offers."""
+    if hasattr(agent, "agent"):
+        from flightuq.agent.inference import policy_uncertainty_source
+
+        return policy_uncertainty_source(agent.agent)[0]
+    if hasattr(agent, "uncertainty_at"):
+        return agent.uncertainty_at
+    return lambda batch: agent.uncertainty(batch, np.atleast_2d(agent.act(batch, deterministic=True)))
 
 
 def policy_observation(agent: Any) -> list[str] | None:

@@ -67,7 +67,14 @@ def evaluate_policy(
     policy: Policy, env_id: str, scenario: str, episodes: int, **kwargs: Any
 ) -> dict[str, Any]:
     """`summarize` of `evaluation_episodes` (same arguments), with the env flown and the wall time."""
+    return evaluated_episodes(policy, env_id, scenario, episodes, **kwargs)[0]
+
+
+def evaluated_episodes(
+    policy: Policy, env_id: str, scenario: str, episodes: int, **kwargs: Any
+) -> tuple[dict[str, Any], list[Episode]]:
+    """`evaluate_policy`'s summary and the episodes it summarises (to record them without flying again)."""
     t0 = time.perf_counter()
     flown = evaluation_episodes(policy, env_id, scenario, episodes, **kwargs)
     env = JSBSIM_ID if kwargs.get("backend") == "jsbsim" else env_id
-    return {"env": env, **summarize(flown), "wall_s": time.perf_counter() - t0}
+    return {"env": env, **summarize(flown), "wall_s": time.perf_counter() - t0}, flown

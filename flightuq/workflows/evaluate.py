@@ -16,14 +16,14 @@ from flightuq.workflows.options import EvaluateOptions
 def evaluate(options: EvaluateOptions, say: Callable[[str], None] = print) -> dict[str, Any]:
     """The evaluation summary (also printed as JSON, and written to `options.output` if given).
 
-    The first `record_episodes` starts are flown again one by one and recorded (sub-env i of the vector env
+    The first `record_episodes` of the evaluated episodes are recorded as flown (sub-env i of the vector env
     is seeded seed + i, as a single env seeded so), with the agent's per-decision uncertainty and its fields.
     """
     from flightuq.agent.trained import load_agent
     from flightuq.controllers.trained import AgentController
-    from flightuq.episodes.evaluation import evaluate_policy
+    from flightuq.episodes.evaluation import evaluated_episodes
     from flightuq.workflows.common import run_scenario
-    from flightuq.workflows.fly import fly_and_record
+    from flightuq.workflows.fly import record_flown
 
     check_episodes(options.episodes)
     check_backend(options.backend)
@@ -42,7 +42,7 @@ def evaluate(options: EvaluateOptions, say: Callable[[str], None] = print) -> di
     else:
         # The scenario the run trained on (or the one given), checked against what the policy observes.
         scenario = run_scenario(agent, options.scenario)
-    result = evaluate_policy(
+    result, flown = evaluated_episodes(
         agent.act,
         env_id,
         scenario if scenario is not None else agent.config.scenario,
@@ -62,16 +62,9 @@ def evaluate(options: EvaluateOptions, say: Callable[[str], None] = print) -> di
         folder = run_folder(
             Path(options.run) / "evaluate" / f"{options.backend}-seed{options.seed}", "evaluate"
         )
-        _, recording = fly_and_record(
-            scenario,
-            AgentController(agent),
-            options.backend,
-            options.record_episodes,
-            options.seed,
-            folder,
-            options.recording,
-            "evaluate",
-        )
+        controller = AgentController(agent)
+        picked = flown[: options.record_episodes]
+        recording = record_flown(scenario, controller, picked, folder, options.recording, "evaluate")
         if recording is not None:
             result["recording"] = str(recording)
     text = json.dumps(result, indent=2)

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -83,27 +84,62 @@ def fly_and_record(
 ) -> tuple[list[Episode], Path | None]:
     """Fly the episodes one by one, each recorded as it ends (with the controller's uncertainty fields)."""
     env = gym.make(check_backend(backend), scenario=scenario)
-    recorder = open_recorder("flight", recording, folder, file_name, label=label, scenario=scenario)
-    flown = []
+    flown: list[Episode] = []
     try:
-        if recorder is not None and hasattr(controller, "uncertainty_at"):
-            log_uncertainty_fields(recorder, controller, scenario)
-        for k in range(episodes):
-            flown.append(fly_episode(env, controller, index=k, seed=seed + k))
-            if recorder is not None:
-                recorder.log_episode(k, flown[-1])
+        with _episode_recorder(scenario, controller, folder, recording, label, file_name) as recorder:
+            for k in range(episodes):
+                flown.append(fly_episode(env, controller, index=k, seed=seed + k))
+                if recorder is not None:
+                    recorder.log_episode(k, flown[-1])
     finally:
         env.close()
-        if recorder is not None:
-            recorder.close()
     return flown, (folder / file_name if recording.record else None)
 
 
+def record_flown(
+    scenario: Scenario,
+    controller: Controller,
+    flown: list[Episode],
+    folder: Path,
+    recording: RecordingOptions,
+    label: str,
+    file_name: str = "episodes.rrd",
+) -> Path | None:
+    """Record episodes already flown (an evaluation's batch) as `fly_and_record` records those it flies;
+    the `.rrd` path, or None when streaming only."""
+    with _episode_recorder(scenario, controller, folder, recording, label, file_name) as recorder:
+        for k, episode in enumerate(flown if recorder is not None else []):
+            recorder.log_episode(k, episode)
+    return folder / file_name if recording.record else None
+
+
+@contextmanager
+def _episode_recorder(
+    scenario: Scenario,
+    controller: Controller,
+    folder: Path,
+    recording: RecordingOptions,
+    label: str,
+    file_name: str,
+) -> Iterator[Any]:
+    """The flight recorder the options ask for (None if none), the controller's fields already in it;
+    closed on the way out, also on an exception or Ctrl-C."""
+    recorder = open_recorder("flight", recording, folder, file_name, label=label, scenario=scenario)
+    try:
+        if recorder is not None and hasattr(controller, "uncertainty_at"):
+            log_uncertainty_fields(recorder, controller, scenario)
+        yield recorder
+    finally:
+        if recorder is not None:
+            recorder.close()
+
+
 def log_uncertainty_fields(recorder: Any, controller: Any, scenario: Scenario) -> None:
-    """The controller's u_e and u_a over the scenario's area, averaged over headings (the paper's heatmaps)."""
-    from flightuq.episodes.fields import scenario_grid, uncertainty_field
+    """The controller's u_e and u_a at (s, pi(s)) over the scenario's area, averaged over 8 headings (the
+    paper's heatmaps, coarser than the `field` command's)."""
+    from flightuq.episodes.fields import policy_field, scenario_grid
 
     lat, lon = scenario_grid(scenario)
-    field_ = uncertainty_field(controller.act, controller.uncertainty, scenario, lat, lon)
+    field_ = policy_field(controller.uncertainty_at, scenario, lat, lon, headings=8)
     recorder.log_field("u_e", lat, lon, field_.u_e)
     recorder.log_field("u_a", lat, lon, field_.u_a)
