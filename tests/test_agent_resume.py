@@ -6,7 +6,9 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import shutil
+import signal
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +20,7 @@ from flightuq.agent.buffer import ReplayBuffer
 from flightuq.agent.checkpoint import checkpoint_paths, load_checkpoint, save_checkpoint
 from flightuq.agent.config import AgentConfig, TrainConfig
 from flightuq.agent.sac import Batch, EnsembleSAC, noise_seed
-from flightuq.agent.train import Trainer
+from flightuq.agent.train import INTERRUPT_NOTE, Trainer
 from flightuq.cli import main
 from flightuq.errors import ConfigError
 
@@ -101,23 +103,36 @@ class Interrupted(Exception):
     pass
 
 
-def test_an_interrupted_run_resumes_exactly_like_the_uninterrupted_one(tmp_path, short_scenario):
-    """Kinematic vector env, 4 aircraft: interrupted after its checkpoint at ~1400 steps (mid log interval,
-    mid episodes), resumed, it writes the same metrics and evaluations and ends with the same weights,
-    optimiser, generators, collector state and buffer as the run that was never interrupted."""
+@pytest.mark.parametrize("how", ["killed", "ctrl-c"])
+def test_an_interrupted_run_resumes_exactly_like_the_uninterrupted_one(tmp_path, short_scenario, how):
+    """Kinematic vector env, 4 aircraft: interrupted mid log interval, mid episodes, resumed, it writes the
+    same metrics and evaluations and ends with the same weights, optimiser, generators, collector state and
+    buffer as the run that was never interrupted. Killed: it resumes from its checkpoint at 1400 steps;
+    Ctrl-C (SIGINT) at the log record after 1500: it writes a checkpoint at that step first and resumes
+    from there."""
     config = tiny_run(short_scenario, 1800, eval_interval=900, lambda_e=1e-2, lambda_e_schedule="linear")
     Trainer(config, tmp_path / "straight").run()
+    said: list[str] = []
+    at: list[int] = []
 
     def interrupt(record: dict) -> None:
-        if record["step"] > 1500:
-            raise Interrupted
+        if record["step"] > 1500 and not at:
+            at.append(record["step"])
+            if how == "killed":
+                raise Interrupted
+            os.kill(os.getpid(), signal.SIGINT)
 
-    with pytest.raises(Interrupted):
-        Trainer(config, tmp_path / "cut").run(on_log=interrupt)
-    assert checkpoint_paths(tmp_path / "cut")[0][0] == 1400
+    with pytest.raises(Interrupted if how == "killed" else KeyboardInterrupt):
+        Trainer(config, tmp_path / "cut", say=said.append).run(on_log=interrupt)
+    expected = 1400 if how == "killed" else at[0]
+    assert checkpoint_paths(tmp_path / "cut")[0][0] == expected
+    assert how == "killed" or expected % 700 != 0  # the interrupt's own checkpoint, off the periodic ones
+    assert said == ([] if how == "killed" else [INTERRUPT_NOTE])
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the trainer's handler is gone
+    said = []
     said: list[str] = []
     resumed = Trainer(config, tmp_path / "cut", resume=True, say=said.append)
-    assert resumed.step == 1400 and said == []
+    assert resumed.step == expected and said == []
     resumed.run()
 
     for name in ("metrics.jsonl", "evals.jsonl"):

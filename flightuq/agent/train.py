@@ -40,7 +40,9 @@ import hashlib
 import json
 import math
 import platform
+import signal
 import sys
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -83,6 +85,7 @@ from flightuq.run_files import (
 )
 
 OnLog = Callable[[dict[str, Any]], None]
+INTERRUPT_NOTE = "Ctrl-C: stopping after this step with a checkpoint (Ctrl-C again to stop at once)"
 
 
 class TrainingDiverged(FlightUQError):
@@ -411,30 +414,39 @@ class Trainer:
 
     def run(self, on_log: OnLog | None = None) -> dict[str, Any]:
         """Train until total_steps; returns the last metrics record with `runaway_step` (the step of the
-        first runaway flag, None if none). Raises TrainingDiverged (TrainingRunaway with stop_on_runaway)."""
-        cfg = self.config
+        first runaway flag, None if none). Raises TrainingDiverged (TrainingRunaway with stop_on_runaway).
+
+        A first Ctrl-C (SIGINT) stops at the end of the current step with a checkpoint written, then raises
+        KeyboardInterrupt; a second one raises it at once."""
         self._start()
         try:
-            while self.step < cfg.total_steps:
-                if self.overlap:  # the gradient steps while the workers step (module docstring)
-                    n_new = self.collector.collect(self._policy, self.buffer, while_stepping=self._train)
-                else:
-                    n_new = self.collector.collect(self._policy, self.buffer)
-                    self._train(n_new, self.step)
-                self._bar.update(n_new)
-                if self._fields_due and self.step >= self._fields_due[0]:
-                    self._paused(self._write_fields)
-                if self.step >= self._next_log or self.step >= cfg.total_steps:
-                    self._dump_logs(on_log)
-                if self.step >= self._next_eval:
-                    self._timed_evaluation()
-                if self.step >= self._next_checkpoint:
-                    self._checkpoint()
+            with _InterruptRequest(self.say) as interrupt:
+                self._loop(on_log, interrupt)
             self._checkpoint()
             self.save_final()
         finally:
             self._bar.close()
         return {**self.last, "runaway_step": None if self.runaway is None else self.runaway["step"]}
+
+    def _loop(self, on_log: OnLog | None, interrupt: _InterruptRequest) -> None:
+        cfg = self.config
+        while self.step < cfg.total_steps:
+            if self.overlap:  # the gradient steps while the workers step (module docstring)
+                n_new = self.collector.collect(self._policy, self.buffer, while_stepping=self._train)
+            else:
+                n_new = self.collector.collect(self._policy, self.buffer)
+                self._train(n_new, self.step)
+            self._bar.update(n_new)
+            if self._fields_due and self.step >= self._fields_due[0]:
+                self._paused(self._write_fields)
+            if self.step >= self._next_log or self.step >= cfg.total_steps:
+                self._dump_logs(on_log)
+            if self.step >= self._next_eval:
+                self._timed_evaluation()
+            if self.step >= self._next_checkpoint or interrupt.requested:
+                self._checkpoint()
+            if interrupt.requested:
+                raise KeyboardInterrupt
 
     def _start(self) -> None:
         """Episodes to collect from (unless a resume restored them), the due steps and the clocks."""
@@ -664,6 +676,36 @@ class Trainer:
 
     def _to_agent_action(self, env_action: np.ndarray) -> np.ndarray:
         return to_agent_action(env_action, self.act_low, self.act_high)
+
+
+class _InterruptRequest:
+    """While entered (in the main thread), a first SIGINT only sets `requested`, so that the loop stops at a
+    step boundary with a checkpoint (a checkpoint of a half-done update would not resume exactly); a second
+    raises KeyboardInterrupt at once. A SIGINT that was being ignored stays ignored."""
+
+    def __init__(self, say: Callable[[str], None]) -> None:
+        self.say = say
+        self.requested = False
+        self._previous: Any = None
+
+    def __enter__(self) -> _InterruptRequest:
+        if threading.current_thread() is threading.main_thread():
+            previous = signal.getsignal(signal.SIGINT)
+            if previous is not signal.SIG_IGN:
+                self._previous = previous
+                signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+            self._previous = None
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+        self.say(INTERRUPT_NOTE)
 
 
 def interrupted_start(out: Path) -> bool:
