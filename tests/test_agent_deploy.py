@@ -4,6 +4,8 @@ for inference whatever device the run trained on."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +15,9 @@ import torch
 from flightuq.agent import load_agent
 from flightuq.agent.checkpoint import load_checkpoint, save_checkpoint
 from flightuq.agent.config import AgentConfig, TrainConfig
+from flightuq.agent.numpy_networks import to_bfloat16
 from flightuq.agent.train import Trainer
+from flightuq.agent.trained import INFERENCE
 from flightuq.agent.uncertainty import from_members
 from flightuq.errors import ConfigError
 
@@ -68,8 +72,9 @@ def observations(run: Path, n: int = 50) -> np.ndarray:
     return load_agent(run).buffer_observations()[:n]
 
 
-def test_act_and_uncertainty_follow_the_saved_weights(run):
-    agent = load_agent(run)
+@pytest.mark.parametrize("inference", INFERENCE)
+def test_act_and_uncertainty_follow_the_saved_weights(run, inference):
+    agent = load_agent(run, inference=inference)
     obs = observations(run)
     mean_action, u_e, u_a = reference(run, obs)
     np.testing.assert_allclose(agent.act(obs), mean_action, rtol=1e-5, atol=1e-6)  # Box(-1, 1)
@@ -148,6 +153,68 @@ def test_uncertainty_gradient_matches_central_differences(run, channel):
     assert np.abs(held - numeric).max() > 1e-3 * np.abs(numeric).max()
     with pytest.raises(ConfigError, match="channel: must be one of epistemic, aleatoric"):
         agent.uncertainty_gradient(obs, "total")
+
+
+def test_numpy_inference_takes_uncertainty_at_the_policy_action_in_chunks(run):
+    agent = load_agent(run, inference="numpy")
+    obs = observations(run)
+    _, u_e, u_a = reference(run, obs)
+    got_e, got_a = agent.uncertainty_at(obs, chunk_size=16)
+    np.testing.assert_allclose(got_e, u_e, rtol=1e-4, atol=1e-9)
+    np.testing.assert_allclose(got_a, u_a, rtol=1e-5)
+    np.testing.assert_array_equal(agent.uncertainty_at(obs)[1], got_a)  # chunking changes no row
+    assert got_e.dtype == np.float32 and agent.uncertainty_at(obs[:0])[0].shape == (0,)
+    with pytest.raises(ValueError, match="acts deterministically only"):
+        agent.act(obs, deterministic=False)
+    with pytest.raises(ValueError, match="needs the torch agent"):
+        agent.uncertainty_gradient(obs)
+    with pytest.raises(ConfigError, match="inference 'jax': must be one of torch, numpy"):
+        load_agent(run, inference="jax")
+
+
+def test_to_bfloat16_rounds_as_torch_does():
+    rng = np.random.default_rng(0)
+    x = np.concatenate([rng.normal(0, 10, 10_000), [0.0, -0.0, 1.0, 1.00390625, 1.01171875, -3.0e-39]])
+    x = x.astype(np.float32)  # the last but one are ties between two bfloat16 values (to even)
+    expected = torch.from_numpy(x).to(torch.bfloat16).float().numpy()
+    np.testing.assert_array_equal(to_bfloat16(x.copy()), expected)
+
+
+def test_numpy_inference_of_a_bfloat16_run_agrees_with_torch(tmp_path):
+    """A run whose critic hidden layers multiply in bfloat16: numpy rounds as torch does, so the two agree
+    to float32 summation order (a rounding boundary crossed now and then moves u_e by ~1e-3)."""
+    agent = AgentConfig(
+        ensemble_size=3,
+        hidden_sizes=(32, 32),
+        batch_size=32,
+        learning_starts=200,
+        matmul_precision="bfloat16",
+    )
+    out = tmp_path / "bf16"
+    Trainer(TrainConfig(num_envs=4, total_steps=400, progress=False, agent=agent), out).run()
+    on_torch, on_numpy = load_agent(out), load_agent(out, inference="numpy")
+    assert on_torch.agent.critic.hidden_matmul_dtype == torch.bfloat16
+    obs = observations(out, 200)
+    np.testing.assert_allclose(on_numpy.act(obs), on_torch.act(obs), atol=1e-6)
+    for got, want in zip(on_numpy.uncertainty_at(obs), on_torch.uncertainty_at(obs), strict=True):
+        np.testing.assert_allclose(got, want, rtol=3e-3)
+        assert np.median(np.abs(got / want - 1)) < 1e-5
+    # float32 products instead of bfloat16 ones differ by far more: the rounding is really emulated
+    on_numpy.agent.bfloat16 = False
+    loose = on_numpy.uncertainty_at(obs)[0]
+    assert np.median(np.abs(loose / on_torch.uncertainty_at(obs)[0] - 1)) > 1e-4
+
+
+def test_evaluate_and_fly_never_import_torch(run, tmp_path):
+    code = (
+        "import sys\n"
+        "from flightuq.cli import main\n"
+        f"assert main(['evaluate', {str(run)!r}, '--episodes', '2', '--no-record']) == 0\n"
+        f"assert main(['fly', '--controller', {str(run)!r}, '--episodes', '1', '--out', {str(tmp_path)!r}]) == 0\n"
+        "assert 'torch' not in sys.modules, 'torch was imported'\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
 
 
 def test_load_for_inference_needs_no_generator_state(run, tmp_path):

@@ -5,7 +5,8 @@
 Floors (issue 21): `flightuq --help` and `flightuq scenario list` <= 0.3 s; `flightuq evaluate RUN --episodes 5`
 <= 2 s on the kinematic backend. Without --run a tiny run is trained into a temporary folder first (~10 s).
 The best of several runs is reported because the machine is shared: the minimum is the cost of the command,
-the rest is other people's load. Also prints `python -c pass` and `import flightuq` as the floor under all.
+the rest is other people's load. Also prints `python -c pass` and `import flightuq` as the floor under all,
+and `import torch`: evaluate loads the policy into numpy (`flightuq.agent.numpy_networks`) to stay under it.
 """
 
 from __future__ import annotations
@@ -54,6 +55,7 @@ def main() -> None:
         cases = {
             "python -c pass": [sys.executable, "-c", "pass"],
             "import flightuq": [sys.executable, "-c", "import flightuq"],
+            "import torch (none of the commands below needs it)": [sys.executable, "-c", "import torch"],
             "flightuq --help": [*cli, "--help"],
             "flightuq --version": [*cli, "--version"],
             "flightuq scenario list": [*cli, "scenario", "list"],
@@ -64,12 +66,12 @@ def main() -> None:
                 *cli, "evaluate", str(run), "--episodes", "5", "--no-record"
             ],
         }  # fmt: skip
-        print(f"{'command':<50s} {'best s':>7s}  floor")
+        print(f"{'command':<54s} {'best s':>7s}  floor")
         for name, argv in cases.items():
             seconds = best_of(argv, args.repeat, cwd)
             floor = FLOORS.get(name)
             verdict = "" if floor is None else f"<= {floor:g} s {'ok' if seconds <= floor else 'OVER'}"
-            print(f"{name:<50s} {seconds:7.3f}  {verdict}", flush=True)
+            print(f"{name:<54s} {seconds:7.3f}  {verdict}", flush=True)
 
 
 if __name__ == "__main__":

@@ -2,7 +2,9 @@
 
 One file per checkpoint keeps tensors and metadata consistent; it is written to a temp file in the same
 folder, fsynced, then renamed over the destination (atomic on POSIX), so a kill at any moment leaves either
-the previous file or the new one. Loading never executes code (safetensors holds raw tensors only).
+the previous file or the new one. Loading never executes code (safetensors holds raw tensors only). A
+checkpoint reads as torch tensors or, for inference without torch (`agent.numpy_networks`), numpy arrays:
+torch is imported only by what needs it.
 """
 
 from __future__ import annotations
@@ -10,12 +12,9 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
-import torch
 from safetensors import SafetensorError
-from safetensors.torch import load as load_bytes
-from safetensors.torch import save as save_bytes
 
 from flightuq.errors import ConfigError
 from flightuq.fileio import atomic_write
@@ -24,18 +23,31 @@ from flightuq.run_files import BUFFER_FILE, MODEL_FILE
 _META_KEY = "flightuq"
 CHECKPOINT_DIR = "checkpoints"
 T = TypeVar("T")
+ARRAY_KINDS = ("torch", "numpy")
+
+if TYPE_CHECKING:
+    import torch
 
 
 def save_checkpoint(path: str | Path, tensors: dict[str, torch.Tensor], metadata: dict[str, Any]) -> None:
     """Write tensors and JSON-able metadata to `path` atomically."""
+    from safetensors.torch import save as save_bytes
+
     data = save_bytes(
         {k: v.contiguous() for k, v in tensors.items()}, metadata={_META_KEY: json.dumps(metadata)}
     )
     atomic_write(path, data)
 
 
-def load_checkpoint(path: str | Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
-    """Read a checkpoint written by `save_checkpoint`: (tensors on CPU, metadata)."""
+def load_checkpoint(path: str | Path, arrays: str = "torch") -> tuple[dict[str, Any], dict[str, Any]]:
+    """Read a checkpoint written by `save_checkpoint`: (tensors on CPU, metadata); with arrays="numpy" the
+    tensors are numpy arrays (no torch import)."""
+    if arrays == "torch":
+        from safetensors.torch import load as load_bytes
+    elif arrays == "numpy":
+        from safetensors.numpy import load as load_bytes
+    else:
+        raise ValueError(f"arrays {arrays!r}: must be one of {', '.join(ARRAY_KINDS)}")
     path = Path(path)
     try:
         raw = path.read_bytes()
@@ -84,17 +96,18 @@ def newest_readable(
 
 
 def final_or_newest(
-    run_dir: Path, say: Callable[[str], None], option: str = "run"
-) -> tuple[Path, Path, dict[str, torch.Tensor], dict[str, Any]]:
+    run_dir: Path, say: Callable[[str], None], option: str = "run", arrays: str = "torch"
+) -> tuple[Path, Path, dict[str, Any], dict[str, Any]]:
     """(model file, buffer file, tensors, metadata) of a run: its final model, or its newest readable
-    checkpoint if training did not finish (said, never silent). ConfigError naming the folder otherwise."""
+    checkpoint if training did not finish (said, never silent). ConfigError naming the folder otherwise.
+    `arrays` as in `load_checkpoint`."""
     if (run_dir / MODEL_FILE).is_file() and (run_dir / BUFFER_FILE).is_file():
         model, buffer = run_dir / MODEL_FILE, run_dir / BUFFER_FILE
-        return model, buffer, *load_checkpoint(model)
+        return model, buffer, *load_checkpoint(model, arrays)
     if not checkpoint_paths(run_dir):
         raise ConfigError(f"{run_dir}: not a flightuq run folder (no {MODEL_FILE} and no checkpoints)")
     model, buffer, tensors, meta = newest_readable(
-        run_dir, lambda _, ckpt, buf: (ckpt, buf, *load_checkpoint(ckpt)), say, option
+        run_dir, lambda _, ckpt, buf: (ckpt, buf, *load_checkpoint(ckpt, arrays)), say, option
     )
     missing = MODEL_FILE if not (run_dir / MODEL_FILE).is_file() else BUFFER_FILE
     say(

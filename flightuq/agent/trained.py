@@ -1,4 +1,8 @@
-"""Deployment-facing view of a finished (or interrupted) run: act, uncertainty, and the replay buffer."""
+"""Deployment-facing view of a finished (or interrupted) run: act, uncertainty, and the replay buffer.
+
+`load_agent(run)` builds the torch agent; `load_agent(run, inference="numpy")` its forward passes in numpy
+(`numpy_networks`), for commands that only act and score decisions and need not import torch.
+"""
 
 from __future__ import annotations
 
@@ -13,9 +17,10 @@ from flightuq.agent.buffer import ReplayBuffer
 from flightuq.agent.checkpoint import final_or_newest
 from flightuq.agent.config import TrainConfig
 from flightuq.agent.envs import to_agent_action, to_env_action
-from flightuq.agent.sac import EnsembleSAC
-from flightuq.agent.train import configure_runtime
-from flightuq.agent.uncertainty import CHUNK_SIZE, policy_uncertainty, policy_uncertainty_gradient
+from flightuq.agent.numpy_networks import NumpyNetworks
+from flightuq.errors import ConfigError
+
+INFERENCE = ("torch", "numpy")
 
 
 class TrainedAgent:
@@ -24,9 +29,10 @@ class TrainedAgent:
     `act` returns env actions (the env's Box); `uncertainty` takes env actions too and returns (u_e, u_a)
     of the critic ensemble, numpy arrays of shape (B,); `uncertainty_at` and `uncertainty_gradient` take
     the policy's own deterministic action. `buffer` is the replay buffer saved with the model (actions in it
-    are in the agent's [-1, 1] space; `buffer_env_actions()` maps them to the env's)."""
+    are in the agent's [-1, 1] space; `buffer_env_actions()` maps them to the env's). `agent` is the
+    `EnsembleSAC`, or its `NumpyNetworks` (deterministic acting and the uncertainties only)."""
 
-    def __init__(self, agent: EnsembleSAC, metadata: dict[str, Any], buffer_path: Path, source: Path) -> None:
+    def __init__(self, agent: Any, metadata: dict[str, Any], buffer_path: Path, source: Path) -> None:
         self.agent = agent
         self.metadata = metadata
         self.config = TrainConfig.from_dict(metadata["config"])
@@ -53,16 +59,26 @@ class TrainedAgent:
         """(u_e, u_a) for a batch of (observation, env action) pairs."""
         return self.agent.uncertainty(obs, self.to_agent_action(action))
 
-    def uncertainty_at(self, obs: np.ndarray, chunk_size: int = CHUNK_SIZE) -> tuple[np.ndarray, np.ndarray]:
+    def uncertainty_at(self, obs: np.ndarray, chunk_size: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(u_e, u_a) at (s, pi(s)) with the deterministic action, for obs (B, obs_dim): arrays of shape (B,).
         `chunk_size` rows go through the networks at a time, so activation memory is bounded for any B."""
-        return policy_uncertainty(self.agent.actor, self.agent.critic, obs, chunk_size)
+        if isinstance(self.agent, NumpyNetworks):
+            return self.agent.uncertainty_at(obs, *([] if chunk_size is None else [chunk_size]))
+        from flightuq.agent.uncertainty import CHUNK_SIZE, policy_uncertainty
+
+        chunk = CHUNK_SIZE if chunk_size is None else chunk_size
+        return policy_uncertainty(self.agent.actor, self.agent.critic, obs, chunk)
 
     def uncertainty_gradient(
-        self, obs: np.ndarray, channel: str = "epistemic", chunk_size: int = CHUNK_SIZE
+        self, obs: np.ndarray, channel: str = "epistemic", chunk_size: int | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """The chosen uncertainty ("epistemic": u_e, "aleatoric": u_a) at (s, pi(s)), shape (B,), and its
         gradient with respect to the observation through both the actor and the critics, (B, obs_dim)."""
+        if isinstance(self.agent, NumpyNetworks):
+            raise ValueError("uncertainty_gradient needs the torch agent: load_agent(run, inference='torch')")
+        from flightuq.agent.uncertainty import CHUNK_SIZE, policy_uncertainty_gradient
+
+        chunk_size = CHUNK_SIZE if chunk_size is None else chunk_size
         return policy_uncertainty_gradient(self.agent.actor, self.agent.critic, obs, channel, chunk_size)
 
     @property
@@ -79,15 +95,28 @@ class TrainedAgent:
 
 
 def load_agent(
-    run_dir: str | Path, device: str = "cpu", say: Callable[[str], None] | None = None
+    run_dir: str | Path,
+    device: str = "cpu",
+    say: Callable[[str], None] | None = None,
+    *,
+    inference: str = "torch",
 ) -> TrainedAgent:
     """The final model of a run, or its newest readable checkpoint if training did not finish, on `device`
     whatever device it was trained on (inference needs no optimiser or generator state). Which checkpoint
-    stood in for a missing final model is said (`say`, default stderr), never silently."""
+    stood in for a missing final model is said (`say`, default stderr), never silently. `inference="numpy"`
+    loads the networks into numpy (no torch import; CPU)."""
+    if inference not in INFERENCE:
+        raise ConfigError(f"inference {inference!r}: must be one of {', '.join(INFERENCE)}")
     run_dir = Path(run_dir)
     say = say or (lambda line: print(line, file=sys.stderr))
-    model, buffer, tensors, meta = final_or_newest(run_dir, say)
+    model, buffer, tensors, meta = final_or_newest(run_dir, say, arrays=inference)
     config = TrainConfig.from_dict(meta["config"])
+    if inference == "numpy":
+        networks = NumpyNetworks(tensors, config.agent, meta["obs_dim"], meta["act_dim"])
+        return TrainedAgent(networks, meta, buffer, model)
+    from flightuq.agent.sac import EnsembleSAC
+    from flightuq.agent.train import configure_runtime
+
     config.agent.device = device
     configure_runtime(config.agent.torch_threads)  # tiny per-decision batches: more threads only contend
     agent = EnsembleSAC(meta["obs_dim"], meta["act_dim"], config.agent, for_training=False)

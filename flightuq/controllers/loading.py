@@ -26,9 +26,9 @@ def load_controller(spec: str, scenario: Scenario, *, option: str = "--controlle
         raise ConfigError(
             f"{option} {spec}: not one of {', '.join(BUILT_IN)} and no such run folder or checkpoint"
         )
-    from flightuq.agent import load_agent  # torch is imported only when an agent is used
+    from flightuq.agent.trained import load_agent
     from flightuq.controllers.trained import AgentController, check_scenario_fits
 
-    agent = load_agent(path)
+    agent = load_agent(path, inference="numpy")  # a controller only acts and scores: no torch import
     check_scenario_fits(agent, scenario)
     return AgentController(agent)

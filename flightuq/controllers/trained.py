@@ -34,9 +34,9 @@ class AgentController(StatelessController):
 
 
 def _at_policy_source(agent: Any) -> Any:
-    """(u_e, u_a) at (s, pi(s)): through the fused inference kernel for a `TrainedAgent` (a field of
-    thousands of rows ran ~3x faster than the module forward), else what the agent offers."""
-    if hasattr(agent, "agent"):
+    """(u_e, u_a) at (s, pi(s)): through the fused inference kernel for a `TrainedAgent` on torch (a field
+    of thousands of rows ran ~3x faster than the module forward), else what the agent offers (numpy)."""
+    if hasattr(getattr(agent, "agent", None), "critic"):
         from flightuq.agent.inference import policy_uncertainty_source
 
         return policy_uncertainty_source(agent.agent)[0]

@@ -31,7 +31,7 @@ def evaluate(options: EvaluateOptions, say: Callable[[str], None] = print) -> di
         raise ConfigError(f"--record-episodes: must be >= 1, or --no-record (got {options.record_episodes})")
     if not Path(options.run).is_dir():
         raise ConfigError(f"{options.run}: no such run folder")
-    agent = load_agent(options.run)
+    agent = load_agent(options.run, inference="numpy")  # acting and scoring only: no torch import
     env_id = agent.config.env_id
     if not env_id.startswith("flightuq/"):
         if options.backend == "jsbsim":
