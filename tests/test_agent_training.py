@@ -204,7 +204,7 @@ class NaNRewardAfter(gym.vector.VectorWrapper):
 
 
 def test_divergence_guard_stops_with_what_and_when_and_keeps_the_last_checkpoint(tmp_path):
-    from flightuq.agent.envs import make_vector_env
+    from flightuq.agent.spaces import make_vector_env
 
     out = tmp_path / "nan"
     env = NaNRewardAfter(make_vector_env("flightuq/HeadingKinematic-v0", 4, "paper"), after=1100)

@@ -26,7 +26,7 @@ from flightuq.deployment import (
     heading_averaged_field,
     monitored_controller,
 )
-from flightuq.deployment.calibration import scenario_key
+from flightuq.deployment.normalisation_file import scenario_key
 from flightuq.episodes.loop import fly_episode
 from flightuq.errors import ConfigError
 from flightuq.geodesy import inverse

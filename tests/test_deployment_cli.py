@@ -57,7 +57,7 @@ def test_file_names_match_the_trainer():
 
 def test_normalisation_file_against_the_buffer_at_the_policy_action(run):
     from flightuq.agent import load_agent
-    from flightuq.deployment.calibration import NormalisationFile
+    from flightuq.deployment.normalisation_file import NormalisationFile
     from flightuq.deployment.sources import AgentSource
 
     agent = load_agent(run)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from flightuq.docs import observation_reference, scenario_reference
+from flightuq.reference_tables import observation_reference, scenario_reference
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -19,10 +19,10 @@ from flightuq.episodes.fields import UncertaintyField, save_field
 from flightuq.scenario import load_scenario
 from flightuq.study import figures
 from flightuq.study.data import FieldSnapshot, StudyData, load_runs
-from flightuq.study.fields import fill_fields
+from flightuq.study.field_snapshots import fill_fields
 from flightuq.study.findings import all_findings, finding_2, finding_5, smooth
 from flightuq.study.grid import RunSpec
-from flightuq.study.runaway import first_runaway, returns_of
+from flightuq.study.runaway_flags import first_runaway, returns_of
 from flightuq.study.runs import execute
 from flightuq.study.verdicts import (
     AGAINST,

@@ -23,7 +23,7 @@ import torch
 def fill_buffer(n: int, seed: int = 0):
     """n transitions of random flight in the kinematic env, as the agent's ReplayBuffer."""
     from flightuq.agent.buffer import ReplayBuffer
-    from flightuq.agent.envs import make_vector_env
+    from flightuq.agent.spaces import make_vector_env
 
     env = make_vector_env("flightuq/HeadingKinematic-v0", 16, "paper")
     obs, _ = env.reset(seed=seed)

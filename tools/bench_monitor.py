@@ -74,10 +74,10 @@ def main() -> None:
 
     from flightuq.agent.train import configure_runtime
     from flightuq.agent.trained import load_agent
-    from flightuq.controllers.trained import AgentController
+    from flightuq.controllers.agent import AgentController
     from flightuq.deployment import Monitor, SwitchingController, monitored_controller
-    from flightuq.deployment.calibration import NormalisationFile
     from flightuq.deployment.contingencies import ConfidentAction, DescendUncertainty
+    from flightuq.deployment.normalisation_file import NormalisationFile
     from flightuq.deployment.position import Locator
     from flightuq.deployment.sources import AgentSource
     from flightuq.workflows.common import run_scenario

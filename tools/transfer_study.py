@@ -140,8 +140,8 @@ def evaluate(s: Settings, model: Path, scenario: str) -> dict[str, Any]:
         return json.loads(cache.read_text())
     from flightuq.agent.checkpoint import load_checkpoint
     from flightuq.agent.config import TrainConfig
-    from flightuq.agent.envs import to_env_action
     from flightuq.agent.sac import EnsembleSAC
+    from flightuq.agent.spaces import to_env_action
     from flightuq.controllers.base import FunctionController
     from flightuq.episodes.batched import fly_batch
     from flightuq.episodes.summary import summarize

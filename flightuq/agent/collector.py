@@ -21,7 +21,7 @@ import gymnasium as gym
 import numpy as np
 
 from flightuq.agent.buffer import ReplayBuffer
-from flightuq.agent.envs import to_env_action
+from flightuq.agent.spaces import to_env_action
 
 Arrays = dict[str, np.ndarray]
 

@@ -63,10 +63,10 @@ from flightuq.agent.checkpoint import (
 )
 from flightuq.agent.collector import Collector
 from flightuq.agent.config import TrainConfig, resume_conflicts
-from flightuq.agent.envs import check_spaces, make_training_env, to_agent_action, to_env_action
 from flightuq.agent.runaway import RECORD_KEYS, q_bounds, return_range
 from flightuq.agent.sac import UPDATE_STATS, Batch, Diverged, EnsembleSAC
 from flightuq.agent.schedules import scheduled_value
+from flightuq.agent.spaces import check_spaces, make_training_env, to_agent_action, to_env_action
 from flightuq.errors import ConfigError, FlightUQError
 from flightuq.fileio import atomic_write, read_json, read_jsonl
 from flightuq.run_files import (

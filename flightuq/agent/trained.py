@@ -12,8 +12,8 @@ import numpy as np
 from flightuq.agent.buffer import ReplayBuffer
 from flightuq.agent.checkpoint import final_or_newest
 from flightuq.agent.config import TrainConfig
-from flightuq.agent.envs import to_agent_action, to_env_action
 from flightuq.agent.sac import EnsembleSAC
+from flightuq.agent.spaces import to_agent_action, to_env_action
 from flightuq.agent.train import configure_runtime
 from flightuq.agent.uncertainty import CHUNK_SIZE, policy_uncertainty, policy_uncertainty_gradient
 

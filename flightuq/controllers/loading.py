@@ -27,7 +27,7 @@ def load_controller(spec: str, scenario: Scenario, *, option: str = "--controlle
             f"{option} {spec}: not one of {', '.join(BUILT_IN)} and no such run folder or checkpoint"
         )
     from flightuq.agent import load_agent  # torch is imported only when an agent is used
-    from flightuq.controllers.trained import AgentController, check_scenario_fits
+    from flightuq.controllers.agent import AgentController, check_scenario_fits
 
     agent = load_agent(path)
     check_scenario_fits(agent, scenario)

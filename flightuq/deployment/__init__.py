@@ -1,14 +1,13 @@
 """Deployment: fly a trained policy only while it is confident (the paper's "Uses for uncertainty in
 deployment").
 
-- `normalisation`: raw u -> score (z, Gamma CDF, min-max); `calibration`: RUN/normalisation.json.
+- `normalisation`: raw u -> score (z, Gamma CDF, min-max); `normalisation_file`: RUN/normalisation.json.
+- `monitored`: `monitored_controller`, a policy, its uncertainty source and a contingency behind one monitor.
 - `monitor`: the hysteresis state machine (no torch); `switching`: `SwitchingController`, the `Controller`.
 - `contingencies`: descend-uncertainty, confident-action, baseline, hold-heading, and `register_contingency`.
 - `sources`: the trained agent as uncertainty source (torch: import `flightuq.deployment.sources` itself).
 """
 
-from flightuq.deployment.build import monitored_controller
-from flightuq.deployment.calibration import NormalisationFile, heading_averaged_field
 from flightuq.deployment.contingencies import (
     CONTINGENCIES,
     ConfidentAction,
@@ -18,7 +17,9 @@ from flightuq.deployment.contingencies import (
     register_contingency,
 )
 from flightuq.deployment.monitor import DEFAULT_THRESHOLD, Monitor, Verdict, check_thresholds
+from flightuq.deployment.monitored import monitored_controller
 from flightuq.deployment.normalisation import METHODS, ChannelScale, Normaliser, buffer_stats, field_range
+from flightuq.deployment.normalisation_file import NormalisationFile, heading_averaged_field
 from flightuq.deployment.position import Locator
 from flightuq.deployment.switching import SwitchingController
 

@@ -2,7 +2,7 @@
 
 Field snapshots are the trainer's fields/step-<N>.npz (`flightuq.episodes.fields.save_field` files, with the
 step they were taken at as array `step`); an older run without them gets fields from its kept checkpoints
-(`fields`) in the same format.
+(`field_snapshots`) in the same format.
 
 `load_runs` reads every run folder under a folder (a sweep folder, or any folder of run folders such as an
 older study's); `StudyData` sorts them into the paper's design (the four agents alike but for lambda_e, over
@@ -24,7 +24,7 @@ import numpy as np
 from flightuq.agent.runaway import ReturnRange
 from flightuq.fileio import read_json
 from flightuq.run_files import CONFIG_FILE, DIVERGED_FILE, EVALS_FILE, FIELDS_DIR, METRICS_FILE, RUNAWAY_FILE
-from flightuq.study import runaway
+from flightuq.study import runaway_flags
 from flightuq.study.runs import MARKER, read_jsonl
 
 if TYPE_CHECKING:
@@ -153,7 +153,7 @@ class RunData:
 
     def returns(self) -> ReturnRange | None:
         """The agent's range of the scenario's returns (`flightuq.agent.runaway`), None without a scenario."""
-        return runaway.returns_of(self.scenario, self.train_config.agent.gamma)
+        return runaway_flags.returns_of(self.scenario, self.train_config.agent.gamma)
 
 
 @dataclass
@@ -218,7 +218,7 @@ def load_run(folder: Path, root: Path | None = None) -> RunData:
         diverged=_json(folder / DIVERGED_FILE),
         status=(_json(folder / MARKER) or {}).get("status"),
     )
-    run.runaway = _json(folder / RUNAWAY_FILE) or runaway.first_runaway(
+    run.runaway = _json(folder / RUNAWAY_FILE) or runaway_flags.first_runaway(
         run.metrics, run.returns(), float(run.agent.get("lambda_a", 0.0))
     )
     return run

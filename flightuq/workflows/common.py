@@ -95,7 +95,7 @@ def open_recorder(
 
 def run_scenario(agent: Any, override: str | None) -> Scenario:
     """`override` if given, else the scenario the run trained on; its observation must fit the agent."""
-    from flightuq.controllers.trained import check_scenario_fits
+    from flightuq.controllers.agent import check_scenario_fits
 
     if override is not None:
         scenario = load_scenario(override)

@@ -98,7 +98,7 @@ class Setup:
     scenario: Scenario
     source: Any  # flightuq.deployment.sources.AgentSource
     normaliser: Normaliser
-    norm_file: Any  # flightuq.deployment.calibration.NormalisationFile
+    norm_file: Any  # flightuq.deployment.normalisation_file.NormalisationFile
     field: Any  # the heading-averaged field over the scenario's grid
     policy: Any  # AgentController
     monitored: Any  # SwitchingController
@@ -117,9 +117,9 @@ def prepare(options: DeployOptions, engage: float, release: float, say: Callable
     scenario = run_scenario(agent, options.scenario)
     check_contingency(options.contingency, scenario)
 
-    from flightuq.controllers.trained import AgentController
-    from flightuq.deployment.build import monitored_controller
-    from flightuq.deployment.calibration import NormalisationFile, heading_averaged_field
+    from flightuq.controllers.agent import AgentController
+    from flightuq.deployment.monitored import monitored_controller
+    from flightuq.deployment.normalisation_file import NormalisationFile, heading_averaged_field
     from flightuq.deployment.sources import AgentSource
 
     source = AgentSource(agent)

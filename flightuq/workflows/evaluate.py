@@ -20,7 +20,7 @@ def evaluate(options: EvaluateOptions, say: Callable[[str], None] = print) -> di
     is seeded seed + i, as a single env seeded so), with the agent's per-decision uncertainty and its fields.
     """
     from flightuq.agent.trained import load_agent
-    from flightuq.controllers.trained import AgentController
+    from flightuq.controllers.agent import AgentController
     from flightuq.episodes.evaluation import evaluated_episodes
     from flightuq.workflows.common import run_scenario
     from flightuq.workflows.fly import record_flown

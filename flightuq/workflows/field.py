@@ -114,7 +114,7 @@ def normaliser_for(
         return None, None
     if method == "minmax":
         return (lambda u_e, u_a: (minmax(u_e), minmax(u_a))), {"method": "minmax", "over": "this field"}
-    from flightuq.deployment.calibration import NormalisationFile
+    from flightuq.deployment.normalisation_file import NormalisationFile
     from flightuq.deployment.sources import AgentSource
     from flightuq.workflows.deploy import check_run
 

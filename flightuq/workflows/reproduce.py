@@ -63,8 +63,8 @@ def build_report(
 ) -> Path:
     from flightuq.study import extended
     from flightuq.study.data import StudyData, load_runs
-    from flightuq.study.evaluation import final_evaluations
-    from flightuq.study.fields import fill_fields
+    from flightuq.study.field_snapshots import fill_fields
+    from flightuq.study.final_flights import final_evaluations
     from flightuq.study.findings import all_findings
     from flightuq.study.pool import default_workers
     from flightuq.study.report import ReportInputs, render
@@ -118,7 +118,7 @@ def _draw(
 ) -> dict[str, Path]:
     """Figures 1-3, the extended grid's figure and the recording; what was not made goes to `notes`."""
     from flightuq.study import figures
-    from flightuq.study.recording import record_study
+    from flightuq.study.study_recording import record_study
 
     outputs = {
         "Figure 1": figures.figure_1(study, out / "figure-1.png").path,
@@ -180,7 +180,7 @@ def _figure_2_source(
 ) -> tuple[FieldSnapshot | None, RunData, list[Any], str] | None:
     """(aleatoric field, run, monitored episodes, caption) of the lowest seed's Agent-3: the field at its
     final step (a snapshot, else computed from its last checkpoint)."""
-    from flightuq.study.fields import fill_fields
+    from flightuq.study.field_snapshots import fill_fields
 
     agent3 = study.agents().get(AGENT_3, {})
     if not agent3:
