@@ -16,8 +16,8 @@ import numpy as np
 from flightuq.agent.buffer import ReplayBuffer
 from flightuq.agent.checkpoint import final_or_newest
 from flightuq.agent.config import TrainConfig
-from flightuq.agent.envs import to_agent_action, to_env_action
 from flightuq.agent.numpy_networks import NumpyNetworks
+from flightuq.agent.spaces import to_agent_action, to_env_action
 from flightuq.errors import ConfigError
 
 INFERENCE = ("torch", "numpy")
