@@ -89,8 +89,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except FlightUQError as e:
-        print(f"flightuq {args.command}: error: {e}", file=sys.stderr)
-        return 2
+        label = "error: " if e.exit_code == 2 else ""  # other codes report an outcome, not a mistake
+        print(f"flightuq {args.command}: {label}{e}", file=sys.stderr)
+        return e.exit_code
     except KeyboardInterrupt:
         print(f"flightuq {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -1,10 +1,15 @@
-"""Errors a user can cause. The CLI prints their message as one line and exits with code 2."""
+"""Errors a user can cause, and outcomes a command ends with. The CLI prints the message as one line and
+exits with the error's `exit_code`: 2 for bad input (printed after "error:"), others for outcomes the
+message reports itself (a diverged training run: 3; an interrupted one: 130, as a shell's Ctrl-C).
+"""
 
 from __future__ import annotations
 
 
 class FlightUQError(Exception):
     """Base of every user-facing error: the message names the file or option, the key, what is allowed."""
+
+    exit_code = 2
 
 
 class ScenarioError(FlightUQError, ValueError):
@@ -13,3 +18,9 @@ class ScenarioError(FlightUQError, ValueError):
 
 class ConfigError(FlightUQError, ValueError):
     """A bad command-line option or run configuration."""
+
+
+class Interrupted(FlightUQError):
+    """Ctrl-C stopped a command; the message says what was kept and how to go on."""
+
+    exit_code = 130

@@ -340,12 +340,14 @@ def log_per_row(
         rec.set_time("step", sequence=int(trace.step[i]))
         rec.set_time("sim_time", duration=float(trace.sim_time_s[i]))
         rec.log(
-            paths.map_aircraft(key),
+            paths.on_map("aircraft", key),
             rr.GeoPoints(lat_lon=[[trace.lat_deg[i], trace.lon_deg[i]]], colors=cols[i]),
         )
-        rec.log(paths.local_aircraft(key), rr.Points2D([local[i]], colors=cols[i]))
+        rec.log(paths.on_local("aircraft", key), rr.Points2D([local[i]], colors=cols[i]))
         if i > 0:
-            rec.log(paths.local_track(key), rr.LineStrips2D([local[i - 1 : i + 1]], colors=cols[i - 1]))
+            rec.log(
+                paths.on_local("tracks", key), rr.LineStrips2D([local[i - 1 : i + 1]], colors=cols[i - 1])
+            )
         for quantity in paths.FLIGHT_SERIES:
             values = getattr(trace, quantity)
             if values is not None:
@@ -356,7 +358,7 @@ def log_per_row(
             rec.log(paths.controller(key), rr.StateChange(state=str(trace.controller[i])))
         if i % map_track_every == 0 and i > 0:
             rec.log(
-                paths.map_track(key),
+                paths.on_map("tracks", key),
                 rr.GeoLineStrings(lat_lon=[np.c_[trace.lat_deg[: i + 1], trace.lon_deg[: i + 1]]]),
             )
 

@@ -91,6 +91,8 @@ INTERRUPT_NOTE = "Ctrl-C: stopping after this step with a checkpoint (Ctrl-C aga
 class TrainingDiverged(FlightUQError):
     """The divergence guard stopped training (the message says what, when, and the last good checkpoint)."""
 
+    exit_code = 3
+
 
 class TrainingRunaway(TrainingDiverged):
     """`stop_on_runaway` stopped training: the critics left the bounds the scenario allows while finite."""

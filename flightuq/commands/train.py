@@ -15,6 +15,7 @@ from typing import Any
 
 from flightuq.arguments import OUT_FOLDER, RUN_FOLDER
 from flightuq.commands.options import add_recording_options, recording_options
+from flightuq.errors import Interrupted
 
 HELP = "train the uncertainty-aware SAC agent"
 
@@ -47,7 +48,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from flightuq.agent.options import configure
-    from flightuq.agent.train import Trainer, TrainingDiverged
+    from flightuq.agent.train import Trainer
 
     config, out, resume = configure(args)
     if resume:
@@ -57,13 +58,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"resuming {out} from {trainer.resumed_from.name} (step {trainer.step})", file=sys.stderr)
     try:
         with _training_stream(args, trainer, out) as on_log:
-            last = trainer.run(on_log=on_log)
-    except TrainingDiverged as e:
-        print(f"flightuq train: {e}", file=sys.stderr)
-        return 3
+            last = trainer.run(on_log=on_log)  # TrainingDiverged: exit code 3, via the CLI
     except KeyboardInterrupt:
-        print(f"flightuq train: interrupted at step {trainer.step}; {_how_to_continue(out)}", file=sys.stderr)
-        return 130
+        raise Interrupted(f"interrupted at step {trainer.step}; {_how_to_continue(out)}") from None
     finally:
         trainer.close()
     succ = last.get("success_rate")

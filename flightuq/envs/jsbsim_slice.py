@@ -18,7 +18,7 @@ from __future__ import annotations
 import os
 import socket
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -73,16 +73,15 @@ class _TimedDynamics:
         self.spent_s = 0.0
 
     def reset(self, *args: Any, **kwargs: Any) -> AircraftState:
-        t0 = time.perf_counter()
-        try:
-            return self.inner.reset(*args, **kwargs)
-        finally:
-            self.spent_s += time.perf_counter() - t0
+        return self._timed(self.inner.reset, *args, **kwargs)
 
     def step(self, *args: Any, **kwargs: Any) -> AircraftState:
+        return self._timed(self.inner.step, *args, **kwargs)
+
+    def _timed(self, call: Callable[..., AircraftState], *args: Any, **kwargs: Any) -> AircraftState:
         t0 = time.perf_counter()
         try:
-            return self.inner.step(*args, **kwargs)
+            return call(*args, **kwargs)
         finally:
             self.spent_s += time.perf_counter() - t0
 

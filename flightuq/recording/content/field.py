@@ -77,4 +77,4 @@ class Field:
         )
         batch = fast.RowBatch(self.index)
         batch.add(paths.field_image(self.name), [*fast.as_row(image), *fast.as_row(bounds)])
-        return [batch.add(paths.field_points(self.name), fast.as_row(points))]
+        return [batch.add(paths.on_map("fields", self.name), fast.as_row(points))]

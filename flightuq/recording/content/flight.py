@@ -85,8 +85,8 @@ class EpisodeBlock:
         static = fast.RowBatch(None)
         # Every entity with a value at each decision of the block goes into one batch.
         rows = fast.RowBatch(index)
-        rows.add(paths.map_aircraft(key), fast.geo_points(lat_lon, point_colors))
-        rows.add(paths.local_aircraft(key), fast.points2d(local, point_colors))
+        rows.add(paths.on_map("aircraft", key), fast.geo_points(lat_lon, point_colors))
+        rows.add(paths.on_local("aircraft", key), fast.points2d(local, point_colors))
         self._series(state, rows, static)
         if self.first:
             self._wind(canvas, static)
@@ -96,7 +96,7 @@ class EpisodeBlock:
         joined = track.segments(state, local, point_colors)
         segment_rows = rows if state.size else _subset(index, slice(1, None))
         if joined is not None:
-            segment_rows.add(paths.local_track(key), fast.segments2d(*joined))
+            segment_rows.add(paths.on_local("tracks", key), fast.segments2d(*joined))
 
         lane = self._lane(state, static, index)
         # The map view shows only the latest row of an entity, so the track there is the whole flight
@@ -106,7 +106,9 @@ class EpisodeBlock:
         pick, ends = track.map_track_rows(start, n, canvas.map_track_every, final=self.final)
         tracks = None
         if len(ends):
-            tracks = _subset(index, pick).add(paths.map_track(key), track.map_track_columns(state, ends))
+            tracks = _subset(index, pick).add(
+                paths.on_map("tracks", key), track.map_track_columns(state, ends)
+            )
         batches = [static, rows, segment_rows if segment_rows is not rows else None, lane, tracks]
         return [b for b in batches if b is not None] + event_batches(key, self.events)
 
@@ -142,11 +144,11 @@ class EpisodeBlock:
         arrow = rr.Arrows2D(
             origins=local[:1], vectors=local[1:] - local[:1], labels=[label], colors=colors.WIND_COLOR
         )
-        static.add(paths.local_wind(self.key), fast.as_row(arrow))
+        static.add(paths.on_local("wind", self.key), fast.as_row(arrow))
         strips = rr.GeoLineStrings(
             lat_lon=geodesic_arrow(*start, *tip), colors=colors.WIND_COLOR, radii=rr.Radius.ui_points(2.0)
         )
-        static.add(paths.map_wind(self.key), fast.as_row(strips))
+        static.add(paths.on_map("wind", self.key), fast.as_row(strips))
 
     def _lane(
         self, state: EpisodeState, static: fast.RowBatch, index: dict[str, pa.Array]
@@ -199,7 +201,11 @@ class FinalTrack:
     def draw(self, canvas: Canvas) -> list[fast.RowBatch]:
         state = canvas.episodes.pop(self.key)
         batch = fast.RowBatch(decision_index([self.step], [self.sim_time_s]))
-        return [batch.add(paths.map_track(self.key), track.map_track_columns(state, np.array([state.size])))]
+        return [
+            batch.add(
+                paths.on_map("tracks", self.key), track.map_track_columns(state, np.array([state.size]))
+            )
+        ]
 
 
 @dataclass(frozen=True)

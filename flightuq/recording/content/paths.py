@@ -62,28 +62,15 @@ def train_group(metric: str) -> str:
     return "loss" if "loss" in metric else "other"
 
 
-def map_track(key: str) -> str:
-    return f"{MAP}/tracks/{key}"
+def on_map(layer: str, key: str) -> str:
+    """An entity in the map view: an episode's (layer "tracks", "aircraft", "wind"; `key` its key) or a
+    field's points (layer "fields"; `key` its name)."""
+    return f"{MAP}/{layer}/{key}"
 
 
-def map_aircraft(key: str) -> str:
-    return f"{MAP}/aircraft/{key}"
-
-
-def local_track(key: str) -> str:
-    return f"{LOCAL_ENU}/tracks/{key}"
-
-
-def local_aircraft(key: str) -> str:
-    return f"{LOCAL_ENU}/aircraft/{key}"
-
-
-def map_wind(key: str) -> str:
-    return f"{MAP}/wind/{key}"
-
-
-def local_wind(key: str) -> str:
-    return f"{LOCAL_ENU}/wind/{key}"
+def on_local(layer: str, key: str) -> str:
+    """An episode's entity in the local (east-north metres) view: layer "tracks", "aircraft" or "wind"."""
+    return f"{LOCAL_ENU}/{layer}/{key}"
 
 
 def series(quantity: str, key: str) -> str:
@@ -104,10 +91,6 @@ def events(key: str) -> str:
 
 def field_image(name: str) -> str:
     return f"{FIELDS}/{name}"
-
-
-def field_points(name: str) -> str:
-    return f"{MAP}/fields/{name}"
 
 
 def train_metric(metric: str) -> str:
