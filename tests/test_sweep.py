@@ -48,7 +48,7 @@ KEYS = [
     "main/lambda_e=0.01,seed=0",
     "main/lambda_e=0.01,seed=1",
 ]
-FINISHED, INTERRUPTED, FRESH, CONFLICTING = KEYS
+FINISHED, INTERRUPTED, FRESH, BROKEN = KEYS
 
 
 def write_config(folder: Path, text: str = TINY) -> Path:
@@ -80,7 +80,7 @@ def interrupt(spec: RunSpec, folder: Path, steps: int = 200, **agent: object) ->
 
 def prepare(sweep_dir: Path, config: Path, finished_from: Path | None = None) -> dict[str, RunSpec]:
     """One run finished (trained here, or copied from `finished_from`), one interrupted at 200 of 400 steps,
-    one fresh, and (local) one whose folder holds a run of another ensemble size."""
+    one fresh (and, in `local_sweep`, one whose only checkpoint is unreadable)."""
     plan = specs(config)
     runs = sweep_dir / "runs"
     if finished_from is None:
@@ -138,9 +138,9 @@ def test_a_bad_config_is_one_line_naming_the_file_and_key_and_exit_2(tmp_path, c
     assert not out.exists()  # nothing written
 
 
-def test_an_edited_config_fails_the_runs_it_no_longer_describes_and_the_summary_keeps_the_rest(tmp_path):
-    """ensemble_size 3 -> 2 after the runs exist: not "skipped" (they are not this config's runs); a run
-    skipped as done keeps its earlier outcome (wall time, step) in summary.json. Nothing is trained."""
+def test_an_edited_config_is_refused_before_anything_in_the_folder_changes(tmp_path):
+    """ensemble_size 3 -> 2 after the runs exist: one line naming the file, the run and the key, and the
+    folder as it was (plan.json still describes the runs in it; nothing trained, skipped or rewritten)."""
     config = write_config(tmp_path, TINY.replace("lambda_e = [0.0, 0.01]", "lambda_e = [0.0]"))
     plan = specs(config)
     out = tmp_path / "sweep"
@@ -155,16 +155,17 @@ def test_an_edited_config_fails_the_runs_it_no_longer_describes_and_the_summary_
         (folder / "sweep-run.json").write_text(
             json.dumps({"status": "finished", "step": 400, "wall_s": 12.5})
         )
-    model = (out / "runs" / "main/lambda_e=0,seed=0" / "model.safetensors").read_bytes()
-    result = sweep(SweepOptions(config, out, workers=1, progress=False), say=lambda _: None)
-    changed, done = result.outcomes["main/lambda_e=0,seed=0"], result.outcomes["main/lambda_e=0,seed=1"]
-    assert (
-        changed["status"] == "failed"
-        and "ensemble_size (--ensemble) is 3 in the run, 2 in the config" in (changed["message"])
+    for name in ("plan.json", "summary.json", "sweep.toml"):
+        (out / name).write_text(f"as the earlier invocation wrote {name}")
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    with pytest.raises(ConfigError) as e:
+        sweep(SweepOptions(config, out, workers=1, progress=False), say=lambda _: None)
+    assert str(e.value) == (
+        f"{config}: changed since the runs in {out} trained: main/lambda_e=0,seed=0: ensemble_size (--ensemble) "
+        "is 3 in the run, 2 in the config; give a new --out, or delete the runs it no longer describes to "
+        "train them again"
     )
-    assert done["status"] == "skipped" and done["wall_s"] == 12.5 and done["step"] == 400
-    assert json.loads((out / "summary.json").read_text()) == result.outcomes
-    assert (out / "runs" / "main/lambda_e=0,seed=0" / "model.safetensors").read_bytes() == model
+    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
 
 
 def test_keys_map_to_config_fields_and_the_grid_is_their_product(tmp_path):
@@ -195,7 +196,7 @@ def test_the_progress_bar_counts_env_steps_over_runs_and_drops_what_a_run_will_n
     progress.advance(INTERRUPTED, 300)
     progress.advance(FRESH, 100)
     progress.finish(FRESH, ok=True)  # stopped early (a runaway) at 100: its other 300 steps leave the total
-    progress.finish(CONFLICTING, ok=False)
+    progress.finish(BROKEN, ok=False)
     assert (progress.trained, progress.total) == (400 + 300 + 100, 400 + 400 + 100 + 0)
     assert (progress.done, progress.failed) == (2, 1)
 
@@ -273,7 +274,8 @@ def local_sweep(tmp_path_factory):
     config = write_config(root)
     out = root / "sweep"
     plan = prepare(out, config)
-    interrupt(plan[CONFLICTING], out / "runs" / CONFLICTING, ensemble_size=3)
+    interrupt(plan[BROKEN], out / "runs" / BROKEN)
+    (out / "runs" / BROKEN / "checkpoints" / "step_0000000200.safetensors").write_bytes(b"torn")
     before = {
         "finished_mtime": (out / "runs" / FINISHED / "model.safetensors").stat().st_mtime_ns,
         "interrupted_records": read_jsonl(out / "runs" / INTERRUPTED / "metrics.jsonl"),
@@ -292,12 +294,12 @@ def test_local_pool_skips_finished_resumes_interrupted_and_reports_a_failure(loc
     assert records[:2] == before["interrupted_records"][:2]  # the steps before the checkpoint are kept
     assert [r["step"] for r in records] == [100, 200, 300, 400]
     assert o[FRESH]["status"] == "finished" and o[FRESH]["resumed_from"] is None
-    # The conflicting run failed with the trainer's one line; the others went on.
-    assert o[CONFLICTING]["status"] == "failed" and "--ensemble" in o[CONFLICTING]["message"]
-    assert result.failed == [CONFLICTING]
+    # The broken run failed with the trainer's one line; the others went on.
+    assert o[BROKEN]["status"] == "failed" and "no usable checkpoint" in o[BROKEN]["message"]
+    assert result.failed == [BROKEN]
     marker = json.loads((out / "runs" / FRESH / "sweep-run.json").read_text())
     assert marker["backend"] == "local" and marker["worker"]["pid"] != os.getpid()
-    assert json.loads((out / "summary.json").read_text())[CONFLICTING]["status"] == "failed"
+    assert json.loads((out / "summary.json").read_text())[BROKEN]["status"] == "failed"
     for key in (FRESH, INTERRUPTED):
         run = out / "runs" / key
         assert (run / "model.safetensors").is_file() and (run / "buffer.npz").is_file()
@@ -311,7 +313,7 @@ def test_local_pool_leaves_done_runs_done_and_the_failed_one_to_try_again(local_
         FINISHED: "done",
         INTERRUPTED: "done",
         FRESH: "done",
-        CONFLICTING: "partial",  # the next invocation tries it again (the Ray test runs one end to end)
+        BROKEN: "partial",  # the next invocation tries it again (the Ray test runs one end to end)
     }
 
 
@@ -342,8 +344,8 @@ def test_ray_results_arrive_in_the_driver_folder_and_an_interrupted_run_resumes(
     o = result.outcomes
     assert o[FINISHED]["status"] == "skipped"
     assert o[INTERRUPTED]["status"] == "finished" and o[INTERRUPTED]["resumed_from"] == 200
-    assert o[FRESH]["status"] == o[CONFLICTING]["status"] == "finished"
-    for key in (INTERRUPTED, FRESH, CONFLICTING):
+    assert o[FRESH]["status"] == o[BROKEN]["status"] == "finished"
+    for key in (INTERRUPTED, FRESH, BROKEN):
         worker = o[key]["worker"]
         assert worker["pid"] != os.getpid() and Path(worker["cwd"]).name.startswith("flightuq-sweep-")
         assert gone(Path(worker["cwd"]))  # trained in its own folder, removed after

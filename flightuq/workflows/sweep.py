@@ -86,6 +86,7 @@ def sweep(options: SweepOptions, say: Callable[[str], None] = print) -> SweepRes
         import_ray()  # a missing Ray fails before anything is written
     workers = options.workers or default_workers()
     out = options.out or Path("runs") / f"sweep-{plan.name}"
+    _check_unchanged(options.config, out, plan.runs)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write(out / "sweep.toml", plan.text)
     atomic_write(out / "plan.json", json.dumps([r.to_dict() for r in plan.runs], indent=2))
@@ -98,17 +99,7 @@ def sweep(options: SweepOptions, say: Callable[[str], None] = print) -> SweepRes
         current = state(folder, spec)
         done_before = {"done": spec.config.total_steps, "partial": last_step(folder)}.get(current, 0)
         progress.start(spec.key, done_before)
-        changed = changed_since(folder, spec)
-        if changed is not None:
-            # Skipping (or resuming) it would report a run of another config as this config's.
-            result.outcomes[spec.key] = {
-                "status": "failed",
-                "message": f"{options.config}: changed since this run trained: {changed}; give a new --out, "
-                f"or delete {folder} to train it again",
-            }
-            progress.finish(spec.key, ok=False)
-            progress.write(f"run {spec.key} failed: {result.outcomes[spec.key]['message']}")
-        elif current == "done":
+        if current == "done":
             marker = read_marker(folder) or {}
             # The earlier outcome (step, wall time, where it ran) stays in the summary of this invocation.
             result.outcomes[spec.key] = {
@@ -167,6 +158,23 @@ def sweep(options: SweepOptions, say: Callable[[str], None] = print) -> SweepRes
     counts = ", ".join(f"{result.count(s)} {s}" for s in STATUSES if result.count(s))
     say(f"sweep {plan.name}: {len(plan.runs)} runs ({counts}) in {out}")
     return result
+
+
+def _check_unchanged(config: Path, out: Path, runs: list[Any]) -> None:
+    """ConfigError, before anything in `out` is written, if a planned run's folder trained with another
+    algorithm setting than `config` now gives it: skipping or resuming it would report another config's run
+    as this one's, and rewriting plan.json would describe runs that are not in the folder."""
+    changed = [
+        (spec.key, c) for spec in runs if (c := changed_since(out / "runs" / spec.key, spec)) is not None
+    ]
+    if not changed:
+        return
+    key, what = changed[0]
+    more = f" (and {len(changed) - 1} more run{'s' if len(changed) > 2 else ''})" if len(changed) > 1 else ""
+    raise ConfigError(
+        f"{config}: changed since the runs in {out} trained: {key}: {what}{more}; give a new --out, or delete "
+        "the runs it no longer describes to train them again"
+    )
 
 
 def changed_since(folder: Path, spec: Any) -> str | None:
