@@ -75,17 +75,24 @@ class PathArg:
         problem = {
             "folder-out": path.exists()
             and not path.is_dir()
-            and "is a file; allowed: a folder (new or existing)",
+            and f"{_is(path)}; allowed: a folder (new or existing)",
             "file-out": (path.is_dir() and "is a folder; allowed: a file name")
             or (not path.parent.is_dir() and f"no folder {path.parent} to write it in"),
             "folder-in": not path.is_dir()
-            and (f"is a file; allowed: a {noun}" if path.exists() else f"no such {noun}"),
+            and (f"{_is(path)}; allowed: a {noun}" if path.exists() else f"no such {noun}"),
             "file-in": not path.is_file()
-            and (f"is a folder; allowed: a {noun}" if path.exists() else f"no such {noun}"),
+            and (f"{_is(path)}; allowed: a {noun}" if path.exists() else f"no such {noun}"),
         }[self.kind]
         if problem:
             raise argparse.ArgumentTypeError(f"{text}: {problem}")
         return path
+
+
+def _is(path: Path) -> str:
+    """What an existing path is, for a message: "is a folder", "is a file", or neither (a device, a pipe)."""
+    if path.is_dir():
+        return "is a folder"
+    return "is a file" if path.is_file() else "is neither a file nor a folder"
 
 
 MAX_GRID_POINTS = 2000  # per axis of a field's grid (`flightuq field --grid`, `flightuq train --field-grid`)

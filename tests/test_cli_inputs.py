@@ -128,6 +128,14 @@ def test_a_negative_seed_is_one_line_on_every_command(words, capsys, tmp_path, m
     assert not (tmp_path / "out").exists() and not list(run.iterdir())
 
 
+@pytest.mark.parametrize("kind", ["file-in", "folder-in", "folder-out"])
+def test_a_device_is_named_for_what_it_is(kind):
+    with pytest.raises(
+        argparse.ArgumentTypeError, match=r"^/dev/null: is neither a file nor a folder; allowed: a "
+    ):
+        PathArg(kind)("/dev/null")
+
+
 @pytest.mark.parametrize(("words", "action"), cases(PathArg), ids=ident)
 def test_every_path_is_checked_for_what_it_must_be(words, action, capsys, tmp_path):
     a_file = tmp_path / "a-file.txt"

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from flightuq.agent.buffer import ReplayBuffer
+from flightuq.agent.checkpoint import buffer_file, checkpoint_file
 from flightuq.agent.config import AgentConfig, TrainConfig
 from flightuq.cli import main
 from flightuq.geodesy import inverse
@@ -150,8 +151,13 @@ def test_read_observations_takes_the_final_buffer_else_the_newest_checkpoint(tmp
     obs = np.arange(30, dtype=np.float32).reshape(10, 3)
     buf.add(obs, np.zeros((10, 1)), np.zeros(10), obs, np.zeros(10, dtype=bool))
     (tmp_path / "checkpoints").mkdir()
-    buf.save(tmp_path / "checkpoints" / "buffer_80.npz")
-    buf.save(tmp_path / "checkpoints" / "buffer_1000.npz")  # the newest by step, not by name
+    other = ReplayBuffer(100, 3, 1)
+    other.add(obs[:2], np.zeros((2, 1)), np.zeros(2), obs[:2], np.zeros(2, dtype=bool))
+    other.save(buffer_file(tmp_path, 80))
+    buf.save(buffer_file(tmp_path, 1000))  # the newest by step, not by name
+    other.save(buffer_file(tmp_path, 2000))  # no checkpoint beside it: not a checkpoint's buffer
+    for step in (80, 1000):
+        checkpoint_file(tmp_path, step).write_bytes(b"")
     np.testing.assert_array_equal(ex.read_observations(tmp_path), obs)
     small = ReplayBuffer(4, 3, 1)  # wrapped: oldest first
     small.add(obs, np.zeros((10, 1)), np.zeros(10), obs, np.zeros(10, dtype=bool))

@@ -212,7 +212,7 @@ def test_aggregation_needs_two_thirds_of_the_seeds():
 
 
 def test_an_old_runs_runaway_is_the_agents_bound_on_its_metrics_the_trainer_flag_decides_where_present():
-    returns = returns_of(load_scenario("paper").to_dict(), 0.99)  # returns in [-200, 200]
+    returns = returns_of(load_scenario("paper").to_dict(), 0.99, "run")  # returns in [-200, 200]
     bounds = q_bounds(returns, lambda_e=0.0)  # no bonus, no entropy term: [-600, 600]
     assert (bounds.q_low, bounds.q_high) == pytest.approx((-600.0, 600.0))
     old = [{"step": 1, "q_mean": 590.0, "lambda_e": 0.0}, {"step": 2, "q_mean": 2.4e6, "lambda_e": 0.0}]

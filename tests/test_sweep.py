@@ -19,10 +19,11 @@ import torch
 from flightuq.agent.checkpoint import load_checkpoint
 from flightuq.cli import main
 from flightuq.errors import ConfigError
+from flightuq.run_files import read_lines
 from flightuq.study.bundle import install, pack
 from flightuq.study.grid import RunSpec, load_plan
 from flightuq.study.remote import train_task
-from flightuq.study.runs import execute, read_jsonl, state
+from flightuq.study.runs import execute, state
 from flightuq.workflows.sweep import SweepOptions, sweep
 
 torch.set_num_threads(1)
@@ -278,7 +279,7 @@ def local_sweep(tmp_path_factory):
     (out / "runs" / BROKEN / "checkpoints" / "step_0000000200.safetensors").write_bytes(b"torn")
     before = {
         "finished_mtime": (out / "runs" / FINISHED / "model.safetensors").stat().st_mtime_ns,
-        "interrupted_records": read_jsonl(out / "runs" / INTERRUPTED / "metrics.jsonl"),
+        "interrupted_records": read_lines(out / "runs" / INTERRUPTED, "metrics.jsonl"),
     }
     result = sweep(SweepOptions(config, out, backend="local", workers=2, progress=False), say=lambda _: None)
     return config, out, result, before
@@ -290,7 +291,7 @@ def test_local_pool_skips_finished_resumes_interrupted_and_reports_a_failure(loc
     assert o[FINISHED] == {"status": "skipped", "previous": "finished"}
     assert (out / "runs" / FINISHED / "model.safetensors").stat().st_mtime_ns == before["finished_mtime"]
     assert o[INTERRUPTED]["status"] == "finished" and o[INTERRUPTED]["resumed_from"] == 200
-    records = read_jsonl(out / "runs" / INTERRUPTED / "metrics.jsonl")
+    records = read_lines(out / "runs" / INTERRUPTED, "metrics.jsonl")
     assert records[:2] == before["interrupted_records"][:2]  # the steps before the checkpoint are kept
     assert [r["step"] for r in records] == [100, 200, 300, 400]
     assert o[FRESH]["status"] == "finished" and o[FRESH]["resumed_from"] is None
@@ -350,7 +351,7 @@ def test_ray_results_arrive_in_the_driver_folder_and_an_interrupted_run_resumes(
         assert worker["pid"] != os.getpid() and Path(worker["cwd"]).name.startswith("flightuq-sweep-")
         assert gone(Path(worker["cwd"]))  # trained in its own folder, removed after
         run = out / "runs" / key
-        assert [r["step"] for r in read_jsonl(run / "metrics.jsonl")][-1] == 400
+        assert [r["step"] for r in read_lines(run, "metrics.jsonl")][-1] == 400
         assert (run / "buffer.npz").is_file() and (run / "fields" / "step-400.npz").is_file()
         assert sorted(p.name for p in (run / "checkpoints").iterdir())[-1] == "step_0000000400.safetensors"
     # Same seed, same result: the fresh run equals the local pool's, bit for bit.

@@ -37,7 +37,6 @@ from __future__ import annotations
 import ctypes
 import dataclasses
 import hashlib
-import json
 import math
 import platform
 import signal
@@ -70,7 +69,6 @@ from flightuq.agent.sac import UPDATE_STATS, Batch, Diverged, EnsembleSAC
 from flightuq.agent.schedules import scheduled_value
 from flightuq.agent.spaces import check_spaces, make_training_env, to_agent_action, to_env_action
 from flightuq.errors import ConfigError, FlightUQError
-from flightuq.fileio import atomic_write, read_json, read_jsonl
 from flightuq.run_files import (
     BUFFER_FILE,
     CONFIG_FILE,
@@ -81,7 +79,12 @@ from flightuq.run_files import (
     MODEL_FILE,
     PARENT_FILE,
     RUNAWAY_FILE,
+    SCENARIO_FILE,
+    append_line,
     field_file,
+    keep_lines,
+    read_record,
+    write_record,
 )
 
 OnLog = Callable[[dict[str, Any]], None]
@@ -246,11 +249,11 @@ class Trainer:
             for name in (RUNAWAY_FILE, DIVERGED_FILE):
                 (self.out / name).unlink(missing_ok=True)
         (self.out / CHECKPOINT_DIR).mkdir(parents=True, exist_ok=True)
-        atomic_write(self.out / CONFIG_FILE, json.dumps(self.config.to_dict(), indent=2))
+        write_record(self.out, CONFIG_FILE, self.config.to_dict())
         if self.scenario is not None:
-            atomic_write(self.out / "scenario.json", json.dumps(self.scenario.to_dict(), indent=2))
+            write_record(self.out, SCENARIO_FILE, self.scenario.to_dict())
         if self.parent is not None:
-            atomic_write(self.out / PARENT_FILE, json.dumps(self.parent, indent=2))
+            write_record(self.out, PARENT_FILE, self.parent)
         else:
             (self.out / PARENT_FILE).unlink(missing_ok=True)  # left by a start stopped before its checkpoint
         for name in (METRICS_FILE, EVALS_FILE):
@@ -328,21 +331,18 @@ class Trainer:
         window = meta.get("log_window", {})
         self.window = _LogWindow(step, self.agent.updates, window.get("sums"), window.get("n_updates", 0))
         # Records written after the checkpoint describe steps that will be trained again.
-        # (A line cut short by a kill mid-write is dropped by read_jsonl.)
+        # (A line cut short by a kill mid-write is dropped on reading.)
         for name in (METRICS_FILE, EVALS_FILE):
-            path = self.out / name
-            kept = [r for r in (read_jsonl(path) if path.exists() else []) if r["step"] <= step]
-            atomic_write(path, "".join(json.dumps(r) + "\n" for r in kept))
+            keep_lines(self.out, name, lambda record: record["step"] <= step)
         # Likewise a runaway flagged after the checkpoint: the retrained steps flag it again if it recurs.
-        flagged = self.out / RUNAWAY_FILE
-        if flagged.is_file():
-            record = read_json(flagged)
+        record = read_record(self.out, RUNAWAY_FILE)
+        if record is not None:
             if record["step"] <= step:
                 self.runaway = record
             else:
-                flagged.unlink()
+                (self.out / RUNAWAY_FILE).unlink()
         # The resumed run's config (total_steps may have been extended) is the run's config from now on.
-        atomic_write(self.out / CONFIG_FILE, json.dumps(self.config.to_dict(), indent=2))
+        write_record(self.out, CONFIG_FILE, self.config.to_dict())
         self.resumed_from = ckpt
 
     def _state(self) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
@@ -396,7 +396,7 @@ class Trainer:
     def _diverged(self, what: str) -> None:
         last = self._last_good()
         record = {"step": self.step, "update": self.agent.updates, "what": what, "last_good_checkpoint": last}
-        atomic_write(self.out / DIVERGED_FILE, json.dumps(record, indent=2))
+        write_record(self.out, DIVERGED_FILE, record)
         raise TrainingDiverged(
             f"training diverged at step {self.step} (gradient step {self.agent.updates}): {what}; "
             f"last good checkpoint: {last}"
@@ -511,7 +511,7 @@ class Trainer:
         # largest the interval's updates used, and a resume (its window opens at the checkpoint) sees it too.
         opened = max(0, self._next_log - self.config.log_interval)
         verdict = self._check_runaway(self.last, self.lambda_e_at(opened))
-        _append_jsonl(self.out / METRICS_FILE, self.last)
+        append_line(self.out, METRICS_FILE, self.last)
         if verdict is not None and self.runaway is None:
             self._flag_runaway(self.last, verdict)
         self._bar.set_postfix_str(_postfix(self.last), refresh=False)
@@ -553,8 +553,7 @@ class Trainer:
             stopped=self.config.stop_on_runaway,
             last_good_checkpoint=self._last_good(),
         )
-        path = self.out / RUNAWAY_FILE
-        atomic_write(path, json.dumps(self.runaway, indent=2))
+        path = write_record(self.out, RUNAWAY_FILE, self.runaway)
         self.say(f"runaway at step {rec['step']}: {verdict} (lambda_e = {rec['lambda_e']:g}); wrote {path}")
 
     def _last_good(self) -> str:
@@ -674,7 +673,7 @@ class Trainer:
             to_agent_action=self._to_agent_action,
         )
         result = {"step": self.step, "train_wall_s": train_wall_s, **result}
-        _append_jsonl(self.out / EVALS_FILE, result)
+        append_line(self.out, EVALS_FILE, result)
 
     def _to_agent_action(self, env_action: np.ndarray) -> np.ndarray:
         return to_agent_action(env_action, self.act_low, self.act_high)
@@ -724,11 +723,6 @@ def _next_multiple(step: int, interval: int) -> int:
 def _collector_meta_v0(meta: dict[str, Any]) -> dict[str, Any]:
     """The collector counters of a checkpoint written before the collector state was saved."""
     return {"step": meta["step"], "episodes": meta["episodes"], "recent": meta["recent_episodes"]}
-
-
-def _append_jsonl(path: Path, record: dict[str, Any]) -> None:
-    with path.open("a") as f:
-        f.write(json.dumps(record) + "\n")
 
 
 def _progress(cfg: TrainConfig, initial: int):

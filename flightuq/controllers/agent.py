@@ -53,10 +53,10 @@ def policy_observation(agent: Any) -> list[str] | None:
         return list(names)
     if agent.scenario is None:
         return None
-    from flightuq.scenario import parse_scenario
+    from flightuq.run_files import parse_run_scenario
     from flightuq.task.observation import observation_names
 
-    return observation_names(parse_scenario(agent.scenario, source=f"{agent.source.parent}/scenario.json"))
+    return observation_names(parse_run_scenario(agent.scenario, agent.source.parent))
 
 
 def check_scenario_fits(agent: Any, scenario: Any, option: str = "--scenario") -> None:

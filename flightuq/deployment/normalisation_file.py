@@ -22,9 +22,9 @@ from flightuq.channels import CHANNELS, RAW_NAME
 from flightuq.deployment.normalisation import Normaliser, buffer_stats, field_range
 from flightuq.episodes.fields import UncertaintyField, policy_field, scenario_grid
 from flightuq.fileio import atomic_write
+from flightuq.run_files import NORMALISATION_FILE
 from flightuq.scenario import Scenario
 
-FILE = "normalisation.json"
 FORMAT = 1
 
 
@@ -61,7 +61,7 @@ class NormalisationFile:
     """The file of the module docstring for one run's model and buffer."""
 
     def __init__(self, run_dir: Path, model: Path, buffer: Path) -> None:
-        self.path = Path(run_dir) / FILE
+        self.path = Path(run_dir) / NORMALISATION_FILE
         self.sources = {"model": fingerprint(model), "buffer": fingerprint(buffer)}
         self.notes: list[str] = []  # what was (re)computed and why, for the run's output
         self.doc = self._read()

@@ -22,10 +22,19 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from flightuq.agent.runaway import ReturnRange
-from flightuq.fileio import read_json
-from flightuq.run_files import CONFIG_FILE, DIVERGED_FILE, EVALS_FILE, FIELDS_DIR, METRICS_FILE, RUNAWAY_FILE
+from flightuq.run_files import (
+    CONFIG_FILE,
+    DIVERGED_FILE,
+    EVALS_FILE,
+    FIELDS_DIR,
+    METRICS_FILE,
+    RUNAWAY_FILE,
+    SCENARIO_FILE,
+    read_lines,
+    read_record,
+)
 from flightuq.study import runaway_flags
-from flightuq.study.runs import MARKER, read_jsonl
+from flightuq.study.runs import MARKER
 
 if TYPE_CHECKING:
     from flightuq.agent.config import TrainConfig
@@ -153,7 +162,7 @@ class RunData:
 
     def returns(self) -> ReturnRange | None:
         """The agent's range of the scenario's returns (`flightuq.agent.runaway`), None without a scenario."""
-        return runaway_flags.returns_of(self.scenario, self.train_config.agent.gamma)
+        return runaway_flags.returns_of(self.scenario, self.train_config.agent.gamma, self.key)
 
 
 @dataclass
@@ -201,8 +210,8 @@ def find_run_folders(root: Path) -> list[Path]:
 def load_run(folder: Path, root: Path | None = None) -> RunData:
     folder = Path(folder)
     key = str(folder.relative_to(root)) if root is not None and folder != root else folder.name
-    config = read_json(folder / CONFIG_FILE)
-    scenario = _json(folder / "scenario.json")
+    config = read_record(folder, CONFIG_FILE)
+    scenario = read_record(folder, SCENARIO_FILE)
     fields = {}
     for path in sorted((folder / FIELDS_DIR).glob("step-*.npz")):
         snap = FieldSnapshot.load(path)
@@ -210,15 +219,15 @@ def load_run(folder: Path, root: Path | None = None) -> RunData:
     run = RunData(
         key=key,
         config=config,
-        metrics=read_jsonl(folder / METRICS_FILE),
-        evals=read_jsonl(folder / EVALS_FILE),
+        metrics=read_lines(folder, METRICS_FILE),
+        evals=read_lines(folder, EVALS_FILE),
         fields=fields,
         scenario=scenario,
         folder=folder,
-        diverged=_json(folder / DIVERGED_FILE),
-        status=(_json(folder / MARKER) or {}).get("status"),
+        diverged=read_record(folder, DIVERGED_FILE),
+        status=(read_record(folder, MARKER) or {}).get("status"),
     )
-    run.runaway = _json(folder / RUNAWAY_FILE) or runaway_flags.first_runaway(
+    run.runaway = read_record(folder, RUNAWAY_FILE) or runaway_flags.first_runaway(
         run.metrics, run.returns(), float(run.agent.get("lambda_a", 0.0))
     )
     return run
@@ -226,10 +235,3 @@ def load_run(folder: Path, root: Path | None = None) -> RunData:
 
 def load_runs(root: Path) -> list[RunData]:
     return [load_run(f, Path(root)) for f in find_run_folders(root)]
-
-
-def _json(path: Path) -> dict[str, Any] | None:
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None

@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from flightuq.geodesy import forward, wrap_deg
+from flightuq.run_files import BUFFER_FILE
 
 # ---- thresholds (fixed before the full run; docs/exploration.md says if any changed, and why)
 SUCCESS_TARGET = 0.9  # "steps to 90 % success"
@@ -277,24 +278,24 @@ class RunMeasures:
 
 def read_observations(folder: Path) -> np.ndarray | None:
     """The observations of a run's final buffer, else of its newest checkpoint's (a run stopped as a
-    runaway has no final one), oldest first; None if neither is there. Read with numpy alone."""
-    path = folder / "buffer.npz"
+    runaway has no final one), oldest first; None if neither is there. No torch needed."""
+    from flightuq.agent.buffer import ReplayBuffer
+    from flightuq.agent.checkpoint import checkpoint_paths
+
+    path = folder / BUFFER_FILE
     if not path.is_file():
-        found = sorted((folder / "checkpoints").glob("buffer_*.npz"), key=lambda p: int(p.stem.split("_")[1]))
+        found = checkpoint_paths(folder)
         if not found:
             return None
-        path = found[-1]
-    with np.load(path, allow_pickle=False) as data:
-        capacity, _, _, position, size = (int(v) for v in data["meta"])
-        obs = np.asarray(data["observations"][:size])
-    return obs if size < capacity else np.roll(obs, -position, axis=0)
+        path = found[0][2]
+    return ReplayBuffer.load(path).chronological("observations")
 
 
 def measure_run(run: Any) -> RunMeasures:
     """The measures of a `flightuq.study.data.RunData` (its folder's buffer read for the coverage)."""
-    from flightuq.scenario import parse_scenario
+    from flightuq.run_files import parse_run_scenario
 
-    scenario = parse_scenario(dict(run.scenario), source=f"{run.key}/scenario.json")
+    scenario = parse_run_scenario(run.scenario, run.key)
     goal = scenario.goal.at_deg
     start_lon = sum(scenario.start.lon_deg) / 2
     detector = scenario.detectors[0]

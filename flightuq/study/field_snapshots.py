@@ -53,11 +53,10 @@ def compute_field(run: RunData, checkpoint: Path, buffer: Path, out: Path, step:
     from flightuq.agent.config import TrainConfig, field_grid_shape
     from flightuq.agent.trained import load_agent
     from flightuq.episodes.fields import policy_field, save_field, scenario_grid
-    from flightuq.run_files import BUFFER_FILE, MODEL_FILE
-    from flightuq.scenario import parse_scenario
+    from flightuq.run_files import BUFFER_FILE, MODEL_FILE, parse_run_scenario
 
     assert run.scenario is not None
-    scenario = parse_scenario(run.scenario, source=f"{run.key}/scenario.json")
+    scenario = parse_run_scenario(run.scenario, run.key)
     with tempfile.TemporaryDirectory(prefix="flightuq-ckpt-") as view:
         (Path(view) / MODEL_FILE).symlink_to(checkpoint.resolve())
         (Path(view) / BUFFER_FILE).symlink_to(buffer.resolve())

@@ -106,10 +106,11 @@ def _field(snap: FieldSnapshot, u_e: np.ndarray | None = None, u_a: np.ndarray |
 
 
 def _scenario(run: RunData) -> Any:
-    from flightuq.scenario import load_scenario, parse_scenario
+    from flightuq.run_files import parse_run_scenario
+    from flightuq.scenario import load_scenario
 
     if run.scenario is not None:
-        return parse_scenario(run.scenario, source=f"{run.key}/scenario.json")
+        return parse_run_scenario(run.scenario, run.key)
     return load_scenario(run.config.get("scenario", "paper"))
 
 

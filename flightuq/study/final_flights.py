@@ -75,14 +75,13 @@ def evaluate_run(folder: str, want: dict[str, Any]) -> dict[str, Any]:
     from flightuq.agent.trained import load_agent
     from flightuq.episodes.evaluation import evaluate_policy
     from flightuq.registration import KINEMATIC_ID
-    from flightuq.scenario import load_scenario, parse_scenario
+    from flightuq.run_files import parse_run_scenario
+    from flightuq.scenario import load_scenario
 
     configure_runtime(1)
     agent = load_agent(folder)
     scenario = (
-        parse_scenario(agent.scenario, source=f"{folder}/scenario.json")
-        if agent.scenario
-        else load_scenario(agent.config.scenario)
+        parse_run_scenario(agent.scenario, folder) if agent.scenario else load_scenario(agent.config.scenario)
     )
     common = {"seed": want["seed"], "uncertainty": agent.uncertainty}
     # The kinematic figures fly the kinematic env whichever backend the agent trained on.

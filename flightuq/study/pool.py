@@ -16,9 +16,10 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
+from flightuq.run_files import last_logged_step
 from flightuq.study.grid import RunSpec
 from flightuq.study.progress import SweepProgress
-from flightuq.study.runs import execute, last_step
+from flightuq.study.runs import execute
 
 POLL_S = 1.0
 
@@ -51,7 +52,7 @@ def run_local(jobs: list[Job], workers: int, progress: SweepProgress, on_done: O
             finished, pending = wait(pending, timeout=POLL_S, return_when=FIRST_COMPLETED)
             for future in pending:
                 job = futures[future]
-                progress.advance(job.spec.key, last_step(job.folder))
+                progress.advance(job.spec.key, last_logged_step(job.folder))
             for future in finished:
                 job = futures[future]
                 error = future.exception()

@@ -9,18 +9,19 @@ counts as 0, as it does before the first update).
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
+from pathlib import Path
 from typing import Any
 
 from flightuq.agent.runaway import QBounds, ReturnRange, q_bounds, return_range
 
 
-def returns_of(scenario: Mapping[str, Any] | None, gamma: float) -> ReturnRange | None:
-    """The agent's `ReturnRange` of a run's scenario.json at discount `gamma` (None without one)."""
+def returns_of(scenario: Mapping[str, Any] | None, gamma: float, run: str | Path) -> ReturnRange | None:
+    """The agent's `ReturnRange` of run `run`'s scenario.json at discount `gamma` (None without one)."""
     if scenario is None:
         return None
-    from flightuq.scenario import parse_scenario
+    from flightuq.run_files import parse_run_scenario
 
-    return return_range(parse_scenario(dict(scenario), source="scenario.json"), gamma)
+    return return_range(parse_run_scenario(scenario, run), gamma)
 
 
 def first_runaway(

@@ -16,38 +16,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from flightuq import fileio
 from flightuq.agent.checkpoint import checkpoint_paths
-from flightuq.run_files import DIVERGED_FILE, METRICS_FILE, MODEL_FILE, RUNAWAY_FILE
+from flightuq.run_files import DIVERGED_FILE, MODEL_FILE, RUNAWAY_FILE, last_logged_step
 from flightuq.study.grid import RunSpec
 
 MARKER = "sweep-run.json"
 LOG = "sweep.log"
 TERMINAL = ("diverged", "runaway")
-
-
-def read_jsonl(path: Path) -> list[dict[str, Any]]:
-    """The records of a run's .jsonl file ([] if none); a last line cut short by a kill is dropped."""
-    if not path.is_file():
-        return []
-    return fileio.read_jsonl(path)
-
-
-def last_step(folder: Path) -> int:
-    """Step of the last metrics record (0 if none), read from the file's end."""
-    path = folder / METRICS_FILE
-    if not path.is_file():
-        return 0
-    with path.open("rb") as f:
-        f.seek(0, 2)
-        f.seek(max(0, f.tell() - 4096))
-        lines = [ln for ln in f.read().splitlines() if ln.strip()]
-    for line in reversed(lines):
-        try:
-            return int(json.loads(line)["step"])
-        except (ValueError, KeyError):
-            continue  # a partial first line of the window, or a line being written
-    return 0
 
 
 def read_marker(folder: Path) -> dict[str, Any] | None:
@@ -64,7 +39,7 @@ def state(folder: Path, spec: RunSpec) -> str:
         return "done"
     if spec.config.stop_on_runaway and (folder / RUNAWAY_FILE).is_file():
         return "done"
-    if (folder / MODEL_FILE).is_file() and last_step(folder) >= spec.config.total_steps:
+    if (folder / MODEL_FILE).is_file() and last_logged_step(folder) >= spec.config.total_steps:
         return "done"
     if checkpoint_paths(folder):
         return "partial"

@@ -12,7 +12,8 @@ from typing import Any
 
 from flightuq.errors import ConfigError
 from flightuq.registration import BACKENDS
-from flightuq.scenario import Scenario, load_scenario, parse_scenario
+from flightuq.run_files import parse_run_scenario
+from flightuq.scenario import Scenario, load_scenario
 
 
 @dataclass
@@ -100,7 +101,7 @@ def run_scenario(agent: Any, override: str | None) -> Scenario:
     if override is not None:
         scenario = load_scenario(override)
     elif agent.scenario is not None:
-        scenario = parse_scenario(agent.scenario, source=f"{agent.source.parent}/scenario.json")
+        scenario = parse_run_scenario(agent.scenario, agent.source.parent)
     else:
         raise ConfigError("--scenario: the run records no scenario; give one (bundled name or .toml path)")
     check_scenario_fits(agent, scenario)

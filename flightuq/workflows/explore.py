@@ -128,7 +128,7 @@ def coverage_maps(
 ) -> list[CoverageMap]:
     """Per distance: lambda_e = 0 and the best lambda_e (`best_cell`), the lowest seed both have, the same rule,
     each map of the first N transitions of its buffer with N the smaller buffer of the two (the same step)."""
-    from flightuq.scenario import parse_scenario
+    from flightuq.run_files import parse_run_scenario
     from flightuq.study.exploration import (
         coverage_counts,
         coverage_edges,
@@ -157,7 +157,7 @@ def coverage_maps(
             folder, data = folders.get(m.key), scenarios.get(m.key)
             if folder is None or data is None:
                 continue
-            scenario = parse_scenario(dict(data), source=f"{m.key}/scenario.json")
+            scenario = parse_run_scenario(data, m.key)
             obs = read_observations(folder)
             if obs is None:
                 continue

@@ -22,7 +22,7 @@ from typing import Any
 
 from flightuq.errors import ConfigError
 from flightuq.fileio import atomic_write
-from flightuq.run_files import CONFIG_FILE
+from flightuq.run_files import CONFIG_FILE, last_logged_step
 from flightuq.workflows.options import RUN_PLACES, SweepOptions
 
 STATUSES = ("finished", "diverged", "runaway", "failed", "skipped", "interrupted", "pending")
@@ -76,7 +76,7 @@ def sweep(options: SweepOptions, say: Callable[[str], None] = print) -> SweepRes
     from flightuq.study.grid import load_plan
     from flightuq.study.pool import Job, default_workers, run_local
     from flightuq.study.progress import SweepProgress
-    from flightuq.study.runs import MARKER, last_step, read_marker, state
+    from flightuq.study.runs import MARKER, read_marker, state
 
     _check(options)
     plan = load_plan(options.config)
@@ -97,7 +97,7 @@ def sweep(options: SweepOptions, say: Callable[[str], None] = print) -> SweepRes
     for spec in plan.runs:
         folder = result.run_folder(spec.key)
         current = state(folder, spec)
-        done_before = {"done": spec.config.total_steps, "partial": last_step(folder)}.get(current, 0)
+        done_before = {"done": spec.config.total_steps, "partial": last_logged_step(folder)}.get(current, 0)
         progress.start(spec.key, done_before)
         if current == "done":
             marker = read_marker(folder) or {}
@@ -119,7 +119,7 @@ def sweep(options: SweepOptions, say: Callable[[str], None] = print) -> SweepRes
             f"note: {len(strays)} run folder(s) in {out / 'runs'} are not in this config (kept), e.g. {strays[0]}"
         )
     # Longest first, so the last runs to finish are short ones.
-    jobs.sort(key=lambda j: last_step(j.folder) - j.spec.config.total_steps)
+    jobs.sort(key=lambda j: last_logged_step(j.folder) - j.spec.config.total_steps)
 
     def on_done(job: Job, outcome: dict[str, Any]) -> None:
         outcome = {**outcome, "backend": options.backend, "ended": time.strftime("%Y-%m-%dT%H:%M:%S")}
@@ -202,17 +202,17 @@ def changed_since(folder: Path, spec: Any) -> str | None:
 
 
 def _uncollected(folder: Path, spec: Any) -> dict[str, Any]:
-    from flightuq.study.runs import last_step, read_marker, state
+    from flightuq.study.runs import read_marker, state
 
     current = state(folder, spec)
     if current == "done":
         return {
             **(read_marker(folder) or {"status": "finished"}),
-            "step": last_step(folder),
+            "step": last_logged_step(folder),
             "collected": False,
         }
     if current == "partial":
-        return {"status": "interrupted", "step": last_step(folder)}
+        return {"status": "interrupted", "step": last_logged_step(folder)}
     return {"status": "pending", "step": 0}
 
 
