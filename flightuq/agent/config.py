@@ -302,7 +302,11 @@ class TrainConfig(_Validated):
             not steps or self.env_id.startswith("flightuq/"),
             f"needs a flightuq env (a scenario to draw the field over); --env is {self.env_id}",
         )
-        c("field_grid", field_grid_shape(self.field_grid) is not None, "must be NLATxNLON, each 2..2000")
+        c(
+            "field_grid",
+            field_grid_shape(self.field_grid) is not None,
+            f"must be NLATxNLON, each 2..{MAX_GRID_POINTS}",
+        )
         c("field_headings", self.field_headings >= 1, "must be >= 1")
         c("init_buffer", self.init_from is not None or not self.init_buffer, "needs --init-from RUN")
         c("init_optimiser", self.init_from is not None or not self.init_optimiser, "needs --init-from RUN")
