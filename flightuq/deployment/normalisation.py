@@ -19,7 +19,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import special
 
 from flightuq.errors import ConfigError
 
@@ -74,6 +73,8 @@ class ChannelScale:
         if self.method == "z":
             return (u - p["mean"]) / max(p["std"], _TINY)
         if self.method == "gamma":
+            from scipy import special  # ~0.2 s to import: only where a Gamma score is taken
+
             return special.gammainc(p["gamma_shape"], np.maximum(u, 0.0) / p["gamma_scale"])
         return (u - p["min"]) / max(p["max"] - p["min"], _TINY)
 
@@ -83,6 +84,8 @@ class ChannelScale:
         if self.method == "z":
             return p["mean"] + score * p["std"]
         if self.method == "gamma":
+            from scipy import special
+
             return float(special.gammaincinv(p["gamma_shape"], score) * p["gamma_scale"])
         return p["min"] + score * (p["max"] - p["min"])
 
