@@ -114,8 +114,9 @@ class NumpyNetworks:
         mu, sigma = self.members(obs, act)
         return mu.var(axis=0), np.square(sigma).mean(axis=0)
 
-    def uncertainty_at(self, obs: np.ndarray, chunk_size: int = CHUNK_ROWS) -> tuple[np.ndarray, np.ndarray]:
-        """(u_e, u_a) at (s, pi(s)) for obs (B, obs_dim), `chunk_size` rows at a time."""
+    def uncertainty_at(self, obs: np.ndarray, chunk_size: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(u_e, u_a) at (s, pi(s)) for obs (B, obs_dim), `chunk_size` rows at a time (None: CHUNK_ROWS)."""
+        chunk_size = CHUNK_ROWS if chunk_size is None else chunk_size
         rows = _f32(obs).reshape(-1, self.obs_dim)
         u_e, u_a = np.empty(len(rows), np.float32), np.empty(len(rows), np.float32)
         for start in range(0, len(rows), chunk_size):

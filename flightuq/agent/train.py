@@ -687,20 +687,22 @@ class _InterruptRequest:
     def __init__(self, say: Callable[[str], None]) -> None:
         self.say = say
         self.requested = False
-        self._previous: Any = None
+        self._installed = False
+        self._previous: Any = None  # may itself be None: a handler not installed from Python
 
     def __enter__(self) -> _InterruptRequest:
         if threading.current_thread() is threading.main_thread():
-            previous = signal.getsignal(signal.SIGINT)
-            if previous is not signal.SIG_IGN:
-                self._previous = previous
+            self._previous = signal.getsignal(signal.SIGINT)
+            if self._previous is not signal.SIG_IGN:
                 signal.signal(signal.SIGINT, self._handle)
+                self._installed = True
         return self
 
     def __exit__(self, *exc: object) -> None:
-        if self._previous is not None:
-            signal.signal(signal.SIGINT, self._previous)
-            self._previous = None
+        if self._installed:
+            # getsignal's None (a handler from outside Python) cannot be reinstated: the default then
+            signal.signal(signal.SIGINT, signal.SIG_DFL if self._previous is None else self._previous)
+            self._installed = False
 
     def _handle(self, signum: int, frame: Any) -> None:
         if self.requested:

@@ -63,7 +63,7 @@ class TrainedAgent:
         """(u_e, u_a) at (s, pi(s)) with the deterministic action, for obs (B, obs_dim): arrays of shape (B,).
         `chunk_size` rows go through the networks at a time, so activation memory is bounded for any B."""
         if isinstance(self.agent, NumpyNetworks):
-            return self.agent.uncertainty_at(obs, *([] if chunk_size is None else [chunk_size]))
+            return self.agent.uncertainty_at(obs, chunk_size)
         from flightuq.agent.uncertainty import CHUNK_SIZE, policy_uncertainty
 
         chunk = CHUNK_SIZE if chunk_size is None else chunk_size

@@ -108,8 +108,9 @@ def record_flown(
     """Record episodes already flown (an evaluation's batch) as `fly_and_record` records those it flies;
     the `.rrd` path, or None when streaming only."""
     with _episode_recorder(scenario, controller, folder, recording, label, file_name) as recorder:
-        for k, episode in enumerate(flown if recorder is not None else []):
-            recorder.log_episode(k, episode)
+        if recorder is not None:
+            for k, episode in enumerate(flown):
+                recorder.log_episode(k, episode)
     return folder / file_name if recording.record else None
 
 
