@@ -46,6 +46,12 @@ class Start:
     lat_deg: tuple[float, float]
     lon_deg: tuple[float, float]
     heading_deg: tuple[float, float]
+    # (0, 0): the box above; else a ring around the point (lat_deg, lon_deg), uniform over its area.
+    radius_m: tuple[float, float] = (0.0, 0.0)
+
+    @property
+    def ring(self) -> bool:
+        return self.radius_m[1] > 0.0
 
 
 @dataclass(frozen=True)
@@ -246,6 +252,15 @@ _SCHEMA: dict[str, tuple[Key, ...]] = {
             _ordered(_range(-180.0, 180.0)),
             "deg",
             "start true heading, uniform",
+        ),
+        Key(
+            "radius_m",
+            "range",
+            (0.0, 0.0),
+            _ordered(_range(0.0, 1_000_000.0)),
+            "m",
+            "> 0: start in a ring of these radii around the point lat_deg, lon_deg (uniform over its area, "
+            "any bearing) instead of the box",
         ),
     ),
     "action": (
@@ -522,6 +537,12 @@ def parse_scenario(data: dict[str, Any], *, source: str = "<dict>", default_name
     if goal.line == "parallel" and abs(goal.at_deg) > 89.0:
         fail("goal.at_deg", "a parallel goal line needs a latitude within ±89", goal.at_deg)
     start: Start = sections["start"]
+    if start.ring and (start.lat_deg[0] != start.lat_deg[1] or start.lon_deg[0] != start.lon_deg[1]):
+        fail(
+            "start.radius_m",
+            "a ring is drawn around one point: give lat_deg and lon_deg as numbers, not ranges",
+            list(start.radius_m),
+        )
     if max(_ahead_of_goal(start, goal)) <= 0.0:
         fail(
             "start",

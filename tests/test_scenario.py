@@ -212,3 +212,35 @@ def test_scenario_check_warns_of_a_detector_on_the_start_and_still_passes(tmp_pa
         {"start": {"lon_deg": [-1.0, 2.0]}, "detectors": [{"lat_deg": 0.0, "lon_deg": 1.5}]}
     )
     assert scenario_warnings(partly)[0].startswith("part of the start box lies on or past the goal line")
+
+
+def _ring(**start):
+    data = load_scenario("paper").to_dict()
+    data["start"] = {**data["start"], "lat_deg": 0.0, "lon_deg": 1.5, **start}
+    return parse_scenario(data, source="ring.toml")
+
+
+def test_a_ring_start_lies_between_its_radii_at_every_bearing_the_same_on_single_and_vector_envs():
+    import gymnasium as gym
+    import numpy as np
+
+    from flightuq.geodesy import inverse
+    from flightuq.registration import KINEMATIC_ID, make_vector_env
+
+    scenario = _ring(radius_m=[15_000.0, 35_000.0])
+    env = make_vector_env(KINEMATIC_ID, 400, scenario)
+    _, info = env.reset(seed=3)
+    env.close()
+    distance, bearing = inverse(np.zeros(400), np.full(400, 1.5), info["lat_deg"], info["lon_deg"])
+    assert distance.min() >= 15_000.0 - 1e-6 and distance.max() <= 35_000.0 + 1e-6
+    # Uniform over the ring's area: the median radius is sqrt((r0^2 + r1^2) / 2) = 26.9 km.
+    assert abs(np.median(distance) - 26_926.0) < 1_500.0
+    assert np.histogram(bearing, bins=4, range=(-180, 180))[0].min() > 70
+    single = gym.make(KINEMATIC_ID, scenario=scenario)
+    _, first = single.reset(seed=3 + 5)
+    assert (first["lat_deg"], first["lon_deg"]) == (info["lat_deg"][5], info["lon_deg"][5])
+
+
+def test_a_ring_needs_a_point_centre():
+    with pytest.raises(ScenarioError, match=r"^ring\.toml: key 'start\.radius_m': a ring is drawn around one"):
+        _ring(radius_m=[1.0, 2.0], lat_deg=[0.0, 1.0])

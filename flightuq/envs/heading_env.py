@@ -87,10 +87,20 @@ def backend_seed(uniform: float) -> int:
 
 
 def start_values(scenario: Scenario, uniforms: np.ndarray) -> np.ndarray:
-    """Map U[0,1) draws of shape (n, 3) onto the scenario's start ranges: columns lat, lon, heading."""
+    """Map U[0,1) draws of shape (n, 3) onto the scenario's start ranges: columns lat, lon, heading. For a
+    ring start the first two draws are the radius (uniform over the ring's area) and the bearing."""
     lo = np.array([getattr(scenario.start, k)[0] for k in START_KEYS])
     hi = np.array([getattr(scenario.start, k)[1] for k in START_KEYS])
-    return lo + (hi - lo) * uniforms
+    values = lo + (hi - lo) * uniforms
+    if scenario.start.ring:
+        from flightuq.geodesy import forward
+
+        r0, r1 = scenario.start.radius_m
+        radius = np.sqrt(r0**2 + (r1**2 - r0**2) * uniforms[:, 0])
+        bearing = 360.0 * uniforms[:, 1] - 180.0
+        n = len(values)
+        values[:, 0], values[:, 1], _ = forward(np.full(n, lo[0]), np.full(n, lo[1]), bearing, radius)
+    return values
 
 
 class HeadingEnv(gym.Env[np.ndarray, np.ndarray]):
