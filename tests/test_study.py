@@ -124,14 +124,22 @@ def test_findings_on_synthetic_data_have_the_known_answers(synthetic):
     study = study_of(synthetic)
     assert len(study.main) == 12 and [r.key for r in study.lambda_one] == ["lambda1-seed0"]
     v = {x.finding: x for x in all_findings(study, None, "deployment not asked for")}
+    # 2: two seeds with both snapshots, 5: one lambda_e = 1 run: under three seeds a CI is no CI.
     assert {n: x.status for n, x in v.items()} == {
         1: HELD,
-        2: NOT_HELD,
+        2: INCONCLUSIVE,
         3: INCONCLUSIVE,
         4: HELD,
-        5: HELD,
+        5: INCONCLUSIVE,
         6: NOT_RUN,
     }
+    fall = v[1].evidence[0]
+    assert fall.interval.agents == 3 and fall.says == HELD and fall.interval.high < math.log(0.8)
+    # Seeds scale each curve alike, so every seed's log fall-time ratio is the same: a point CI.
+    assert fall.interval.low == pytest.approx(fall.interval.high)
+    assert v[4].evidence[0].n_text() == "n = 3 seeds × 100 episodes"
+    # Agent+0's three seeds are one configuration: their lowest and highest fall times bound the noise.
+    assert fall.noise is not None and fall.noise >= 0
     assert dict(v[1].per_seed) == {0: SUPPORTS, 1: SUPPORTS, 2: SUPPORTS}
     assert dict(v[2].per_seed) == {0: AGAINST, 1: AGAINST}  # seed 2's Agent-3 has no second snapshot
     assert dict(v[3].per_seed) == {0: SUPPORTS, 1: AGAINST, 2: UNCLEAR}
@@ -145,13 +153,14 @@ def test_report_states_verdicts_numbers_and_seeds_and_draws_the_figures(syntheti
     out = tmp_path / "report"
     report = reproduce(ReproduceOptions(report_only=synthetic, out=out, deploy=False), say=lambda _: None)
     text = report.read_text()
-    for line in ("### Finding 1: held", "### Finding 2: did not hold", "### Finding 3: inconclusive"):
+    for line in ("### Finding 1: held", "### Finding 2: inconclusive", "### Finding 3: inconclusive"):
         assert line in text
+    assert "(95% CI, n = 3 seeds)" in text and "two identical configurations differ by up to" in text
     assert "| 1 | with lambda_e > 0 the batch u_e peaks earlier" in text and "3 of 3 seeds support" in text
     assert "0 of 2 seeds support, 2 contradict" in text and "1 of 3 seeds support, 1 contradict" in text
     assert "paper 0.37" in text and "Likely reason:" in text
     assert "no field snapshot or kept checkpoint near step(s) [40000, 60000, 80000]" in text
-    assert json.loads((out / "verdicts.json").read_text())[1]["status"] == NOT_HELD
+    assert json.loads((out / "verdicts.json").read_text())[1]["status"] == INCONCLUSIVE
     for name in ("figure-1.png", "figure-2.png", "figure-3.png", "figure-extended.png"):
         data = (out / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000

@@ -672,7 +672,9 @@ class Trainer:
             uncertainty=self.agent.uncertainty,
             to_agent_action=self._to_agent_action,
         )
-        result = {"step": self.step, "train_wall_s": train_wall_s, **result}
+        # due_step: the multiple of eval_interval this evaluation was due at (a vector env passes it by up to
+        # num_envs - 1 steps), so every seed's evaluations line up at the same nominal steps.
+        result = {"step": self.step, "due_step": self._next_eval, "train_wall_s": train_wall_s, **result}
         append_line(self.out, EVALS_FILE, result)
 
     def _to_agent_action(self, env_action: np.ndarray) -> np.ndarray:

@@ -132,6 +132,18 @@ class RunData:
         """Diverged (the NaN guard) or ran away (finite but out of range): the study counts both."""
         return self.diverged is not None or self.runaway is not None
 
+    @property
+    def eval_interval(self) -> int:
+        return self.train_config.eval_interval
+
+    def nominal_evals(self) -> list[dict[str, Any]]:
+        """The periodic evaluations, each with `step` set to the step it was due at (`nominal_step`) and the
+        step it was flown at kept as `flown_step`: every seed's evaluations then share their x."""
+        return [
+            {**rec, "step": nominal_step(rec, self.eval_interval), "flown_step": int(rec["step"])}
+            for rec in self.evals
+        ]
+
     def series(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """(steps, values) of a metric, records without it left out."""
         pairs = [(r["step"], r[name]) for r in self.metrics if r.get(name) is not None]
@@ -192,6 +204,18 @@ class StudyData:
 
     def seeds(self) -> list[int]:
         return sorted({r.seed for r in self.main})
+
+
+def nominal_step(record: dict[str, Any], interval: int) -> int:
+    """The step an evaluation record was due at: its `due_step` where the trainer wrote one; for a run
+    written before, its `step` floored to the interval. The trainer evaluates at the first step boundary at
+    or past each multiple of the interval and a step adds num_envs env steps, so the flown step lies in
+    [due, due + num_envs - 1]: with num_envs <= the interval (every shipped config) the floor is the due step
+    exactly."""
+    if record.get("due_step") is not None:
+        return int(record["due_step"])
+    step = int(record["step"])
+    return step - step % interval if interval > 0 else step
 
 
 def find_run_folders(root: Path) -> list[Path]:

@@ -15,17 +15,20 @@ Measures of one run, each a pure function of its evaluations (`evals.jsonl`) or 
 A step count that was never reached is None ("not reached within the run": censored at the budget), never
 a number standing for it.
 
-Verdicts, with every threshold fixed here before the full study was run:
-    per (distance, lambda_e > 0, target rule), seed s against lambda_e = 0's seed s of the same rule:
-        faster   lambda_e > 0 reaches 90 % in <= SPEEDUP x the steps of lambda_e = 0, or reaches it where
-                 lambda_e = 0 does not
-        slower   the reverse (lambda_e = 0 reaches it in <= SPEEDUP x the steps, or alone)
-        "helped" when faster on a majority (more than half) of the seeds compared, "hurt" when slower on a
-        majority, else "no effect"
+Verdicts (thresholds fixed before the full study was run; the CI rule added after the first full run, to
+say what its seeds can and cannot tell):
+    per (distance, lambda_e > 0, target rule), seed s paired with lambda_e = 0's seed s of the same rule:
+        steps     log(steps to 90 % with the bonus / without), "not reached" counted at the budget; the
+                  bootstrap 95 % CI of its mean over seeds: "helped" when wholly below log SPEEDUP (a
+                  quarter fewer steps), "hurt" when wholly above -log SPEEDUP, "no effect" when wholly
+                  between, "inconclusive" when it straddles a margin or rests on under three seeds
+        area      the success area's difference (mean success over the run's evaluations), the same rule
+                  with the margin AREA_MARGIN: the second measure, beside the first
     per distance: "helped" if some cell there helped and none hurt, "hurt" if some hurt and none helped,
-        "mixed" if both, else "no effect"
+        "mixed" if both, "inconclusive" if any cell is and none helped or hurt, else "no effect"
     overall: the claim "held" if the bonus helped at a majority of distances and hurt (or was mixed) at
-        none; "not held" if it helped at none; else "inconclusive"
+        none; "not held" if every distance is "no effect" or "hurt"; else "inconclusive"
+    noise floor: per distance and rule, how far two lambda_e = 0 seeds (replicates included) lie apart
 """
 
 from __future__ import annotations
@@ -40,12 +43,17 @@ import numpy as np
 
 from flightuq.geodesy import forward, wrap_deg
 from flightuq.run_files import BUFFER_FILE
+from flightuq.study.statistics import ABOVE, BELOW, Interval, ci_verdict, seed_interval
+from flightuq.study.verdicts import MIN_SEEDS
 
 # ---- thresholds (fixed before the full run; docs/exploration.md says if any changed, and why)
 SUCCESS_TARGET = 0.9  # "steps to 90 % success"
 CONSECUTIVE = 2  # evaluations in a row at the target that count as reaching it
 SPEEDUP = 0.75  # faster: <= 0.75x lambda_e = 0's steps to the target (a quarter fewer, over the eval spacing)
-MAJORITY = 0.5  # a cell's verdict needs strictly more than half of its seeds
+MAJORITY = 0.5  # the claim holds where the bonus helped at strictly more than half of the distances
+# The success area's margin: a difference of the mean evaluation success over the run by less than 5 points
+# is no effect (an evaluation of 20 episodes moves in steps of 5 points).
+AREA_MARGIN = 0.05
 # Coverage grid: 0.05 deg (5.6 km) cells, about five decisions of flight across, over the box an agent can
 # reach and still matter: 1.5 deg either side of the route, from just past the goal line to just east of
 # the start.
@@ -54,7 +62,7 @@ COVERAGE_LAT_DEG = (-1.5, 1.5)
 COVERAGE_PAST_GOAL_DEG = 0.25
 COVERAGE_EAST_DEG = 3.25
 
-HELPED, HURT, NO_EFFECT, MIXED = "helped", "hurt", "no effect", "mixed"
+HELPED, HURT, NO_EFFECT, MIXED, INCONCLUSIVE = "helped", "hurt", "no effect", "mixed", "inconclusive"
 FASTER, SLOWER, SAME = "faster", "slower", "same"
 CLAIM_HELD, CLAIM_NOT_HELD, CLAIM_INCONCLUSIVE = "held", "not held", "inconclusive"
 
@@ -118,6 +126,23 @@ def success_curve(evals: Sequence[Mapping[str, Any]]) -> tuple[tuple[int, ...], 
     return tuple(s for s, _ in pairs), tuple(v for _, v in pairs)
 
 
+def success_area(
+    evals: Sequence[Mapping[str, Any]], interval: int, budget: int, stopped: bool
+) -> float | None:
+    """The area under the success curve as a share of its most: the mean success over the nominal
+    evaluation steps interval, 2 interval, ... up to the budget. A run stopped as a runaway (`stopped`)
+    counts 0 at the evaluations it did not reach (its agent is not one to keep); an unfinished run is
+    averaged over the evaluations it has. None without evaluations."""
+    if interval <= 0 or budget < interval:
+        return None
+    by_step = {int(r["step"]): float(r["success_rate"]) for r in evals if r.get("success_rate") is not None}
+    if not by_step:
+        return None
+    due = range(interval, budget + 1, interval)
+    values = [by_step.get(s, 0.0) for s in due] if stopped else list(by_step.values())
+    return float(np.mean(values))
+
+
 # ---- coverage
 
 
@@ -173,7 +198,7 @@ def coverage_fraction(counts: np.ndarray) -> float:
 
 def compare_seed(with_bonus: int | None, without: int | None, speedup: float = SPEEDUP) -> str:
     """One seed's steps to the target with the bonus against without (None: not reached): FASTER, SLOWER or
-    SAME (module docstring)."""
+    SAME, for the per-seed table (the cell's verdict reads the CI of `log_step_ratio`)."""
     if with_bonus is None and without is None:
         return SAME
     if without is None:
@@ -187,6 +212,29 @@ def compare_seed(with_bonus: int | None, without: int | None, speedup: float = S
     return SAME
 
 
+def log_step_ratio(with_bonus: int | None, without: int | None, budget: int) -> float:
+    """log(steps to the target with the bonus / without), "not reached" counted at the budget (a bound: the
+    ratio is then only a bound on the true one, in the direction of the run that did not reach it)."""
+    a = budget if with_bonus is None else with_bonus
+    b = budget if without is None else without
+    return math.log(max(a, 1) / max(b, 1))
+
+
+def equivalence_verdict(interval: Interval, margin: float, higher_helps: bool) -> str:
+    """HELPED / HURT when the CI lies wholly past the margin on one side, NO_EFFECT when it lies wholly
+    inside (-margin, margin), INCONCLUSIVE otherwise (it straddles a margin) or under MIN_SEEDS seeds."""
+    if interval.agents < MIN_SEEDS:
+        return INCONCLUSIVE
+    above, below = (HELPED, HURT) if higher_helps else (HURT, HELPED)
+    if ci_verdict(interval, margin) == ABOVE:
+        return above
+    if ci_verdict(interval, -margin) == BELOW:
+        return below
+    if interval.low > -margin and interval.high < margin:
+        return NO_EFFECT
+    return INCONCLUSIVE
+
+
 @dataclass(frozen=True)
 class CellVerdict:
     """lambda_e > 0 against lambda_e = 0 at one goal distance and target rule, seed by seed."""
@@ -197,6 +245,10 @@ class CellVerdict:
     status: str
     # seed -> (steps to the target with the bonus, without; None = not reached) and what the seed says
     per_seed: dict[int, tuple[int | None, int | None, str]] = field(default_factory=dict)
+    steps_ci: Interval | None = None  # mean over seeds of log_step_ratio
+    area_ci: Interval | None = None  # mean over seeds of the success area's difference
+    area_status: str = NO_EFFECT
+    episodes: int = 0  # evaluation episodes behind each seed's curve (its evaluations x their episodes)
 
     @property
     def faster(self) -> int:
@@ -213,14 +265,28 @@ def cell_verdict(
     rule: str,
     pairs: Mapping[int, tuple[int | None, int | None]],
     speedup: float = SPEEDUP,
+    *,
+    budget: int | None = None,
+    areas: Mapping[int, tuple[float | None, float | None]] | None = None,
+    episodes: int = 0,
 ) -> CellVerdict:
-    """`pairs`: seed -> (steps to the target with the bonus, without)."""
+    """`pairs`: seed -> (steps to the target with the bonus, without); `areas`: seed -> (success area with,
+    without). The status: `equivalence_verdict` of the bootstrap CI over seeds of the mean
+    `log_step_ratio` against log(1 / speedup); the area's against AREA_MARGIN beside it."""
     per_seed = {s: (a, b, compare_seed(a, b, speedup)) for s, (a, b) in sorted(pairs.items())}
-    n = len(per_seed)
-    faster = sum(v[2] == FASTER for v in per_seed.values())
-    slower = sum(v[2] == SLOWER for v in per_seed.values())
-    status = HELPED if faster > MAJORITY * n else HURT if slower > MAJORITY * n else NO_EFFECT
-    return CellVerdict(distance_deg, lambda_e, rule, status if n else NO_EFFECT, per_seed)
+    if not per_seed:
+        return CellVerdict(distance_deg, lambda_e, rule, INCONCLUSIVE, per_seed)
+    top = budget or max([v for p in pairs.values() for v in p if v is not None] or [1])
+    steps_ci = seed_interval(
+        [log_step_ratio(a, b, top) for a, b, _ in per_seed.values()], episodes=max(1, episodes)
+    )
+    status = equivalence_verdict(steps_ci, -math.log(speedup), higher_helps=False)
+    diffs = [a - b for a, b in (areas or {}).values() if a is not None and b is not None]
+    area_ci = seed_interval(diffs, episodes=max(1, episodes)) if diffs else None
+    area_status = (
+        equivalence_verdict(area_ci, AREA_MARGIN, higher_helps=True) if area_ci is not None else INCONCLUSIVE
+    )
+    return CellVerdict(distance_deg, lambda_e, rule, status, per_seed, steps_ci, area_ci, area_status, episodes)
 
 
 def distance_verdict(cells: Iterable[CellVerdict]) -> str:
@@ -231,6 +297,8 @@ def distance_verdict(cells: Iterable[CellVerdict]) -> str:
         return HELPED
     if HURT in statuses:
         return HURT
+    if INCONCLUSIVE in statuses or not statuses:
+        return INCONCLUSIVE
     return NO_EFFECT
 
 
@@ -240,7 +308,7 @@ def overall_verdict(by_distance: Mapping[float, str]) -> str:
     harmed = sum(v in (HURT, MIXED) for v in by_distance.values())
     if by_distance and helped > MAJORITY * len(by_distance) and harmed == 0:
         return CLAIM_HELD
-    if helped == 0:
+    if by_distance and all(v in (NO_EFFECT, HURT) for v in by_distance.values()):
         return CLAIM_NOT_HELD
     return CLAIM_INCONCLUSIVE
 
@@ -270,6 +338,8 @@ class RunMeasures:
     coverage_third: float | None  # coverage of the first budget // 3 transitions
     coverage_final: float | None  # coverage of the whole buffer read
     buffer_steps: int  # transitions in that buffer (0: none found)
+    success_area: float | None = None  # mean success over the nominal evaluation steps (`success_area`)
+    eval_episodes: int = 0  # episodes per evaluation
 
     @property
     def third(self) -> int:
@@ -310,7 +380,8 @@ def measure_run(run: Any) -> RunMeasures:
         cov_final = coverage_fraction(coverage_counts(lat, lon, goal))
         if n >= third:
             cov_third = coverage_fraction(coverage_counts(lat[:third], lon[:third], goal))
-    steps, success = success_curve(run.evals)
+    evals = run.nominal_evals()  # every seed's evaluations at the same nominal steps
+    steps, success = success_curve(evals)
     return RunMeasures(
         key=run.key,
         scenario=scenario.name,
@@ -321,10 +392,10 @@ def measure_run(run: Any) -> RunMeasures:
         seed=run.seed,
         budget=run.total_steps,
         steps_done=run.steps_done,
-        first_success=steps_to_first_success(run.evals),
-        to_target=steps_to_target(run.evals),
-        sustained=steps_to_sustained(run.evals),
-        final_success=final_success(run.evals),
+        first_success=steps_to_first_success(evals),
+        to_target=steps_to_target(evals),
+        sustained=steps_to_sustained(evals),
+        final_success=final_success(evals),
         runaway=run.runaway is not None,
         runaway_step=None if run.runaway is None else int(run.runaway["step"]),
         eval_steps=steps,
@@ -332,7 +403,22 @@ def measure_run(run: Any) -> RunMeasures:
         coverage_third=cov_third,
         coverage_final=cov_final,
         buffer_steps=n,
+        success_area=success_area(evals, run.eval_interval, run.total_steps, run.runaway is not None),
+        eval_episodes=int(run.train_config.eval_episodes),
     )
+
+
+@dataclass(frozen=True)
+class NoiseFloor:
+    """How far two runs of the control configuration (lambda_e = 0, one distance and rule) lie apart: the
+    largest |log ratio| of their steps to the target and difference of their success areas over pairs of its
+    seeds (replicates included)."""
+
+    distance_deg: float
+    rule: str
+    seeds: int
+    log_steps: float | None
+    area: float | None
 
 
 @dataclass(frozen=True)
@@ -343,12 +429,37 @@ class StudyVerdicts:
     unpaired: tuple[
         str, ...
     ]  # runs with the bonus that have no lambda_e = 0 partner (same distance, rule, seed)
+    noise: tuple[NoiseFloor, ...] = ()
+
+
+def noise_floors(measures: Sequence[RunMeasures]) -> tuple[NoiseFloor, ...]:
+    groups: dict[tuple[float, str], list[RunMeasures]] = {}
+    for m in measures:
+        if m.lambda_e == 0.0:
+            groups.setdefault((m.distance_deg, m.rule), []).append(m)
+    out = []
+    for (d, rule), runs in sorted(groups.items()):
+        budget = max(m.budget for m in runs)
+        logs = [math.log(max(budget if m.to_target is None else m.to_target, 1)) for m in runs]
+        areas = [m.success_area for m in runs if m.success_area is not None]
+        out.append(
+            NoiseFloor(
+                d,
+                rule,
+                len(runs),
+                max(logs) - min(logs) if len(logs) >= 2 else None,
+                max(areas) - min(areas) if len(areas) >= 2 else None,
+            )
+        )
+    return tuple(out)
 
 
 def study_verdicts(measures: Sequence[RunMeasures]) -> StudyVerdicts:
-    """Every (distance, lambda_e > 0, rule) cell against lambda_e = 0, then per distance and overall."""
+    """Every (distance, lambda_e > 0, rule) cell against lambda_e = 0, then per distance and overall. A
+    lambda_e = 0 seed without a lambda_e > 0 partner (a replicate of the control) only widens the noise
+    floor."""
     base = {(m.distance_deg, m.rule, m.seed): m for m in measures if m.lambda_e == 0.0}
-    grouped: dict[tuple[float, float, str], dict[int, tuple[int | None, int | None]]] = {}
+    grouped: dict[tuple[float, float, str], dict[int, tuple[RunMeasures, RunMeasures]]] = {}
     unpaired = []
     for m in measures:
         if m.lambda_e == 0.0:
@@ -357,16 +468,26 @@ def study_verdicts(measures: Sequence[RunMeasures]) -> StudyVerdicts:
         if partner is None:
             unpaired.append(m.key)
             continue
-        grouped.setdefault((m.distance_deg, m.lambda_e, m.rule), {})[m.seed] = (
-            m.to_target,
-            partner.to_target,
+        grouped.setdefault((m.distance_deg, m.lambda_e, m.rule), {})[m.seed] = (m, partner)
+    cells = tuple(
+        cell_verdict(
+            d,
+            lam,
+            rule,
+            {s: (a.to_target, b.to_target) for s, (a, b) in pairs.items()},
+            budget=max(max(a.budget, b.budget) for a, b in pairs.values()),
+            areas={s: (a.success_area, b.success_area) for s, (a, b) in pairs.items()},
+            episodes=min(len(a.eval_steps) * a.eval_episodes for a, _ in pairs.values()),
         )
-    cells = tuple(cell_verdict(d, lam, rule, pairs) for (d, lam, rule), pairs in sorted(grouped.items()))
+        for (d, lam, rule), pairs in sorted(grouped.items())
+    )
     by_distance = {
         d: distance_verdict(c for c in cells if c.distance_deg == d)
         for d in sorted({c.distance_deg for c in cells})
     }
-    return StudyVerdicts(cells, by_distance, overall_verdict(by_distance), tuple(unpaired))
+    return StudyVerdicts(
+        cells, by_distance, overall_verdict(by_distance), tuple(unpaired), noise_floors(measures)
+    )
 
 
 def median_steps(values: Iterable[int | None]) -> float:

@@ -1,12 +1,16 @@
 """The paper's six findings ("Testing Results and Discussion") as pure functions of loaded run data.
 
 Each returns a `Verdict`: the measured numbers over seeds, each seed's outcome (supports / against /
-unclear) by the thresholds in `verdicts.THRESHOLDS`, and the verdict by their majority. Agent+0 (lambda_e
-= 0) of the same seed is the reference wherever the paper compares with it.
+unclear, for the details) and the verdict from per-seed values: the bootstrap 95 % CI of their mean over
+seeds against the rule's threshold in `verdicts.THRESHOLDS` (a CI straddling it, or under three seeds, is
+inconclusive), with n and the noise floor (how far two seeds of Agent+0, one configuration, lie apart).
+Agent+0 (lambda_e = 0) of the same seed is the reference wherever the paper compares with it; its extra
+seeds (the study's replicates) widen the noise floor.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -14,6 +18,7 @@ import numpy as np
 from scipy.stats import spearmanr
 
 from flightuq.study.data import DIVERGING_LAMBDA, RunData, StudyData
+from flightuq.study.statistics import hierarchical_bootstrap
 from flightuq.study.verdicts import (
     AGAINST,
     HELD,
@@ -22,10 +27,13 @@ from flightuq.study.verdicts import (
     NOT_RUN,
     SUPPORTS,
     UNCLEAR,
+    Evidence,
     Measure,
     Verdict,
-    aggregate,
+    all_of,
+    ci_status,
     combine,
+    evidence,
     three_way,
     threshold,
 )
@@ -61,18 +69,40 @@ def smooth(values: np.ndarray, fraction: float | None = None) -> np.ndarray:
     return np.convolve(values, kernel, mode="same") / np.convolve(np.ones(n), kernel, mode="same")
 
 
-def peak_and_half_life(run: RunData) -> tuple[float, float, bool] | None:
-    """(step of the smoothed batch u_e's peak, steps from it until the curve first falls to half the peak,
-    censored: it never did and the second number is only a lower bound); None without u_e records."""
+def peak_step(run: RunData) -> float | None:
+    """Step of the smoothed batch u_e's peak; None without u_e records."""
     steps, u_e = run.series("u_e")
     if len(u_e) < 3:
         return None
-    curve = smooth(u_e)
-    i = int(np.argmax(curve))
-    below = np.nonzero(curve[i:] <= 0.5 * curve[i])[0]
-    if below.size:
-        return steps[i], steps[i + below[0]] - steps[i], False
-    return steps[i], steps[-1] - steps[i], True
+    return float(steps[int(np.argmax(smooth(u_e)))])
+
+
+def peak_value(run: RunData) -> float | None:
+    _, u_e = run.series("u_e")
+    return float(np.max(smooth(u_e))) if len(u_e) >= 3 else None
+
+
+def fall_time(run: RunData, level: float) -> tuple[float, bool] | None:
+    """(the step after which the smoothed batch u_e stays at or below `level`, censored: it ends above it and
+    the step is only a lower bound). Measured from step 0 against a level shared by the curves compared, so a
+    curve that stays higher longer falls later: what the eye reads off Figure 1. A curve never above the
+    level falls at its first record."""
+    steps, u_e = run.series("u_e")
+    if len(u_e) < 3:
+        return None
+    above = np.nonzero(smooth(u_e) > level)[0]
+    if not above.size:
+        return float(steps[0]), False
+    if above[-1] == len(steps) - 1:
+        return float(steps[-1]), True
+    return float(steps[above[-1] + 1]), False
+
+
+def common_level(runs: Sequence[RunData]) -> float | None:
+    """Half the highest smoothed batch u_e of any of `runs` (one seed's agents): the level Figure 1's fall
+    times are read at (finding 1)."""
+    peaks = [p for p in (peak_value(r) for r in runs) if p is not None]
+    return 0.5 * max(peaks) if peaks else None
 
 
 # --------------------------------------------------------------------------------------------------
@@ -83,61 +113,91 @@ def finding_1(study: StudyData) -> Verdict:
     agents = study.agents()
     ref = agents.get(0.0, {})
     details: list[str] = []
-    measures: list[Measure] = []
-    outcomes: dict[int, list[str]] = {}
-    curves: dict[tuple[float, int], tuple[float, float, bool] | None] = {
-        (lam, seed): peak_and_half_life(run) for lam, runs in agents.items() for seed, run in runs.items()
+    level = {seed: common_level([a[seed] for a in agents.values() if seed in a]) for seed in study.seeds()}
+    fall = {
+        (lam, seed): fall_time(run, level[seed]) if level[seed] is not None else None
+        for lam, runs in agents.items()
+        for seed, run in runs.items()
     }
+    peak = {(lam, seed): peak_step(run) for lam, runs in agents.items() for seed, run in runs.items()}
+    measures: list[Measure] = []
     for lam in sorted(agents):
-        peaks = [c[0] if c else None for (l2, _), c in curves.items() if l2 == lam]
-        halves = [c[1] if c else None for (l2, _), c in curves.items() if l2 == lam]
-        measures.append(Measure(f"{agent_label(lam)} peak step", tuple(peaks), fmt=".0f"))
         measures.append(
-            Measure(f"{agent_label(lam)} half-life (steps; censored = lower bound)", tuple(halves), fmt=".0f")
+            Measure(f"{agent_label(lam)} peak step", tuple(peak[(lam, s)] for s in agents[lam]), fmt=".0f")
         )
-    for lam in sorted(x for x in agents if x > 0):
-        for seed in agents[lam]:
-            if seed not in ref:
-                continue
-            a, r = curves[(lam, seed)], curves[(0.0, seed)]
-            outcome = _earlier_and_faster(a, r, ref[seed].total_steps)
-            outcomes.setdefault(seed, []).append(outcome)
-            details.append(
-                f"{agent_label(lam)} seed {seed}: {_describe_curve(a)} vs Agent+0 {_describe_curve(r)}: {outcome}"
+        measures.append(
+            Measure(
+                f"{agent_label(lam)} fall time (steps to stay below half the seed's highest peak)",
+                tuple(f[0] if f else None for f in (fall[(lam, s)] for s in agents[lam])),
+                fmt=".0f",
             )
+        )
+    log_ratio: dict[int, float] = {}
+    shift: dict[int, float] = {}
+    outcomes: dict[int, list[str]] = {}
+    ratio = threshold("half_life_ratio")
+    tol = threshold("peak_shift")
+    for seed in sorted(ref):
+        ratios, shifts = [], []
+        r_fall, r_peak = fall[(0.0, seed)], peak[(0.0, seed)]
+        for lam in sorted(x for x in agents if x > 0 and seed in agents[x]):
+            a_fall, a_peak = fall[(lam, seed)], peak[(lam, seed)]
+            if a_fall is None or r_fall is None or a_peak is None or r_peak is None:
+                continue
+            total = ref[seed].total_steps
+            ratios.append(math.log(max(a_fall[0], 1.0) / max(r_fall[0], 1.0)))
+            shifts.append((a_peak - r_peak) / total)
+            said = _earlier_and_faster(shifts[-1], ratios[-1])
+            outcomes.setdefault(seed, []).append(said)
+            details.append(
+                f"{agent_label(lam)} seed {seed}: peak at {a_peak:.0f}, falls below {level[seed]:.3g} at "
+                f"{_steps(a_fall)} vs Agent+0 peak at {r_peak:.0f}, falls at {_steps(r_fall)}: {said}"
+            )
+        if ratios:
+            log_ratio[seed], shift[seed] = float(np.mean(ratios)), float(np.mean(shifts))
+    control = {s: fall[(0.0, s)] for s in ref}
+    found = (
+        evidence(
+            "log(fall time / Agent+0's), mean over the lambda_e > 0 agents of a seed",
+            log_ratio,
+            math.log(ratio),
+            supports_above=False,
+            control={s: math.log(max(f[0], 1.0)) for s, f in control.items() if f is not None},
+            fmt="+.2f",
+        ),
+        evidence(
+            "peak step - Agent+0's, as a share of the run",
+            shift,
+            -tol,
+            supports_above=False,
+            control={s: p / ref[s].total_steps for s in ref if (p := peak[(0.0, s)]) is not None},
+            fmt="+.3f",
+        ),
+    )
     return _over_agents(
         1,
-        f"per agent and seed: peak >= {threshold('peak_shift'):.0%} of the run before Agent+0's and half-life "
-        f"<= {threshold('half_life_ratio')}x Agent+0's (smoothed batch u_e)",
+        f"mean over seeds of log(fall time / Agent+0's) < log {ratio} (fall time: the step after which the "
+        f"smoothed batch u_e stays below half of the highest peak any agent of that seed reaches) and of the "
+        f"peak's lead < -{tol:.0%} of the run, each by its 95 % CI",
         measures,
         outcomes,
         details,
+        found,
     )
 
 
-def _earlier_and_faster(a: Any, r: Any, total_steps: int) -> str:
-    if a is None or r is None:
-        return UNCLEAR
-    tol = threshold("peak_shift") * total_steps
-    shift = a[0] - r[0]
-    earlier = three_way(shift, shift <= -tol, shift >= tol)
-    ratio = threshold("half_life_ratio")
-    (_, hl_a, cens_a), (_, hl_r, cens_r) = a, r
-    if not cens_a and hl_a <= ratio * hl_r:
-        faster = SUPPORTS  # a censored reference's half-life is only longer
-    elif not cens_r and hl_a >= hl_r / ratio:
-        faster = AGAINST  # a censored agent's half-life is only longer
-    else:
-        faster = UNCLEAR
+def _earlier_and_faster(shift: float, log_ratio: float) -> str:
+    """One agent and seed against Agent+0, for the details (the verdict reads the CIs)."""
+    earlier = three_way(shift, shift <= -threshold("peak_shift"), shift >= threshold("peak_shift"))
+    r = math.log(threshold("half_life_ratio"))
+    faster = three_way(log_ratio, log_ratio <= r, log_ratio >= -r)
     if AGAINST in (earlier, faster):
         return AGAINST
     return SUPPORTS if earlier == faster == SUPPORTS else UNCLEAR
 
 
-def _describe_curve(c: Any) -> str:
-    if c is None:
-        return "no u_e records"
-    return f"peak at {c[0]:.0f}, half-life {'>' if c[2] else ''}{c[1]:.0f}"
+def _steps(f: tuple[float, bool]) -> str:
+    return f"{'>' if f[1] else ''}{f[0]:.0f}"
 
 
 # --------------------------------------------------------------------------------------------------
@@ -161,6 +221,7 @@ def finding_2(study: StudyData) -> Verdict:
     r0 = {s: field_ratio(run, first, second) for s, run in agents[0.0].items()}
     factor = threshold("ratio_reduction")
     per_seed, details = {}, []
+    relative: dict[int, float] = {}
     for seed in sorted(set(r3) & set(r0)):
         a, b = r3[seed], r0[seed]
         if a is None or b is None:
@@ -168,16 +229,32 @@ def finding_2(study: StudyData) -> Verdict:
             continue
         # The claim is a reduction to 19 % against 37 %: a faster-growing u_e is not a faster decay.
         per_seed[seed] = three_way(a / b, a < 1 and a <= factor * b, a >= 1 or a >= b)
+        relative[seed] = math.log(a / b)
         rose = " (u_e rose between the snapshots for both)" if min(a, b) >= 1 else ""
         details.append(
             f"seed {seed}: Agent-3 {a:.1%}, Agent+0 {b:.1%} of the step-{first} value{rose}: {per_seed[seed]}"
         )
+    logs0 = {s: math.log(v) for s, v in r0.items() if v is not None and v > 0}
+    found = (
+        evidence(
+            "Agent-3's u_e ratio",
+            {s: r3[s] for s in relative},
+            1.0,
+            supports_above=False,
+            control={s: v for s, v in r0.items() if v is not None},
+            fmt=".3f",
+        ),
+        evidence(
+            "log(Agent-3's ratio / Agent+0's)", relative, math.log(factor), supports_above=False, control=logs0,
+            fmt="+.2f",
+        ),
+    )
     return Verdict(
         2,
         CLAIMS[2],
-        aggregate(per_seed) if per_seed else INCONCLUSIVE,
-        f"per seed: Agent-3's ratio u_e({second})/u_e({first}) below 1 and <= {factor}x Agent+0's; "
-        "no reduction (ratio >= 1) or >= 1x Agent+0's contradicts",
+        all_of(found) if relative else INCONCLUSIVE,
+        f"mean over seeds of Agent-3's ratio u_e({second})/u_e({first}) below 1 (a reduction) and of "
+        f"log(Agent-3's ratio / Agent+0's) below log {factor}, each by its 95 % CI (above: did not hold)",
         (
             Measure("Agent-3 u_e ratio", tuple(v for v in r3.values() if v is not None), paper=0.19),
             Measure("Agent+0 u_e ratio", tuple(v for v in r0.values() if v is not None), paper=0.37),
@@ -185,6 +262,7 @@ def finding_2(study: StudyData) -> Verdict:
         per_seed,
         tuple(details),
         "" if per_seed else "field snapshots missing",
+        tuple(e for e in found if e is not None),
     )
 
 
@@ -229,6 +307,7 @@ def finding_3(study: StudyData) -> Verdict:
     gain = threshold("correlation_gain")
     outcomes: dict[int, list[str]] = {}
     details, measures = [], []
+    gains: dict[int, list[float]] = {}
     for lam in sorted(agents):
         values = [c for (l2, _), c in corr.items() if l2 == lam and c is not None]
         measures.append(
@@ -245,6 +324,7 @@ def finding_3(study: StudyData) -> Verdict:
                 outcome = UNCLEAR
             else:
                 d = a[0] - r[0]
+                gains.setdefault(seed, []).append(d)
                 outcome = three_way(d, d >= gain, d <= 0)
             outcomes.setdefault(seed, []).append(outcome)
             rose = f" (its field-mean u_e rose, x{ratio:.2f})" if ratio is not None and ratio >= 1 else ""
@@ -252,30 +332,49 @@ def finding_3(study: StudyData) -> Verdict:
                 f"{agent_label(lam)} seed {seed}: corr(u_e, drop) {_c(a, 0)} vs Agent+0 {_c(r, 0)}; "
                 f"corr(goal proximity, drop) {_c(a, 1)} vs {_c(r, 1)}{rose}: {outcome}"
             )
+    found = (
+        evidence(
+            "corr(u_e, drop) - Agent+0's, mean over the seed's agents whose u_e fell",
+            {s: float(np.mean(g)) for s, g in gains.items()},
+            gain,
+            supports_above=True,
+            control={s: c[0] for (lam, s), c in corr.items() if lam == 0.0 and c is not None},
+            fmt="+.2f",
+        ),
+    )
     return _over_agents(
         3,
-        f"per agent and seed where its field-mean u_e fell: Spearman corr(u_e({first}), u_e({first}) - "
-        f"u_e({second})) over the field's cells >= Agent+0's + {gain}; <= Agent+0's contradicts",
+        f"mean over seeds of Spearman corr(u_e({first}), u_e({first}) - u_e({second})) over the field's cells "
+        f"minus Agent+0's, over the agents whose field-mean u_e fell, above {gain} by its 95 % CI",
         measures,
         outcomes,
         details,
+        found,
     )
 
 
 def _over_agents(
-    n: int, criterion: str, measures: list[Measure], outcomes: dict[int, list[str]], details: list[str]
+    n: int,
+    criterion: str,
+    measures: list[Measure],
+    outcomes: dict[int, list[str]],
+    details: list[str],
+    found: Sequence[Evidence | None],
 ) -> Verdict:
-    """The verdict of a finding judged per (agent, seed): a seed by the majority of its agents."""
+    """The verdict of a finding judged on per-seed values (`found`); each seed's agents' outcomes are the
+    details."""
     per_seed = {seed: combine(o) for seed, o in sorted(outcomes.items())}
+    shown = tuple(e for e in found if e is not None)
     return Verdict(
         n,
         CLAIMS[n],
-        aggregate(per_seed) if per_seed else INCONCLUSIVE,
-        criterion + "; a seed by the majority of its agents",
+        all_of(found) if shown else INCONCLUSIVE,
+        criterion,
         tuple(measures),
         per_seed,
         tuple(details),
-        "" if per_seed else "needs Agent+0 and a lambda_e > 0 agent of the same seed",
+        "" if shown else "needs Agent+0 and a lambda_e > 0 agent of the same seed",
+        shown,
     )
 
 
@@ -296,6 +395,9 @@ def finding_4(study: StudyData) -> Verdict:
     agents = study.agents()
     per_seed, details = {}, []
     successes: list[float] = []
+    worst: dict[int, float] = {}
+    spreads: dict[int, float] = {}
+    episodes = 0
     for seed in study.seeds():
         runs = [agents[lam][seed] for lam in sorted(agents) if seed in agents[lam]]
         finals = [final_summary(r) for r in runs]
@@ -305,10 +407,13 @@ def finding_4(study: StudyData) -> Verdict:
         decayed = all(_decayed(r) for r in runs)
         success = [float(f["success_rate"]) for f in finals]
         decisions = [float(f.get("mean_decisions", np.nan)) for f in finals]
+        episodes = max(episodes, min(int(f.get("episodes", 1)) for f in finals))
         successes.extend(success)
         spread = max(success) - min(success)
         dec_spread = (max(decisions) - min(decisions)) / max(np.mean(decisions), 1e-9)
         alike = threshold("alike_success")
+        if decayed:
+            worst[seed], spreads[seed] = min(success), max(spread, dec_spread)
         if not decayed:
             outcome = UNCLEAR
         elif min(success) >= threshold("success") and spread <= alike and dec_spread <= alike:
@@ -324,17 +429,43 @@ def finding_4(study: StudyData) -> Verdict:
             + ("" if decayed else "; lambda_e had not decayed")
             + f": {outcome}"
         )
+    control = {
+        s: float(f["success_rate"])
+        for s, r in agents.get(0.0, {}).items()
+        if (f := final_summary(r)) is not None
+    }
+    found = (
+        evidence(
+            "lowest final success of a seed's agents",
+            worst,
+            threshold("success"),
+            supports_above=True,
+            control=control,
+            episodes=episodes,
+            fmt=".2f",
+        ),
+        evidence(
+            "largest spread of a seed's agents (success points, or mean decisions relative)",
+            spreads,
+            threshold("alike_success"),
+            supports_above=False,
+            episodes=episodes,
+            fmt=".2f",
+        ),
+    )
+    shown = tuple(e for e in found if e is not None)
     return Verdict(
         4,
         CLAIMS[4],
-        aggregate(per_seed) if per_seed else INCONCLUSIVE,
-        f"per seed: every agent >= {threshold('success'):.0%} success, success within {threshold('alike_success'):.0%}"
-        f" points and mean decisions within {threshold('alike_success'):.0%} (final kinematic evaluation), with "
-        f"lambda_e <= {threshold('decayed'):.0%} of its start; < {threshold('success_fail'):.0%} or twice the spread "
-        "contradicts",
+        all_of(found) if shown else INCONCLUSIVE,
+        f"over the seeds whose lambda_e decayed to <= {threshold('decayed'):.0%} of its start: the mean of each "
+        f"seed's lowest final kinematic success above {threshold('success'):.0%} and of its agents' spread (success "
+        f"points, mean decisions relative) below {threshold('alike_success'):.0%}, each by its 95 % CI",
         (Measure("final success rate (all agents)", tuple(successes), fmt=".2f"),),
         per_seed,
         tuple(details),
+        "" if shown else "no seed with a final evaluation of every agent after lambda_e decayed",
+        shown,
     )
 
 
@@ -355,17 +486,28 @@ def finding_5(study: StudyData) -> Verdict:
         return _not_run(5, f"no lambda_e = {DIVERGING_LAMBDA:g} run of the paper's design")
     per_seed = {r.seed: SUPPORTS if r.failed else AGAINST for r in runs}
     share = sum(v == SUPPORTS for v in per_seed.values()) / len(per_seed)
-    status = HELD if share >= threshold("often") else NOT_HELD if share == 0 else INCONCLUSIVE
+    control = {r.seed: float(r.failed) for r in study.agents().get(0.0, {}).values()}
+    found = evidence(
+        "share of lambda_e = 1 runs that diverged or ran away",
+        {r.seed: float(r.failed) for r in runs},
+        threshold("often"),
+        supports_above=True,
+        control=control,
+        fmt=".2f",
+    )
     details = tuple(f"seed {r.seed}: {_failure(r)}" for r in runs)
+    if control:
+        details += (f"Agent+0 (the control): {sum(control.values()):.0f} of {len(control)} runs failed",)
     return Verdict(
         5,
         CLAIMS[5],
-        status,
-        f"held when >= {threshold('often'):.0%} of the runs diverge (NaN guard) or run away (mean Q out of the "
-        "returns' range); none: did not hold",
+        found.says if found is not None else INCONCLUSIVE,
+        f"the share of runs that diverge (NaN guard) or run away (mean Q out of the returns' range) above "
+        f"{threshold('often'):.0%} by its 95 % CI (below: did not hold)",
         (Measure("share diverged or runaway", (share,), fmt=".2f"),),
         per_seed,
         details,
+        evidence=(found,) if found is not None else (),
     )
 
 
@@ -400,25 +542,44 @@ def finding_6(deployments: dict[int, Sequence[Any]] | None, reason: str = "") ->
     if not deployments:
         return _not_run(6, reason or "no deployment was flown")
     per_seed, details, share = {}, [], []
+    groups: list[np.ndarray] = []
     for seed, episodes in sorted(deployments.items()):
         outcomes = [episode_outcome(e) for e in episodes]
         per_seed[seed] = combine(outcomes)
         share.append(np.mean([e.outcome == "success" for e in episodes]))
+        engaged = [o == SUPPORTS for o in outcomes if o != UNCLEAR]
+        if engaged:
+            groups.append(np.asarray(engaged, dtype=float))
         details.append(
             f"seed {seed}: "
             + ", ".join(
                 f"episode {e.index} {e.outcome} ({o})" for e, o in zip(episodes, outcomes, strict=True)
             )
         )
+    found = None
+    if groups:
+        interval = hierarchical_bootstrap(groups)
+        majority = threshold("majority")
+        found = Evidence(
+            "share of the engaged episodes handed over, back and reaching the goal",
+            interval,
+            majority,
+            True,
+            ci_status(interval, majority, True),
+            fmt=".2f",
+            episodes=max(1, round(interval.n / max(1, interval.agents))),
+        )
     return Verdict(
         6,
         CLAIMS[6],
-        aggregate(per_seed),
-        "per episode: handed over and back and reached the goal (a start where the monitor never engaged is "
-        "unclear); a seed by the majority of its episodes",
+        found.says if found is not None else INCONCLUSIVE,
+        "per episode where the monitor engaged: handed over and back and reached the goal; the share over seeds x "
+        f"episodes (hierarchical bootstrap) above {threshold('majority'):.2f} by its 95 % CI",
         (Measure("monitored success rate", tuple(share), fmt=".2f"),),
         per_seed,
         tuple(details),
+        "" if found is not None else "the monitor engaged on no episode",
+        (found,) if found is not None else (),
     )
 
 

@@ -94,9 +94,18 @@ def _scale(study: StudyData, rows: Sequence[GridRow]) -> list[str]:
 
 
 def _summary(verdicts: Sequence[Verdict]) -> list[str]:
-    lines = ["## Findings", "", "| # | claim | verdict | seeds | key numbers |", "|---|---|---|---|---|"]
+    lines = [
+        "## Findings",
+        "",
+        "A verdict rests on per-seed values: the bootstrap 95 % CI of their mean over seeds against the rule's "
+        "threshold; a CI that straddles it, or one from under three seeds, is *inconclusive*. The noise floor is "
+        "how far the same value lies apart for two seeds of Agent+0 (one configuration, replicates included).",
+        "",
+        "| # | claim | verdict | seeds | 95 % CI against the threshold (n; noise floor) |",
+        "|---|---|---|---|---|",
+    ]
     for v in verdicts:
-        numbers = "; ".join(f"{m.name}: {m.text()}" for m in v.measures[:2]) or v.note
+        numbers = "; ".join(e.text() for e in v.evidence) or v.note
         lines.append(f"| {v.finding} | {v.claim} | **{v.status}** | {v.support_text()} | {numbers} |")
     return lines
 
@@ -105,6 +114,8 @@ def _finding(v: Verdict, study: StudyData, rows: Sequence[GridRow]) -> list[str]
     lines = [f"### Finding {v.finding}: {v.status}", "", f"Claim: {v.claim}."]
     if v.criterion:
         lines += ["", f"Criterion: {v.criterion}."]
+    if v.evidence:
+        lines += ["", *(f"- {e.text()}" for e in v.evidence)]
     if v.measures:
         lines += ["", *(f"- {m.name}: {m.text()}" for m in v.measures)]
     if v.details:

@@ -11,6 +11,7 @@ same interval.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -106,6 +107,22 @@ def hierarchical_bootstrap(
     estimate = float(np.mean([a.mean() for a in arrays]))
     low, high = np.quantile(stats, [(1 - level) / 2, (1 + level) / 2])
     return Interval(estimate, float(low), float(high), n_agents, int(sizes.sum()), level, replicates)
+
+
+def seed_interval(
+    values: Sequence[float],
+    *,
+    episodes: int = 1,
+    replicates: int = BOOTSTRAP_REPLICATES,
+    level: float = CONFIDENCE,
+    seed: int = STATISTICS_SEED,
+) -> Interval:
+    """CI of the mean over seeds of one value per seed (a measure read from each seed's run, e.g. a ratio of
+    its field means or its steps to a target): `hierarchical_bootstrap` with one observation per agent, i.e.
+    seeds drawn with replacement. `episodes`: the episodes behind each seed's value (n = seeds x episodes
+    in the interval; 1 where the value is not an episode average)."""
+    found = hierarchical_bootstrap([[v] for v in values], replicates=replicates, level=level, seed=seed)
+    return dataclasses.replace(found, n=found.agents * max(1, int(episodes)))
 
 
 def paired_difference(

@@ -6,13 +6,17 @@ and finding 3 a reduction that exists (after the quick run); docs/reproduction/R
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from flightuq.study.statistics import ABOVE, STRADDLES, Interval, ci_verdict, seed_interval
+
 HELD, NOT_HELD, INCONCLUSIVE, NOT_RUN = "held", "did not hold", "inconclusive", "not run"
 SUPPORTS, AGAINST, UNCLEAR = "supports", "against", "unclear"
+# A CI from fewer seeds is no CI: two seeds' bootstrap is their two values, one seed's a point.
+MIN_SEEDS = 3
 
 
 @dataclass(frozen=True)
@@ -124,6 +128,98 @@ class Measure:
 
 
 @dataclass(frozen=True)
+class Evidence:
+    """One rule's test: the bootstrap CI of the mean over seeds of a per-seed value against its threshold.
+    `says` is HELD when the whole CI lies on the claim's side (`supports_above`: above the threshold), NOT_HELD
+    when it lies wholly on the other, INCONCLUSIVE when it straddles it or rests on fewer than MIN_SEEDS
+    seeds. `noise`: how far apart the same value lies for two runs of the control configuration (the largest
+    difference over pairs of its seeds), None without two of them."""
+
+    name: str
+    interval: Interval
+    threshold: float
+    supports_above: bool
+    says: str
+    noise: float | None = None
+    episodes: int = 1
+    fmt: str = ".3g"
+
+    def n_text(self) -> str:
+        seeds = self.interval.agents
+        return f"n = {seeds} seed{'s' if seeds != 1 else ''}" + (
+            f" × {self.episodes} episodes" if self.episodes > 1 else ""
+        )
+
+    def text(self) -> str:
+        i, f = self.interval, self.fmt
+        side = ">" if self.supports_above else "<"
+        noise = (
+            f"; two identical configurations differ by up to {self.noise:{f}}" if self.noise is not None else ""
+        )
+        return (
+            f"{self.name}: {i.estimate:{f}} [{i.low:{f}}, {i.high:{f}}] ({i.level:.0%} CI, {self.n_text()}); "
+            f"claim {side} {self.threshold:{f}}: {self.says}{noise}"
+        )
+
+    def to_dict(self) -> dict[str, object]:
+        return {
+            "name": self.name,
+            "interval": self.interval.to_dict(),
+            "threshold": self.threshold,
+            "supports_above": self.supports_above,
+            "says": self.says,
+            "noise": self.noise,
+            "episodes": self.episodes,
+        }
+
+
+def ci_status(interval: Interval, threshold_value: float, supports_above: bool) -> str:
+    """HELD / NOT_HELD / INCONCLUSIVE of a CI against a threshold (`Evidence`)."""
+    if interval.agents < MIN_SEEDS:
+        return INCONCLUSIVE
+    side = ci_verdict(interval, threshold_value)
+    if side == STRADDLES:
+        return INCONCLUSIVE
+    return HELD if (side == ABOVE) == supports_above else NOT_HELD
+
+
+def evidence(
+    name: str,
+    per_seed: Mapping[int, float],
+    threshold_value: float,
+    supports_above: bool,
+    *,
+    control: Mapping[int, float] | None = None,
+    episodes: int = 1,
+    fmt: str = ".3g",
+) -> Evidence | None:
+    """`Evidence` of the finite per-seed values (None without any); `control`: the same value of each seed of
+    the control configuration, for the noise floor."""
+    values = [float(v) for v in per_seed.values() if v is not None and np.isfinite(v)]
+    if not values:
+        return None
+    interval = seed_interval(values, episodes=episodes)
+    says = ci_status(interval, threshold_value, supports_above)
+    return Evidence(
+        name, interval, threshold_value, supports_above, says, noise_floor(control or {}), episodes, fmt
+    )
+
+
+def noise_floor(control: Mapping[int, float]) -> float | None:
+    """The largest difference of a value between two seeds of one configuration (None below two seeds)."""
+    values = [float(v) for v in control.values() if v is not None and np.isfinite(v)]
+    return float(max(values) - min(values)) if len(values) >= 2 else None
+
+
+def all_of(found: Sequence[Evidence | None]) -> str:
+    """A claim resting on several rules: HELD when each holds, NOT_HELD when any fails, else INCONCLUSIVE."""
+    says = [e.says if e is not None else INCONCLUSIVE for e in found]
+    if says and all(s == HELD for s in says):
+        return HELD
+    return NOT_HELD if NOT_HELD in says else INCONCLUSIVE
+
+
+@dataclass(frozen=True)
 class Verdict:
     finding: int
     claim: str
@@ -133,6 +229,7 @@ class Verdict:
     per_seed: Mapping[int, str] = field(default_factory=dict)
     details: tuple[str, ...] = ()  # lines the report shows under the finding
     note: str = ""  # why it is inconclusive / not run, or the likely reason it did not hold
+    evidence: tuple[Evidence, ...] = ()  # the rules' CIs the status rests on
 
     @property
     def supporting(self) -> int:
