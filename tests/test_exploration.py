@@ -73,16 +73,38 @@ def test_compare_seed(with_bonus, without, says):
     assert ex.compare_seed(with_bonus, without) == says
 
 
-def test_a_cell_helps_on_a_majority_of_seeds_and_not_on_half():
-    helped = ex.cell_verdict(1.0, 10.0, "pair_min", {0: (2000, 4000), 1: (3000, None), 2: (5000, 5000)})
-    assert helped.status == ex.HELPED and (helped.faster, helped.slower) == (2, 0)
-    half = ex.cell_verdict(1.0, 10.0, "pair_min", {0: (2000, 4000), 1: (5000, 5000)})
-    assert half.status == ex.NO_EFFECT  # 1 of 2 is not more than half
-    hurt = ex.cell_verdict(1.0, 10.0, "mean", {0: (None, 4000), 1: (8000, 4000), 2: (2000, 4000)})
-    assert hurt.status == ex.HURT and (hurt.faster, hurt.slower) == (1, 2)
-    split = ex.cell_verdict(1.0, 1.0, "mean", {0: (None, 4000), 1: (2000, 4000), 2: (None, None)})
-    assert split.status == ex.NO_EFFECT
-    assert ex.cell_verdict(1.0, 1.0, "mean", {}).status == ex.NO_EFFECT
+def test_a_cell_verdict_is_the_ci_of_the_log_step_ratio_against_its_margins():
+    def cell(pairs: dict, **kwargs) -> ex.CellVerdict:
+        return ex.cell_verdict(1.0, 10.0, "pair_min", pairs, budget=6000, **kwargs)
+
+    helped = cell({0: (2000, 4000), 1: (2000, 4000), 2: (3000, 6000)})  # half the steps on every seed
+    assert helped.status == ex.HELPED and helped.steps_ci.high == pytest.approx(np.log(0.5))
+    assert (helped.faster, helped.slower) == (3, 0)
+    hurt = cell({0: (None, 3000), 1: (6000, 3000), 2: (4000, 2000)})  # not reached counts at the budget
+    assert hurt.status == ex.HURT and hurt.steps_ci.low == pytest.approx(np.log(2.0))
+    same = cell({0: (3000, 3000), 1: (3100, 3000), 2: (2900, 3000)})
+    assert same.status == ex.NO_EFFECT
+    # Two seeds twice as fast, one twice as slow: the CI runs from log 0.5 to log 2, across both margins.
+    straddles = cell({0: (2000, 4000), 1: (2000, 4000), 2: (4000, 2000)})
+    assert straddles.steps_ci.low < np.log(0.75) < -np.log(0.75) < straddles.steps_ci.high
+    assert straddles.status == ex.INCONCLUSIVE and straddles.faster == 2  # a majority of seeds, no verdict
+    few = cell({0: (2000, 4000), 1: (2000, 4000)})  # two seeds: no CI to speak of
+    assert few.status == ex.INCONCLUSIVE
+    assert ex.cell_verdict(1.0, 1.0, "mean", {}).status == ex.INCONCLUSIVE
+    areas = cell(
+        {0: (2000, 4000), 1: (2000, 4000), 2: (2000, 4000)},
+        areas={0: (0.8, 0.5), 1: (0.7, 0.5), 2: (0.9, 0.5)},
+        episodes=60,
+    )
+    assert areas.area_status == ex.HELPED and areas.area_ci.estimate == pytest.approx(0.3)
+    assert areas.area_ci.n == 3 * 60
+
+
+def test_the_success_area_counts_a_runaways_missing_evaluations_as_zero():
+    evals = _evals((1000, 0.5), (2000, 1.0))
+    assert ex.success_area(evals, 1000, 4000, stopped=False) == pytest.approx(0.75)
+    assert ex.success_area(evals, 1000, 4000, stopped=True) == pytest.approx(1.5 / 4)
+    assert ex.success_area([], 1000, 4000, stopped=False) is None
 
 
 def _cell(status: str, distance: float = 1.0) -> ex.CellVerdict:
@@ -90,6 +112,8 @@ def _cell(status: str, distance: float = 1.0) -> ex.CellVerdict:
 
 
 def test_distance_and_overall_verdicts():
+    assert ex.distance_verdict([_cell(ex.HELPED), _cell(ex.INCONCLUSIVE)]) == ex.HELPED
+    assert ex.distance_verdict([_cell(ex.NO_EFFECT), _cell(ex.INCONCLUSIVE)]) == ex.INCONCLUSIVE
     assert ex.distance_verdict([_cell(ex.HELPED), _cell(ex.NO_EFFECT)]) == ex.HELPED
     assert ex.distance_verdict([_cell(ex.HELPED), _cell(ex.HURT)]) == ex.MIXED
     assert ex.distance_verdict([_cell(ex.HURT), _cell(ex.NO_EFFECT)]) == ex.HURT
@@ -99,8 +123,10 @@ def test_distance_and_overall_verdicts():
     assert ex.overall_verdict({0.5: h, 1.0: h, 3.0: x}) == ex.CLAIM_INCONCLUSIVE  # hurt somewhere
     assert ex.overall_verdict({0.5: h, 1.0: h, 3.0: m}) == ex.CLAIM_INCONCLUSIVE
     assert ex.overall_verdict({0.5: h, 1.0: n, 3.0: n}) == ex.CLAIM_INCONCLUSIVE  # not a majority
-    assert ex.overall_verdict({0.5: n, 1.0: x, 3.0: m}) == ex.CLAIM_NOT_HELD
-    assert ex.overall_verdict({}) == ex.CLAIM_NOT_HELD
+    assert ex.overall_verdict({0.5: n, 1.0: x, 3.0: n}) == ex.CLAIM_NOT_HELD
+    assert ex.overall_verdict({0.5: n, 1.0: x, 3.0: m}) == ex.CLAIM_INCONCLUSIVE  # it helped somewhere
+    assert ex.overall_verdict({0.5: n, 2.0: ex.INCONCLUSIVE}) == ex.CLAIM_INCONCLUSIVE
+    assert ex.overall_verdict({}) == ex.CLAIM_INCONCLUSIVE
 
 
 # ---- coverage
@@ -173,7 +199,11 @@ def _run_folder(root: Path, scenario: str, lam: float, seed: int, evals: list[di
     folder = root / "runs" / "main" / f"scenario={scenario},lambda_e={lam:g},seed={seed}"
     folder.mkdir(parents=True)
     config = TrainConfig(
-        scenario=scenario, total_steps=3000, eval_interval=1000, agent=AgentConfig(lambda_e=lam, seed=seed)
+        scenario=scenario,
+        total_steps=3000,
+        eval_interval=1000,
+        eval_episodes=20,
+        agent=AgentConfig(lambda_e=lam, seed=seed),
     )
     (folder / "config.json").write_text(json.dumps(config.to_dict()))
     (folder / "scenario.json").write_text(json.dumps(load_scenario(scenario).to_dict()))
@@ -192,19 +222,58 @@ def test_report_from_run_folders_gives_verdicts_figures_and_numbers(tmp_path, mo
 
     monkeypatch.setattr(explore, "RANDOM_EPISODES", 8)
     flown = _flown("sparse-1", n=4, steps=40)
-    for seed in (0, 1):
-        _run_folder(tmp_path, "sparse-1", 0.0, seed, _evals((1000, 0.0), (2000, 0.5), (3000, 0.5)), flown)
-        _run_folder(tmp_path, "sparse-1", 10.0, seed, _evals((1000, 0.2), (2000, 0.9), (3000, 1.0)), flown)
+    for seed in (0, 1, 2, 3):  # seed 3: a replicate of the control only
+        # Evaluations as a vector env leaves them: past the due step by a few env steps, by seed.
+        late = (seed * 3, seed * 7 % 8, seed)
+        control = [(1000 + late[0], 0.0), (2000 + late[1], 0.5), (3000 + late[2], 0.5 + 0.1 * seed)]
+        _run_folder(tmp_path, "sparse-1", 0.0, seed, _evals(*control), flown)
+        if seed < 3:
+            bonus = [(1000 + late[2], 0.2), (2000 + late[0], 0.9), (3000 + late[1], 1.0)]
+            _run_folder(tmp_path, "sparse-1", 10.0, seed, _evals(*bonus), flown)
     report = explore.build_report(tmp_path, tmp_path, say=lambda _line: None)
     text = report.read_text()
     verdicts = json.loads((tmp_path / "verdicts.json").read_text())
     assert verdicts["by_distance"] == {"1": ex.HELPED} and verdicts["overall"] == ex.CLAIM_HELD
     assert verdicts["cells"][0]["per_seed"]["0"] == {"with": 2000, "without": None, "says": ex.FASTER}
     assert "s0: 2,000 vs not reached (faster)" in text and "**helped**" in text
+    # The control's four seeds (three paired, one replicate) end at 50, 60, 70 and 80 %: areas 1/3 to 0.43.
+    assert verdicts["noise"] == [
+        {"distance_deg": 1.0, "rule": "pair_min", "seeds": 4, "log_steps": 0.0, "area": pytest.approx(0.1)}
+    ]
+    assert verdicts["cells"][0]["area_ci"]["n"] == 3 * 3 * 20  # seeds x evaluations x episodes
     for name in explore.FIGURES.values():
         assert (tmp_path / name).stat().st_size > 5_000 and f"]({name})" in text
     measures = json.loads((tmp_path / "measures.json").read_text())
     assert {m["buffer_steps"] for m in measures} == {160} and all(m["coverage_final"] > 0 for m in measures)
+
+
+def test_the_success_band_is_over_seeds_at_the_nominal_steps_not_the_union_of_flown_steps(tmp_path):
+    from flightuq.study.data import load_runs
+    from flightuq.study.exploration_figures import success_band
+
+    flown = _flown("sparse-1", n=2, steps=10)
+    offsets = {0: 0, 1: 6, 2: 7}  # num_envs steps past the due step: 1000 / 1006 / 1007
+    for seed, late in offsets.items():
+        evals = [{"step": step + late, "success_rate": 0.1 * seed + step / 10_000} for step in (1000, 2000)]
+        if seed == 2:  # a run written by the trainer that records the due step
+            evals = [{**e, "due_step": e["step"] - late} for e in evals]
+        _run_folder(tmp_path, "sparse-1", 0.0, seed, evals, flown)
+    measures = [ex.measure_run(r) for r in load_runs(tmp_path)]
+    assert {m.eval_steps for m in measures} == {(1000, 2000)}
+    steps, median, low, high = success_band(measures)
+    # One x per evaluation, each the median over the three seeds (a union of the flown steps would give six
+    # x, each one seed's value, and a band of triangles between them).
+    np.testing.assert_array_equal(steps, [1000, 2000])
+    np.testing.assert_allclose(median, [0.2, 0.3])
+    np.testing.assert_allclose(low, [0.1, 0.2]) and np.testing.assert_allclose(high, [0.3, 0.4])
+
+
+def test_the_nominal_step_is_the_due_step_else_the_flown_step_floored_to_the_interval():
+    from flightuq.study.data import nominal_step
+
+    assert nominal_step({"step": 3007, "due_step": 3000}, 1000) == 3000
+    assert nominal_step({"step": 3007}, 1000) == 3000 and nominal_step({"step": 3000}, 1000) == 3000
+    assert nominal_step({"step": 3999}, 1000) == 3000  # num_envs <= interval: never a later multiple
 
 
 # ---- the command

@@ -286,7 +286,9 @@ def cell_verdict(
     area_status = (
         equivalence_verdict(area_ci, AREA_MARGIN, higher_helps=True) if area_ci is not None else INCONCLUSIVE
     )
-    return CellVerdict(distance_deg, lambda_e, rule, status, per_seed, steps_ci, area_ci, area_status, episodes)
+    return CellVerdict(
+        distance_deg, lambda_e, rule, status, per_seed, steps_ci, area_ci, area_status, episodes
+    )
 
 
 def distance_verdict(cells: Iterable[CellVerdict]) -> str:

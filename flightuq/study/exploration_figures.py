@@ -2,7 +2,7 @@
 measures only:
 
     success    evaluation success against env steps, one panel per goal distance: per lambda_e the median
-               over seeds with its min-max band, target rules as line styles, a cross where a run was stopped
+               over seeds at each nominal evaluation step with its min-max band, target rules as line styles, a cross where a run was stopped
                as a runaway
     coverage   the states of the replay buffer per 0.05 deg cell, lambda_e = 0 beside the best lambda_e, at the
                same step, one row per goal distance
@@ -59,8 +59,10 @@ def lambda_colour(lam: float, all_lambdas: Sequence[float]) -> str:
 
 
 def success_band(runs: Sequence[RunMeasures]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(steps, median, min, max) of evaluation success over runs, at every step any run evaluated; a run
-    counts at the steps it reached (a run stopped early drops out of the later steps)."""
+    """(steps, median, min, max) of evaluation success over runs at each nominal evaluation step (the
+    measures hold the step each evaluation was due at, the same for every seed, so the median at an x is
+    over the seeds, not one seed's value beside another's); a run counts at the steps it reached (a run
+    stopped early drops out of the later steps)."""
     steps = np.unique(np.concatenate([np.asarray(r.eval_steps, dtype=float) for r in runs] or [np.zeros(0)]))
     stack = np.full((len(runs), len(steps)), np.nan)
     for i, r in enumerate(runs):
@@ -105,8 +107,14 @@ def success_figure(measures: Sequence[RunMeasures], out: Path) -> Drawn:
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("evaluation success (median, min–max over seeds)")
     axes[0][-1].legend(fontsize=7, loc="lower right")
+    seeds = len({m.seed for m in measures})
+    episodes = sorted({m.eval_episodes for m in measures if m.eval_episodes})
     fig.suptitle(
-        "Success against steps per λe (x: stopped as a runaway; dotted: the 90 % target)", fontsize=10
+        f"Success against steps per λe: median and min–max over seeds at each evaluation step (n seeds per "
+        f"line in the legend, {seeds} seeds in all; "
+        f"{'/'.join(map(str, episodes)) or '?'} episodes per evaluation)\n"
+        "x: stopped as a runaway; dotted: the 90 % target",
+        fontsize=9,
     )
     return Drawn(save_figure(fig, out), drawn)
 
@@ -197,7 +205,8 @@ def steps_figure(measures: Sequence[RunMeasures], out: Path) -> Drawn:
         ax.set_xlabel("goal distance west of the start")
         ax.set_ylabel("env steps to 90 % success")
         ax.set_ylim(0, budget * 1.08)
-        ax.set_title(f"target rule {rule} (open ▲: not reached by the budget)", fontsize=9)
+        n = len({m.seed for m in measures if m.rule == rule})
+        ax.set_title(f"target rule {rule}, n = {n} seeds (open ▲: not reached by the budget)", fontsize=9)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="upper left")
     return Drawn(save_figure(fig, out), drawn)

@@ -245,7 +245,11 @@ def finding_2(study: StudyData) -> Verdict:
             fmt=".3f",
         ),
         evidence(
-            "log(Agent-3's ratio / Agent+0's)", relative, math.log(factor), supports_above=False, control=logs0,
+            "log(Agent-3's ratio / Agent+0's)",
+            relative,
+            math.log(factor),
+            supports_above=False,
+            control=logs0,
             fmt="+.2f",
         ),
     )

@@ -154,7 +154,9 @@ class Evidence:
         i, f = self.interval, self.fmt
         side = ">" if self.supports_above else "<"
         noise = (
-            f"; two identical configurations differ by up to {self.noise:{f}}" if self.noise is not None else ""
+            f"; two identical configurations differ by up to {self.noise:{f}}"
+            if self.noise is not None
+            else ""
         )
         return (
             f"{self.name}: {i.estimate:{f}} [{i.low:{f}}, {i.high:{f}}] ({i.level:.0%} CI, {self.n_text()}); "

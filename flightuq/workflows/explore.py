@@ -239,27 +239,34 @@ def render_report(
         f"Rule: held if the bonus helped at a majority of goal distances and hurt at none; not held if it "
         f"helped at none; else inconclusive.",
         "",
-        "| goal distance | scenario | random policy reaches it | verdict | cells helped / hurt / no effect |",
+        "| goal distance | scenario | random policy reaches it | verdict "
+        "| cells helped / hurt / no effect / inconclusive |",
         "|---:|:---|---:|:---|:---|",
     ]
     scen = {m.distance_deg: m.scenario for m in measures}
     for d, verdict in verdicts.by_distance.items():
         cells = [c for c in verdicts.cells if c.distance_deg == d]
         counts = " / ".join(
-            str(sum(c.status == s for c in cells)) for s in (ex.HELPED, ex.HURT, ex.NO_EFFECT)
+            str(sum(c.status == s for c in cells))
+            for s in (ex.HELPED, ex.HURT, ex.NO_EFFECT, ex.INCONCLUSIVE)
         )
         r = reach.get(d)
         shown = f"{100 * r['success']:.1f} %" if r else "-"
         lines.append(f"| {d:g}° | {scen[d]} | {shown} | **{verdict}** | {counts} |")
+    margin = -math.log(ex.SPEEDUP)
     lines += [
         "",
-        f"Per cell, seed s of λe > 0 against seed s of λe = 0 (same distance and rule): *faster* when it reaches "
-        f"{100 * ex.SUCCESS_TARGET:.0f} % evaluation success in ≤ {ex.SPEEDUP:g}× the steps, or where λe = 0 "
-        "does not; *slower* the reverse. A cell helped (hurt) when faster (slower) on more than half of its "
-        "seeds.",
+        f"Per cell, seed s of λe > 0 paired with seed s of λe = 0 (same distance and rule). Steps: the bootstrap "
+        f"95 % CI over seeds of the mean log(steps to {100 * ex.SUCCESS_TARGET:.0f} % with / without), not "
+        f"reached counted at the budget; *helped* when the CI lies wholly below −{margin:.2f} (log {ex.SPEEDUP:g}: "
+        f"a quarter fewer steps), *hurt* when wholly above +{margin:.2f}, *no effect* when wholly between, "
+        f"*inconclusive* when it straddles a margin or rests on under {ex.MIN_SEEDS} seeds. Area: the same "
+        f"rule on the difference of the success area (mean evaluation success over the run) with margin "
+        f"±{ex.AREA_MARGIN:g}. n = seeds × (evaluations × episodes) of the λe > 0 arm.",
         "",
-        "| goal | λe | rule | steps to 90 %, λe > 0 vs λe = 0, per seed | faster / slower / seeds | verdict |",
-        "|---:|---:|:---|:---|:---|:---|",
+        "| goal | λe | rule | steps to 90 %, λe > 0 vs λe = 0, per seed | faster / slower / seeds "
+        "| log step ratio, 95 % CI | verdict | success area Δ, 95 % CI | area verdict |",
+        "|---:|---:|:---|:---|:---|:---|:---|:---|:---|",
     ]
     for c in verdicts.cells:
         per_seed = "; ".join(
@@ -267,7 +274,20 @@ def render_report(
         )
         lines.append(
             f"| {c.distance_deg:g}° | {c.lambda_e:g} | {c.rule} | {per_seed} | {c.faster} / {c.slower} / "
-            f"{len(c.per_seed)} | **{c.status}** |"
+            f"{len(c.per_seed)} | {_ci(c.steps_ci, c.episodes)} | **{c.status}** | {_ci(c.area_ci, c.episodes)} "
+            f"| {c.area_status} |"
+        )
+    lines += [
+        "",
+        "Noise floor: two runs of one configuration (λe = 0, the same distance and rule, seeds and replicates) "
+        "differ by up to:",
+        "",
+        "| goal | rule | λe = 0 seeds | |log step ratio| | success area |",
+        "|---:|:---|---:|---:|---:|",
+    ]
+    for f in verdicts.noise:
+        lines.append(
+            f"| {f.distance_deg:g}° | {f.rule} | {f.seeds} | {_g(f.log_steps, '.2f')} | {_g(f.area, '.3f')} |"
         )
     lines += ["", *_measures_table(measures), ""]
     lines += _figures(figures, maps, out)
@@ -327,8 +347,8 @@ def _measures_table(measures: Sequence[RunMeasures]) -> list[str]:
         "## Measures per cell (median [min–max] over seeds)",
         "",
         "| goal | λe | rule | seeds | first success | steps to 90 % (reached) | 90 % held to the end "
-        "(reached) | final success | coverage at ⅓ budget | coverage at end | runaways |",
-        "|---:|---:|:---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "(reached) | final success | success area | coverage at ⅓ budget | coverage at end | runaways |",
+        "|---:|---:|:---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for (d, lam, rule), runs in sorted(groups.items()):
         first = [m.first_success for m in runs]
@@ -341,6 +361,7 @@ def _measures_table(measures: Sequence[RunMeasures]) -> list[str]:
             f"{_spread_steps(target, median_steps(target))} ({reached}/{len(runs)}) | "
             f"{_spread_steps(held, median_steps(held))} ({kept}/{len(runs)}) | "
             f"{_spread([m.final_success for m in runs], pct=True)} | "
+            f"{_spread([m.success_area for m in runs], pct=True)} | "
             f"{_spread([m.coverage_third for m in runs], pct=True)} | "
             f"{_spread([m.coverage_final for m in runs], pct=True)} | {sum(m.runaway for m in runs)} |"
         )
@@ -358,7 +379,8 @@ def _figures(figures: dict[str, Path], maps: Sequence[CoverageMap], out: Path) -
     return [
         "## Figures",
         "",
-        "Success against steps per λe (median over seeds, min–max band; a cross where a run stopped as a runaway):",
+        "Success against steps per λe (median over seeds at each nominal evaluation step, min–max band; n seeds "
+        "in the legend; a cross where a run stopped as a runaway):",
         "",
         f"![success]({rel(figures['success'])})",
         "",
@@ -508,6 +530,10 @@ def _verdicts_json(verdicts: StudyVerdicts) -> dict[str, Any]:
                 "lambda_e": c.lambda_e,
                 "rule": c.rule,
                 "status": c.status,
+                "steps_ci": c.steps_ci.to_dict() if c.steps_ci is not None else None,
+                "area_status": c.area_status,
+                "area_ci": c.area_ci.to_dict() if c.area_ci is not None else None,
+                "episodes": c.episodes,
                 "per_seed": {
                     str(s): {"with": a, "without": b, "says": w} for s, (a, b, w) in c.per_seed.items()
                 },
@@ -515,7 +541,19 @@ def _verdicts_json(verdicts: StudyVerdicts) -> dict[str, Any]:
             for c in verdicts.cells
         ],
         "unpaired": list(verdicts.unpaired),
+        "noise": [asdict(f) for f in verdicts.noise],
     }
+
+
+def _ci(interval: Any, episodes: int) -> str:
+    if interval is None:
+        return "-"
+    n = f"n = {interval.agents} × {episodes}" if episodes > 1 else f"n = {interval.agents}"
+    return f"{interval.estimate:+.2f} [{interval.low:+.2f}, {interval.high:+.2f}] ({n})"
+
+
+def _g(value: float | None, fmt: str) -> str:
+    return "-" if value is None else f"{value:{fmt}}"
 
 
 def _steps(value: int | None) -> str:
