@@ -294,12 +294,18 @@ def test_report_only_of_a_folder_without_runs_is_one_line_and_exit_2(capsys, tmp
     assert "no such folder" in capsys.readouterr().err
 
 
-def test_the_shipped_studies_plan_the_design():
+def test_the_shipped_studies_plan_the_design(tmp_path):
     from flightuq.study.grid import load_plan
+    from flightuq.study.seed_axis import seeded_config
     from flightuq.workflows.explore import study_config
 
-    full, quick = load_plan(study_config("full")), load_plan(study_config("quick"))
-    assert len(full.runs) == 3 * 3 * 2 * 3 and len(quick.runs) == 4
+    full = load_plan(seeded_config(study_config("full"), None, tmp_path / "full"))
+    quick = load_plan(study_config("quick"))
+    replicates = [r for r in full.runs if r.group == "replicates"]
+    assert len(full.runs) == 2 * 3 * 2 * 8 + len(replicates) and len(quick.runs) == 4
+    # The noise floor: lambda_e = 0 at two more seeds, per rung and rule, alike but for the seed.
+    assert len(replicates) == 2 * 2 * 2 and {r.config.agent.lambda_e for r in replicates} == {0.0}
+    assert {r.config.agent.seed for r in replicates} == {8, 9}
     for plan in (full, quick):
         for r in plan.runs:
             a = r.config.agent
@@ -307,8 +313,7 @@ def test_the_shipped_studies_plan_the_design():
                 r.config.stop_on_runaway and a.lambda_e_schedule == "exp" and a.lambda_e_decay_steps == 2500
             )
             assert load_scenario(r.config.scenario).reward.heading_weight == 0.0
-    assert {r.name.split(",")[0] for r in full.runs} == {
-        "scenario=sparse-0.5",
-        "scenario=sparse-2",
-        "scenario=sparse-3",
-    }
+    assert {r.name.split(",")[0] for r in full.runs} == {"scenario=sparse-2", "scenario=sparse-3"}
+    fewer = load_plan(seeded_config(study_config("full"), 3, tmp_path / "three"))
+    assert {r.config.agent.seed for r in fewer.runs if r.group == "main"} == {0, 1, 2}
+    assert {r.config.agent.seed for r in fewer.runs if r.group == "replicates"} == {3, 4}

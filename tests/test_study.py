@@ -284,13 +284,14 @@ def test_reproduce_user_errors_are_one_line_and_exit_2(tmp_path, capsys, args, m
     assert not (tmp_path / "out").exists()
 
 
-def test_the_shipped_study_configs_plan_the_papers_design():
+def test_the_shipped_study_configs_plan_the_papers_design(tmp_path):
     from flightuq.resources import bundled_dir
     from flightuq.study.grid import load_plan
+    from flightuq.study.seed_axis import seeded_config
     from flightuq.study.settings import StudySettings
 
-    for scale, seeds, steps in (("quick", 1, 40_000), ("paper", 3, 1_000_000)):
-        plan = load_plan(bundled_dir("studies") / f"{scale}.toml")
+    for scale, seeds, steps in (("quick", 1, 40_000), ("paper", 3, 200_000), ("paper-1m", 3, 1_000_000)):
+        plan = load_plan(seeded_config(bundled_dir("studies") / f"{scale}.toml", None, tmp_path / scale))
         main_runs = [r for r in plan.runs if r.group == "main"]
         assert sorted({r.config.agent.lambda_e for r in main_runs}) == [0.0, 1e-4, 1e-3, 1e-2]
         assert len({r.config.agent.seed for r in main_runs}) == seeds
@@ -298,5 +299,12 @@ def test_the_shipped_study_configs_plan_the_papers_design():
         settings = StudySettings.from_table(plan.study, scale)
         assert main_runs[0].config.field_steps == settings.field_steps  # the snapshots the report reads
         assert any(r.config.agent.lambda_e == 1.0 for r in plan.runs if r.group == "lambda1")
-        assert {r.config.agent.target_rule for r in plan.runs} == {"pair_min", "mean"}
-        assert max(r.config.agent.lambda_e for r in plan.runs) == 100.0
+        if scale != "paper":  # the 2-hour scale has no extended grid
+            assert {r.config.agent.target_rule for r in plan.runs} == {"pair_min", "mean"}
+            assert max(r.config.agent.lambda_e for r in plan.runs) == 100.0
+    # The paper scale's replicates: Agent+0 at two more seeds, alike but for the seed (one design with main).
+    plan = load_plan(seeded_config(bundled_dir("studies") / "paper.toml", None, tmp_path / "p"))
+    replicates = [r for r in plan.runs if r.group == "replicates"]
+    assert {(r.config.agent.lambda_e, r.config.agent.seed) for r in replicates} == {(0.0, 3), (0.0, 4)}
+    main = next(r for r in plan.runs if r.group == "main" and r.config.agent.lambda_e == 0.0)
+    assert replicates[0].config.to_dict() | {"agent": None} == main.config.to_dict() | {"agent": None}

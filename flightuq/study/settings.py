@@ -7,6 +7,7 @@ jsbsim_runs      "main" (the paper's four agents over seeds) or "all" final agen
 deploy_episodes  finding 6: monitored episodes of each seed's Agent-3
 eval_seed        the evaluations' first episode seed
 description      a paragraph the report opens with (what this scale is, and is not)
+seeds, replicates, replicate_group   the seed axis and the control's replicates (`seed_axis`)
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from flightuq.errors import ConfigError
+from flightuq.study.seed_axis import seed_settings
 
 PAPER_FIELD_STEPS = (100_000, 200_000, 300_000, 400_000)
 JSBSIM_RUNS = ("main", "all")
@@ -31,6 +33,9 @@ class StudySettings:
     deploy_episodes: int = 5
     eval_seed: int = 20_000
     description: str = ""
+    seeds: int | None = None  # the seed axis (flightuq/study/seed_axis.py reads and checks these three)
+    replicates: int = 0
+    replicate_group: str | None = None
 
     @classmethod
     def from_table(cls, table: dict[str, Any], source: Path | str) -> StudySettings:
@@ -38,6 +43,7 @@ class StudySettings:
         for key in table:
             if key not in names:
                 raise ConfigError(f"{source}: study.{key}: unknown key; allowed: {', '.join(sorted(names))}")
+        seed_settings(table, source)
         values = dict(table)
         if "field_steps" in values:
             steps = values["field_steps"]

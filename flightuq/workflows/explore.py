@@ -53,13 +53,16 @@ def explore(options: ExploreOptions, say: Callable[[str], None] = print) -> Expl
         source = report_source(options.report_only)
         return ExploreResult(build_report(source, options.out or source, say), [])
     from flightuq.study.grid import load_plan
+    from flightuq.study.seed_axis import seed_settings, seeded_config
 
     config = study_config(options.scale)
     plan = load_plan(config)  # a bad config fails here, before anything is written
+    seed_settings(plan.study, config)
     folder = (
         options.out
         or Path("runs") / f"explore-{options.scale if options.scale in EXPLORE_SCALES else plan.name}"
     )
+    config = seeded_config(config, options.seeds, folder)
     result = sweep_study(config, folder, options, say)
     return ExploreResult(build_report(folder, folder, say), result.failed)
 

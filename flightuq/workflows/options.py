@@ -43,7 +43,7 @@ if TYPE_CHECKING:
 
 EVALUATION_SEED = 12345  # `flightuq evaluate`'s start conditions
 RUN_PLACES = ("local", "ray")  # where `flightuq sweep` trains its runs: a process pool or a Ray cluster
-STUDY_SCALES = ("quick", "paper")  # `flightuq reproduce --scale`: the shipped studies/<scale>.toml
+STUDY_SCALES = ("quick", "paper", "paper-1m")  # `flightuq reproduce --scale`: the shipped studies/<scale>.toml
 EXPLORE_SCALES = {"quick": "exploration-quick", "full": "exploration"}  # `flightuq explore --scale` -> study
 FIELD_NORMALISATIONS = ("none", "minmax", "z", "gamma")  # `flightuq field --normalise`
 
@@ -338,6 +338,16 @@ class SweepOptions:
     progress: bool = _progress()
 
 
+def _seeds() -> Any:
+    # None: the config's study.seeds (else its own seed lists); see flightuq/study/seed_axis.py
+    return option(
+        None,
+        "seeds 0..N-1 of every run (default: the config's study.seeds); the control's replicates follow them",
+        type=COUNT,
+        metavar="N",
+    )
+
+
 def _report_only(help: str) -> Any:
     return option(None, help, metavar="DIR", type=IN_FOLDER)
 
@@ -346,8 +356,8 @@ def _report_only(help: str) -> Any:
 class ReproduceOptions:
     scale: str = option(
         "quick",
-        f"{' or '.join(STUDY_SCALES)} (quick: <= 15 min on 2 cores; paper: the full design), or a study .toml "
-        "(default: {default})",
+        f"{' or '.join(STUDY_SCALES)} (quick: <= 15 min on 2 cores; paper: 3 seeds x 200 k steps, ~2 h; "
+        "paper-1m: the paper's 1 M steps, days), or a study .toml (default: {default})",
     )  # a shipped study (STUDY_SCALES) or the path of a study .toml
     # The sweep folder (default runs/study-<name>); with report_only the report folder (default DIR/report).
     out: Path | None = option(None, "sweep folder (default runs/study-<name>)", type=OUT_FOLDER)
@@ -359,6 +369,7 @@ class ReproduceOptions:
     workers: int | None = _workers()
     address: str | None = _address()
     cpus_per_run: float = _cpus_per_run()
+    seeds: int | None = _seeds()
     deploy: bool = option(True, "skip finding 6's deployment", flag="--no-deploy", action="store_false")
     progress: bool = _progress()
 
@@ -379,4 +390,5 @@ class ExploreOptions:
     workers: int | None = _workers()
     address: str | None = _address()
     cpus_per_run: float = _cpus_per_run()
+    seeds: int | None = _seeds()
     progress: bool = _progress()

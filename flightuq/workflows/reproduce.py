@@ -45,10 +45,15 @@ def reproduce(options: ReproduceOptions, say: Callable[[str], None] = print) -> 
         source = report_source(options.report_only)
         settings, title = _stored_settings(source)
         return build_report(source, options.out or source / "report", settings, title, options, say)
+    from flightuq.study.seed_axis import seeded_config
+
     config = study_config(options.scale)
+    plan = load_plan(config)  # a bad config fails here, before anything is written
+    StudySettings.from_table(plan.study, config)
+    folder = options.out or Path("runs") / f"study-{plan.name}"
+    config = seeded_config(config, options.seeds, folder)
     plan = load_plan(config)
     settings = StudySettings.from_table(plan.study, config)
-    folder = options.out or Path("runs") / f"study-{plan.name}"
     sweep_study(config, folder, options, say)
     return build_report(folder, folder / "report", settings, f"Study report: {plan.name}", options, say)
 
