@@ -66,7 +66,10 @@ def test_a_config_without_a_seed_axis_is_used_as_it_is(tmp_path):
     [
         ({"seeds": 0}, "study.seeds: must be an integer >= 1 (got 0)"),
         ({"replicates": -1}, "study.replicates: must be an integer >= 0 (got -1)"),
-        ({"replicates": 1, "replicate_group": "nope"}, "study.replicate_group: no group 'nope'; groups: main"),
+        (
+            {"replicates": 1, "replicate_group": "nope"},
+            "study.replicate_group: no group 'nope'; groups: main",
+        ),
     ],
 )
 def test_bad_seed_settings_are_one_line_errors(study, message):
