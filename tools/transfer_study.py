@@ -1,23 +1,39 @@
 """The transfer experiment (docs/transfer.md): kinematic-trained agents on JSBSim, fine-tuned, and from scratch.
 
-Per scenario (paper, paper-storm) and seed, each evaluated on JSBSim (8 episodes, seeds 30000 + k, the JSBSim
-vector env with 2 workers):
+Per scenario (paper, paper-storm) and seed (0..N-1, `--seeds`), each evaluated on JSBSim (seeds 30000 + k,
+the JSBSim vector env with 2 workers; `--episodes` at each method's final point, `--curve-episodes` at the
+intermediate checkpoints of (b) and (c)):
 
 - (a) a kinematic agent trained 40 k steps on `paper` (still air), flown on JSBSim as it is;
 - (b) (a) fine-tuned on JSBSim on the scenario for 10 k steps (`--init-from`, `--learning-starts 0`, no
   `--init-buffer`: the buffer holds JSBSim transitions of the scenario only);
 - (c) JSBSim from scratch on the scenario, stopped at its first checkpoint at or past (b)'s training wall time;
 - (d) a kinematic agent trained 40 k steps on `paper-wind-random` (randomised wind, light turbulence);
-- (e) paper-storm only: a kinematic agent trained 40 k steps on `paper-storm` itself.
+- (e) paper-storm only: a kinematic agent trained 40 k steps on `paper-storm` itself;
+- (f) paper-storm only: (a) fine-tuned on the kinematic `paper-storm` for (b)'s 10 k steps (the same
+  `--init-from`, `--learning-starts 0`): the fair control for (b), fine-tuning without JSBSim;
+- replicates: (a) at `--replicates` more seeds, flown on both scenarios: the untransferred agent is the
+  control, and its seeds' spread is the noise floor (how far two identical configurations land apart).
+
+Comparisons (report.md): per scenario, each pair of methods by the paired difference of JSBSim success,
+episode by episode on the same starts, at each method's final point; the hierarchical bootstrap's 95 % CI
+over seeds x episodes (flightuq/study/statistics.py): above 0 "higher", below "lower", straddling it
+"inconclusive".
 
 (b) and (c) are evaluated at their first checkpoint past each `--eval-every` steps and their last. Wall time is
 the trainer's own (`elapsed_s` of each checkpoint or final model: training only); (b)'s curve
 starts at (a)'s kinematic wall time. Runs train one after another (their wall times are the comparison).
 Resumable: finished runs and evaluations are skipped, an unfinished run starts again.
 
-    python tools/transfer_study.py --out DIR [--seeds 1] [--report-only]
+    python tools/transfer_study.py --out DIR [--seeds 3] [--replicates 2] [--episodes 50] [--report-only]
 
 writes DIR/transfer.json, DIR/transfer.png and DIR/report.md.
+
+Wall time on a quiet 2-core machine (JSBSim trains at ~53 decisions/s, a JSBSim episode costs ~12 s of a core,
+the kinematic runs ~300 decisions/s), with the defaults: per seed, training (a), (d), (e) 3 x 40 k kinematic
+steps (~7 min), (f) 10 k (~1 min), (b) and (c) 2 x 2 x ~190 s JSBSim (~13 min); evaluations 10 final points x
+50 episodes and 4 curve points x 20 episodes, 580 episodes at ~6 s each on 2 workers (~58 min): ~80 min a
+seed, ~4 h for 3 seeds; each replicate seed of (a) adds ~2 min of training and 2 x 50 episodes (~12 min).
 """
 
 from __future__ import annotations
@@ -44,8 +60,16 @@ METHODS = {
     "c": "(c) JSBSim from scratch",
     "d": "(d) kinematic, randomised wind",
     "e": "(e) kinematic, trained on paper-storm",
+    "f": "(f) (a) fine-tuned on kinematic paper-storm",
 }
-COLOURS = {"a": "tab:blue", "b": "tab:orange", "c": "tab:green", "d": "tab:purple", "e": "tab:red"}
+COLOURS = {
+    "a": "tab:blue",
+    "b": "tab:orange",
+    "c": "tab:green",
+    "d": "tab:purple",
+    "e": "tab:red",
+    "f": "tab:brown",
+}
 
 
 @dataclass
@@ -57,7 +81,9 @@ class Settings:
     checkpoint_every: int = 3_334
     scratch_checkpoint_every: int = 1_667
     eval_every: int = 5_000
-    episodes: int = 8
+    episodes: int = 50
+    curve_episodes: int = 20
+    replicates: int = 2
     workers: int = 2
     env_workers: int = 1
     log: list[str] = field(default_factory=list)
@@ -132,10 +158,12 @@ def final_file(run: Path) -> Path:
     return model if model.is_file() else checkpoints(run)[-1][1]
 
 
-def evaluate(s: Settings, model: Path, scenario: str) -> dict[str, Any]:
-    """Success of the deterministic policy in `model` (a final model or checkpoint) over s.episodes JSBSim
-    episodes seeded EVAL_SEED + k, flown side by side in the JSBSim vector env; cached beside the model."""
-    cache = model.parent / f"{model.stem}.eval-{scenario}-{s.episodes}.json"
+def evaluate(s: Settings, model: Path, scenario: str, episodes: int | None = None) -> dict[str, Any]:
+    """Success of the deterministic policy in `model` (a final model or checkpoint) over `episodes` (default
+    s.episodes) JSBSim episodes seeded EVAL_SEED + k, flown side by side in the JSBSim vector env; cached
+    beside the model."""
+    episodes = s.episodes if episodes is None else episodes
+    cache = model.parent / f"{model.stem}.eval-{scenario}-{episodes}.json"
     if cache.is_file():
         return json.loads(cache.read_text())
     from flightuq.agent.checkpoint import load_checkpoint
@@ -161,7 +189,7 @@ def evaluate(s: Settings, model: Path, scenario: str) -> dict[str, Any]:
         return to_env_action(agent.act(np.asarray(obs, dtype=np.float32), deterministic=True), low, high)
 
     t0 = time.perf_counter()
-    env = make_vector_env(JSBSIM_ID, s.episodes, scenario, workers=s.workers)
+    env = make_vector_env(JSBSIM_ID, episodes, scenario, workers=s.workers)
     try:
         flown = fly_batch(env, FunctionController(policy), seed=EVAL_SEED)
     finally:
@@ -188,10 +216,22 @@ def run_study(s: Settings) -> dict[str, Any]:
     k_steps = ["--steps", str(s.kinematic_steps)]
     jsb = ["--backend", "jsbsim", "--env-workers", str(s.env_workers)]
     runs: dict[str, Path] = {}
-    for seed in s.seeds:  # kinematic trainings first: (b) needs (a)
+    for seed in s.seeds:  # kinematic trainings first: (b) and (f) need (a)
         for key, scenario in (("a", "paper"), ("d", "paper-wind-random"), ("e", "paper-storm")):
             name = f"{key}-{scenario}-s{seed}"
             runs[name] = train(s, name, ["--scenario", scenario, *k_steps, "--seed", str(seed)])
+        f = f"f-paper-storm-s{seed}"
+        runs[f] = train(
+            s,
+            f,
+            [
+                "--scenario", "paper-storm", "--init-from", str(runs[f"a-paper-s{seed}"]),
+                "--learning-starts", "0", "--steps", str(s.fine_steps), "--seed", str(seed),
+            ],
+        )  # fmt: skip
+    for seed in replicate_seeds(s):  # the control at more seeds: the noise floor
+        name = f"a-paper-s{seed}"
+        runs[name] = train(s, name, ["--scenario", "paper", *k_steps, "--seed", str(seed)])
     for seed in s.seeds:
         for scenario in SCENARIOS:
             parent = runs[f"a-paper-s{seed}"]
@@ -218,8 +258,16 @@ def run_study(s: Settings) -> dict[str, Any]:
             )  # fmt: skip
     rows: list[dict[str, Any]] = []
 
-    def add(method: str, scenario: str, seed: int, run: Path, model: Path, offset_s: float = 0.0) -> None:
-        r = evaluate(s, model, scenario)
+    def add(
+        method: str,
+        scenario: str,
+        seed: int,
+        run: Path,
+        model: Path,
+        offset_s: float = 0.0,
+        episodes: int | None = None,
+    ) -> None:
+        r = evaluate(s, model, scenario, episodes)
         rows.append(
             {"method": method, "seed": seed, "run": run.name, **r, "wall_s": offset_s + r["train_wall_s"]}
         )
@@ -239,14 +287,108 @@ def run_study(s: Settings) -> dict[str, Any]:
             if scenario == "paper-storm":
                 e = runs[f"e-paper-storm-s{seed}"]
                 add("e", scenario, seed, e, final_file(e))
+                f = runs[f"f-paper-storm-s{seed}"]
+                add("f", scenario, seed, f, final_file(f), offset_s=wall_a)
             b = runs[f"b-{scenario}-s{seed}"]
-            for ckpt in curve_points(b, s.eval_every):
-                add("b", scenario, seed, b, ckpt, offset_s=wall_a)
+            points = curve_points(b, s.eval_every)
+            for ckpt in points:
+                last = s.episodes if ckpt == points[-1] else s.curve_episodes
+                add("b", scenario, seed, b, ckpt, offset_s=wall_a, episodes=last)
             c = runs[f"c-{scenario}-s{seed}"]
-            for ckpt in curve_points(c, s.eval_every):
-                add("c", scenario, seed, c, ckpt)
+            points = curve_points(c, s.eval_every)
+            for ckpt in points:
+                add(
+                    "c",
+                    scenario,
+                    seed,
+                    c,
+                    ckpt,
+                    episodes=s.episodes if ckpt == points[-1] else s.curve_episodes,
+                )
+    for seed in replicate_seeds(s):
+        a = runs[f"a-paper-s{seed}"]
+        for scenario in SCENARIOS:
+            add("a", scenario, seed, a, final_file(a))
     train_info = {name: run_summary(run) for name, run in runs.items()}
     return {"settings": settings_dict(s), "runs": train_info, "rows": rows}
+
+
+def replicate_seeds(s: Settings) -> list[int]:
+    """The control's extra seeds: after the study's own."""
+    first = max(s.seeds, default=-1) + 1
+    return list(range(first, first + s.replicates))
+
+
+def final_rows(rows: list[dict[str, Any]], scenario: str, seeds: list[int]) -> dict[str, dict[int, Any]]:
+    """method -> seed -> its final point (the latest in wall time) on `scenario`, over `seeds`."""
+    out: dict[str, dict[int, Any]] = {}
+    for r in rows:
+        if r["scenario"] != scenario or r["seed"] not in seeds:
+            continue
+        best = out.setdefault(r["method"], {}).get(r["seed"])
+        if best is None or r["wall_s"] > best["wall_s"]:
+            out[r["method"]][r["seed"]] = r
+    return out
+
+
+def successes(row: dict[str, Any], episodes: int) -> np.ndarray:
+    return np.array([o == "success" for o in row["outcomes"][:episodes]], dtype=float)
+
+
+COMPARISONS = (
+    ("b", "a", "JSBSim fine-tuning against none"),
+    ("b", "f", "fine-tuning on JSBSim against on the kinematic twin (the fair control)"),
+    ("f", "a", "kinematic fine-tuning on the scenario against none"),
+    ("e", "a", "kinematic training on the scenario against on still air"),
+    ("e", "b", "kinematic training on the scenario against JSBSim fine-tuning"),
+    ("d", "a", "randomised wind against still air"),
+    ("c", "b", "JSBSim from scratch against fine-tuning, the same wall time"),
+)
+
+
+def comparisons(study: dict[str, Any]) -> list[dict[str, Any]]:
+    """Each pair of `COMPARISONS` per scenario: the paired difference of success, episode by episode on the
+    same starts, at the methods' final points; its CI over seeds x episodes and what it says."""
+    from flightuq.study.statistics import ABOVE, BELOW, ci_verdict, paired_difference
+
+    seeds = study["settings"]["seeds"]
+    out = []
+    for scenario in SCENARIOS:
+        finals = final_rows(study["rows"], scenario, seeds)
+        for treated, control, what in COMPARISONS:
+            common = sorted(set(finals.get(treated, {})) & set(finals.get(control, {})))
+            if not common:
+                continue
+            n = min(len(finals[m][s]["outcomes"]) for m in (treated, control) for s in common)
+            diff = paired_difference(
+                [successes(finals[treated][s], n) for s in common],
+                [successes(finals[control][s], n) for s in common],
+            )
+            side = ci_verdict(diff, 0.0)
+            says = "higher" if side == ABOVE else "lower" if side == BELOW else "inconclusive"
+            if len(common) < 3:
+                says = "inconclusive"  # under three seeds a CI is no CI
+            out.append(
+                {
+                    "scenario": scenario,
+                    "treated": treated,
+                    "control": control,
+                    "what": what,
+                    "interval": diff.to_dict(),
+                    "says": says,
+                    "noise": noise_floor(study["rows"], scenario),
+                }
+            )
+    return out
+
+
+def noise_floor(rows: list[dict[str, Any]], scenario: str) -> dict[str, Any] | None:
+    """How far apart (a)'s seeds (study seeds and replicates: one configuration) land on `scenario`."""
+    finals = final_rows(rows, scenario, sorted({r["seed"] for r in rows}))
+    rates = {s: r["success_rate"] for s, r in finals.get("a", {}).items()}
+    if len(rates) < 2:
+        return None
+    return {"seeds": len(rates), "spread": max(rates.values()) - min(rates.values())}
 
 
 def curve_points(run: Path, every: int) -> list[Path]:
@@ -288,6 +430,8 @@ def settings_dict(s: Settings) -> dict[str, Any]:
         "scratch_checkpoint_every": s.scratch_checkpoint_every,
         "eval_every": s.eval_every,
         "episodes": s.episodes,
+        "curve_episodes": s.curve_episodes,
+        "replicates": replicate_seeds(s),
         "eval_seeds": f"{EVAL_SEED} + k, k < {s.episodes}",
         "eval_workers": s.workers,
         "env_workers": s.env_workers,
@@ -313,6 +457,7 @@ def figure(study: dict[str, Any], path: Path) -> None:
 
     rows = study["rows"]
     n = study["settings"]["episodes"]
+    curve_n = study["settings"].get("curve_episodes", n)
     fig = Figure(figsize=(11, 4.6), layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(1, len(SCENARIOS), sharey=True)
@@ -336,7 +481,10 @@ def figure(study: dict[str, Any], path: Path) -> None:
                 pts = np.array([p for points in per_seed.values() for p in points])
                 ax.scatter(pts[:, 0] / 60, 100 * pts[:, 1], color=colour, marker="s", s=45, zorder=3,
                            label=label, edgecolor="k", lw=0.5)  # fmt: skip
-        ax.set_title(f"{scenario} (flown on JSBSim, {n} episodes per point)")
+        shown = f"{n} episodes per final point" + (
+            f", {curve_n} at the curves' others" if curve_n != n else ""
+        )
+        ax.set_title(f"{scenario} (flown on JSBSim, {shown})", fontsize=9)
         ax.set_xlabel("training wall time [min] (kinematic + JSBSim)")
         ax.set_ylim(-5, 105)
         ax.grid(alpha=0.3)
@@ -344,8 +492,11 @@ def figure(study: dict[str, Any], path: Path) -> None:
     handles, labels = axes[-1].get_legend_handles_labels()  # the storm panel has every method
     fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), fontsize=8, frameon=False)
     seeds = study["settings"]["seeds"]
+    replicates = study["settings"].get("replicates", [])
     fig.suptitle(
-        f"Transfer kinematic → JSBSim (c172p); seed{'s' if len(seeds) > 1 else ''} {seeds}", fontsize=10
+        f"Transfer kinematic → JSBSim (c172p); n = {len(seeds)} seed{'s' if len(seeds) > 1 else ''} {seeds}"
+        + (f", (a) also at replicate seeds {replicates}" if replicates else ""),
+        fontsize=10,
     )
     fig.savefig(path, dpi=110)
 
@@ -372,7 +523,7 @@ def report(study: dict[str, Any]) -> str:
                 info = runs[r["run"]]
                 steps = f"{info['steps']:,}"
                 rate = f"{info['decisions_per_s']:.0f}"
-                if method == "b":
+                if method in ("b", "f"):
                     parent = runs[f"a-paper-s{seed}"]
                     steps = f"{parent['steps']:,} + {info['steps']:,}"
                     rate = f"{parent['decisions_per_s']:.0f} ({info['decisions_per_s']:.0f})"
@@ -380,6 +531,25 @@ def report(study: dict[str, Any]) -> str:
                     f"| {scenario} | {label} | {seed} | {r['success_rate']:.0%} | {r['detection_rate']:.0%} "
                     f"| {r['failure_rate']:.0%} | {steps} | {r['wall_s']:.0f} | {rate} |"
                 )
+    lines += [
+        "",
+        "Comparisons at each method's final point: the paired difference of JSBSim success (episode by episode, "
+        "the same starts), mean over seeds of each seed's mean, with the hierarchical bootstrap's 95 % CI over "
+        "seeds x episodes; *higher* / *lower* when the CI lies wholly above / below 0, else *inconclusive* "
+        "(also under three seeds). Noise floor: (a)'s seeds (the study's and the replicates', one "
+        "configuration) differ by up to the spread shown.",
+        "",
+        "| scenario | comparison | difference [95 % CI] | n | says | noise floor ((a) seeds) |",
+        "|---|---|---:|---:|---|---:|",
+    ]
+    for c in comparisons(study):
+        i, noise = c["interval"], c["noise"]
+        floor = f"{100 * noise['spread']:.0f} points ({noise['seeds']} seeds)" if noise else "-"
+        lines.append(
+            f"| {c['scenario']} | ({c['treated']}) − ({c['control']}): {c['what']} | "
+            f"{100 * i['estimate']:+.0f} [{100 * i['low']:+.0f}, {100 * i['high']:+.0f}] points | "
+            f"{i['agents']} × {i['n'] // max(1, i['agents'])} | {c['says']} | {floor} |"
+        )
     lines += ["", "Every evaluated point (method, seed, training step, wall s, success):", ""]
     lines += [
         "| scenario | method | seed | step | wall s | success | outcomes |",
@@ -410,13 +580,24 @@ def main() -> None:
     ap.add_argument(
         "--out", type=Path, required=True, help="study folder (runs/, transfer.json/png, report.md)"
     )
-    ap.add_argument("--seeds", type=int, default=1, help="seeds 0..N-1 (default 1)")
+    ap.add_argument("--seeds", type=int, default=3, help="seeds 0..N-1 (default 3)")
+    ap.add_argument(
+        "--replicates",
+        type=int,
+        default=2,
+        help="more seeds of (a), the control, for the noise floor (default 2)",
+    )
     ap.add_argument("--report-only", action="store_true", help="redraw from OUT/transfer.json, run nothing")
     ap.add_argument("--kinematic-steps", type=int, default=40_000)
     ap.add_argument("--fine-steps", type=int, default=10_000)
     ap.add_argument("--checkpoint-every", type=int, default=3_334, help="(b)'s checkpoints; (c)'s: half")
     ap.add_argument("--eval-every", type=int, default=5_000, help="steps between evaluated checkpoints")
-    ap.add_argument("--episodes", type=int, default=8, help="JSBSim evaluation episodes per point")
+    ap.add_argument(
+        "--episodes", type=int, default=50, help="JSBSim episodes at each final point (default 50)"
+    )
+    ap.add_argument(
+        "--curve-episodes", type=int, default=20, help="JSBSim episodes at (b)'s and (c)'s other checkpoints"
+    )
     args = ap.parse_args()
     s = Settings(
         out=args.out,
@@ -427,7 +608,14 @@ def main() -> None:
         eval_every=args.eval_every,
         scratch_checkpoint_every=max(args.checkpoint_every // 2, 8),
         episodes=args.episodes,
+        curve_episodes=args.curve_episodes,
+        replicates=args.replicates,
     )
+    for name in ("seeds", "episodes", "curve_episodes"):
+        if getattr(args, name) < 1:
+            ap.error(f"--{name.replace('_', '-')}: must be >= 1 (got {getattr(args, name)})")
+    if args.replicates < 0:
+        ap.error(f"--replicates: must be >= 0 (got {args.replicates})")
     s.out.mkdir(parents=True, exist_ok=True)
     path = s.out / "transfer.json"
     if args.report_only:

@@ -1,0 +1,93 @@
+"""The transfer experiment's comparisons (tools/transfer_study.py): paired by episode on the same starts, a
+CI over seeds x episodes that says higher / lower / inconclusive, the control's noise floor, and a report and
+figure that state n."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+TOOL = Path(__file__).resolve().parents[1] / "tools" / "transfer_study.py"
+
+
+@pytest.fixture(scope="module")
+def tool():
+    spec = importlib.util.spec_from_file_location("transfer_study", TOOL)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["transfer_study"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def _row(method: str, seed: int, scenario: str, wins: int, episodes: int = 10, wall: float = 100.0) -> dict:
+    outcomes = ["success"] * wins + ["detected"] * (episodes - wins)
+    return {
+        "method": method,
+        "seed": seed,
+        "scenario": scenario,
+        "run": f"{method}-{scenario}-s{seed}",
+        "step": 1000,
+        "wall_s": wall,
+        "train_wall_s": wall,
+        "success_rate": wins / episodes,
+        "detection_rate": 1 - wins / episodes,
+        "failure_rate": 0.0,
+        "outcomes": outcomes,
+    }
+
+
+def _study(rows: list[dict], seeds: list[int], replicates: list[int]) -> dict:
+    runs = {
+        r["run"]: {
+            "command": "flightuq train",
+            "steps": 1000,
+            "train_wall_s": 100.0,
+            "decisions_per_s": 10.0,
+            "process_wall_s": 100.0,
+            "stopped_at": None,
+            "parent": None,
+        }
+        for r in rows
+    }
+    for seed in [*seeds, *replicates]:
+        runs.setdefault(f"a-paper-s{seed}", next(iter(runs.values())))
+    settings = {"seeds": seeds, "episodes": 10, "curve_episodes": 10, "replicates": replicates}
+    return {"settings": settings | {"eval_seeds": "30000 + k, k < 10"}, "runs": runs, "rows": rows}
+
+
+def test_comparisons_pair_episodes_and_say_what_their_ci_shows(tool, tmp_path):
+    rows = []
+    for seed in (0, 1, 2):
+        rows += [
+            _row("a", seed, "paper-storm", 2),
+            _row("b", seed, "paper-storm", 9),  # +70 points on every seed
+            _row("f", seed, "paper-storm", [9, 2, 5][seed]),  # -> b - f: 0, +70, +40
+        ]
+    rows += [_row("a", 3, "paper-storm", 5), _row("a", 4, "paper-storm", 3)]  # the control's replicates
+    study = _study(rows, [0, 1, 2], [3, 4])
+    found = {(c["treated"], c["control"]): c for c in tool.comparisons(study)}
+    ba = found[("b", "a")]
+    assert ba["interval"]["estimate"] == pytest.approx(0.7) and ba["says"] == "higher"
+    assert ba["interval"]["agents"] == 3 and ba["interval"]["n"] == 30  # seeds x episodes
+    bf = found[("b", "f")]
+    assert bf["interval"]["estimate"] == pytest.approx(np.mean([0.0, 0.7, 0.4]))
+    # Episode-paired: b - f on seed 0 is 0 on every episode, so a resample of seeds {0, 0, 0} gives 0: the CI
+    # reaches down to 0 and the comparison cannot say higher.
+    assert bf["interval"]["low"] <= 0.0 and bf["says"] == "inconclusive"
+    # The noise floor: (a) at seeds 0..4 succeeds 2, 2, 2, 5 and 3 of 10: up to 30 points apart.
+    assert ba["noise"] == {"seeds": 5, "spread": pytest.approx(0.3)}
+    text = tool.report(study)
+    (line,) = [x for x in text.splitlines() if x.startswith("| paper-storm | (b) − (a): JSBSim fine-tuning")]
+    assert "| +70 [" in line and "| 3 × 10 | higher | 30 points (5 seeds) |" in line
+    tool.figure(study, tmp_path / "transfer.png")
+    assert (tmp_path / "transfer.png").stat().st_size > 5_000
+
+
+def test_two_seeds_are_inconclusive_whatever_the_difference(tool):
+    rows = [_row(m, seed, "paper", w) for seed in (0, 1) for m, w in (("a", 0), ("b", 10))]
+    (found,) = [c for c in tool.comparisons(_study(rows, [0, 1], [])) if c["treated"] == "b"]
+    assert found["interval"]["estimate"] == pytest.approx(1.0) and found["says"] == "inconclusive"
