@@ -268,6 +268,22 @@ def test_the_success_band_is_over_seeds_at_the_nominal_steps_not_the_union_of_fl
     np.testing.assert_allclose(low, [0.1, 0.2]) and np.testing.assert_allclose(high, [0.3, 0.4])
 
 
+def test_the_success_figure_states_n_and_draws_every_panel(tmp_path):
+    from flightuq.study.data import load_runs
+    from flightuq.study.exploration_figures import steps_figure, success_figure
+
+    flown = _flown("sparse-1", n=2, steps=10)
+    for seed in (0, 1, 2):
+        for lam in (0.0, 10.0):
+            _run_folder(tmp_path, "sparse-1", lam, seed, _evals((1000, 0.5), (2000, 1.0), (3000, 1.0)), flown)
+    measures = [ex.measure_run(r) for r in load_runs(tmp_path)]
+    (panel,) = success_figure(measures, tmp_path / "s.png").data["axes"]
+    assert panel["artists"] > 0 and "λe=0 pair_min (n=3)" in panel["legend"]
+    assert "3 seeds in all" in panel["suptitle"] and "20 episodes per evaluation" in panel["suptitle"]
+    (steps,) = steps_figure(measures, tmp_path / "t.png").data["axes"]
+    assert steps["artists"] > 0 and "n = 3 seeds" in steps["title"]
+
+
 def test_the_nominal_step_is_the_due_step_else_the_flown_step_floored_to_the_interval():
     from flightuq.study.data import nominal_step
 

@@ -196,6 +196,30 @@ def test_figures_draw_the_data_they_are_given(synthetic, tmp_path):
     assert (tmp_path / "f3.png").read_bytes() != (tmp_path / "f3b.png").read_bytes()
 
 
+def test_figures_state_n_and_draw_on_every_panel(synthetic, tmp_path):
+    study = study_of(synthetic)
+    one = figures.figure_1(study, tmp_path / "f1.png")
+    top, bottom = one.data["axes"]
+    assert top["artists"] > 0 and bottom["artists"] > 0
+    assert "n = 3 seeds" in top["title"] and "Agent+0 (n = 3 seeds)" in top["legend"]
+    # Agent+0 peaks at 50 k, the others at 10 k: its curve stays above the shared level longer.
+    assert one.data["fall 0"] > one.data["fall 0.001"]
+    three = figures.figure_3(study, tmp_path / "f3.png")
+    panels = three.data["axes"]
+    assert len(panels) == 2 * (len(FIELD_STEPS) + 1)
+    # Seed 0's Agent-3 has all four snapshots; the reduction maps sit at the end of each row.
+    assert all(p["artists"] > 0 for p in panels if "no snapshot" not in p["title"])
+    assert "n = 3 seeds" in panels[0]["suptitle"] and "reduction" in panels[-1]["title"]
+    shown = [three.data[k] for k in three.data if "@" in k]
+    values = np.concatenate([v[v > 0] for v in shown])
+    assert three.data["scale"] == pytest.approx(tuple(np.percentile(values, [2, 98])))
+    np.testing.assert_allclose(three.data["drop 0.001"], U - second_field(1e-3, 0))
+    extended = figures.figure_extended(study.lambda_one, tmp_path / "fx.png")
+    assert "n = 1 runs" in extended.data["axes"][0]["title"]
+    assert all(p["artists"] > 0 for p in extended.data["axes"])
+    assert figures.has_series(study.lambda_one) and not figures.has_series([])
+
+
 @pytest.mark.parametrize(
     ("agent_3", "agent_0", "expected"),
     [
@@ -271,7 +295,7 @@ def test_fields_from_kept_checkpoints_equal_the_snapshots_the_run_wrote(tmp_path
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--scale", "huge"], "--scale huge: must be one of quick, paper or a study .toml file"),
+        (["--scale", "huge"], "--scale huge: must be one of quick, paper, paper-1m or a study .toml file"),
         (["--report-only", "no/such/sweep"], "--report-only no/such/sweep: no such folder"),
     ],
 )

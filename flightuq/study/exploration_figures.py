@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from flightuq.study.exploration import SUCCESS_TARGET, RunMeasures
-from flightuq.study.figures import pyplot, save_figure
+from flightuq.study.figures import describe_axes, pyplot, save_figure
 
 RULE_STYLES = {"pair_min": "-", "mean": "--", "mean_minus_std": ":"}
 LAMBDA_COLOURS = {0.0: "black", 1.0: "tab:blue", 10.0: "tab:orange"}
@@ -116,6 +116,7 @@ def success_figure(measures: Sequence[RunMeasures], out: Path) -> Drawn:
         "x: stopped as a runaway; dotted: the 90 % target",
         fontsize=9,
     )
+    drawn["axes"] = describe_axes(fig)
     return Drawn(save_figure(fig, out), drawn)
 
 
@@ -209,4 +210,5 @@ def steps_figure(measures: Sequence[RunMeasures], out: Path) -> Drawn:
         ax.set_title(f"target rule {rule}, n = {n} seeds (open ▲: not reached by the budget)", fontsize=9)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="upper left")
+    drawn["axes"] = describe_axes(fig)
     return Drawn(save_figure(fig, out), drawn)

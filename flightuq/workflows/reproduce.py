@@ -2,8 +2,10 @@
 the figures, the recording and report.md from its runs; or (`report_only`) only the latter from any
 finished sweep folder or folder of run folders.
 
+The sweep folder also keeps study.toml: the study config with its seed axis set (`flightuq.study.seed_axis`).
 Report folder (default <sweep folder>/report):
-    figure-1.png  figure-2.png  figure-3.png  figure-extended.png   report.md   verdicts.json
+    figure-1.png  figure-2.png  figure-3.png  figure-extended.png (where extended runs logged)
+    report.md   verdicts.json
     study.rrd (+ study-deployment.rrd, the same recording id)        deploy/ (finding 6's flights)
     cache/        fields computed from checkpoints, final evaluations (reused by the next report)
 """
@@ -137,7 +139,12 @@ def _draw(
     else:
         notes.append("Figure 2 not drawn: no Agent-3 run")
     extended_runs = study.lambda_one + study.extended
-    outputs["Extended grid"] = figures.figure_extended(extended_runs, out / "figure-extended.png").path
+    stale = out / "figure-extended.png"
+    if figures.has_series(extended_runs):
+        outputs["Extended grid"] = figures.figure_extended(extended_runs, stale).path
+    else:  # empty axes say nothing: no figure, and an earlier report's is not left to stand for this one
+        stale.unlink(missing_ok=True)
+        notes.append("Extended grid figure not drawn: no run outside the paper's four agents logged u_e or Q")
     files, why = record_study(
         study, out, f"study-{out.resolve().parent.name}", aleatoric=snap, episodes=episodes
     )
@@ -197,9 +204,13 @@ def _figure_2_source(
     snap = run.snapshot(run.steps_done) or (run.fields[max(run.fields)] if run.fields else None)
     episodes = deployments.get(seed, {}).get("episodes", ())
     caption = (
-        f"Figure 2: Agent-3 seed {seed}, aleatoric field at step {snap.step if snap else run.steps_done:,} "
-        "(min-max)\n"
-        + ("monitored flights: policy green, heuristic purple" if episodes else "no deployment flown")
+        f"Figure 2: Agent-3 seed {seed} (of n = {len(agent3)} seeds), aleatoric field at step "
+        f"{snap.step if snap else run.steps_done:,} (min-max)\n"
+        + (
+            f"n = {len(episodes)} monitored flights: policy green, heuristic purple"
+            if episodes
+            else "no deployment flown"
+        )
     )
     return snap, run, list(episodes), caption
 
