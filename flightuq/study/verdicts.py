@@ -1,8 +1,13 @@
 """Verdicts: a finding's measured numbers over seeds, what each seed says, and held / did not hold /
-inconclusive. Every threshold is fixed here with its reason, and none is tuned to make a finding hold. Two
-rules were changed after runs had been looked at, both to demand what the paper claims: finding 2 now needs
-an actual reduction (after the long run, where a slower rise had been counted as the claimed faster decay)
-and finding 3 a reduction that exists (after the quick run); docs/reproduction/README.md says so too."""
+inconclusive by the bootstrap 95 % CI over seeds of a per-seed value against the rule's threshold
+(`Evidence`): a CI straddling its threshold, or from fewer than MIN_SEEDS seeds, is inconclusive, never held.
+Every threshold is fixed here with its reason, and none is tuned to make a finding hold. Rules changed after
+runs had been looked at, each to demand what the paper claims or to say what the seeds can tell: finding 2
+needs an actual reduction (after the long run, where a slower rise had been counted as the claimed faster
+decay), finding 3 a reduction that exists (after the quick run), finding 1 reads fall times at a level shared
+by the curves compared instead of half-lives from each curve's own peak (a curve that stayed higher longer
+could count as faster), and every rule went from a majority of seeds to the CI over them;
+docs/reproduction/README.md says so too."""
 
 from __future__ import annotations
 
@@ -32,7 +37,8 @@ THRESHOLDS = {
         Threshold(
             "majority",
             2 / 3,
-            "a finding holds (fails) when at least 2/3 of the seeds with data support (contradict) it",
+            "a seed's outcome (the details) by 2/3 of its agents; finding 6: the share of engaged episodes "
+            "that hand over, back and reach the goal must exceed 2/3 by its CI",
         ),
         Threshold(
             "smooth_fraction",
@@ -47,8 +53,9 @@ THRESHOLDS = {
         Threshold(
             "half_life_ratio",
             0.8,
-            "faster decay: half-life <= 0.8x the reference's (>= 1.25x: slower); the "
-            "half-life is read at the log spacing of a smoothed curve",
+            "faster decay: fall time (the step after which the smoothed batch u_e stays below half the "
+            "seed's highest peak) <= 0.8x Agent+0's, as the mean log ratio over seeds; read at the log "
+            "spacing of a smoothed curve",
         ),
         Threshold(
             "ratio_reduction",
