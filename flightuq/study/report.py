@@ -221,7 +221,9 @@ def _thresholds() -> list[str]:
         "## Verdict thresholds",
         "",
         "Fixed in code (flightuq/study/verdicts.py) with their reasons; the rules of findings 2 and 3 were made "
-        "stricter after the long and the quick run, to demand what the paper claims (docs/reproduction).",
+        "stricter after the long and the quick run, to demand what the paper claims, finding 1 reads fall times "
+        "at a shared level, and every rule went from a majority of seeds to the 95 % CI over them "
+        "(docs/reproduction).",
         "",
         *(f"- {t.name} = {t.value:.3g}: {t.reason}" for t in THRESHOLDS.values()),
     ]
