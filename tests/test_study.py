@@ -237,6 +237,29 @@ def test_finding_2_needs_a_reduction_faster_than_agent_0s(synthetic, agent_3, ag
     assert finding_2(study).per_seed[0] == expected
 
 
+@pytest.mark.parametrize(
+    ("agent_3", "expected"),
+    [
+        ((0.15, 0.19, 0.22), HELD),  # well under 0.75x Agent+0's 0.37 on every seed
+        ((0.15, 0.19, 0.60), INCONCLUSIVE),  # two seeds support, one does not: the CI straddles 0.75x
+        ((0.60, 0.62, 0.65), NOT_HELD),  # a reduction, but by about Agent+0's: the CI lies above 0.75x
+    ],
+)
+def test_finding_2_judges_the_ci_over_seeds_against_its_threshold(synthetic, agent_3, expected):
+    study = study_of(synthetic)
+    agents = study.agents()
+    for seed in (0, 1, 2):
+        for lam, ratio in ((1e-3, agent_3[seed]), (0.0, 0.37)):
+            agents[lam][seed].fields[FIELD_STEPS[1]] = FieldSnapshot(FIELD_STEPS[1], LAT, LON, ratio * U, U)
+    verdict = finding_2(study)
+    relative = verdict.evidence[1]
+    assert relative.interval.agents == 3 and verdict.status == expected
+    assert relative.interval.estimate == pytest.approx(np.mean(np.log(np.array(agent_3) / 0.37)))
+    if expected == INCONCLUSIVE:
+        assert relative.interval.low < np.log(0.75) < relative.interval.high
+        assert sum(v == SUPPORTS for v in verdict.per_seed.values()) == 2  # a 2/3 majority, no longer held
+
+
 def test_aggregation_needs_two_thirds_of_the_seeds():
     assert aggregate({0: SUPPORTS}) == HELD and aggregate({0: AGAINST}) == NOT_HELD
     assert aggregate({0: SUPPORTS, 1: SUPPORTS, 2: AGAINST}) == HELD
