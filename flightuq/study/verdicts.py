@@ -160,8 +160,9 @@ class Evidence:
     def text(self) -> str:
         i, f = self.interval, self.fmt
         side = ">" if self.supports_above else "<"
+        spread = f.lstrip("+")  # a distance: no sign
         noise = (
-            f"; two identical configurations differ by up to {self.noise:{f}}"
+            f"; two identical configurations differ by up to {self.noise:{spread}}"
             if self.noise is not None
             else ""
         )
