@@ -90,6 +90,10 @@ def test_a_cell_verdict_is_the_ci_of_the_log_step_ratio_against_its_margins():
     assert straddles.status == ex.INCONCLUSIVE and straddles.faster == 2  # a majority of seeds, no verdict
     few = cell({0: (2000, 4000), 1: (2000, 4000)})  # two seeds: no CI to speak of
     assert few.status == ex.INCONCLUSIVE
+    # Neither arm reached 90 % on seeds 1 and 2: their ratio is unknown, not 1, so one seed is left to tell.
+    censored = cell({0: (2000, 4000), 1: (None, None), 2: (None, None)})
+    assert censored.status == ex.INCONCLUSIVE and censored.steps_ci.agents == 1
+    assert cell({0: (None, None)}).steps_ci is None
     assert ex.cell_verdict(1.0, 1.0, "mean", {}).status == ex.INCONCLUSIVE
     areas = cell(
         {0: (2000, 4000), 1: (2000, 4000), 2: (2000, 4000)},

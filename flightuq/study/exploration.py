@@ -18,8 +18,9 @@ a number standing for it.
 Verdicts (thresholds fixed before the full study was run; the CI rule added after the first full run, to
 say what its seeds can and cannot tell):
     per (distance, lambda_e > 0, target rule), seed s paired with lambda_e = 0's seed s of the same rule:
-        steps     log(steps to 90 % with the bonus / without), "not reached" counted at the budget; the
-                  bootstrap 95 % CI of its mean over seeds: "helped" when wholly below log SPEEDUP (a
+        steps     log(steps to 90 % with the bonus / without), "not reached" counted at the budget (a
+                  seed where neither arm reached it is left out: it cannot tell); the bootstrap 95 % CI
+                  of its mean over seeds: "helped" when wholly below log SPEEDUP (a
                   quarter fewer steps), "hurt" when wholly above -log SPEEDUP, "no effect" when wholly
                   between, "inconclusive" when it straddles a margin or rests on under three seeds
         area      the success area's difference (mean success over the run's evaluations), the same rule
@@ -277,10 +278,14 @@ def cell_verdict(
     if not per_seed:
         return CellVerdict(distance_deg, lambda_e, rule, INCONCLUSIVE, per_seed)
     top = budget or max([v for p in pairs.values() for v in p if v is not None] or [1])
-    steps_ci = seed_interval(
-        [log_step_ratio(a, b, top) for a, b, _ in per_seed.values()], episodes=max(1, episodes)
+    # A seed where neither arm reached the target says nothing about the ratio (both censored): left out.
+    told = [log_step_ratio(a, b, top) for a, b, _ in per_seed.values() if a is not None or b is not None]
+    steps_ci = seed_interval(told, episodes=max(1, episodes)) if told else None
+    status = (
+        equivalence_verdict(steps_ci, -math.log(speedup), higher_helps=False)
+        if steps_ci is not None
+        else INCONCLUSIVE
     )
-    status = equivalence_verdict(steps_ci, -math.log(speedup), higher_helps=False)
     diffs = [a - b for a, b in (areas or {}).values() if a is not None and b is not None]
     area_ci = seed_interval(diffs, episodes=max(1, episodes)) if diffs else None
     area_status = (

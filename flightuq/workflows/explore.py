@@ -239,8 +239,8 @@ def render_report(
         "## Verdicts",
         "",
         f"**The claim (the bonus simplifies reward design): {verdicts.overall}.** "
-        f"Rule: held if the bonus helped at a majority of goal distances and hurt at none; not held if it "
-        f"helped at none; else inconclusive.",
+        "Rule: held if the bonus helped at a majority of goal distances and hurt at none; not held if every "
+        "distance shows no effect or harm (by the cells' CIs); else inconclusive.",
         "",
         "| goal distance | scenario | random policy reaches it | verdict "
         "| cells helped / hurt / no effect / inconclusive |",
@@ -261,7 +261,7 @@ def render_report(
         "",
         f"Per cell, seed s of λe > 0 paired with seed s of λe = 0 (same distance and rule). Steps: the bootstrap "
         f"95 % CI over seeds of the mean log(steps to {100 * ex.SUCCESS_TARGET:.0f} % with / without), not "
-        f"reached counted at the budget; *helped* when the CI lies wholly below −{margin:.2f} (log {ex.SPEEDUP:g}: "
+        f"reached counted at the budget, a seed where neither arm reached it left out; *helped* when the CI lies wholly below −{margin:.2f} (log {ex.SPEEDUP:g}: "
         f"a quarter fewer steps), *hurt* when wholly above +{margin:.2f}, *no effect* when wholly between, "
         f"*inconclusive* when it straddles a margin or rests on under {ex.MIN_SEEDS} seeds. Area: the same "
         f"rule on the difference of the success area (mean evaluation success over the run) with margin "
