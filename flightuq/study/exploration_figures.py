@@ -80,8 +80,9 @@ def success_figure(measures: Sequence[RunMeasures], out: Path) -> Drawn:
     distances = sorted({m.distance_deg for m in measures})
     lambdas = sorted({m.lambda_e for m in measures})
     rules = sorted({m.rule for m in measures}, key=lambda r: (r != "pair_min", r))
+    panels = max(1, len(distances))
     fig, axes = plt.subplots(
-        1, max(1, len(distances)), figsize=(4.6 * max(1, len(distances)), 3.6), sharey=True, squeeze=False
+        1, panels, figsize=(max(7.0, 4.6 * panels), 4.0), sharey=True, squeeze=False, layout="constrained"
     )
     drawn: dict[str, Any] = {}
     for ax, d in zip(axes[0], distances, strict=False):
@@ -110,10 +111,10 @@ def success_figure(measures: Sequence[RunMeasures], out: Path) -> Drawn:
     seeds = len({m.seed for m in measures})
     episodes = sorted({m.eval_episodes for m in measures if m.eval_episodes})
     fig.suptitle(
-        f"Success against steps per λe: median and min–max over seeds at each evaluation step (n seeds per "
-        f"line in the legend, {seeds} seeds in all; "
-        f"{'/'.join(map(str, episodes)) or '?'} episodes per evaluation)\n"
-        "x: stopped as a runaway; dotted: the 90 % target",
+        "Success against steps per λe: median and min–max over seeds at each evaluation step\n"
+        f"(n seeds per line in the legend, {seeds} seeds in all; "
+        f"{'/'.join(map(str, episodes)) or '?'} episodes per evaluation; x: stopped as a runaway; "
+        "dotted: the 90 % target)",
         fontsize=9,
     )
     drawn["axes"] = describe_axes(fig)
