@@ -440,7 +440,7 @@ def _take_away(measures: Sequence[RunMeasures], verdicts: StudyVerdicts) -> list
         else:
             what = "λe = 0 does not reach 90 % success on every seed"
         lines.append(
-            f"- At {d:g}°: {what}. Verdict: the bonus **{verdicts.by_distance[d]}**. Final success (all rules, "
+            f"- At {d:g}°: {what}. Verdict: {_verdict_words(verdicts.by_distance[d])}. Final success (all rules, "
             f"median over runs): {ends}."
         )
     lines.append("")
@@ -546,6 +546,14 @@ def _verdicts_json(verdicts: StudyVerdicts) -> dict[str, Any]:
         "unpaired": list(verdicts.unpaired),
         "noise": [asdict(f) for f in verdicts.noise],
     }
+
+
+def _verdict_words(status: str) -> str:
+    from flightuq.study.exploration import INCONCLUSIVE
+
+    if status == INCONCLUSIVE:
+        return "**inconclusive** (no cell's CI clears its margins)"
+    return f"the bonus **{status}**"
 
 
 def _ci(interval: Any, episodes: int) -> str:
