@@ -1,7 +1,7 @@
 """Scenario files: one TOML file holds everything a user may change about a task.
 
 The schema below is the single source of truth: loading, validation, `flightuq scenario check` and the
-README's key reference all read it. A bad file raises `ScenarioError` with one line naming the file, the
+README's key reference all read it (what is allowed but probably not meant: `flightuq.scenario_warnings`). A bad file raises `ScenarioError` with one line naming the file, the
 key and what is allowed.
 """
 
@@ -522,7 +522,7 @@ def parse_scenario(data: dict[str, Any], *, source: str = "<dict>", default_name
     if goal.line == "parallel" and abs(goal.at_deg) > 89.0:
         fail("goal.at_deg", "a parallel goal line needs a latitude within ±89", goal.at_deg)
     start: Start = sections["start"]
-    if max(_ahead_of_goal(start, goal)) <= 0.0:
+    if max(degrees_ahead_of_goal(start, goal)) <= 0.0:
         fail(
             "start",
             f"the start box lies on or past the goal line ({goal.line} at {goal.at_deg:g}°, crossed going "
@@ -539,56 +539,13 @@ def parse_scenario(data: dict[str, Any], *, source: str = "<dict>", default_name
     )
 
 
-def _ahead_of_goal(start: Start, goal: Goal) -> list[float]:
+def degrees_ahead_of_goal(start: Start, goal: Goal) -> list[float]:
     """Degrees still to fly to the goal line from the start box's two edges (<= 0: on or past it)."""
     if goal.line == "meridian":
         sign = 1.0 if goal.direction == "west" else -1.0
         return [sign * ((lon - goal.at_deg + 180.0) % 360.0 - 180.0) for lon in start.lon_deg]
     sign = 1.0 if goal.direction == "south" else -1.0
     return [sign * (lat - goal.at_deg) for lat in start.lat_deg]
-
-
-def scenario_warnings(scenario: Scenario) -> list[str]:
-    """What is allowed but probably not meant (printed by `scenario check`): a start box that reaches the goal
-    line, a detector that covers the start box, and kinematic turbulence far from the conditions it was
-    calibrated at."""
-    from flightuq.geodesy import inverse
-
-    out = []
-    if min(_ahead_of_goal(scenario.start, scenario.goal)) <= 0.0:
-        out.append(
-            "part of the start box lies on or past the goal line: episodes started there succeed at once"
-        )
-    corners = [(lat, lon) for lat in scenario.start.lat_deg for lon in scenario.start.lon_deg]
-    for j, d in enumerate(scenario.detectors):
-        nearest = min(inverse(lat, lon, d.lat_deg, d.lon_deg)[0] for lat, lon in corners)
-        if nearest < d.range_m:
-            p_d = math.exp(-((nearest / d.range_m) ** 2))
-            out.append(
-                f"detectors[{j}] is {nearest / 1e3:.1f} km from the start box, inside its range_m: p_d up to "
-                f"{p_d:.0%} at the first decision"
-            )
-    if scenario.turbulence.severity or scenario.turbulence_zones:
-        from flightuq.dynamics.turbulence import calibration_conditions
-
-        calibrated = calibration_conditions(scenario.aircraft.model) or {}
-        here = {
-            "altitude_m": scenario.aircraft.altitude_m,
-            "airspeed_mps": scenario.aircraft.airspeed_mps,
-            "decision_interval_s": scenario.timing.decision_interval_s,
-        }
-        off = [
-            f"{k} {here[k]:g} (calibrated at {calibrated[k]:g})"
-            for k in here
-            if k in calibrated and abs(here[k] - calibrated[k]) > 0.1 * abs(calibrated[k])
-        ]
-        if off:
-            out.append(
-                "the kinematic model's turbulence was calibrated at other conditions: "
-                + ", ".join(off)
-                + "; recalibrate with tools/calibrate_turbulence.py for numbers that hold here"
-            )
-    return out
 
 
 def _parse_table(raw: dict[str, Any], keys: tuple[Key, ...], prefix: str, fail: Callable[..., None]) -> dict:

@@ -10,8 +10,9 @@ import pytest
 
 from flightuq.controllers import BaselineController, HoldHeading, load_controller
 from flightuq.controllers.base import FunctionController
+from flightuq.envs.info_keys import WEATHER_INFO_KEYS
 from flightuq.episodes.batched import fly_batch
-from flightuq.episodes.episode import EPISODE_SERIES, WEATHER_SERIES, Episode, SwitchEvent
+from flightuq.episodes.episode import EPISODE_SERIES, Episode, SwitchEvent
 from flightuq.episodes.loop import fly_episode
 from flightuq.episodes.summary import outcome_table, summarize
 from flightuq.errors import ConfigError
@@ -61,7 +62,7 @@ def test_single_and_batched_loops_fly_the_same_episodes(scenario):
             "nearest_detector_m",
             "reward",
             "action",
-            *WEATHER_SERIES,
+            *WEATHER_INFO_KEYS,
         ):
             np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
         assert b.turbulence_level.dtype == np.int64
@@ -86,7 +87,7 @@ class WeatherInfo(gym.Wrapper):
         self.k = 0
 
     def _info(self, info: dict) -> dict:
-        info = {k: v for k, v in info.items() if k not in WEATHER_SERIES}
+        info = {k: v for k, v in info.items() if k not in WEATHER_INFO_KEYS}
         if self.made_up:
             info |= {
                 "track_deg": info["heading_deg"] + 5.0,

@@ -13,7 +13,7 @@ import pytest
 from support.readback import Recording, same_content
 from support.synthetic import synthetic_episode, synthetic_field
 
-from flightuq.episodes.episode import ALL_SERIES, Episode, SwitchEvent
+from flightuq.episodes.episode import FLIGHT_SERIES, Episode, SwitchEvent
 from flightuq.errors import ConfigError
 from flightuq.recording import (
     CompareRecorder,
@@ -31,7 +31,7 @@ from flightuq.recording.transport.child import _EXITING, _reap
 from flightuq.scenario import TurbulenceZone, Wind, load_scenario
 
 GEOD = pyproj.Geod(ellps="WGS84")
-STEP_COLUMNS = ALL_SERIES  # every per-state array an episode can carry
+STEP_COLUMNS = FLIGHT_SERIES  # every per-state array an episode can carry but the weather
 
 
 @pytest.fixture(scope="module")
@@ -83,7 +83,7 @@ def test_episode_track_series_and_state_read_back(tmp_path, scenario, trace):
     np.testing.assert_array_equal(u_e, trace.u_e)
     # Every numeric per-state series of the episode is drawn.
     for quantity in (
-        q for q in ALL_SERIES if q not in {"step", "sim_time_s", "lat_deg", "lon_deg", "controller"}
+        q for q in FLIGHT_SERIES if q not in {"step", "sim_time_s", "lat_deg", "lon_deg", "controller"}
     ):
         _, values = r.scalars(f"/series/{quantity}/ep0002")
         np.testing.assert_array_equal(values, getattr(trace, quantity), err_msg=quantity)

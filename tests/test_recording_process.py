@@ -33,7 +33,7 @@ CHILD = textwrap.dedent("""
     # Ctrl-C as at a terminal: a shell that starts these tests as a background job (no job control) leaves
     # SIGINT ignored, children inherit that, and the Ctrl-C test would wait for a child that never stops.
     signal.signal(signal.SIGINT, signal.default_int_handler)
-    from flightuq.episodes.episode import ALL_SERIES
+    from flightuq.episodes.episode import FLIGHT_SERIES
     from flightuq.recording import FlightRecorder
     from flightuq.scenario import load_scenario
     from support.synthetic import synthetic_episode
@@ -46,7 +46,7 @@ CHILD = textwrap.dedent("""
         ep = rec.episode(1, flush_every=10)
         for i in range(10**6):
             j = i % len(trace)
-            ep.add_step(**{k: getattr(trace, k)[j].item() for k in ALL_SERIES} | {"step": i})
+            ep.add_step(**{k: getattr(trace, k)[j].item() for k in FLIGHT_SERIES} | {"step": i})
             if i == 39:
                 rec.flush()
                 print("READY", rec.recorder_pid, flush=True)

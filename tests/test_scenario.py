@@ -10,7 +10,8 @@ from pathlib import Path
 import pytest
 
 from flightuq.errors import ScenarioError
-from flightuq.scenario import bundled_scenarios, load_scenario, parse_scenario, scenario_warnings, schema
+from flightuq.scenario import bundled_scenarios, load_scenario, parse_scenario, schema
+from flightuq.scenario_warnings import scenario_warnings
 
 PAPER = Path(__file__).resolve().parents[1] / "scenarios" / "paper.toml"
 

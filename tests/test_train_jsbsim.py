@@ -1,5 +1,5 @@
 """Training on a backend whose aircraft step in workers (issue 20), on a stand-in for the JSBSim vector env
-(`flightuq.agent.stand_in.WorkerSteppedEnv`: the kinematic env behind step_async/step_wait, no saveable
+(`support.worker_stepped_env.WorkerSteppedEnv`: the kinematic env behind step_async/step_wait, no saveable
 state): the overlapped order of data and updates, resume with episodes restarted, --backend and the worker
 options, --init-from, the sweep's backend key, and the bad inputs that are one line and exit 2."""
 
@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 import torch
 from safetensors.torch import load_file
+from support.worker_stepped_env import WorkerSteppedEnv
 
 import flightuq.registration as registration
 from flightuq.agent.buffer import ReplayBuffer
 from flightuq.agent.checkpoint import checkpoint_paths, load_checkpoint
 from flightuq.agent.config import BACKEND_IDS, AgentConfig, TrainConfig
-from flightuq.agent.stand_in import WorkerSteppedEnv
 from flightuq.agent.train import Trainer, _postfix
 from flightuq.agent.trained import load_agent
 from flightuq.cli import main

@@ -1,6 +1,6 @@
 """Overlap of the learner's gradient steps with the workers' env step (issue 20's training floor).
 
-On the stand-in for a worker-stepped env (`flightuq.agent.stand_in.WorkerSteppedEnv`: each step takes
+On the stand-in for a worker-stepped env (`tests/support/worker_stepped_env.py`: each step takes
 T_env of wall time from step_async, the learner free meanwhile), trains the real agent with overlap on and
 off and prints, per run: the wall time per env step (the loop's period, from the step_async times after
 learning starts), T_learn (the time in gradient steps per env step, measured in the same run), and
@@ -17,6 +17,7 @@ stepping it alone (step_async + step_wait, random actions) before the two runs.
 from __future__ import annotations
 
 import argparse
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -24,8 +25,10 @@ from pathlib import Path
 import numpy as np
 
 from flightuq.agent.config import AgentConfig, TrainConfig
-from flightuq.agent.stand_in import WorkerSteppedEnv
 from flightuq.agent.train import Trainer
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the stand-in is a test helper
+from support.worker_stepped_env import WorkerSteppedEnv
 
 FLOOR = 1.2
 

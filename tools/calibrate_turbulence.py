@@ -36,14 +36,13 @@ import numpy as np
 from flightuq.dynamics.aircraft import BUNDLED_SCENARIO, SUPPORTED_AIRCRAFT
 from flightuq.dynamics.jsbsim_fdm import JSBSimDynamics
 from flightuq.dynamics.kinematic import KinematicModel
-from flightuq.dynamics.state import AircraftState
+from flightuq.dynamics.state import FLIGHT_FIELDS, AircraftState
 from flightuq.dynamics.weather import without_weather
 from flightuq.geodesy import inverse, wrap_deg
 from flightuq.scenario import MAX_SEVERITY_LEVEL, Scenario, Turbulence, load_scenario
 
 OUTPUT = Path(__file__).resolve().parents[1] / "flightuq" / "dynamics" / "turbulence_response.json"
 LEVELS = tuple(range(MAX_SEVERITY_LEVEL + 1))  # 0 is calm: the kinematic model's own residual
-STATE_FIELDS = ("lat_deg", "lon_deg", "heading_deg", "altitude_m", "airspeed_mps", "bank_deg")
 Z95 = 1.959963984540054
 
 
@@ -51,7 +50,7 @@ Z95 = 1.959963984540054
 class Flown:
     """One level's decisions: completed ones (start state, command, end) and the count of upsets."""
 
-    starts: np.ndarray  # (n, 6): STATE_FIELDS at each completed decision's start
+    starts: np.ndarray  # (n, 6): FLIGHT_FIELDS at each completed decision's start
     changes: np.ndarray  # (n,)
     ends: np.ndarray  # (n, 3): lat, lon, heading at its end
     episode: np.ndarray  # (n,): the episode it belongs to
@@ -83,7 +82,7 @@ def fly_level(scenario: Scenario, level: int, decisions: int, episode: int, seed
         s = dyn.reset(0.0, 0.0, float(rng.uniform(-180.0, 180.0)), seed=int(rng.integers(1, 2**31 - 1)))
         for j in range(min(episode, decisions - flown)):
             change = float(rng.uniform(-limit, limit))
-            start = [s.scalar(f) for f in STATE_FIELDS]
+            start = [s.scalar(f) for f in FLIGHT_FIELDS]
             s = dyn.step(np.array([change]))
             flown += 1
             if (reason := s.failure[0]) is not None:

@@ -8,7 +8,7 @@ import sys
 
 import tomli_w
 
-from flightuq.scenario import bundled_scenarios, load_scenario, scenario_warnings
+from flightuq.scenario import bundled_scenarios, load_scenario
 
 HELP = "check or list scenario files"
 
@@ -24,6 +24,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _check(args: argparse.Namespace) -> int:
+    from flightuq.scenario_warnings import scenario_warnings  # numpy and pyproj: not at start-up
+
     scenario = load_scenario(args.scenario)
     print(f"# {scenario.source}: valid")
     for warning in scenario_warnings(scenario):

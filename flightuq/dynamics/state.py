@@ -6,10 +6,13 @@ path); the task's formulas accept either (see `flightuq.numeric`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
+
+_WEATHER = {"weather": True}  # marks the weather's fields
 
 
 @dataclass
@@ -30,10 +33,10 @@ class AircraftState:
     # Weather, None in still air (then the wind is calm, the track is the heading, the level 0): the episode's
     # steady wind (the vector it blows towards, m/s), the ground track at the state (true, deg) and the
     # turbulence level (MIL-F-8785C, see dynamics/weather.py) flown through in the decision that led here.
-    wind_north_mps: Any = None
-    wind_east_mps: Any = None
-    track_deg: Any = None
-    turbulence_level: Any = None
+    wind_north_mps: Any = field(default=None, metadata=_WEATHER)
+    wind_east_mps: Any = field(default=None, metadata=_WEATHER)
+    track_deg: Any = field(default=None, metadata=_WEATHER)
+    turbulence_level: Any = field(default=None, metadata=_WEATHER)
 
     @property
     def n(self) -> int:
@@ -50,12 +53,12 @@ class AircraftState:
         fail = None if self.failure is None else [self.failure[i] for i in sel]
         weather = {f: np.array(v[sel]) for f in WEATHER_FIELDS if (v := getattr(self, f)) is not None}
         return AircraftState(
-            *(np.array(getattr(self, f)[sel]) for f in _ARRAY_FIELDS), failure=fail, **weather
+            *(np.array(getattr(self, f)[sel]) for f in FLIGHT_FIELDS), failure=fail, **weather
         )
 
     def put(self, idx: np.ndarray, other: AircraftState) -> None:
         """Overwrite aircraft `idx` with `other` (same length as idx), in place."""
-        for f in _ARRAY_FIELDS:
+        for f in FLIGHT_FIELDS:
             getattr(self, f)[idx] = getattr(other, f)
         for f in WEATHER_FIELDS:
             if (mine := getattr(self, f)) is not None:
@@ -65,8 +68,10 @@ class AircraftState:
                 self.failure[i] = None if other.failure is None else other.failure[j]
 
 
-_ARRAY_FIELDS = ("lat_deg", "lon_deg", "heading_deg", "altitude_m", "airspeed_mps", "bank_deg")
-WEATHER_FIELDS = ("wind_north_mps", "wind_east_mps", "track_deg", "turbulence_level")
+# The flight quantities every state has (its fields without a default, in order), and the weather's (None in
+# still air): what copying, saving and reporting a state goes through.
+FLIGHT_FIELDS = tuple(f.name for f in dataclasses.fields(AircraftState) if f.default is dataclasses.MISSING)
+WEATHER_FIELDS = tuple(f.name for f in dataclasses.fields(AircraftState) if f.metadata.get("weather"))
 
 
 class Dynamics(Protocol):

@@ -67,7 +67,7 @@ import gymnasium as gym
 import numpy as np
 
 from flightuq.dynamics.kinematic import KinematicDynamics
-from flightuq.dynamics.state import AircraftState, Dynamics
+from flightuq.dynamics.state import FLIGHT_FIELDS, AircraftState, Dynamics
 from flightuq.dynamics.weather import Weather
 from flightuq.envs.render_modes import RENDER_FPS, RENDER_MODES, open_view
 from flightuq.envs.uniforms import UniformStream
@@ -78,7 +78,6 @@ from flightuq.task.observation import observation_space
 from flightuq.task.task import OUTCOMES, RUNNING, Task, TaskStep
 
 START_KEYS = ("lat_deg", "lon_deg", "heading_deg")
-STATE_KEYS = ("lat_deg", "lon_deg", "heading_deg", "altitude_m", "airspeed_mps", "bank_deg")
 RESET_DRAWS = 4  # lat, lon, heading, and the backend's own seed (JSBSim's random seed); then the wind's
 
 
@@ -205,7 +204,7 @@ class HeadingEnv(gym.Env[np.ndarray, np.ndarray]):
             "sim_time_s": self._decisions * self._interval,
             "reward_terms": self.task.zero_terms() if result is None else _floats(result),
         }
-        for name in STATE_KEYS:
+        for name in FLIGHT_FIELDS:
             info[name] = s.scalar(name)
         info.update(weather_info(s, info["heading_deg"]))
         if result is not None and (outcome := int(_first(result.outcome))) != RUNNING:

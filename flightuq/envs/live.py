@@ -15,13 +15,9 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from flightuq.envs.heading_env import STATE_KEYS
-from flightuq.episodes.episode import WEATHER_SERIES
+from flightuq.envs.info_keys import STATE_INFO_KEYS, WEATHER_INFO_KEYS
 from flightuq.errors import ConfigError
 from flightuq.scenario import Scenario
-
-# The info's values each recorded state carries (besides its decision index, reward and controller).
-ROW_KEYS = ("sim_time_s", *STATE_KEYS, "p_d", "nearest_detector_m")
 
 
 class LiveRecording:
@@ -92,8 +88,8 @@ class LiveRecording:
             self._episode = None
 
     def _row(self, info: dict[str, Any], reward: float) -> dict[str, Any]:
-        row: dict[str, Any] = {key: float(info[key]) for key in ROW_KEYS}
-        row.update({key: info[key] for key in WEATHER_SERIES if key in info})
+        row: dict[str, Any] = {key: float(info[key]) for key in STATE_INFO_KEYS}
+        row.update({key: info[key] for key in WEATHER_INFO_KEYS if key in info})
         row.update(
             step=int(info["decision"]),
             reward=float(reward),

@@ -27,7 +27,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from flightuq.dynamics.kinematic import KinematicModel
-from flightuq.dynamics.state import WEATHER_FIELDS, AircraftState
+from flightuq.dynamics.state import FLIGHT_FIELDS, WEATHER_FIELDS, AircraftState
 from flightuq.envs.heading_env import RESET_DRAWS, start_values, weather_info
 from flightuq.envs.uniforms import UniformStreams
 from flightuq.errors import ConfigError
@@ -36,14 +36,6 @@ from flightuq.task.observation import observation_space
 from flightuq.task.task import OUTCOMES, RUNNING, Task
 
 _OUTCOME_NAMES = np.array(OUTCOMES, dtype=object)
-STATE_FIELDS = (
-    "lat_deg",
-    "lon_deg",
-    "heading_deg",
-    "altitude_m",
-    "airspeed_mps",
-    "bank_deg",
-)  # AircraftState's arrays
 
 
 def sub_env_seeds(seed: int | list[int | None] | None, num_envs: int) -> list[int | None]:
@@ -115,8 +107,8 @@ class KinematicVectorEnv(VectorEnv):
         """Put back a state from `get_state`; False where it is for another number of aircraft."""
         if len(arrays.get("decisions", ())) != self.num_envs:
             return False
-        self._state = AircraftState(*(np.array(arrays[f]) for f in STATE_FIELDS), failure=meta["failure"])
-        for f in self._state_fields()[len(STATE_FIELDS) :]:
+        self._state = AircraftState(*(np.array(arrays[f]) for f in FLIGHT_FIELDS), failure=meta["failure"])
+        for f in self._state_fields()[len(FLIGHT_FIELDS) :]:
             setattr(self._state, f, np.array(arrays[f]))
         self._decisions[:] = arrays["decisions"]
         self._autoreset[:] = arrays["autoreset"]
@@ -124,7 +116,7 @@ class KinematicVectorEnv(VectorEnv):
         return True
 
     def _state_fields(self) -> tuple[str, ...]:
-        return STATE_FIELDS if self.weather.still_air else (*STATE_FIELDS, *WEATHER_FIELDS)
+        return FLIGHT_FIELDS if self.weather.still_air else (*FLIGHT_FIELDS, *WEATHER_FIELDS)
 
     def _start(self, idx: np.ndarray) -> AircraftState:
         assert self._streams is not None

@@ -16,8 +16,9 @@ import numpy as np
 
 from flightuq.callables import Uncertainty
 from flightuq.controllers.base import Controller
+from flightuq.envs.info_keys import STATE_INFO_KEYS, WEATHER_INFO_KEYS
 from flightuq.episodes.episode import Episode
-from flightuq.episodes.loop import STATE_KEYS, WEATHER_KEYS, weather_value
+from flightuq.episodes.loop import weather_value
 
 
 def fly_batch(
@@ -66,7 +67,7 @@ def fly_batch(
             failure[i] = _masked(info, "failure", i)
         running &= ~ended
     wall = time.perf_counter() - t0
-    states = {k: np.stack([r[k] for r in rows]) for k in (*STATE_KEYS, *WEATHER_KEYS)}  # (T + 1, n)
+    states = {k: np.stack([r[k] for r in rows]) for k in (*STATE_INFO_KEYS, *WEATHER_INFO_KEYS)}  # (T + 1, n)
     reward = np.stack(rewards)
     action = np.stack([*actions, np.full(n, np.nan)])
     term_names = sorted({k for t in terms for k in t})
@@ -102,9 +103,9 @@ def _state_rows(info: dict[str, Any], n: int) -> dict[str, np.ndarray]:
     the weather is not)."""
     states = {
         k: np.asarray(info[k], dtype=np.float64).reshape(n) if k in info else np.full(n, np.nan)
-        for k in STATE_KEYS
+        for k in STATE_INFO_KEYS
     }
-    for k in WEATHER_KEYS:
+    for k in WEATHER_INFO_KEYS:
         states[k] = np.broadcast_to(np.asarray(weather_value(info, k), dtype=np.float64), (n,))
     return states
 

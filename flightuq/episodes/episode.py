@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from flightuq.envs.info_keys import WEATHER_INFO_KEYS
+
 # Per-state arrays every episode has, then the ones only some have (a backend's extra state, a controller's
 # uncertainty, the deployment monitor's normalised scores and threshold).
 REQUIRED_SERIES = (
@@ -35,13 +37,11 @@ OPTIONAL_SERIES = (
     "u_a_norm",
     "threshold",
 )
-ALL_SERIES = (*REQUIRED_SERIES, *OPTIONAL_SERIES)  # what a recorded row carries (`EpisodeBuffer.add_step`)
-# The weather the aircraft flew, from `info` (the loops fill still air where an env reports none): ground
-# track and drift from the heading (deg), the MIL-F-8785C turbulence level, and the episode's steady wind
-# as the vector it blows towards (m/s; the same at every state, kept per state so blocks and slices of an
-# episode carry it, and randomised winds differ per episode).
-WEATHER_SERIES = ("track_deg", "drift_deg", "turbulence_level", "wind_north_mps", "wind_east_mps")
-EPISODE_SERIES = (*ALL_SERIES, *WEATHER_SERIES)  # every per-state array an `Episode` can hold
+FLIGHT_SERIES = (*REQUIRED_SERIES, *OPTIONAL_SERIES)  # every per-state array but the weather's
+# Then the weather the aircraft flew (`WEATHER_INFO_KEYS`, from `info`; the loops fill still air where an env
+# reports none). The steady wind is the same at every state, kept per state so blocks and slices of an
+# episode carry it, and randomised winds differ per episode.
+EPISODE_SERIES = (*FLIGHT_SERIES, *WEATHER_INFO_KEYS)  # every per-state array an `Episode` can hold
 
 
 @dataclass(frozen=True)
@@ -92,7 +92,7 @@ class Episode:
     Entry i is where the aircraft was when it took decision i: `controller[i]` names who chose
     `action[i]` (the final state repeats the last controller; its action is NaN), and `reward[i]` is the
     reward received on arriving at state i (0 at the start). `reward_terms` splits `reward` per term (they
-    sum to it). The `WEATHER_SERIES` are what was flown through (None: not recorded, read as still air). `events` lists the controller switches; when None they are derived from changes of
+    sum to it). The weather series (`WEATHER_INFO_KEYS`) are what was flown through (None: not recorded, read as still air). `events` lists the controller switches; when None they are derived from changes of
     `controller`. `index`, `seed`, `outcome`, `failure` and `wall_s` describe the episode as a whole.
     """
 
@@ -251,7 +251,7 @@ class Episode:
             if missing:
                 raise ValueError(f"Episode.from_rows: row {missing[0]} has no '{name}'")
             columns[name] = [r[name] for r in rows]
-        for name in (*OPTIONAL_SERIES, *WEATHER_SERIES):
+        for name in (*OPTIONAL_SERIES, *WEATHER_INFO_KEYS):
             present = [name in r and r[name] is not None for r in rows]
             if all(present):
                 columns[name] = [r[name] for r in rows]

@@ -10,12 +10,9 @@ import gymnasium as gym
 import numpy as np
 
 from flightuq.controllers.base import Controller
-from flightuq.envs.heading_env import STATE_KEYS as AIRCRAFT_STATE_KEYS
-from flightuq.episodes.episode import WEATHER_SERIES, Episode, SwitchEvent
+from flightuq.envs.info_keys import STATE_INFO_KEYS, WEATHER_INFO_KEYS
+from flightuq.episodes.episode import Episode, SwitchEvent
 
-# Per-state values kept from `info` (the position is where the aircraft was when it decided).
-STATE_KEYS = ("sim_time_s", *AIRCRAFT_STATE_KEYS, "p_d", "nearest_detector_m")
-WEATHER_KEYS = WEATHER_SERIES  # also from `info`; an env that reports none flies still air
 TELEMETRY_KEYS = ("u_e", "u_a", "u_e_norm", "u_a_norm", "threshold")
 REPLAY = "replay"  # the controller name of actions replayed open loop
 
@@ -61,8 +58,8 @@ def fly_episode(
         terms.append(info.get("reward_terms", {}))
         if terminated or truncated:
             break
-    series: dict[str, Any] = {key: [i.get(key, np.nan) for i in infos] for key in STATE_KEYS}
-    series.update({key: [weather_value(i, key) for i in infos] for key in WEATHER_KEYS})
+    series: dict[str, Any] = {key: [i.get(key, np.nan) for i in infos] for key in STATE_INFO_KEYS}
+    series.update({key: [weather_value(i, key) for i in infos] for key in WEATHER_INFO_KEYS})
     series["step"] = np.arange(len(infos))
     series["reward"] = rewards
     series["action"] = [*taken, np.nan]

@@ -8,15 +8,16 @@ from typing import Any, Self
 
 import numpy as np
 
-from flightuq.episodes.episode import ALL_SERIES, WEATHER_SERIES, Episode, SwitchEvent
+from flightuq.envs.info_keys import WEATHER_INFO_KEYS
+from flightuq.episodes.episode import FLIGHT_SERIES, Episode, SwitchEvent
 from flightuq.recording.content.canvas import Drawing
 from flightuq.recording.content.colors import RGBA
 from flightuq.recording.content.events import EpisodeEvents, LogEvent
 from flightuq.recording.content.flight import EpisodeBlock, FinalTrack
 
 _SWITCH_VALUES = ("u_e", "u_a", "u_e_norm", "u_a_norm", "threshold")
-_TERMS = len(ALL_SERIES)  # where a row keeps its reward terms, after its `ALL_SERIES` values
-_ROW_SERIES = (*ALL_SERIES, "reward_terms", *WEATHER_SERIES)  # a row's values in order
+_TERMS = len(FLIGHT_SERIES)  # where a row keeps its reward terms, after its `FLIGHT_SERIES` values
+_ROW_SERIES = (*FLIGHT_SERIES, "reward_terms", *WEATHER_INFO_KEYS)  # a row's values in order
 
 
 class EpisodeBuffer:
@@ -37,7 +38,7 @@ class EpisodeBuffer:
         self._color = color
         self._flush_every = flush_every
         self._auto_switch_events = auto_switch_events
-        # One tuple per decision, its values in `ALL_SERIES` order then its reward terms: one append per
+        # One tuple per decision, its values in `FLIGHT_SERIES` order then its reward terms: one append per
         # step costs less than one per series (the loop calls add_step every decision).
         self._rows: list[tuple[Any, ...]] = []
         self._sent = 0
@@ -120,7 +121,7 @@ class EpisodeBuffer:
 
     def _switch(self, row: tuple[Any, ...]) -> SwitchEvent:
         """The switch into `row`'s controller, with that state's uncertainties and position."""
-        values = dict(zip(ALL_SERIES, row, strict=False))
+        values = dict(zip(FLIGHT_SERIES, row, strict=False))
         shown = {k: float(values[k]) for k in _SWITCH_VALUES if values[k] is not None}
         return SwitchEvent(
             int(values["step"]),

@@ -1,5 +1,5 @@
 """A stand-in for a vector env whose aircraft step in worker processes (the JSBSim vector env), for the
-trainer's tests and `tools/bench_train_overlap.py`: the kinematic vector env behind `step_async` /
+trainer's tests and `tools/bench_train_overlap.py` (not part of the package: only they use it): the kinematic vector env behind `step_async` /
 `step_wait`, each step taking `step_time_s` of wall time from `step_async` (a worker busy elsewhere: the
 caller is free meanwhile), and no state to save (`get_state()` is None, as for FDMs in flight)."""
 
