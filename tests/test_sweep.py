@@ -182,8 +182,27 @@ def test_keys_map_to_config_fields_and_the_grid_is_their_product(tmp_path):
 def test_missing_ray_is_one_line_naming_the_extra(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
     with pytest.raises(ConfigError, match=r"pip install flightuq\[ray\]"):
-        sweep(SweepOptions(write_config(tmp_path), tmp_path / "out", backend="ray", progress=False))
+        sweep(SweepOptions(write_config(tmp_path), tmp_path / "out", runs_on="ray", progress=False))
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--runs-on", "cloud"], "--runs-on invalid choice: 'cloud' (choose from 'local', 'ray')"),
+        (["--address", "10.0.0.1:6379"], "--address: only with --runs-on ray"),
+        (["--backend", "ray"], "--backend ray: renamed; use --runs-on ray"),
+        (["--backend", "jsbsim"], "--backend jsbsim: not an option here; --runs-on local|ray says where"),
+    ],
+)
+def test_where_the_runs_train_is_runs_on_and_the_old_backend_spelling_is_one_line(
+    tmp_path, capsys, argv, message
+):
+    out = tmp_path / "out"
+    assert main(["sweep", str(write_config(tmp_path)), "--out", str(out), "--no-progress", *argv]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], lines
+    assert not out.exists()
 
 
 def test_the_progress_bar_counts_env_steps_over_runs_and_drops_what_a_run_will_not_train(tmp_path):
@@ -281,7 +300,7 @@ def local_sweep(tmp_path_factory):
         "finished_mtime": (out / "runs" / FINISHED / "model.safetensors").stat().st_mtime_ns,
         "interrupted_records": read_lines(out / "runs" / INTERRUPTED, "metrics.jsonl"),
     }
-    result = sweep(SweepOptions(config, out, backend="local", workers=2, progress=False), say=lambda _: None)
+    result = sweep(SweepOptions(config, out, runs_on="local", workers=2, progress=False), say=lambda _: None)
     return config, out, result, before
 
 
@@ -299,7 +318,7 @@ def test_local_pool_skips_finished_resumes_interrupted_and_reports_a_failure(loc
     assert o[BROKEN]["status"] == "failed" and "no usable checkpoint" in o[BROKEN]["message"]
     assert result.failed == [BROKEN]
     marker = json.loads((out / "runs" / FRESH / "sweep-run.json").read_text())
-    assert marker["backend"] == "local" and marker["worker"]["pid"] != os.getpid()
+    assert marker["runs_on"] == "local" and marker["worker"]["pid"] != os.getpid()
     assert json.loads((out / "summary.json").read_text())[BROKEN]["status"] == "failed"
     for key in (FRESH, INTERRUPTED):
         run = out / "runs" / key
@@ -341,7 +360,7 @@ def test_ray_results_arrive_in_the_driver_folder_and_an_interrupted_run_resumes(
     config, local_out, _, _ = local_sweep
     out = tmp_path / "sweep"
     prepare(out, config, finished_from=local_out / "runs" / FINISHED)
-    result = sweep(SweepOptions(config, out, backend="ray", progress=False), say=lambda _: None)
+    result = sweep(SweepOptions(config, out, runs_on="ray", progress=False), say=lambda _: None)
     o = result.outcomes
     assert o[FINISHED]["status"] == "skipped"
     assert o[INTERRUPTED]["status"] == "finished" and o[INTERRUPTED]["resumed_from"] == 200
@@ -360,5 +379,5 @@ def test_ray_results_arrive_in_the_driver_folder_and_an_interrupted_run_resumes(
     fields = [folder / "runs" / FRESH / "fields" / "step-200.npz" for folder in (out, local_out)]
     with np.load(fields[0]) as a, np.load(fields[1]) as b:
         np.testing.assert_array_equal(a["u_e"], b["u_e"])
-    again = sweep(SweepOptions(config, out, backend="ray", progress=False), say=lambda _: None)
+    again = sweep(SweepOptions(config, out, runs_on="ray", progress=False), say=lambda _: None)
     assert {o["status"] for o in again.outcomes.values()} == {"skipped"}

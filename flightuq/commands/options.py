@@ -92,7 +92,32 @@ def add_options(
         action = m["action"]
         if action is not None:
             kw["action"] = argparse.BooleanOptionalAction if action == "boolean" else action
-        p.add_argument(m["flag"] or "--" + f.name.replace("_", "-"), dest=f.name, default=default, **kw)
+        flag = m["flag"] or "--" + f.name.replace("_", "-")
+        p.add_argument(flag, dest=f.name, default=default, **kw)
+        if m.get("was"):
+            old, why = m["was"]
+            hidden = {
+                "nargs": "?",
+                "help": argparse.SUPPRESS,
+                "new": flag,
+                "new_choices": m["choices"],
+                "why": why,
+            }
+            p.add_argument(old, action=_Renamed, **hidden)
+
+
+class _Renamed(argparse.Action):
+    """A former spelling of an option: one error line naming the new one (and `why`, where the value
+    given is none of the new option's)."""
+
+    def __init__(self, *args: Any, new: str, new_choices: Any, why: str, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.new, self.new_choices, self.why = new, new_choices, why
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: Any, value: Any, old: Any = None) -> None:
+        if value is not None and (self.new_choices is None or value in self.new_choices):
+            parser.error(f"{old} {value}: renamed; use {self.new} {value}")
+        parser.error(f"{old}{'' if value is None else ' ' + value}: not an option here; {self.why}")
 
 
 def options_from(args: argparse.Namespace, cls: type, **given: Any) -> Any:

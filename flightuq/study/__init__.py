@@ -3,8 +3,8 @@
 grid                 sweep config (TOML) -> the runs it plans, each a TrainConfig
 runs                 one run in its folder: state (fresh/partial/done), train or resume
 bundle               a run folder as bytes and back (how Ray ships results to the driver)
-pool                 the local process-pool backend
-remote               the Ray backend
+pool                 --runs-on local: a process pool
+remote               --runs-on ray: Ray tasks
 progress             the sweep's one progress bar
 data                 loading run folders for the findings
 field_snapshots      fields from kept checkpoints (old runs)

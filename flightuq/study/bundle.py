@@ -1,4 +1,4 @@
-"""A run folder as bytes and back: how the Ray backend ships a run between the driver and a worker.
+"""A run folder as bytes and back: how `--runs-on ray` ships a run between the driver and a worker.
 
 A bundle is an uncompressed tar (checkpoints and buffers are compressed already) of some of a folder's
 files plus a manifest of every file the folder holds. `install` writes each file atomically, buffers before

@@ -1,4 +1,4 @@
-"""The local backend: runs in a pool of worker processes, each training in the driver's sweep folder.
+"""`--runs-on local`: runs in a pool of worker processes, each training in the driver's sweep folder.
 
 Workers are spawned (not forked: the driver has torch loaded, and a fork of its thread pools can hang) and
 each uses one torch thread. Progress is read from the runs' metrics.jsonl, which the workers append to.

@@ -1,4 +1,4 @@
-"""The Ray backend: each run a Ray task that trains in its own temporary folder on whichever node it lands,
+"""`--runs-on ray`: each run a Ray task that trains in its own temporary folder on whichever node it lands,
 and streams its results back to the driver, which writes them into the sweep folder.
 
 No shared filesystem: the task is a generator yielding ("step", n) after each metrics record, ("partial",
@@ -34,7 +34,7 @@ def import_ray() -> Any:
     try:
         import ray
     except ImportError:
-        raise ConfigError("--backend ray: Ray is not installed (pip install flightuq[ray])") from None
+        raise ConfigError("--runs-on ray: Ray is not installed (pip install flightuq[ray])") from None
     return ray
 
 

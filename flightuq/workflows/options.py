@@ -42,7 +42,7 @@ if TYPE_CHECKING:
     from flightuq.episodes.episode import SwitchEvent
 
 EVALUATION_SEED = 12345  # `flightuq evaluate`'s start conditions
-RUN_PLACES = ("local", "ray")  # where `flightuq sweep` trains its runs: a process pool or a Ray cluster
+RUNS_ON = ("local", "ray")  # `--runs-on`: where sweep, reproduce and explore train their runs (pool or Ray)
 STUDY_SCALES = ("quick", "paper")  # `flightuq reproduce --scale`: the shipped studies/<scale>.toml
 EXPLORE_SCALES = {"quick": "exploration-quick", "full": "exploration"}  # `flightuq explore --scale` -> study
 FIELD_NORMALISATIONS = ("none", "minmax", "z", "gamma")  # `flightuq field --normalise`
@@ -60,11 +60,13 @@ def option(
     action: str | type | None = None,
     parse: Callable[[str], Any] | None = None,
     shown: Callable[[Any], str] | None = None,
+    was: tuple[str, str] | None = None,
 ) -> Any:
     """A field and its option: `flag` (default `--` + the name with dashes; a required field is a positional
     argument named `metavar`), the argument `type` (from `flightuq.arguments`), argparse `choices` or
     `action`, and `parse`: text given on the command line -> the field's value (its errors are the
-    workflow's one-line `ConfigError`s). `shown` writes the default where the help says `{default}`."""
+    workflow's one-line `ConfigError`s). `shown` writes the default where the help says `{default}`; `was`
+    = (old flag, why): the option's former spelling, refused in one line that names the new one."""
     metadata = {
         "help": help,
         "flag": flag,
@@ -74,6 +76,7 @@ def option(
         "action": action,
         "parse": parse,
         "shown": shown,
+        "was": was,
     }
     if factory is not None:
         return field(default_factory=factory, metadata=metadata)
@@ -122,9 +125,17 @@ def _progress() -> Any:
     return option(True, "no progress bar", flag="--no-progress", action="store_false")
 
 
-# --backend, --workers, --address, --cpus-per-run: where sweep, reproduce and explore train their runs.
-def _place() -> Any:
-    return option("local", "local process pool or Ray (default: {default})", choices=RUN_PLACES)
+# --runs-on, --workers, --address, --cpus-per-run: where sweep, reproduce and explore train their runs.
+def _runs_on() -> Any:
+    return option(
+        "local",
+        "where the runs train: a local process pool or Ray (default: {default})",
+        choices=RUNS_ON,
+        was=(
+            "--backend",
+            "--runs-on local|ray says where the runs train, the config's backend key the dynamics",
+        ),
+    )
 
 
 def _workers() -> Any:
@@ -331,7 +342,7 @@ class SweepOptions:
     config: Path = option(help="sweep config (.toml)", metavar="CONFIG", type=IN_FILE)
     # None: runs/sweep-<name>
     out: Path | None = option(None, "sweep folder (default: runs/sweep-<name>)", type=OUT_FOLDER)
-    backend: str = _place()
+    runs_on: str = _runs_on()
     workers: int | None = _workers()  # None: the cores this process may use
     address: str | None = _address()  # Ray: an existing cluster; None: a local instance
     cpus_per_run: float = _cpus_per_run()
@@ -355,7 +366,7 @@ class ReproduceOptions:
         "only rebuild figures and report from the finished sweep (or folder of run folders) DIR, into "
         "--out or DIR/report"
     )
-    backend: str = _place()
+    runs_on: str = _runs_on()
     workers: int | None = _workers()
     address: str | None = _address()
     cpus_per_run: float = _cpus_per_run()
@@ -375,7 +386,7 @@ class ExploreOptions:
     report_only: Path | None = _report_only(
         "only rebuild measures, figures and report from the finished study folder DIR, into --out or DIR"
     )
-    backend: str = _place()
+    runs_on: str = _runs_on()
     workers: int | None = _workers()
     address: str | None = _address()
     cpus_per_run: float = _cpus_per_run()

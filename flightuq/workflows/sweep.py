@@ -23,7 +23,7 @@ from typing import Any
 from flightuq.errors import ConfigError
 from flightuq.fileio import atomic_write
 from flightuq.run_files import CONFIG_FILE, last_logged_step
-from flightuq.workflows.options import RUN_PLACES, SweepOptions
+from flightuq.workflows.options import RUNS_ON, SweepOptions
 
 STATUSES = ("finished", "diverged", "runaway", "failed", "skipped", "interrupted", "pending")
 
@@ -65,7 +65,7 @@ def report_source(report_only: Path) -> Path:
 
 def sweep_study(config: Path, folder: Path, options: Any, say: Callable[[str], None]) -> SweepResult:
     """`sweep` of a study's config into `folder`, placed as a study command's `options` say."""
-    places = ("backend", "workers", "address", "cpus_per_run", "progress")
+    places = ("runs_on", "workers", "address", "cpus_per_run", "progress")
     return sweep(SweepOptions(config=config, out=folder, **{k: getattr(options, k) for k in places}), say)
 
 
@@ -80,7 +80,7 @@ def sweep(options: SweepOptions, say: Callable[[str], None] = print) -> SweepRes
 
     _check(options)
     plan = load_plan(options.config)
-    if options.backend == "ray":
+    if options.runs_on == "ray":
         from flightuq.study.remote import import_ray
 
         import_ray()  # a missing Ray fails before anything is written
@@ -122,7 +122,7 @@ def sweep(options: SweepOptions, say: Callable[[str], None] = print) -> SweepRes
     jobs.sort(key=lambda j: last_logged_step(j.folder) - j.spec.config.total_steps)
 
     def on_done(job: Job, outcome: dict[str, Any]) -> None:
-        outcome = {**outcome, "backend": options.backend, "ended": time.strftime("%Y-%m-%dT%H:%M:%S")}
+        outcome = {**outcome, "runs_on": options.runs_on, "ended": time.strftime("%Y-%m-%dT%H:%M:%S")}
         job.folder.mkdir(parents=True, exist_ok=True)
         atomic_write(job.folder / MARKER, json.dumps(outcome, indent=2))
         result.outcomes[job.spec.key] = outcome
@@ -134,7 +134,7 @@ def sweep(options: SweepOptions, say: Callable[[str], None] = print) -> SweepRes
             progress.write(f"run {job.spec.key} failed: {outcome.get('message', '')}")
 
     try:
-        if jobs and options.backend == "ray":
+        if jobs and options.runs_on == "ray":
             from flightuq.study.remote import run_ray
 
             run_ray(
@@ -217,11 +217,11 @@ def _uncollected(folder: Path, spec: Any) -> dict[str, Any]:
 
 
 def _check(options: SweepOptions) -> None:
-    if options.backend not in RUN_PLACES:
-        raise ConfigError(f"--backend {options.backend}: must be one of {', '.join(RUN_PLACES)}")
+    if options.runs_on not in RUNS_ON:
+        raise ConfigError(f"--runs-on {options.runs_on}: must be one of {', '.join(RUNS_ON)}")
     if options.workers is not None and options.workers < 1:
         raise ConfigError(f"--workers {options.workers}: must be at least 1")
     if not options.cpus_per_run > 0:
         raise ConfigError(f"--cpus-per-run {options.cpus_per_run}: must be > 0")
-    if options.address is not None and options.backend != "ray":
-        raise ConfigError("--address: only with --backend ray")
+    if options.address is not None and options.runs_on != "ray":
+        raise ConfigError("--address: only with --runs-on ray")
