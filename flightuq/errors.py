@@ -20,6 +20,12 @@ class ConfigError(FlightUQError, ValueError):
     """A bad command-line option or run configuration."""
 
 
+def describe(e: BaseException) -> str:
+    """An exception as one line: its type and message."""
+    text = " ".join(str(e).split())
+    return f"{type(e).__name__}: {text}" if text else type(e).__name__
+
+
 class Interrupted(FlightUQError):
     """Ctrl-C stopped a command; the message says what was kept and how to go on."""
 

@@ -163,7 +163,8 @@ def test_a_failure_is_in_info_masked_to_the_aircraft_that_failed(scenario):
 
 
 def test_make_vec_and_make_vector_env_pass_the_worker_options(scenario, monkeypatch):
-    monkeypatch.setattr(os, "cpu_count", lambda: 2)  # workers default: the cores, capped at num_envs
+    # workers default: the cores this process may use, capped at num_envs
+    monkeypatch.setattr("flightuq.envs.jsbsim_vector_env.usable_cores", lambda: 2)
     vec = gym.make_vec(
         JSBSIM_ID, num_envs=3, vectorization_mode="vector_entry_point", scenario=scenario, workers_on="inline"
     )
@@ -172,7 +173,7 @@ def test_make_vec_and_make_vector_env_pass_the_worker_options(scenario, monkeypa
         assert vec.unwrapped.get_state() is None
     finally:
         vec.close()
-    monkeypatch.setattr(os, "cpu_count", lambda: 16)
+    monkeypatch.setattr("flightuq.envs.jsbsim_vector_env.usable_cores", lambda: 16)
     vec = make_vector_env(JSBSIM_ID, 2, scenario, workers=None, workers_on="inline", address=None)
     try:
         assert vec.unwrapped.slices == [(0, 1), (1, 1)] and vec.unwrapped.workers_on == "inline"

@@ -191,6 +191,10 @@ def test_missing_ray_is_one_line_naming_the_extra(tmp_path, monkeypatch):
     [
         (["--runs-on", "cloud"], "--runs-on invalid choice: 'cloud' (choose from 'local', 'ray')"),
         (["--address", "10.0.0.1:6379"], "--address: only with --runs-on ray"),
+        (
+            ["--runs-on", "ray", "--address", "127.0.0.1:1"],
+            "address '127.0.0.1:1': cannot reach a Ray cluster",
+        ),
         (["--backend", "ray"], "--backend ray: renamed; use --runs-on ray"),
         (["--backend", "jsbsim"], "--backend jsbsim: not an option here; --runs-on local|ray says where"),
     ],

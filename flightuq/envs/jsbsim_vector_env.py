@@ -55,7 +55,6 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing as mp
-import os
 import sys
 import threading
 from typing import Any
@@ -66,6 +65,7 @@ from gymnasium.error import AlreadyPendingCallError, NoAsyncCallError
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from flightuq.cores import usable_cores
 from flightuq.dynamics.jsbsim_overlay import check_model
 from flightuq.envs.jsbsim_slice import SliceStep, SliceTiming, merge_info
 from flightuq.envs.vector_env import sub_env_seeds
@@ -91,8 +91,7 @@ def default_start_method() -> str:
 def default_workers(num_envs: int) -> int:
     """The cores this process may use (its CPU affinity, e.g. inside a container or a Ray task), at most one a
     aircraft: the worker count when none is given."""
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-    return max(1, min(cores, num_envs))
+    return max(1, min(usable_cores(), num_envs))
 
 
 class JSBSimVectorEnv(VectorEnv):

@@ -13,7 +13,8 @@ read (so the next call starts in step); a worker that dies is reported so too, n
   so a parent that dies, even by SIGKILL, leaves no worker behind: with "fork" each worker closes the
   parent's ends of its own and the earlier workers' pipes.
 - `RayWorkers`: one Ray actor (1 CPU) per slice, on a local Ray started for the purpose (W CPUs) or on the
-  cluster at `address`; an instance this process already joined is used as it is. Ray is imported only here.
+  cluster at `address`; an instance this process already joined is used as it is (`flightuq.ray_cluster`;
+  Ray is imported only then).
 - `InlineWorkers`: the slices in this process, run at `gather` (for debugging, and the reference the
   transports are measured against).
 """
@@ -23,7 +24,6 @@ from __future__ import annotations
 import contextlib
 import multiprocessing as mp
 import signal
-import socket
 import time
 from multiprocessing.connection import Connection
 from typing import Any
@@ -31,7 +31,8 @@ from typing import Any
 import numpy as np
 
 from flightuq.envs.jsbsim_slice import INFO_DTYPES, JSBSimSlice, SliceStep, SliceTiming, where
-from flightuq.errors import ConfigError, FlightUQError
+from flightuq.errors import FlightUQError, describe
+from flightuq.ray_cluster import join_ray
 from flightuq.scenario import Scenario
 from flightuq.task.observation import observation_space
 from flightuq.task.task import Task
@@ -44,12 +45,6 @@ SPIN_S = 0.002  # how long a parent that has one worker's answer polls for the n
 
 class WorkerError(FlightUQError):
     """A worker of a JSBSim vector env raised, died, or could not be started."""
-
-
-def describe(e: BaseException) -> str:
-    """An exception as one line: its type and message."""
-    text = " ".join(str(e).split())
-    return f"{type(e).__name__}: {text}" if text else type(e).__name__
 
 
 class _Workers:
@@ -284,48 +279,11 @@ class ProcessWorkers(_Workers):
         self._conns, self._procs = [], []
 
 
-def import_ray() -> Any:
-    try:
-        import ray
-    except ImportError:
-        raise ConfigError("workers_on 'ray': Ray is not installed (pip install flightuq[ray])") from None
-    return ray
-
-
-def check_reachable(address: str) -> None:
-    """A cluster address ("host:port" or "ray://host:port") that no one answers on: one ConfigError line
-    now, instead of `ray.init` retrying for minutes. "auto" and "local" are Ray's to resolve."""
-    if address in ("auto", "local"):
-        return
-    host, sep, port = address.removeprefix("ray://").rpartition(":")
-    if not sep or not port.isdigit():
-        raise ConfigError(
-            f"address {address!r}: not a Ray cluster address; allowed: host:port, ray://host:port"
-        )
-    try:
-        socket.create_connection((host, int(port)), timeout=5.0).close()
-    except OSError as e:
-        raise ConfigError(f"address {address!r}: cannot reach a Ray cluster there ({describe(e)})") from None
-
-
 class RayWorkers(_Workers):
     def __init__(self, scenario: Scenario, slices: list[tuple[int, int]], address: str | None) -> None:
         super().__init__(slices)
-        ray = self._ray = import_ray()
-        self._started = not ray.is_initialized()
-        if self._started:
-            if address is not None:
-                check_reachable(address)
-            try:
-                ray.init(
-                    address=address,
-                    num_cpus=None if address else len(slices),
-                    include_dashboard=False,
-                    log_to_driver=False,
-                    logging_level="ERROR",
-                )
-            except Exception as e:
-                raise ConfigError(f"address {address!r}: cannot start or join Ray ({describe(e)})") from None
+        ray, self._started = join_ray("workers_on 'ray'", address, len(slices))
+        self._ray = ray
         actor = ray.remote(num_cpus=1, max_restarts=0)(JSBSimSlice)
         self._actors = [actor.remote(scenario, first, count) for first, count in slices]
         self._refs: list[Any] = []

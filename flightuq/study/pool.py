@@ -33,10 +33,6 @@ class Job:
 OnDone = Callable[[Job, dict[str, Any]], None]
 
 
-def default_workers() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-
-
 def worker_info() -> dict[str, Any]:
     return {"host": socket.gethostname(), "pid": os.getpid(), "cwd": os.getcwd()}
 

@@ -22,20 +22,12 @@ from pathlib import Path
 from typing import Any
 
 from flightuq.agent.checkpoint import checkpoint_paths
-from flightuq.errors import ConfigError
+from flightuq.ray_cluster import join_ray
 from flightuq.study.bundle import install, pack, stamps
 from flightuq.study.grid import RunSpec
 from flightuq.study.pool import POLL_S, Job, OnDone, failed, worker_info
 from flightuq.study.progress import SweepProgress
 from flightuq.study.runs import execute
-
-
-def import_ray() -> Any:
-    try:
-        import ray
-    except ImportError:
-        raise ConfigError("--runs-on ray: Ray is not installed (pip install flightuq[ray])") from None
-    return ray
 
 
 def run_ray(
@@ -49,16 +41,7 @@ def run_ray(
 ) -> None:
     """Train `jobs` as Ray tasks (module docstring) on the cluster at `address`, or on a local instance
     of `workers` CPUs (an instance this process already joined is used as it is)."""
-    ray = import_ray()
-    started = not ray.is_initialized()
-    if started:
-        ray.init(
-            address=address,
-            num_cpus=None if address else workers,
-            include_dashboard=False,
-            log_to_driver=False,
-            logging_level="ERROR",
-        )
+    ray, started = join_ray("--runs-on ray", address, workers)
     try:
         task = ray.remote(num_cpus=cpus_per_run, max_retries=0)(train_task)
         streams = {}

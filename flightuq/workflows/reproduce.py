@@ -61,12 +61,12 @@ def build_report(
     options: ReproduceOptions,
     say: Callable[[str], None],
 ) -> Path:
+    from flightuq.cores import usable_cores
     from flightuq.study import extended
     from flightuq.study.data import StudyData, load_runs
     from flightuq.study.field_snapshots import fill_fields
     from flightuq.study.final_flights import final_evaluations
     from flightuq.study.findings import all_findings
-    from flightuq.study.pool import default_workers
     from flightuq.study.report import ReportInputs, render
 
     runs = load_runs(source)
@@ -88,7 +88,7 @@ def build_report(
         episodes=settings.eval_episodes,
         jsbsim_episodes=settings.jsbsim_episodes,
         seed=settings.eval_seed,
-        workers=options.workers or default_workers(),
+        workers=options.workers or usable_cores(),
         say=say,
     )
     deployments, deploy_note = (

@@ -73,18 +73,22 @@ def sweep(options: SweepOptions, say: Callable[[str], None] = print) -> SweepRes
     """Train every run of the sweep config that is not done yet (module docstring)."""
     # One function (over 80 lines): plan, then per run skip / resume / refuse / train, then the summary,
     # all reading and updating the same plan and summary records; split, each piece would pass them all.
+    from flightuq.cores import usable_cores
     from flightuq.study.grid import load_plan
-    from flightuq.study.pool import Job, default_workers, run_local
+    from flightuq.study.pool import Job, run_local
     from flightuq.study.progress import SweepProgress
     from flightuq.study.runs import MARKER, read_marker, state
 
     _check(options)
     plan = load_plan(options.config)
     if options.runs_on == "ray":
-        from flightuq.study.remote import import_ray
+        from flightuq.ray_cluster import check_reachable, import_ray
 
-        import_ray()  # a missing Ray fails before anything is written
-    workers = options.workers or default_workers()
+        # A missing Ray or an unreachable cluster fails before anything is written.
+        import_ray("--runs-on ray")
+        if options.address is not None:
+            check_reachable(options.address)
+    workers = options.workers or usable_cores()
     out = options.out or Path("runs") / f"sweep-{plan.name}"
     _check_unchanged(options.config, out, plan.runs)
     out.mkdir(parents=True, exist_ok=True)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 
+from flightuq.cores import usable_cores
 from flightuq.errors import ConfigError
 from flightuq.recording.transport.child import START_METHOD
 
@@ -28,10 +29,9 @@ def _core_free() -> bool:
     start, more than it saves in a short run)."""
     if START_METHOD != "fork" or not hasattr(os, "getloadavg"):
         return False
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
     t = os.times()
     own_busy = (t.user + t.system) / max(t.elapsed - _STARTED_ELAPSED, 1e-3)
-    return free_cores(cores, os.getloadavg()[0], own_busy) >= 0.5
+    return free_cores(usable_cores(), os.getloadavg()[0], own_busy) >= 0.5
 
 
 _STARTED_ELAPSED = os.times().elapsed  # ~ when this process started, for its CPU share
