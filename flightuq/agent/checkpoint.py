@@ -9,12 +9,13 @@ torch is imported only by what needs it.
 
 from __future__ import annotations
 
+import contextlib
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
-from safetensors import SafetensorError
+from safetensors import SafetensorError, safe_open
 
 from flightuq.errors import ConfigError
 from flightuq.fileio import atomic_write
@@ -23,7 +24,8 @@ from flightuq.run_files import BUFFER_FILE, MODEL_FILE
 _META_KEY = "flightuq"
 CHECKPOINT_DIR = "checkpoints"
 T = TypeVar("T")
-ARRAY_KINDS = ("torch", "numpy")
+FRAMEWORKS = {"torch": "pt", "numpy": "numpy"}  # load_checkpoint's `arrays` -> safetensors' framework
+ARRAY_KINDS = tuple(FRAMEWORKS)
 
 if TYPE_CHECKING:
     import torch
@@ -41,23 +43,32 @@ def save_checkpoint(path: str | Path, tensors: dict[str, torch.Tensor], metadata
 
 def load_checkpoint(path: str | Path, arrays: str = "torch") -> tuple[dict[str, Any], dict[str, Any]]:
     """Read a checkpoint written by `save_checkpoint`: (tensors on CPU, metadata); with arrays="numpy" the
-    tensors are numpy arrays (no torch import)."""
-    if arrays == "torch":
-        from safetensors.torch import load as load_bytes
-    elif arrays == "numpy":
-        from safetensors.numpy import load as load_bytes
-    else:
+    tensors are numpy arrays (no torch import). Tensors and metadata come from one opening of the file."""
+    if arrays not in FRAMEWORKS:
         raise ValueError(f"arrays {arrays!r}: must be one of {', '.join(ARRAY_KINDS)}")
-    path = Path(path)
+    with _opened(path, FRAMEWORKS[arrays]) as f:
+        names = f.keys()
+        return {name: f.get_tensor(name) for name in names}, _metadata(f)
+
+
+def read_metadata(path: str | Path) -> dict[str, Any]:
+    """A checkpoint's metadata (its step, config, ...) without reading its tensors."""
+    with _opened(path, "numpy") as f:
+        return _metadata(f)
+
+
+@contextlib.contextmanager
+def _opened(path: str | Path, framework: str) -> Iterator[Any]:
+    """`safe_open(path)`; a file that is missing or not a flightuq checkpoint is one ConfigError line."""
     try:
-        raw = path.read_bytes()
-        tensors = load_bytes(raw)
-        header_len = int.from_bytes(raw[:8], "little")
-        header = json.loads(raw[8 : 8 + header_len])
-        metadata = json.loads(header["__metadata__"][_META_KEY])
-    except (OSError, SafetensorError, KeyError, ValueError) as e:
+        with safe_open(path, framework=framework) as f:
+            yield f
+    except (OSError, SafetensorError, KeyError, TypeError, ValueError) as e:
         raise ConfigError(f"{path}: not a readable flightuq checkpoint ({type(e).__name__}: {e})") from None
-    return tensors, metadata
+
+
+def _metadata(f: Any) -> dict[str, Any]:
+    return json.loads(f.metadata()[_META_KEY])  # no metadata: None[...] is a TypeError
 
 
 def checkpoint_file(run_dir: Path, step: int) -> Path:

@@ -99,17 +99,13 @@ def _check_steps_left(config: Any, out: Path, *, steps_given: bool) -> None:
 
 
 def _saved_step(model: Path) -> int | None:
-    """The step in a checkpoint's JSON header (safetensors: 8-byte length, then the header), without
-    loading its tensors; None if there is none or it does not read (the resume then says why)."""
-    import json
-
-    from flightuq.agent.checkpoint import _META_KEY
+    """The step in a checkpoint's metadata, without loading its tensors; None if there is none or it does
+    not read (the resume then says why)."""
+    from flightuq.agent.checkpoint import read_metadata
 
     try:
-        with model.open("rb") as f:
-            header = json.loads(f.read(int.from_bytes(f.read(8), "little")))
-        return int(json.loads(header["__metadata__"][_META_KEY])["step"])
-    except (OSError, ValueError, KeyError, TypeError):
+        return int(read_metadata(model)["step"])
+    except (ValueError, KeyError, TypeError):  # ConfigError is a ValueError
         return None
 
 
