@@ -2,7 +2,7 @@
 
     .venv/bin/python tools/bench_cli.py [--repeat 5] [--run RUN]
 
-Floors (issue 21): `flightuq --help` and `flightuq scenario list` <= 0.3 s; `flightuq evaluate RUN --episodes 5`
+Floors: `flightuq --help` and `flightuq scenario list` <= 0.3 s; `flightuq evaluate RUN --episodes 5`
 <= 2 s on the kinematic backend. Without --run a tiny run is trained into a temporary folder first (~10 s).
 The best of several runs is reported because the machine is shared: the minimum is the cost of the command,
 the rest is other people's load. Also prints `python -c pass` and `import flightuq` as the floor under all,

@@ -6,7 +6,7 @@ Times, per decision, on observations from the run's replay buffer (1 torch threa
     the policy's action (the actor pass is shared);
   * monitored, each contingency flying (its own query included): descend-uncertainty (4 x 8 rows, one
     forward), confident-action (9 candidates, one critic forward) and its fallback;
-and prints each as microseconds and as overhead over bare, against the issue's budget of 1 ms. It also
+and prints each as microseconds and as overhead over bare, against the budget of 1 ms. It also
 times the parts (scoring one row with float32 vs bfloat16 hidden matmuls, locating the aircraft) and
 checks descend-uncertainty's central-difference direction against the autograd gradient chained through
 the observation's Jacobian (angle between the two, and the autograd route's cost).

@@ -1,4 +1,4 @@
-"""`flightuq explore [--scale quick|full] [--out DIR] [--report-only DIR]`: the exploration study (issue 23)."""
+"""`flightuq explore [--scale quick|full] [--out DIR] [--report-only DIR]`: the exploration study."""
 
 from flightuq.commands.options import workflow_command
 

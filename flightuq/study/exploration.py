@@ -1,4 +1,4 @@
-"""The exploration study (issue 23, `flightuq explore`, docs/exploration.md): does the epistemic bonus
+"""The exploration study (`flightuq explore`, docs/exploration.md): does the epistemic bonus
 lambda_e u_e simplify reward design, i.e. let an agent learn a task whose heading shaping is removed?
 
 Measures of one run, each a pure function of its evaluations (`evals.jsonl`) or its replay buffer:

@@ -1,4 +1,4 @@
-"""The exploration study (issue 23): run the sweep of a shipped study config (studies/exploration*.toml), then
+"""The exploration study: run the sweep of a shipped study config (studies/exploration*.toml), then
 measure every run, give the verdicts and write the figures and report.md; or (`report_only`) only the
 latter from a finished study folder. Every number in the report is computed from the run folders here.
 
