@@ -19,6 +19,7 @@ from flightuq.dynamics.jsbsim_fdm import (
     TrimError,
 )
 from flightuq.dynamics.jsbsim_overlay import check_model, overlay_xml, prepare_model
+from flightuq.dynamics.state import FLIGHT_FIELDS
 from flightuq.errors import ScenarioError
 from flightuq.scenario import load_scenario, parse_scenario
 
@@ -164,7 +165,7 @@ def test_a_nan_in_the_fdm_ends_with_nan_and_never_leaks_into_the_state():
     dyn.fdm["fcs/elevator-cmd-norm"] = math.nan
     s = dyn.step(np.array([0.0]))
     assert s.failure == ["nan"]
-    for f in ("lat_deg", "lon_deg", "heading_deg", "altitude_m", "airspeed_mps", "bank_deg"):
+    for f in FLIGHT_FIELDS:
         assert np.isfinite(getattr(s, f)).all()
         assert getattr(s, f)[0] == getattr(before, f)[0]
     assert dyn.sim_time_s < 1.5  # the interval stopped at the first guard check

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from flightuq.dynamics.jsbsim_fdm import FT_PER_M, JSBSimDynamics
+from flightuq.dynamics.state import FLIGHT_FIELDS
 from flightuq.dynamics.weather import wind_towards
 from flightuq.geodesy import forward, inverse
 from flightuq.scenario import Scenario, load_scenario, parse_scenario
@@ -41,21 +42,7 @@ def fly(
     for c in changes:
         s = dyn.step(np.array([c]), [0.1, 0.5, 0.9, 0.3])  # the kinematic model's draws: ignored
         assert s.failure == [None]
-        rows.append(
-            [
-                getattr(s, f)[0]
-                for f in (
-                    "lat_deg",
-                    "lon_deg",
-                    "heading_deg",
-                    "altitude_m",
-                    "airspeed_mps",
-                    "bank_deg",
-                    "track_deg",
-                    "turbulence_level",
-                )
-            ]
-        )
+        rows.append([getattr(s, f)[0] for f in (*FLIGHT_FIELDS, "track_deg", "turbulence_level")])
     return np.array(rows)
 
 

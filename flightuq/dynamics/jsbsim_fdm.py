@@ -25,7 +25,7 @@ import jsbsim
 import numpy as np
 
 from flightuq.dynamics.jsbsim_overlay import check_model, prepare_model
-from flightuq.dynamics.state import WEATHER_FIELDS, AircraftState
+from flightuq.dynamics.state import FLIGHT_FIELDS, WEATHER_FIELDS, AircraftState
 from flightuq.dynamics.weather import Weather
 from flightuq.errors import FlightUQError
 from flightuq.scenario import Scenario, load_scenario
@@ -219,7 +219,7 @@ class JSBSimDynamics:
             # Never hand a NaN on: report the last finite state with the failure.
             assert self._last_finite is not None
             state = AircraftState(
-                *(np.array(getattr(self._last_finite, f)) for f in _FIELDS),
+                *(np.array(getattr(self._last_finite, f)) for f in FLIGHT_FIELDS),
                 failure=[NONFINITE_REASON],
                 **{f: np.array(getattr(self._last_finite, f)) for f in WEATHER_FIELDS},
             )
@@ -307,9 +307,6 @@ class JSBSimDynamics:
             f"aircraft.altitude_m = {ac.altitude_m:g} and aircraft.airspeed_mps = {ac.airspeed_mps:g}; "
             "choose values inside the aircraft's envelope"
         )
-
-
-_FIELDS = ("lat_deg", "lon_deg", "heading_deg", "altitude_m", "airspeed_mps", "bank_deg")
 
 
 # JSBSim's initial-condition object keeps its state between resets (a trim writes the trimmed attitude and
