@@ -1,8 +1,8 @@
 """Scenario files: one TOML file holds everything a user may change about a task.
 
 The schema below is the single source of truth: loading, validation, `flightuq scenario check` and the
-README's key reference all read it (what is allowed but probably not meant: `flightuq.scenario_warnings`). A bad file raises `ScenarioError` with one line naming the file, the
-key and what is allowed.
+README's key reference all read it. A bad file raises `ScenarioError` with one line naming the file, the
+key and what is allowed; what is allowed but probably not meant is `flightuq.scenario_warnings`'.
 """
 
 from __future__ import annotations
