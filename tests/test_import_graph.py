@@ -22,8 +22,8 @@ import flightuq
 PACKAGE_ROOT = Path(flightuq.__file__).parent
 
 
-def module_name(path: Path) -> str:
-    parts = path.relative_to(PACKAGE_ROOT.parent).with_suffix("").parts
+def module_name(path: Path, root: Path) -> str:
+    parts = path.relative_to(root.parent).with_suffix("").parts
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
@@ -58,9 +58,9 @@ def absolute_base(node: ast.ImportFrom, importer: str, is_package: bool) -> str:
     return ".".join(anchor + ([node.module] if node.module else []))
 
 
-def import_graph() -> dict[str, set[str]]:
-    paths = sorted(PACKAGE_ROOT.rglob("*.py"))
-    modules = {module_name(p): p for p in paths}
+def import_graph(root: Path = PACKAGE_ROOT) -> dict[str, set[str]]:
+    """Module -> the modules of the package at `root` it imports (module docstring)."""
+    modules = {module_name(p, root): p for p in sorted(root.rglob("*.py"))}
     graph: dict[str, set[str]] = {name: set() for name in modules}
     for name, path in modules.items():
         tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
@@ -103,14 +103,27 @@ def test_flightuq_has_no_import_circle() -> None:
     assert cycle is None, "import circle: " + " -> ".join(cycle)
 
 
-def test_the_graph_sees_imports_and_finds_circles() -> None:
-    graph = import_graph()
-    # Plain, relative-free `from` and module imports are all seen (a sample known to stay).
-    assert "flightuq.registration" in graph["flightuq"]
-    assert "flightuq.errors" in graph["flightuq.registration"]
-    # The search itself finds a circle, and none where there is none.
-    assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
-    assert find_cycle({"a": {"b", "c"}, "b": {"c"}, "c": set()}) is None
+def test_the_graph_sees_every_kind_of_import_and_finds_circles(tmp_path):
+    root = tmp_path / "pkg"
+    (root / "sub").mkdir(parents=True)
+    files = {
+        "__init__.py": "",
+        "a.py": "from pkg.sub import leaf\nimport pkg.b\n",
+        "b.py": "def later():\n    from pkg import a\n",  # deferred: still a circle with a
+        "c.py": "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from pkg import a\n",
+        "d.py": "from .sub import leaf\nfrom pkg.sub import NAME\n",
+        "sub/__init__.py": "NAME = 1\n",
+        "sub/leaf.py": "import os\n",
+    }
+    for name, text in files.items():
+        (root / name).write_text(text)
+    graph = import_graph(root)
+    assert graph["pkg.a"] == {"pkg.sub.leaf", "pkg.b"} and graph["pkg.b"] == {"pkg.a"}
+    assert graph["pkg.c"] == set() and graph["pkg.d"] == {"pkg.sub.leaf", "pkg.sub"}
+    assert graph["pkg.sub.leaf"] == set()  # outside the package: not an edge
+    assert find_cycle(graph) == ["pkg.a", "pkg.b", "pkg.a"]
+    (root / "b.py").write_text("import pkg.sub.leaf\n")
+    assert find_cycle(import_graph(root)) is None
 
 
 def test_imports_in_functions_count_and_type_checking_ones_do_not() -> None:

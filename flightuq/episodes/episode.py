@@ -92,7 +92,8 @@ class Episode:
     Entry i is where the aircraft was when it took decision i: `controller[i]` names who chose
     `action[i]` (the final state repeats the last controller; its action is NaN), and `reward[i]` is the
     reward received on arriving at state i (0 at the start). `reward_terms` splits `reward` per term (they
-    sum to it). The weather series (`WEATHER_INFO_KEYS`) are what was flown through (None: not recorded, read as still air). `events` lists the controller switches; when None they are derived from changes of
+    sum to it). The weather series (`WEATHER_INFO_KEYS`) are what was flown through (None: not recorded,
+    read as still air). `events` lists the controller switches; when None they are derived from changes of
     `controller`. `index`, `seed`, `outcome`, `failure` and `wall_s` describe the episode as a whole.
     """
 
