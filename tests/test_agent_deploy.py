@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import tracemalloc
 from pathlib import Path
 
 import numpy as np
@@ -66,6 +67,16 @@ def reference(run: Path, obs: np.ndarray, agent_action: np.ndarray | None = None
         mus.append(h[:, 0])
         sigmas.append(np.log1p(np.exp(h[:, 1])) + 0.1)
     return mean_action, np.var(mus, axis=0), np.mean(np.square(sigmas), axis=0)
+
+
+def peak_bytes(function, *args) -> int:
+    """The most memory (numpy's arrays included) held at once while `function(*args)` runs."""
+    tracemalloc.start()
+    try:
+        function(*args)
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
 
 
 def observations(run: Path, n: int = 50) -> np.ndarray:
@@ -159,10 +170,19 @@ def test_numpy_inference_takes_uncertainty_at_the_policy_action_in_chunks(run):
     agent = load_agent(run, inference="numpy")
     obs = observations(run)
     _, u_e, u_a = reference(run, obs)
-    got_e, got_a = agent.uncertainty_at(obs, chunk_size=16)
-    np.testing.assert_allclose(got_e, u_e, rtol=1e-4, atol=1e-9)
+    got_e, got_a = agent.uncertainty_at(obs, chunk_size=16)  # 16, 16, 16 and a tail of 2 rows
+    np.testing.assert_allclose(got_e, u_e, rtol=1e-4, atol=1e-9)  # every row filled, in its own place
     np.testing.assert_allclose(got_a, u_a, rtol=1e-5)
-    np.testing.assert_array_equal(agent.uncertainty_at(obs)[1], got_a)  # chunking changes no row
+    whole_e, whole_a = agent.uncertainty_at(obs)
+    np.testing.assert_allclose(whole_e, u_e, rtol=1e-4, atol=1e-9)
+    # Not to the bit: BLAS picks the order in which a dot product sums its K float32 terms by matrix shape
+    # and CPU, so a 50-row and a 16-row matmul of the same row may round differently. Each order is within
+    # K * eps32 / 2 of the exact sum relative to sum|terms| (Higham's bound); over the critic's three layers
+    # (K <= 33 here) and the square of sigma that is a few dozen float32 ulps of u_a at most.
+    np.testing.assert_allclose(whole_a, got_a, rtol=64 * np.finfo(np.float32).eps)
+    # Chunking bounds the memory a call holds: 16-row chunks of 4096 rows allocate a fraction of one pass.
+    many = np.repeat(obs, 82, axis=0)[:4096]
+    assert peak_bytes(agent.uncertainty_at, many, 16) * 4 < peak_bytes(agent.uncertainty_at, many, len(many))
     assert got_e.dtype == np.float32 and agent.uncertainty_at(obs[:0])[0].shape == (0,)
     with pytest.raises(ValueError, match="acts deterministically only"):
         agent.act(obs, deterministic=False)

@@ -162,8 +162,15 @@ def test_a_failure_is_in_info_masked_to_the_aircraft_that_failed(scenario):
     assert list(info["outcome"]) == [None, "failure"]
 
 
+def allow_cores(monkeypatch, n: int) -> None:
+    """This process may use n cores, however the platform says so: its CPU affinity where it has one, else
+    the CPU count (a platform without affinity gets one patched in, which the code then reads)."""
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: set(range(n)), raising=False)
+    monkeypatch.setattr(os, "cpu_count", lambda: n)
+
+
 def test_make_vec_and_make_vector_env_pass_the_worker_options(scenario, monkeypatch):
-    monkeypatch.setattr(os, "cpu_count", lambda: 2)  # workers default: the cores, capped at num_envs
+    allow_cores(monkeypatch, 2)  # workers default: the usable cores (2 < 3 aircraft)
     vec = gym.make_vec(
         JSBSIM_ID, num_envs=3, vectorization_mode="vector_entry_point", scenario=scenario, workers_on="inline"
     )
@@ -172,7 +179,7 @@ def test_make_vec_and_make_vector_env_pass_the_worker_options(scenario, monkeypa
         assert vec.unwrapped.get_state() is None
     finally:
         vec.close()
-    monkeypatch.setattr(os, "cpu_count", lambda: 16)
+    allow_cores(monkeypatch, 16)  # ... capped at num_envs (16 > 2 aircraft)
     vec = make_vector_env(JSBSIM_ID, 2, scenario, workers=None, workers_on="inline", address=None)
     try:
         assert vec.unwrapped.slices == [(0, 1), (1, 1)] and vec.unwrapped.workers_on == "inline"
