@@ -140,13 +140,21 @@ def _row(info: dict, i: int, keys) -> dict:
     }
 
 
-def test_vector_env_equals_single_envs_with_autoreset():
+def _masked(info: dict, i: int) -> dict:
+    """Aircraft i's outcome and failure reason from a vector env's info, where their masks hold."""
+    return {k: info[k][i] for k in ("outcome", "failure") if k in info and info["_" + k][i]}
+
+
+@pytest.mark.parametrize("name", ["paper", "paper-storm"])
+def test_vector_env_equals_single_envs_with_autoreset(name):
     """M aircraft in one vector env == M single envs seeded seed+i, bit for bit, across episode ends:
-    observations, rewards, and every per-decision key of the single env's info (reward_terms too)."""
+    observations, rewards, every per-decision key of the single env's info (reward_terms too), and the
+    outcome and failure reason (masked keys) where an episode ends; paper-storm's ends in upsets too."""
     m, steps, seed = 6, 700, 100
-    ctl = BaselineController(PAPER)
+    scenario = load_scenario(name)
+    ctl = BaselineController(scenario)
     rng = np.random.default_rng(5)
-    venv = gym.make_vec(KIN, num_envs=m, vectorization_mode="vector_entry_point")
+    venv = gym.make_vec(KIN, num_envs=m, vectorization_mode="vector_entry_point", scenario=scenario)
     assert isinstance(venv.unwrapped, flightuq.envs.vector_env.KinematicVectorEnv)
     obs, info = venv.reset(seed=seed)
     v_obs, v_rew, v_done, v_info, actions = [obs], [], [], [info], []
@@ -160,8 +168,10 @@ def test_vector_env_equals_single_envs_with_autoreset():
         v_done.append(te | tr)
         v_info.append(info)
     assert np.array(v_done).sum() >= m  # every aircraft finished at least one episode
+    upsets = sum(int(info.get("_failure", np.zeros(m, bool)).sum()) for info in v_info)
+    assert (upsets > 0) == (name == "paper-storm")
     for i in range(m):
-        env = gym.make(KIN)
+        env = gym.make(KIN, scenario=scenario)
         obs, info = env.reset(seed=seed + i)
         keys = [k for k in info if k not in ("outcome", "failure")]
         assert {"sim_time_s", "altitude_m", "airspeed_mps", "bank_deg", "reward_terms"} <= set(keys)
@@ -179,6 +189,7 @@ def test_vector_env_equals_single_envs_with_autoreset():
             np.testing.assert_array_equal(obs, v_obs[t + 1][i])
             assert reward == v_rew[t][i]
             assert _row(v_info[t + 1], i, keys) == {k: info[k] for k in keys}
+            assert _masked(v_info[t + 1], i) == {k: info[k] for k in ("outcome", "failure") if k in info}
 
 
 def test_vector_info_arrays_are_never_reused_by_later_steps():

@@ -12,7 +12,8 @@ vector envs would batch them: `p_d`, `nearest_detector_m`, `detected`, `success`
 `wind_east_mps`, `track_deg`, `drift_deg`, `turbulence_level`); `reward_terms`, a dict of
 arrays by term name (`heading`, `success_bonus`, `detection_penalty`, each with its mask inside, as
 Gymnasium nests dicts) that add up in that order to the reward exactly (0 for an aircraft being reset);
-and `outcome` (names, masked to aircraft whose episode ended this step). The values equal the single env's
+`outcome` (names, masked to aircraft whose episode ended this step) and, on a step where an aircraft
+failed (a turbulence upset), `failure` (the reason, masked to those). The values equal the single env's
 for the same seeds and actions. It does not render: `render_mode` must be None (render a single env).
 """
 
@@ -203,4 +204,9 @@ class KinematicVectorEnv(VectorEnv):
             ended = result.outcome != RUNNING
             info["outcome"] = np.where(ended, _OUTCOME_NAMES[result.outcome], None)
             info["_outcome"] = ended
+            if s.failure is not None:  # a list over aircraft, only on a step where one upset
+                failed = ended & np.array([f is not None for f in s.failure], dtype=bool)
+                if failed.any():
+                    info["failure"] = np.where(failed, np.array(s.failure, dtype=object), None)
+                    info["_failure"] = failed
         return info
