@@ -243,3 +243,15 @@ def test_the_shipped_studies_plan_the_design():
         "scenario=sparse-2",
         "scenario=sparse-3",
     }
+
+
+def test_a_corrupt_sweep_summary_is_one_line_naming_the_file(tmp_path):
+    from flightuq.errors import ConfigError
+    from flightuq.workflows import explore
+
+    (tmp_path / "summary.json").write_text('{"scenario=sparse-1": {"status": "done"}')  # cut off
+    with pytest.raises(ConfigError, match=r"summary\.json: not a sweep summary") as e:
+        explore._study_text(tmp_path)
+    assert "\n" not in str(e.value)
+    (tmp_path / "summary.json").write_text('{"scenario=sparse-1": {"status": "done"}}')
+    assert explore._study_text(tmp_path)[2] == {"scenario=sparse-1": "done"}

@@ -291,3 +291,18 @@ def test_the_shipped_study_configs_plan_the_papers_design():
         assert any(r.config.agent.lambda_e == 1.0 for r in plan.runs if r.group == "lambda1")
         assert {r.config.agent.target_rule for r in plan.runs} == {"pair_min", "mean"}
         assert max(r.config.agent.lambda_e for r in plan.runs) == 100.0
+
+
+def test_the_study_recording_is_skipped_without_the_recording_package_only(tmp_path, monkeypatch):
+    """Without rerun-sdk the report goes on and says why; any other error in recording is not swallowed."""
+    import sys
+
+    from flightuq.study.study_recording import record_study
+
+    with monkeypatch.context() as m:
+        m.setitem(sys.modules, "flightuq.recording", None)  # as if its import failed
+        files, why = record_study(StudyData([], ()), tmp_path, "rec")
+    assert files == [] and why.startswith("ModuleNotFoundError: ") and "\n" not in why
+    with pytest.raises(AttributeError):
+        record_study(None, tmp_path, "rec")  # type: ignore[arg-type]
+    assert list(tmp_path.iterdir()) == []

@@ -1,7 +1,8 @@
 """The study as one Rerun recording: Figure 1's series and Figure 3's fields through a `TrainingRecorder`
 (study.rrd), and Figure 2's field and monitored flights through a `FlightRecorder` (study-deployment.rrd).
 Both files carry the same recording id, so the viewer opens them as one recording. Only the recording
-package's public API is used; a failure there skips the recording and says why, never the report."""
+package's public API is used; without it (rerun-sdk not installed) the recording is skipped and says why,
+never the report."""
 
 from __future__ import annotations
 
@@ -27,9 +28,10 @@ def record_study(
 ) -> tuple[list[Path], str]:
     """(files written, "" or why not) — see the module docstring."""
     try:
-        return _record(study, out, recording_id, aleatoric, episodes), ""
-    except Exception as e:  # the recording package is optional to the report
+        import flightuq.recording  # noqa: F401  (needs rerun-sdk, optional to the report)
+    except ImportError as e:
         return [], f"{type(e).__name__}: {e}".splitlines()[0]
+    return _record(study, out, recording_id, aleatoric, episodes), ""
 
 
 def _record(

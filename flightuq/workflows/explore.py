@@ -493,8 +493,8 @@ def _study_text(source: Path) -> tuple[str, str, dict[str, str]]:
     if summary.is_file():
         try:
             statuses = {k: v.get("status", "") for k, v in json.loads(summary.read_text()).items()}
-        except (OSError, ValueError, AttributeError):
-            statuses = {}
+        except (OSError, ValueError, AttributeError) as e:
+            raise ConfigError(f"{summary}: not a sweep summary (a JSON object of runs by key): {e}") from e
     return f"Exploration study: {name}", description, statuses
 
 
