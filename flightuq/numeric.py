@@ -3,7 +3,8 @@
 The vector env steps thousands of aircraft through numpy; the single env steps one, where numpy's per-call
 overhead on 1-element arrays would cost ~10x the arithmetic. The kernels are written once against a small
 "array namespace" `xp`: `numpy` itself, or `ScalarOps` below, which provides the same functions for Python
-floats with `math` (mirroring numpy's formulas, e.g. `sinc`, so both paths give the same numbers).
+floats (numpy's own kernels one float at a time, and its formulas, e.g. `sinc`, so both paths give the same
+numbers).
 """
 
 from __future__ import annotations
@@ -20,16 +21,25 @@ _EPS = float(np.finfo(np.float64).eps)
 class ScalarOps:
     """The subset of numpy the kernels use, for Python floats.
 
-    `math` where it returns numpy's bits exactly (sin, cos, sqrt: checked on 1e5 random arguments); numpy's
-    scalar ufunc where libm and numpy's SIMD kernels differ in the last bit (exp, tan, atan, atan2, hypot), so a
-    single env and a vector env produce bit-identical trajectories (tests/test_kinematic_env.py checks).
+    Every function that is not correctly rounded (sin, cos, exp, tan, arctan, arctan2, hypot) is numpy's own
+    ufunc on the float, so both paths run the same kernel: numpy's SIMD loops compute each element alike
+    whatever the array's length (tests/test_numeric.py checks, tails included), while libm's `math.sin` and
+    numpy's SIMD sin differ in the last bit on some CPUs. `math` only where IEEE 754 fixes the result (sqrt,
+    floor, one multiplication in radians/degrees). So a single env and a vector env produce bit-identical
+    trajectories on any machine (tests/test_kinematic_env.py checks).
     """
 
     pi = math.pi
-    sin = staticmethod(math.sin)
-    cos = staticmethod(math.cos)
     sqrt = staticmethod(math.sqrt)
     floor = staticmethod(math.floor)
+
+    @staticmethod
+    def sin(x: float) -> float:
+        return float(np.sin(x))
+
+    @staticmethod
+    def cos(x: float) -> float:
+        return float(np.cos(x))
 
     @staticmethod
     def exp(x: float) -> float:
@@ -81,7 +91,7 @@ class ScalarOps:
     def sinc(x: float) -> float:
         y = math.pi * x  # numpy.sinc's own formula, eps included
         y = y if y else _EPS
-        return math.sin(y) / y
+        return float(np.sin(y)) / y
 
 
 def namespace(x: Any) -> ModuleType | type[ScalarOps]:

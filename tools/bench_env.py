@@ -1,6 +1,7 @@
 """Speed of the kinematic envs, as ratios measured in one run (the machine is shared and noisy).
 
-Prints: single-env steps/s through `gymnasium.make` (floor 30 k/s); vector aircraft-steps/s at M = 1, 64, 1024,
+Prints: single-env steps/s through `gymnasium.make` (floor 30 k/s), and its cost with numpy's scalar sin/cos
+(what `ScalarOps` runs, the vector env's kernels) against libm's `math.sin`/`math.cos`; vector aircraft-steps/s at M = 1, 64, 1024,
 4096 (floor 1 M/s at 4096); pyproj's own per-element cost of the geodesic calls one decision needs (one forward,
 one inverse per detector) on the same arrays, and the ratio env-step / pyproj floor (goal <= 2). Then the same
 for the weather scenarios at M = 1024 and 4096, where a turbulence zone adds one inverse geodesic per zone
@@ -12,6 +13,7 @@ to the floor (the zone's distance is a geodesic like the detector's); goal: with
 from __future__ import annotations
 
 import argparse
+import math
 import time
 
 import gymnasium as gym
@@ -19,6 +21,7 @@ import numpy as np
 
 import flightuq  # noqa: F401
 from flightuq.geodesy import WGS84
+from flightuq.numeric import ScalarOps
 from flightuq.registration import KINEMATIC_ID
 from flightuq.scenario import load_scenario
 
@@ -118,6 +121,7 @@ def still_air(seconds: float, rng: np.random.Generator) -> None:
         f"{'ok' if single >= 30_000 else 'BELOW'}); its pyproj scalar calls alone: {scalar_geo:,.0f}/s, "
         f"env/pyproj time ratio {scalar_geo / single:.1f}"
     )
+    sin_cos_cost(single_step, args.seconds)
     print()
     print("| M | aircraft-steps/s | ns per aircraft-step | pyproj floor ns | env / pyproj |")
     print("|---:|---:|---:|---:|---:|")
@@ -131,6 +135,24 @@ def still_air(seconds: float, rng: np.random.Generator) -> None:
         geo = geodesic_rate(m, n_det, args.seconds, rng)
         print(f"| {m} | {steps:,.0f} | {1e9 / steps:,.0f} | {1e9 / geo:,.0f} | {geo / steps:.2f} |")
         venv.close()
+
+
+def sin_cos_cost(single_step, seconds: float) -> None:
+    """The single env's step with ScalarOps' numpy sin/cos and with math's in their place, in turns (three
+    rounds, each keeping its best)."""
+    kernels = {"numpy": (ScalarOps.sin, ScalarOps.cos), "math": (math.sin, math.cos)}
+    best = dict.fromkeys(kernels, 0.0)
+    try:
+        for _ in range(3):
+            for name, (sin, cos) in kernels.items():
+                ScalarOps.sin, ScalarOps.cos = staticmethod(sin), staticmethod(cos)
+                best[name] = max(best[name], rate(single_step, seconds / 3))
+    finally:
+        ScalarOps.sin, ScalarOps.cos = (staticmethod(f) for f in kernels["numpy"])
+    print(
+        f"single env step: {1e6 / best['numpy']:.1f} us with numpy's sin/cos (ScalarOps), "
+        f"{1e6 / best['math']:.1f} us with math's: ratio {best['math'] / best['numpy']:.2f}"
+    )
 
 
 if __name__ == "__main__":
