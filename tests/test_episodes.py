@@ -21,6 +21,7 @@ from flightuq.scenario import Wind, load_scenario
 PAPER = load_scenario("paper")
 # A wind drawn per episode (speed and direction): episodes of one batch fly different winds.
 RANDOM_WIND = dataclasses.replace(PAPER, wind=Wind((5.0, 20.0), (180.0, 300.0)))
+STORM = load_scenario("paper-storm")  # turbulence across the route: some episodes end in an upset
 
 
 def synthetic(n: int, *, outcome: str = "success", controller=None, **extra) -> Episode:
@@ -43,7 +44,7 @@ def synthetic(n: int, *, outcome: str = "success", controller=None, **extra) -> 
     )
 
 
-@pytest.mark.parametrize("scenario", [PAPER, RANDOM_WIND], ids=["still-air", "random-wind"])
+@pytest.mark.parametrize("scenario", [PAPER, RANDOM_WIND, STORM], ids=["still-air", "random-wind", "storm"])
 def test_single_and_batched_loops_fly_the_same_episodes(scenario):
     env = gym.make(KINEMATIC_ID, scenario=scenario)
     controller = BaselineController(scenario)
@@ -52,6 +53,7 @@ def test_single_and_batched_loops_fly_the_same_episodes(scenario):
     batched = fly_batch(vector, controller, seed=7)
     for a, b in zip(single, batched, strict=True):
         assert (a.index, a.seed, a.outcome, a.decisions) == (b.index, b.seed, b.outcome, b.decisions)
+        assert a.failure == b.failure and (a.failure is not None) == (a.outcome == "failure")
         for name in (
             "step",
             "lat_deg",
@@ -67,6 +69,7 @@ def test_single_and_batched_loops_fly_the_same_episodes(scenario):
         assert b.turbulence_level.dtype == np.int64
         assert set(a.controller) == set(b.controller) == {"baseline"}
         assert sorted(a.reward_terms) == sorted(b.reward_terms)
+    assert any(ep.failure == "turbulence-upset" for ep in single) == (scenario is STORM)
     if scenario is RANDOM_WIND and "wind_north_mps" in env.reset(seed=7)[1]:
         # The env flies the wind: one drawn per episode, constant within it.
         winds = {ep.wind_mps for ep in single}
