@@ -98,8 +98,7 @@ class DescendUncertainty:
         """The action at `obs` given the source's values on `query_rows(obs)`."""
         _, _, heading = self._at
         target = self._descent(u_e, u_a)
-        change = 0.0 if target is None else float(wrap_deg(target - heading))
-        return np.array([np.clip(change / self.max_change, -1.0, 1.0)], dtype=np.float32)
+        return self.turn_toward(np.array([heading]), np.array([math.nan if target is None else target]))[0]
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         return self.act_from(obs, *self.source(self.query_rows(obs)))
@@ -107,30 +106,58 @@ class DescendUncertainty:
     def rows_around(self, lat: float, lon: float) -> np.ndarray:
         """Observations at `step_m` north, south, east and west of (lat, lon), each at the H headings (the
         geodesics measured once per point)."""
-        n = len(_COMPASS)
-        plat, plon, _ = forward(np.full(n, lat), np.full(n, lon), _COMPASS.copy(), np.full(n, self.step_m))
-        return observe_at_headings(self.observer, self.observer.geometry.measure(plat, plon), self.headings)
+        return self.rows_around_many(np.array([lat], np.float64), np.array([lon], np.float64))
 
     def descent_azimuth(self, lat: float, lon: float) -> float | None:
         """Azimuth (deg) of steepest descent at (lat, lon), or None where the field is flat there."""
         return self._descent(*self.source(self.rows_around(lat, lon)))
 
-    def _descent(self, u_e: np.ndarray, u_a: np.ndarray) -> float | None:
-        n, h = len(_COMPASS), len(self.headings)
-        u_e, u_a = (np.asarray(u, dtype=np.float64).reshape(n, h).mean(axis=1) for u in (u_e, u_a))
-        self.last_channel = "epistemic" if self._descends_epistemic(u_e.mean(), u_a.mean()) else "aleatoric"
-        u = u_e if self.last_channel == "epistemic" else u_a
-        g_north, g_east = (u[0] - u[1]) / (2 * self.step_m), (u[2] - u[3]) / (2 * self.step_m)
-        self.gradient = (float(g_north), float(g_east))
-        if not (g_north or g_east) or not math.isfinite(g_north + g_east):
-            return None
-        return math.degrees(math.atan2(-g_east, -g_north))
+    # The same steps for n aircraft at once: one aircraft alone goes through exactly these array operations
+    # (n = 1), so a batched monitor and the single-episode loop compute the same bits.
 
-    def _descends_epistemic(self, u_e: float, u_a: float) -> bool:
+    def rows_around_many(self, lat: np.ndarray, lon: np.ndarray) -> np.ndarray:
+        """(n x 4 x H, obs) rows: aircraft-major, then north/south/east/west, then heading."""
+        n = len(_COMPASS) * len(lat)
+        plat, plon, _ = forward(
+            np.repeat(lat, len(_COMPASS)),
+            np.repeat(lon, len(_COMPASS)),
+            np.tile(_COMPASS, len(lat)),
+            np.full(n, self.step_m),
+        )
+        return observe_at_headings(self.observer, self.observer.geometry.measure(plat, plon), self.headings)
+
+    def descent_many(self, u_e: np.ndarray, u_a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(azimuth of steepest descent, NaN where flat; d(u)/d(north); d(u)/d(east)), each (n,), from the
+        source's values on `rows_around_many`."""
+        shape = (-1, len(_COMPASS), len(self.headings))
+        u_e, u_a = (np.asarray(u, dtype=np.float64).reshape(shape).mean(axis=2) for u in (u_e, u_a))
+        u = np.where(self._descends_epistemic(u_e.mean(axis=1), u_a.mean(axis=1))[:, None], u_e, u_a)
+        g_north, g_east = (u[:, 0] - u[:, 1]) / (2 * self.step_m), (u[:, 2] - u[:, 3]) / (2 * self.step_m)
+        flat = ((g_north == 0) & (g_east == 0)) | ~np.isfinite(g_north + g_east)
+        target = np.full(len(u), math.nan)
+        target[~flat] = np.degrees(np.arctan2(-g_east[~flat], -g_north[~flat]))
+        return target, g_north, g_east
+
+    def turn_toward(self, heading: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """(n, 1) actions turning from `heading` toward `target` (NaN: straight on) within the limit."""
+        change = np.zeros(len(heading))
+        aim = ~np.isnan(target)
+        change[aim] = wrap_deg(target[aim] - heading[aim])
+        return np.clip(change / self.max_change, -1.0, 1.0).astype(np.float32)[:, None]
+
+    def _descent(self, u_e: np.ndarray, u_a: np.ndarray) -> float | None:
+        target, g_north, g_east = self.descent_many(u_e, u_a)
+        self.gradient = (float(g_north[0]), float(g_east[0]))
+        return None if math.isnan(target[0]) else float(target[0])
+
+    def _descends_epistemic(self, u_e: np.ndarray, u_a: np.ndarray) -> np.ndarray:
         if self.channel != "both":
-            return self.channel == "epistemic"
-        s_e, s_a = self.normaliser.score(u_e, u_a)
-        return bool(s_e >= s_a)
+            epistemic = np.full(len(u_e), self.channel == "epistemic")
+        else:
+            s_e, s_a = self.normaliser.score(u_e, u_a)
+            epistemic = np.asarray(s_e >= s_a)
+        self.last_channel = "epistemic" if epistemic[-1] else "aleatoric"
+        return epistemic
 
 
 class ConfidentAction:
@@ -173,16 +200,24 @@ class ConfidentAction:
 
     def _choose(self, obs: np.ndarray, fall_back: Callable[[], np.ndarray]) -> np.ndarray:
         row = np.asarray(obs, dtype=np.float32).reshape(1, -1)
-        risk, u_e, u_a = self.candidates(np.repeat(row, len(self.actions), axis=0), self.actions)
-        s_e, s_a = self.normaliser.score(np.asarray(u_e, np.float64), np.asarray(u_a, np.float64))
-        score = scores(self.monitor.channel, s_e, s_a)
-        ok = score < self.monitor.release
-        self.allowed = int(ok.sum())
-        if not ok.any():
+        allowed, best = self.choose_many(row)
+        self.allowed = int(allowed[0])
+        if best[0] < 0:
             self._decided = self.fallback.name
             return fall_back()
         self._decided = self.name
-        return self.actions[int(np.argmax(np.where(ok, risk, -np.inf)))].copy()
+        return self.actions[best[0]].copy()
+
+    def choose_many(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For n observations (float32 rows): how many candidates score under the release threshold, and
+        the index of the best risk among them (-1 where none does); one candidate pass for all n x K."""
+        k = len(self.actions)
+        rows = np.repeat(obs, k, axis=0)
+        risk, u_e, u_a = self.candidates(rows, np.tile(self.actions, (len(obs), 1)))
+        s_e, s_a = self.normaliser.score(np.asarray(u_e, np.float64), np.asarray(u_a, np.float64))
+        ok = (scores(self.monitor.channel, s_e, s_a) < self.monitor.release).reshape(-1, k)
+        best = np.argmax(np.where(ok, np.asarray(risk).reshape(-1, k), -np.inf), axis=1)
+        return ok.sum(axis=1), np.where(ok.any(axis=1), best, -1)
 
 
 def _descend(ctx: ContingencyContext) -> Controller:

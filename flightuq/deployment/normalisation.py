@@ -124,3 +124,20 @@ def check_method(method: str, option: str = "--normalise") -> str:
     if method not in METHODS:
         raise ConfigError(f"{option} {method}: must be one of {', '.join(METHODS)}")
     return method
+
+
+def check_alpha(alpha: float, option: str = "--false-alarm-rate") -> float:
+    if not (isinstance(alpha, int | float) and 0.0 < alpha < 1.0):
+        raise ConfigError(f"{option} {alpha}: must be a rate in (0, 1), e.g. 0.05")
+    return float(alpha)
+
+
+def conformal_threshold(scores: np.ndarray, alpha: float) -> float:
+    """The split-conformal threshold of held-out scores: the ceil((n + 1)(1 - alpha))-th smallest of the n
+    scores, so a fresh score exchangeable with them exceeds it with probability <= alpha (and, without ties,
+    > alpha - 1 / (n + 1)). +inf when that rank exceeds n: too few scores to promise alpha (n < 1/alpha - 1).
+    NaN scores count as above every threshold (the monitor engages on them): they rank last."""
+    check_alpha(alpha, "alpha")
+    s = np.sort(np.where(np.isnan(scores), np.inf, np.asarray(scores, dtype=np.float64).ravel()))
+    rank = math.ceil((len(s) + 1) * (1.0 - alpha) - 1e-9)  # 1e-9: (n + 1)(1 - alpha) integral up to rounding
+    return float(s[rank - 1]) if 1 <= rank <= len(s) else math.inf

@@ -9,8 +9,6 @@ three steps are exact to float32 observation precision (centimetres at 100 km).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from flightuq.geodesy import forward, wrap_deg
@@ -31,15 +29,21 @@ class Locator:
         self.scale = scenario.observation.distance_scale_m
 
     def __call__(self, obs: np.ndarray) -> tuple[float, float, float]:
-        o = np.asarray(obs, dtype=np.float64).reshape(-1)
-        heading = math.degrees(math.atan2(o[0], o[1]))
-        distance = float(o[5]) * self.scale
-        to_detector = heading + math.degrees(math.atan2(o[6], o[7]))
-        if distance <= 0.0:
-            return self.lat0, self.lon0, heading
+        lat, lon, heading = self.many(np.asarray(obs).reshape(1, -1))
+        return float(lat[0]), float(lon[0]), float(heading[0])
+
+    def many(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """obs (n, size) -> (lat_deg, lon_deg, heading_deg), each (n,). One row goes through the same array
+        operations as many, so an aircraft located alone or in a batch gets the same bits."""
+        o = np.asarray(obs, dtype=np.float64).reshape(len(obs), -1)
+        heading = np.degrees(np.arctan2(o[:, 0], o[:, 1]))
+        distance = o[:, 5] * self.scale
+        to_detector = heading + np.degrees(np.arctan2(o[:, 6], o[:, 7]))
+        lat0, lon0 = np.full(len(o), self.lat0), np.full(len(o), self.lon0)
         depart = to_detector + 180.0
         for _ in range(_ITERATIONS):
-            lat, lon, arrive = forward(self.lat0, self.lon0, depart, distance)
-            depart += float(wrap_deg(to_detector + 180.0 - arrive))
-        lat, lon, _ = forward(self.lat0, self.lon0, depart, distance)
-        return float(lat), float(lon), heading
+            lat, lon, arrive = forward(lat0, lon0, depart, distance)
+            depart = depart + wrap_deg(to_detector + 180.0 - arrive)
+        lat, lon, _ = forward(lat0, lon0, depart, distance)
+        at_detector = distance <= 0.0
+        return np.where(at_detector, self.lat0, lat), np.where(at_detector, self.lon0, lon), heading
