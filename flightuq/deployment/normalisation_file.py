@@ -5,7 +5,9 @@ each channel's mean and std (z) and Gamma MLE (gamma). Per scenario: the min and
 field over that scenario's grid (minmax; a scenario is keyed by a hash of its resolved contents, so an edited
 scenario gets a new entry). The file records the size, mtime and SHA-256 of the model and buffer it was
 computed from; when either hash differs (a resumed or retrained run), or the file is missing, unreadable or
-of another format, everything is recomputed. Written atomically.
+of another format, everything is recomputed. Under "calibration", per scenario and backend, the held-out
+flights of `flightuq deploy --false-alarm-rate` (`calibration`) with the thresholds taken from them. Written
+atomically.
 """
 
 from __future__ import annotations
@@ -126,6 +128,21 @@ class NormalisationFile:
         if changed:
             atomic_write(self.path, json.dumps(self.doc, indent=2) + "\n")
         return self.doc
+
+    def calibration(self, key: str, fly: Callable[[], dict[str, Any]]) -> dict[str, Any]:
+        """The held-out calibration flights stored under `key` (`deployment.calibration`), flown by `fly()`
+        and written when missing; `save()` after adding a threshold to them."""
+        assert self.doc is not None, "call ensure() first"
+        stored = self.doc.setdefault("calibration", {})
+        if key not in stored:
+            stored[key] = fly()
+            self.notes.append(f"{self.path.name}: calibration flights ({stored[key]['flights']}) added")
+            self.save()
+        return stored[key]
+
+    def save(self) -> None:
+        assert self.doc is not None
+        atomic_write(self.path, json.dumps(self.doc, indent=2) + "\n")
 
     def normaliser(self, method: str, scenario: Scenario | None = None) -> Normaliser:
         """The normaliser for `method` (minmax: the entry of `scenario`, which `ensure` must have added)."""

@@ -10,6 +10,7 @@ beside the model on first use. Every option is checked before anything is loaded
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -59,8 +60,25 @@ def check_options(options: DeployOptions) -> tuple[float, float]:
     check_channel(options.channel)
     check_method(options.normalise)
     check_contingency(options.contingency)
+    if options.false_alarm_rate is not None:
+        return _check_calibrated(options)
     threshold = DEFAULT_THRESHOLD[options.normalise] if options.threshold is None else options.threshold
     return check_thresholds(options.normalise, threshold, options.release, options.dwell)
+
+
+def _check_calibrated(options: DeployOptions) -> tuple[float, float]:
+    """--false-alarm-rate's checks; the thresholds come from the calibration flights (NaN until then)."""
+    from flightuq.deployment.calibration import check_disjoint
+    from flightuq.deployment.normalisation import check_alpha
+
+    check_alpha(options.false_alarm_rate)
+    if options.threshold is not None:
+        raise ConfigError(
+            f"--threshold {options.threshold:g}: --false-alarm-rate sets the threshold; give one of the two"
+        )
+    check_thresholds(options.normalise, 1.0, None, options.dwell)  # the dwell
+    check_disjoint(options.seed, options.episodes)
+    return math.nan, math.nan
 
 
 def default_folder_name(scenario: str, options: DeployOptions, engage: float, release: float) -> str:
@@ -102,6 +120,9 @@ class Setup:
     field: Any  # the heading-averaged field over the scenario's grid
     policy: Any  # AgentController
     monitored: Any  # SwitchingController
+    engage: float = math.nan
+    release: float = math.nan
+    calibration: dict[str, Any] | None = None  # --false-alarm-rate: the threshold and its flights
 
 
 def prepare(options: DeployOptions, engage: float, release: float, say: Callable[[str], None]) -> Setup:
@@ -130,6 +151,12 @@ def prepare(options: DeployOptions, engage: float, release: float, say: Callable
         say(note)
     normaliser = norm_file.normaliser(options.normalise, scenario)
     policy = AgentController(agent)
+    calibration = None
+    if options.false_alarm_rate is not None:
+        told = len(norm_file.notes)
+        engage, release, calibration = _calibrate(options, agent, policy, source, norm_file, normaliser)
+        for note in norm_file.notes[told:]:
+            say(note)
     monitored = monitored_controller(
         scenario,
         source,
@@ -142,7 +169,43 @@ def prepare(options: DeployOptions, engage: float, release: float, say: Callable
         contingency=options.contingency,
         on_switch=options.on_switch,
     )
-    return Setup(agent, scenario, source, normaliser, norm_file, field_, policy, monitored)
+    return Setup(
+        agent,
+        scenario,
+        source,
+        normaliser,
+        norm_file,
+        field_,
+        policy,
+        monitored,
+        engage,
+        release,
+        calibration,
+    )
+
+
+def _calibrate(
+    options: DeployOptions, agent: Any, policy: Any, source: Any, norm_file: Any, normaliser: Normaliser
+) -> tuple[float, float, dict[str, Any]]:
+    """(engage, release, record) of --false-alarm-rate: the conformal threshold on the held-out flights of
+    the policy on its own scenario and backend (flown once, kept in RUN/normalisation.json)."""
+    from flightuq.deployment.calibration import calibrated_threshold, fly_calibration, release_for
+    from flightuq.deployment.normalisation_file import scenario_key
+
+    own = run_scenario(agent, None)
+    env_id = agent.config.env_id
+    flights = norm_file.calibration(
+        f"{scenario_key(own)}/{env_id}", lambda: fly_calibration(env_id, own, policy, source)
+    )
+    entry = calibrated_threshold(flights, normaliser, options.channel, options.false_alarm_rate)
+    norm_file.save()
+    release = release_for(options.normalise, entry["threshold"], options.release)
+    record = {
+        **entry,
+        "release": release,
+        "flights": {k: flights[k] for k in ("scenario", "backend", "seeds", "flights", "decisions")},
+    }
+    return entry["threshold"], release, record
 
 
 def fly_both(setup: Setup, options: DeployOptions, folder: Path) -> tuple[list[Episode], list[Episode]]:
@@ -180,6 +243,7 @@ def deploy(options: DeployOptions, say: Callable[[str], None] = print) -> Deploy
 
     engage, release = check_options(options)
     setup = prepare(options, engage, release, say)
+    engage, release = setup.engage, setup.release  # --false-alarm-rate: the calibrated ones
     scenario = setup.scenario
     folder = options.out or Path(options.run) / "deploy" / default_folder_name(
         scenario.name, options, engage, release
@@ -193,6 +257,7 @@ def deploy(options: DeployOptions, say: Callable[[str], None] = print) -> Deploy
         "release": release,
         "dwell": options.dwell,
         "contingency": options.contingency,
+        "false_alarm_rate": options.false_alarm_rate,
     }
     header = {
         "run": str(options.run),
@@ -203,19 +268,34 @@ def deploy(options: DeployOptions, say: Callable[[str], None] = print) -> Deploy
         "monitor": monitor,
         "normalisation": {"file": str(setup.norm_file.path), **setup.normaliser.describe()},
     }
+    if setup.calibration is not None:
+        header["calibration"] = setup.calibration
     report = deployment_report(bare, monitored, header)
     figure = plot_deployment(
         setup.source, setup.normaliser, options.channel, scenario, monitored, folder / FIGURE_FILE, engage
     )
     report["figure"] = str(figure)
-    text = markdown_report(report)
+    text = _calibration_line(setup.calibration) + markdown_report(report)
     atomic_write(folder / "deploy.json", json.dumps(report, indent=2) + "\n")
     atomic_write(folder / "deploy.md", text)
     say(
         f"{scenario.name} on {options.backend}: monitor on {options.channel} ({options.normalise}, threshold "
         f"{engage:g}, release {release:g}, dwell {options.dwell}), contingency {options.contingency}\n"
     )
-    say(markdown_report(report, switches_per_episode=CONSOLE_SWITCHES))
+    say(_calibration_line(setup.calibration) + markdown_report(report, switches_per_episode=CONSOLE_SWITCHES))
     recording = folder / "deploy.rrd" if options.recording.record else None
     say(f"run folder: {folder}" + (f"  (open the recording: {viewer_hint(recording)})" if recording else ""))
     return Deployment(folder, bare, monitored, report, recording, figure)
+
+
+def _calibration_line(calibration: dict[str, Any] | None) -> str:
+    """What --false-alarm-rate chose, and the false-alarm rate it achieves on its own flights."""
+    if calibration is None:
+        return ""
+    c, f = calibration, calibration["flights"]
+    return (
+        f"Threshold {c['threshold']:.4g} ({c['normalise']}, {c['channel']}): the split-conformal "
+        f"{1 - c['alpha']:g} quantile of {c['decisions']} decisions of {f['flights']} held-out flights of the "
+        f"policy alone on {f['scenario']} ({f['backend']}, seeds {f['seeds'][0]}-{f['seeds'][1]}); it "
+        f"alarms on {c['achieved_false_alarm_rate']:.2%} of them (target <= {c['alpha']:.2%}).\n\n"
+    )

@@ -246,6 +246,13 @@ class DeployOptions:
         None, "return control below this score (default: half the threshold)", type=Number()
     )
     dwell: int = option(3, "decisions under --release before returning (default: {default})", type=COUNT)
+    # None: the threshold is --threshold's; else the split-conformal one (deployment.calibration)
+    false_alarm_rate: float | None = option(
+        None,
+        "instead of --threshold: the threshold that scores above it on at most this share of decisions of "
+        "held-out flights of the policy on its own scenario (split conformal; in (0, 1), e.g. 0.05)",
+        type=Number(),
+    )
     contingency: str = option("descend-uncertainty", _deploy_help("contingency"))
     out: Path | None = option(
         None,
