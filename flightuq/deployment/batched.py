@@ -30,6 +30,7 @@ given, events empty): the counterfactual arms.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -57,10 +58,25 @@ Gate = BatchMonitor | RandomSwitching
 # -- contingencies over a batch ----------------------------------------------------------------------
 
 
+@dataclass
+class Early:
+    """The probe values that rode in the decision's main forward, per engaged aircraft: `have` (k,) says
+    whose did; their (u_e, u_a) rows are (k, rows per aircraft), NaN where not."""
+
+    have: np.ndarray
+    u_e: np.ndarray
+    u_a: np.ndarray
+
+    def __getitem__(self, at: np.ndarray) -> Early:
+        return Early(self.have[at], self.u_e[at], self.u_a[at])
+
+
 class _Batched:
-    """A contingency over the engaged aircraft of a batch: `wants_rows` (its rows ride in step 1),
-    `rows(obs)`, and `act(obs, idx, early)` -> (actions (k, 1), names (k,)); `early` maps a position among
-    the k to its rows' (u_e, u_a) from step 1."""
+    """A contingency over the engaged aircraft of a batch: `wants_rows` (its rows ride in the main
+    forward), `rows(obs)` (`rows_per_aircraft` each), and `act(obs, idx, early)` -> (actions (k, 1),
+    names (k,))."""
+
+    rows_per_aircraft = 0
 
     def reset(self, n: int) -> None:
         """A new batch of n aircraft."""
@@ -71,9 +87,7 @@ class _Batched:
     def rows(self, obs: np.ndarray) -> np.ndarray:
         return np.zeros((0, obs.shape[1]), dtype=np.float32)
 
-    def act(
-        self, obs: np.ndarray, idx: np.ndarray, early: dict[int, tuple[np.ndarray, np.ndarray]]
-    ) -> tuple[np.ndarray, np.ndarray]:
+    def act(self, obs: np.ndarray, idx: np.ndarray, early: Early) -> tuple[np.ndarray, np.ndarray]:
         raise NotImplementedError
 
 
@@ -83,7 +97,7 @@ class _Stateless(_Batched):
     def __init__(self, controller: Controller) -> None:
         self.controller = controller
 
-    def act(self, obs, idx, early):  # type: ignore[no-untyped-def]
+    def act(self, obs: np.ndarray, idx: np.ndarray, early: Early) -> tuple[np.ndarray, np.ndarray]:
         action = np.asarray(self.controller.act(obs), dtype=np.float32).reshape(len(obs), -1)
         return action, np.full(len(obs), self.controller.decided_by(), dtype=object)
 
@@ -102,26 +116,19 @@ class _Descend(_Batched):
         lat, lon, _ = self.descend.locate.many(obs)
         return self.descend.rows_around_many(lat, lon)
 
-    def act(self, obs, idx, early):  # type: ignore[no-untyped-def]
-        actions, _ = self.descend_from(obs, early)
-        return actions, np.full(len(obs), self.descend.name, dtype=object)
+    def act(self, obs: np.ndarray, idx: np.ndarray, early: Early) -> tuple[np.ndarray, np.ndarray]:
+        return self.descend_from(obs, early), np.full(len(obs), self.descend.name, dtype=object)
 
-    def descend_from(
-        self, obs: np.ndarray, early: dict[int, tuple[np.ndarray, np.ndarray]]
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """(actions, headings) for `obs`; the rows not in `early` scored in one call."""
+    def descend_from(self, obs: np.ndarray, early: Early) -> np.ndarray:
+        """Actions for `obs`; the probe rows not in `early` scored in one call."""
         lat, lon, heading = self.descend.locate.many(obs)
-        r = self.rows_per_aircraft
-        u_e, u_a = np.empty(len(obs) * r), np.empty(len(obs) * r)
-        late = np.array([j for j in range(len(obs)) if j not in early], dtype=np.int64)
-        if late.size:
+        u_e, u_a = early.u_e.copy(), early.u_a.copy()
+        late = ~early.have
+        if late.any():
             e, a = self.source(self.descend.rows_around_many(lat[late], lon[late]))
-            at = (late[:, None] * r + np.arange(r)).ravel()
-            u_e[at], u_a[at] = np.asarray(e, np.float64), np.asarray(a, np.float64)
-        for j, (e, a) in early.items():
-            u_e[j * r : (j + 1) * r], u_a[j * r : (j + 1) * r] = e, a
-        target, _, _ = self.descend.descent_many(u_e, u_a)
-        return self.descend.turn_toward(heading, target), heading
+            u_e[late], u_a[late] = (np.asarray(v, np.float64).reshape(int(late.sum()), -1) for v in (e, a))
+        target, _, _ = self.descend.descent_many(u_e.ravel(), u_a.ravel())
+        return self.descend.turn_toward(heading, target)
 
 
 class _Confident(_Batched):
@@ -129,6 +136,7 @@ class _Confident(_Batched):
 
     def __init__(self, chooser: ConfidentAction, fallback: _Descend) -> None:
         self.chooser, self.fallback = chooser, fallback
+        self.rows_per_aircraft = fallback.rows_per_aircraft
         self.fell_back = np.zeros(0, dtype=bool)  # per aircraft: its last contingency decision fell back
 
     def reset(self, n: int) -> None:
@@ -140,18 +148,17 @@ class _Confident(_Batched):
     def rows(self, obs: np.ndarray) -> np.ndarray:
         return self.fallback.rows(obs)
 
-    def act(self, obs, idx, early):  # type: ignore[no-untyped-def]
+    def act(self, obs: np.ndarray, idx: np.ndarray, early: Early) -> tuple[np.ndarray, np.ndarray]:
         _, best = self.chooser.choose_many(np.asarray(obs, dtype=np.float32))
         actions = np.empty((len(obs), 1), dtype=np.float32)
         names = np.full(len(obs), self.chooser.name, dtype=object)
         confident = best >= 0
         actions[confident] = self.chooser.actions[best[confident]]
-        falls = np.flatnonzero(~confident)
-        if falls.size:
-            sub_early = {k: early[int(j)] for k, j in enumerate(falls) if int(j) in early}
-            actions[falls], _ = self.fallback.descend_from(obs[falls], sub_early)
+        falls = ~confident
+        if falls.any():
+            actions[falls] = self.fallback.descend_from(obs[falls], early[falls])
             names[falls] = self.fallback.descend.name
-        self.fell_back[idx] = ~confident
+        self.fell_back[idx] = falls
         return actions, names
 
 
@@ -317,16 +324,13 @@ def _fly(
             action[idx[calm]], names[idx[calm]] = pol_action[calm], POLICY
             engaged = np.flatnonzero(verdict.engaged)
             if engaged.size:
-                r = len(probes) // max(int(want.sum()), 1)
-                slot = {int(j): s for s, j in enumerate(np.flatnonzero(want))}  # row block of each probe
-                early = {
-                    p: (
-                        all_e[k + slot[j] * r : k + (slot[j] + 1) * r],
-                        all_a[k + slot[j] * r : k + (slot[j] + 1) * r],
-                    )
-                    for p, j in enumerate(engaged)
-                    if j in slot
-                }
+                # Each engaged aircraft's probe values from this forward (NaN rows: none in it).
+                r, have = fallback.rows_per_aircraft, want[engaged]
+                early = Early(have, np.full((len(engaged), r), np.nan), np.full((len(engaged), r), np.nan))
+                if have.any():
+                    block = (np.cumsum(want) - 1)[engaged[have]]  # the probe block of each
+                    early.u_e[have] = all_e[k:].reshape(-1, r)[block]
+                    early.u_a[have] = all_a[k:].reshape(-1, r)[block]
                 act, who = fallback.act(o[engaged], idx[engaged], early)
                 action[idx[engaged]], names[idx[engaged]] = act, who
             for j in np.flatnonzero(verdict.switched):
