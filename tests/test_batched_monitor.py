@@ -150,7 +150,8 @@ def test_the_policy_rows_and_the_probe_rows_share_one_call():
     obs = np.random.default_rng(0).uniform(-1, 1, (5, 8)).astype(np.float32)
     probes = np.random.default_rng(1).uniform(-1, 1, (64, 8)).astype(np.float32)
     action, u_e, _ = policy_and_scores(FunctionController(to_goal), src, obs, probes)
-    assert src.calls == 1 and src.rows == 69 and action.shape == (5, 1)
+    assert src.calls == 1 and src.rows == 96 and action.shape == (5, 1)  # 69 padded to 3 x 32
+    assert len(u_e) == 69
     np.testing.assert_array_equal(u_e[5:], source(probes)[0])
 
     class Joint:  # a one-forward inference entry: (agent action, u_e, u_a) for every row
@@ -210,3 +211,41 @@ def test_a_jsbsim_batch_equals_the_jsbsim_single_loop():
         env.close()
     assert_same(single, batched)
     assert all(ep.events for ep in batched)
+
+
+def test_every_arm_starts_from_the_same_states_on_the_same_seed():
+    from flightuq.deployment.batched import Arm, fly_arm
+
+    arms = [
+        Arm("policy"),
+        Arm("baseline"),
+        Arm("monitor", engage=1.5, release=0.8, dwell=2),
+        Arm("random", rate=0.1, mean_hold=3.0, release=0.8, contingency="confident-action"),
+    ]
+    flown = []
+    for arm in arms:
+        env = make_vector_env(KINEMATIC_ID, 3, SCENARIO)
+        try:
+            flown.append(
+                fly_arm(
+                    env,
+                    SCENARIO,
+                    arm,
+                    policy=FunctionController(to_goal),
+                    source=Source(),
+                    normaliser=NORMALISER,
+                    seed=40,
+                )
+            )
+        finally:
+            env.close()
+    for name in ("lat_deg", "lon_deg", "heading_deg"):
+        starts = {tuple(float(getattr(ep, name)[0]) for ep in episodes) for episodes in flown}
+        assert len(starts) == 1, name
+    assert [set(np.concatenate([ep.controller for ep in eps])) for eps in flown[:2]] == [
+        {"policy"},
+        {"baseline"},
+    ]
+    assert all(ep.u_e_norm is not None for eps in flown for ep in eps)  # the policy's scores in every arm
+    with pytest.raises(ValueError, match="arm kind 'coin'"):
+        Arm("coin")

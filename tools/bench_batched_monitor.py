@@ -7,18 +7,27 @@ monitor is mostly calm, and paper-north, where it engages on about a third of th
   * batched: `fly_monitored_batch` over the native kinematic vector env of M aircraft;
   * alone: `fly_alone_batch` of the policy on the same M starts, no uncertainty source (what the monitor adds
     to a batch is its cost).
-Every episode is cut at --decisions. Times are CPU seconds of this process (one torch thread; the
-kinematic env steps in-process), so other work on a shared machine does not count; wall times are printed
-beside them with the load average. Floors: batched >= 20x single per decision, monitored <= 3x alone.
+Every episode is cut at --decisions; each flight is the best of --repeats runs. Times are CPU seconds of
+this process (one torch thread; the kinematic env steps in-process), so other work on a shared machine does
+not count (wall times are printed beside them, with the load average). Floors: batched >= 20x single per
+decision, monitored <= 3x alone.
 
-Without RUN a default-configuration agent (the demo's networks) is trained for --steps in a temp folder.
+The networks' arithmetic bounds both ratios: per row the source runs the actor and N critics, the policy
+alone only the actor; and today the policy's action is a second actor pass (`batched.policy_and_scores`,
+the seam for a one-forward inference entry). The "one forward" column is the same run less that second
+pass, timed per row here: what the batch costs once the source gives the action too.
+
+Without RUN an agent is trained for --steps in a temp folder: the default configuration (the demo's
+networks: 5 critics of 2 x 256), or with --tiny the tests' (3 critics of 2 x 32).
 
     nice .venv/bin/python tools/bench_batched_monitor.py [RUN] [--aircraft 256] [--decisions 200]
+    nice .venv/bin/python tools/bench_batched_monitor.py --tiny --steps 600
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import tempfile
 import time
@@ -31,19 +40,42 @@ SPEEDUP_FLOOR = 20.0
 COST_CEILING = 3.0
 
 
-def timed(fn):  # type: ignore[no-untyped-def]
-    """(result, CPU s, wall s) of fn()."""
-    c0, w0 = time.process_time(), time.perf_counter()
-    out = fn()
-    return out, time.process_time() - c0, time.perf_counter() - w0
+def timed(fn, repeats: int):  # type: ignore[no-untyped-def]
+    """(result, CPU s, wall s) of fn(), the best of `repeats` runs (each run flies the same episodes)."""
+    best = (None, math.inf, math.inf)
+    for _ in range(repeats):
+        c0, w0 = time.process_time(), time.perf_counter()
+        out = fn()
+        cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+        if cpu < best[1]:
+            best = (out, cpu, wall)
+    return best
 
 
-def train(steps: int, folder: Path) -> Path:
-    from flightuq.agent.config import TrainConfig
+def per_row_s(fn, rows, repeats: int = 5) -> float:  # type: ignore[no-untyped-def]
+    """Best CPU seconds per row of fn(rows)."""
+    fn(rows)
+    best = math.inf
+    for _ in range(repeats):
+        c0 = time.process_time()
+        fn(rows)
+        best = min(best, (time.process_time() - c0) / len(rows))
+    return best
+
+
+def train(steps: int, folder: Path, tiny: bool) -> Path:
+    from flightuq.agent.config import AgentConfig, TrainConfig
     from flightuq.agent.train import Trainer
 
-    print(f"training a default-configuration agent for {steps} steps in {folder} ...", flush=True)
-    Trainer(TrainConfig(total_steps=steps, checkpoint_interval=steps, progress=False), folder).run()
+    kind = "the tests' tiny" if tiny else "a default-configuration"
+    print(f"training {kind} agent for {steps} steps in {folder} ...", flush=True)
+    agent = (
+        AgentConfig(ensemble_size=3, hidden_sizes=(32, 32), batch_size=32, learning_starts=200)
+        if tiny
+        else AgentConfig()
+    )
+    config = TrainConfig(total_steps=steps, checkpoint_interval=steps, progress=False, agent=agent)
+    Trainer(config, folder).run()
     return folder
 
 
@@ -51,13 +83,17 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("run", nargs="?", type=Path, help="a finished run (default: train one)")
     parser.add_argument("--steps", type=int, default=3000, help="training steps without RUN")
+    parser.add_argument(
+        "--tiny", action="store_true", help="without RUN: the tests' tiny networks (2 x 32, 3 critics)"
+    )
     parser.add_argument("--aircraft", type=int, default=256)
     parser.add_argument("--decisions", type=int, default=200, help="decision limit of every episode")
     parser.add_argument("--single-episodes", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=3, help="best of this many runs of each flight")
     args = parser.parse_args()
     torch.set_num_threads(1)
     with tempfile.TemporaryDirectory() as tmp:
-        run = args.run or train(args.steps, Path(tmp) / "agent")
+        run = args.run or train(args.steps, Path(tmp) / "agent", args.tiny)
         bench(run, args)
 
 
@@ -88,60 +124,74 @@ def bench(run: Path, args: argparse.Namespace) -> None:
         f"{agent.config.agent.ensemble_size} critics); M = {args.aircraft}, episodes cut at {args.decisions} "
         f"decisions; load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}\n"
     )
+    rows = agent.buffer_observations()[: args.aircraft]
+    actor_row_s = per_row_s(policy.act, rows)
+    print(
+        f"per row at {len(rows)} rows: source (actor + critics) {1e6 * per_row_s(source, rows):.2f} us, "
+        f"policy action (actor) {1e6 * actor_row_s:.2f} us\n"
+    )
     print(
         "| scenario | contingency | under contingency | single dec/s | batched dec/s | speedup | alone dec/s "
-        "| monitored / alone | (wall: speedup, cost) |"
+        "| monitored / alone | one forward (projected): speedup, cost | wall: speedup, cost |"
     )
-    print("|:--|:--|--:|--:|--:|--:|--:|--:|--:|")
+    print("|:--|:--|--:|--:|--:|--:|--:|--:|--:|--:|")
     own = run_scenario(agent, None)
     for base in (own, load_scenario("paper-north")):
         data = base.to_dict()
         data["timing"]["max_decisions"] = args.decisions
         scenario = parse_scenario(data)
         venv = make_vector_env(KINEMATIC_ID, args.aircraft, scenario)
-        alone, alone_cpu, alone_wall = timed(lambda: fly_alone_batch(venv, scenario, policy, seed=0))
-        alone_decisions = sum(ep.decisions for ep in alone)
+        env = gym.make(KINEMATIC_ID, scenario=scenario)
         for contingency in ("descend-uncertainty", "confident-action"):
             controller = monitored_controller(
                 scenario, source, normaliser, policy=policy, contingency=contingency, **monitor
             )
-            env = gym.make(KINEMATIC_ID, scenario=scenario)
-            single, single_cpu, single_wall = timed(
-                lambda: [fly_episode(env, controller, seed=k) for k in range(args.single_episodes)]  # noqa: B023
+            alone, alone_cpu, alone_wall = timed(
+                lambda: fly_alone_batch(venv, scenario, policy, seed=0),  # noqa: B023
+                args.repeats,
             )
-            env.close()
+            single, single_cpu, single_wall = timed(
+                lambda: [fly_episode(env, controller, seed=k) for k in range(args.single_episodes)],  # noqa: B023
+                args.repeats,
+            )
             batched, batch_cpu, batch_wall = timed(
                 lambda: fly_monitored_batch(
-                    venv,
-                    scenario,
+                    venv,  # noqa: B023
+                    scenario,  # noqa: B023
                     policy=policy,
                     source=source,
                     normaliser=normaliser,
                     gate=BatchMonitor(**monitor),
                     contingency=contingency,  # noqa: B023
                     seed=0,
-                )
+                ),
+                args.repeats,
             )
+            n_alone = sum(ep.decisions for ep in alone)
             n_single = sum(ep.decisions for ep in single)
             n_batch = sum(ep.decisions for ep in batched)
             under = (
                 sum(ep.decisions - ep.decisions_by_controller().get("policy", 0) for ep in batched) / n_batch
             )
-            rate = {
-                "single": n_single / single_cpu,
-                "batch": n_batch / batch_cpu,
-                "alone": alone_decisions / alone_cpu,
-            }
-            speedup, cost = rate["batch"] / rate["single"], rate["alone"] / rate["batch"]
+            single_rate, batch_rate, alone_rate = (
+                n_single / single_cpu,
+                n_batch / batch_cpu,
+                n_alone / alone_cpu,
+            )
+            speedup, cost = batch_rate / single_rate, alone_rate / batch_rate
+            # One forward: the policy's actions from the source's own actor pass (batched.policy_and_scores)
+            joint_rate = n_batch / (batch_cpu - n_batch * actor_row_s)
             wall_speedup = (n_batch / batch_wall) / (n_single / single_wall)
-            wall_cost = (alone_decisions / alone_wall) / (n_batch / batch_wall)
+            wall_cost = (n_alone / alone_wall) / (n_batch / batch_wall)
             print(
-                f"| {base.name} | {contingency} | {under:.1%} | {rate['single']:.0f} | {rate['batch']:.0f} | "
-                f"**{speedup:.1f}x** {'ok' if speedup >= SPEEDUP_FLOOR else 'BELOW 20x'} | {rate['alone']:.0f} "
-                f"| **{cost:.2f}x** {'ok' if cost <= COST_CEILING else 'ABOVE 3x'} | {wall_speedup:.1f}x, "
-                f"{wall_cost:.2f}x |",
+                f"| {base.name} | {contingency} | {under:.1%} | {single_rate:.0f} | {batch_rate:.0f} | "
+                f"**{speedup:.1f}x** {'ok' if speedup >= SPEEDUP_FLOOR else 'below 20x'} | {alone_rate:.0f} "
+                f"| **{cost:.2f}x** {'ok' if cost <= COST_CEILING else 'above 3x'} | "
+                f"{joint_rate / single_rate:.1f}x, {alone_rate / joint_rate:.2f}x | "
+                f"{wall_speedup:.1f}x, {wall_cost:.2f}x |",
                 flush=True,
             )
+        env.close()
         venv.close()
     print(f"\nload average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 

@@ -11,7 +11,7 @@ deployment").
 """
 
 from flightuq.deployment.batch_monitor import BatchMonitor
-from flightuq.deployment.batched import fly_alone_batch, fly_monitored_batch
+from flightuq.deployment.batched import Arm, fly_alone_batch, fly_arm, fly_monitored_batch
 from flightuq.deployment.contingencies import (
     CONTINGENCIES,
     ConfidentAction,
@@ -39,6 +39,7 @@ __all__ = [
     "CONTINGENCIES",
     "DEFAULT_THRESHOLD",
     "METHODS",
+    "Arm",
     "BatchMonitor",
     "ChannelScale",
     "ConfidentAction",
@@ -57,6 +58,7 @@ __all__ = [
     "conformal_threshold",
     "field_range",
     "fly_alone_batch",
+    "fly_arm",
     "fly_monitored_batch",
     "heading_averaged_field",
     "make_contingency",

@@ -24,7 +24,8 @@ loop bit for bit. With a trained agent, forwards of differently shaped batches m
 kernels, so values agree to float32 rounding only.
 
 `fly_alone_batch` flies a policy or the baseline alone with the same records (scores kept when a source is
-given, events empty): the counterfactual arms.
+given, events empty): the counterfactual arms. `fly_arm(env, scenario, Arm(...), ...)` flies any of them
+by description (policy, baseline, monitor, random).
 """
 
 from __future__ import annotations
@@ -53,6 +54,7 @@ from flightuq.episodes.episode import Episode, SwitchEvent
 from flightuq.scenario import Scenario
 
 Gate = BatchMonitor | RandomSwitching
+PAD_ROWS = 32  # the source sees row counts in steps of this (`_padded`)
 
 
 # -- contingencies over a batch ----------------------------------------------------------------------
@@ -211,8 +213,11 @@ def policy_and_scores(
     The seam for a one-forward inference entry: today the policy acts on its rows and the source scores all
     rows (for a trained agent the actor runs on the policy rows twice, once inside the source for pi(s)).
     Where the source offers `policy_and_uncertainty(rows) -> (agent_action, u_e, u_a)` for the very agent
-    the policy flies (`source.agent is policy.agent`), that one call gives both."""
-    rows = obs if not len(probes) else np.vstack([obs, probes])
+    the policy flies (`source.agent is policy.agent`), that one call gives both. Rows are padded to a
+    multiple of PAD_ROWS (the padding's values are dropped)."""
+    if source is None:
+        return np.asarray(policy.act(obs), np.float32).reshape(len(obs), -1), np.empty(0), np.empty(0)
+    rows = _padded(obs if not len(probes) else np.vstack([obs, probes]))
     joint = getattr(source, "policy_and_uncertainty", None)
     agent = getattr(policy, "agent", None)
     if joint is not None and agent is not None and getattr(source, "agent", None) is agent:
@@ -222,11 +227,17 @@ def policy_and_scores(
         action = to_env_action(np.asarray(agent_action)[: len(obs)], agent.action_low, agent.action_high)
     else:
         action = policy.act(obs)
-        if source is None:
-            return np.asarray(action, np.float32).reshape(len(obs), -1), np.empty(0), np.empty(0)
         u_e, u_a = source(rows)
     action = np.asarray(action, dtype=np.float32).reshape(len(obs), -1)
-    return action, np.asarray(u_e, np.float64), np.asarray(u_a, np.float64)
+    n = len(obs) + len(probes)
+    return action, np.asarray(u_e, np.float64)[:n], np.asarray(u_a, np.float64)[:n]
+
+
+def _padded(rows: np.ndarray) -> np.ndarray:
+    """`rows` and copies of its first row up to a multiple of PAD_ROWS: the batch's row count changes every
+    decision, and the agent's inference kernel keeps work buffers per row count; this bounds how many."""
+    extra = -len(rows) % PAD_ROWS
+    return rows if not extra else np.vstack([rows, np.repeat(rows[:1], extra, axis=0)])
 
 
 # -- the loops ------------------------------------------------------------------------------------------
@@ -374,4 +385,65 @@ def _event(
         lon_deg=float(state["lon_deg"][i]),
         reason=verdict.reasons[j],
         channel="epistemic" if verdict.epistemic[j] else "aleatoric",
+    )
+
+
+ARM_KINDS = ("policy", "baseline", "monitor", "random")
+
+
+@dataclass(frozen=True)
+class Arm:
+    """One arm of a deployment comparison: the policy alone, the baseline alone, the policy behind the
+    monitor (`channel`, `engage`, `release`, `dwell`, `contingency`), or behind the random-switching control
+    (`rate`, `mean_hold`; `channel` and `release` for confident-action's filter)."""
+
+    kind: str
+    channel: str = "both"
+    engage: float = math.nan
+    release: float | None = None
+    dwell: int = 1
+    contingency: str = "descend-uncertainty"
+    rate: float = math.nan
+    mean_hold: float = math.nan
+
+    def __post_init__(self) -> None:
+        if self.kind not in ARM_KINDS:
+            raise ValueError(f"arm kind {self.kind!r}: must be one of {', '.join(ARM_KINDS)}")
+
+    def gate(self) -> Gate | None:
+        if self.kind == "monitor":
+            return BatchMonitor(self.channel, self.engage, self.release, self.dwell)
+        if self.kind == "random":
+            release = math.nan if self.release is None else self.release
+            return RandomSwitching(self.rate, self.mean_hold, channel=self.channel, release=release)
+        return None
+
+
+def fly_arm(
+    env: Any,
+    scenario: Scenario,
+    arm: Arm,
+    *,
+    policy: Controller,
+    source: PolicyUncertainty,
+    normaliser: Normaliser,
+    candidates: CandidateSource | None = None,
+    seed: int = 0,
+) -> list[Episode]:
+    """`arm` flown on the M starts seed, seed + 1, ... of the vector env `env`: the same starts for every arm
+    given the same seed. Every arm keeps the policy's scores at each decision (the alone arms too)."""
+    gate = arm.gate()
+    if gate is None:
+        flown = BaselineController(scenario) if arm.kind == "baseline" else policy
+        return fly_alone_batch(env, scenario, flown, source=source, normaliser=normaliser, seed=seed)
+    return fly_monitored_batch(
+        env,
+        scenario,
+        policy=policy,
+        source=source,
+        normaliser=normaliser,
+        gate=gate,
+        contingency=arm.contingency,
+        candidates=candidates,
+        seed=seed,
     )
