@@ -257,7 +257,6 @@ def deploy(options: DeployOptions, say: Callable[[str], None] = print) -> Deploy
         "release": release,
         "dwell": options.dwell,
         "contingency": options.contingency,
-        "false_alarm_rate": options.false_alarm_rate,
     }
     header = {
         "run": str(options.run),
