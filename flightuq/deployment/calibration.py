@@ -73,10 +73,12 @@ def fly_calibration(
 
 
 def calibrated_threshold(
-    flights: dict[str, Any], normaliser: Normaliser, channel: str, alpha: float
+    flights: dict[str, Any], normaliser: Normaliser, channel: str, alpha: float, scale: str | None = None
 ) -> dict[str, Any]:
     """The conformal threshold on `flights`' scores of `channel` under `normaliser`, with the false-alarm
-    rate it achieves on them (the share of their decisions scoring above it); recorded in `flights`."""
+    rate it achieves on them (the share of their decisions scoring above it); recorded in `flights` under
+    "<scale>/<channel>/<alpha>", `scale` naming the normaliser (default its method; a min-max one should add
+    the scenario whose field it spans)."""
     s_e, s_a = normaliser.score(
         np.asarray(flights["u_e"], np.float64), np.asarray(flights["u_a"], np.float64)
     )
@@ -95,7 +97,7 @@ def calibrated_threshold(
         "decisions": len(watched),
         "achieved_false_alarm_rate": float(np.mean(~(watched <= threshold))),  # NaN scores alarm
     }
-    flights["thresholds"][f"{normaliser.method}/{channel}/{alpha:g}"] = entry
+    flights["thresholds"][f"{scale or normaliser.method}/{channel}/{alpha:g}"] = entry
     return entry
 
 

@@ -154,7 +154,9 @@ def prepare(options: DeployOptions, engage: float, release: float, say: Callable
     calibration = None
     if options.false_alarm_rate is not None:
         told = len(norm_file.notes)
-        engage, release, calibration = _calibrate(options, agent, policy, source, norm_file, normaliser)
+        engage, release, calibration = _calibrate(
+            options, agent, scenario, policy, source, norm_file, normaliser
+        )
         for note in norm_file.notes[told:]:
             say(note)
     monitored = monitored_controller(
@@ -185,7 +187,13 @@ def prepare(options: DeployOptions, engage: float, release: float, say: Callable
 
 
 def _calibrate(
-    options: DeployOptions, agent: Any, policy: Any, source: Any, norm_file: Any, normaliser: Normaliser
+    options: DeployOptions,
+    agent: Any,
+    scenario: Scenario,
+    policy: Any,
+    source: Any,
+    norm_file: Any,
+    normaliser: Normaliser,
 ) -> tuple[float, float, dict[str, Any]]:
     """(engage, release, record) of --false-alarm-rate: the conformal threshold on the held-out flights of
     the policy on its own scenario and backend (flown once, kept in RUN/normalisation.json)."""
@@ -197,7 +205,9 @@ def _calibrate(
     flights = norm_file.calibration(
         f"{scenario_key(own)}/{env_id}", lambda: fly_calibration(env_id, own, policy, source)
     )
-    entry = calibrated_threshold(flights, normaliser, options.channel, options.false_alarm_rate)
+    # A min-max scale spans the deployed scenario's field: its thresholds are kept per scenario.
+    scale = f"minmax:{scenario_key(scenario)}" if options.normalise == "minmax" else options.normalise
+    entry = calibrated_threshold(flights, normaliser, options.channel, options.false_alarm_rate, scale)
     norm_file.save()
     release = release_for(options.normalise, entry["threshold"], options.release)
     record = {
