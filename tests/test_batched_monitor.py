@@ -17,6 +17,7 @@ from flightuq.deployment import (
     fly_monitored_batch,
     monitored_controller,
 )
+from flightuq.deployment import batched as batched_module
 from flightuq.deployment.batched import policy_and_scores
 from flightuq.episodes.episode import EPISODE_SERIES
 from flightuq.episodes.loop import fly_episode
@@ -79,9 +80,14 @@ NORMALISER = Normaliser.from_params("z", {"mean": 0.5, "std": 1.0}, {"mean": 1.0
 MONITOR = {"channel": "both", "engage": 1.5, "release": 0.8, "dwell": 2}
 
 
-def fly_single(env_id, scenario, contingency, seeds):
+def fly_single(env_id, scenario, contingency, seeds, src=None):
     controller = monitored_controller(
-        scenario, Source(), NORMALISER, policy=FunctionController(to_goal), contingency=contingency, **MONITOR
+        scenario,
+        Source() if src is None else src,
+        NORMALISER,
+        policy=FunctionController(to_goal),
+        contingency=contingency,
+        **MONITOR,
     )
     env = gym.make(env_id, scenario=scenario)
     try:
@@ -113,11 +119,13 @@ def assert_same(single, batched):
 @pytest.mark.parametrize(
     "contingency", ["descend-uncertainty", "confident-action", "baseline", "hold-heading"]
 )
-def test_each_aircraft_of_the_batch_is_the_single_loop_bit_for_bit(contingency):
+def test_each_aircraft_of_the_batch_is_the_single_loop_bit_for_bit(contingency, monkeypatch):
     m = 8
-    single = fly_single(KINEMATIC_ID, SCENARIO, contingency, range(11, 11 + m))
+    alone = Source()
+    single = fly_single(KINEMATIC_ID, SCENARIO, contingency, range(11, 11 + m), alone)
     env = make_vector_env(KINEMATIC_ID, m, SCENARIO)
     src = Source()
+    monkeypatch.setattr(batched_module, "PAD_ROWS", 1)  # count the rows themselves
     try:
         batched = fly_monitored_batch(
             env,
@@ -141,8 +149,10 @@ def test_each_aircraft_of_the_batch_is_the_single_loop_bit_for_bit(contingency):
     lanes = np.concatenate([ep.controller for ep in batched])
     if contingency == "confident-action":
         assert {"confident-action", "descend-uncertainty"} <= set(lanes)  # it falls back too
-    # The source is called a bounded number of times a decision for all aircraft together.
-    assert src.calls <= 2 * max(ep.decisions for ep in batched)
+    # The same rows scored as one aircraft at a time (probe rows that rode in a forward are not scored
+    # again), in at most two source calls a decision for all aircraft together.
+    assert src.rows == alone.rows
+    assert src.calls <= 2 * max(ep.decisions for ep in batched) < alone.calls
 
 
 def test_the_policy_rows_and_the_probe_rows_share_one_call():

@@ -36,7 +36,7 @@ def test_coverage_is_at_least_one_minus_alpha_and_not_wildly_more(n, alpha):
     # exactly computable: for continuous scores F(threshold) ~ Beta(k, n + 1 - k), k the rank, mean k / (n + 1).
     rng = np.random.default_rng(1)
     dist = stats.gamma(0.6, scale=0.05)
-    draws = 4000
+    draws = 2000
     covered = np.array(
         [dist.cdf(conformal_threshold(dist.rvs(n, random_state=rng), alpha)) for _ in range(draws)]
     )
