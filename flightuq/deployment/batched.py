@@ -297,7 +297,8 @@ def _fly(
     seeds = [seed + i for i in range(n)]
     fallback = None
     if gate is not None:
-        gate.reset(seeds, scenario.timing.max_decisions)
+        # The draws cover every decision the env can take (its own scenario's limit where it has one).
+        gate.reset(seeds, getattr(env, "scenario", scenario).timing.max_decisions + 1)
         assert contingency is not None
         fallback = batched_contingency(contingency, scenario, source, normaliser, gate, candidates)
         fallback.reset(n)
