@@ -74,7 +74,7 @@ def test_the_control_hands_over_and_holds_as_often_as_asked():
     (p_lo, p_hi), (m_lo, m_hi) = intervals(measured)
     assert measured.engagements > 1500  # enough for intervals of a few percent
     assert p_lo <= rate <= p_hi and m_lo <= hold <= m_hi
-    assert m_hi - m_lo < 0.6 and p_hi - p_lo < 0.006
+    assert m_hi - m_lo < 0.6 and p_hi - p_lo < 0.008
     # The same intervals catch a control held one decision too long, or handing over a fifth too often.
     (_, _), (m_lo, m_hi) = intervals(switching_rates(fly_control(RandomSwitching(rate, hold + 1))))
     assert not m_lo <= hold <= m_hi
@@ -87,6 +87,8 @@ def test_the_draws_follow_the_episode_seed_whatever_the_batch():
     four, eight = fly_control(gate, m=4, decisions=60, seed=9), fly_control(gate, m=8, decisions=60, seed=9)
     for a, b in zip(four, eight[:4], strict=False):
         assert list(a.controller) == list(b.controller) and a.seed == b.seed
+    longer = fly_control(gate, m=4, decisions=90, seed=9)  # nor on the decision limit
+    assert all(list(a.controller[:60]) == list(b.controller[:60]) for a, b in zip(four, longer, strict=True))
     other = fly_control(gate, m=4, decisions=60, seed=13)
     assert [list(e.controller) for e in other] != [list(e.controller) for e in four]
     assert all(

@@ -115,9 +115,12 @@ class RandomSwitching:
         self._coins = np.empty((n, horizon))
         self._holds = np.empty((n, horizon))
         for i, seed in enumerate(seeds):
-            rng = np.random.default_rng([int(seed), STREAM])
-            self._coins[i] = rng.random(horizon)
-            self._holds[i] = self.draw_holds(rng, horizon)
+            # Coins and holds from two streams: each sequence's start does not depend on the horizon.
+            coins, holds = (
+                np.random.default_rng(s) for s in np.random.SeedSequence([int(seed), STREAM]).spawn(2)
+            )
+            self._coins[i] = coins.random(horizon)
+            self._holds[i] = self.draw_holds(holds, horizon)
         self.engaged = np.zeros(n, dtype=bool)
         self._decision = np.zeros(n, dtype=np.int64)
         self._taken = np.zeros(n, dtype=np.int64)  # holds drawn so far
