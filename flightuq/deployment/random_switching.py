@@ -16,9 +16,10 @@ by another decision / releases, the geometric's maximum-likelihood mean when epi
 contingency cut holds short (decisions per hand-over, `decisions_per_engagement`, is reported beside it:
 that plain ratio is biased low by those cut holds).
 
-Draws come from one `np.random.Generator` per aircraft, seeded from its episode's reset seed (and a fixed
-stream tag, so they are not the env's own draws), drawn up front for the scenario's decision limit: an
-aircraft's coin flips do not depend on the batch it flies in, and arms on the same seeds are paired.
+Draws come from two `np.random.Generator`s per aircraft (coins, holds), spawned from its episode's reset
+seed and a fixed stream tag (so they are not the env's own draws), drawn up front for the decision limit:
+an aircraft's coin flips depend neither on the batch it flies in nor on the limit, and arms on the same seeds
+are paired.
 """
 
 from __future__ import annotations
