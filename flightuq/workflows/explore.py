@@ -1,4 +1,4 @@
-"""The exploration study (issue 23): run the sweep of a shipped study config (studies/exploration*.toml), then
+"""The exploration study: run the sweep of a shipped study config (studies/exploration*.toml), then
 measure every run, give the verdicts and write the figures and report.md; or (`report_only`) only the
 latter from a finished study folder. Every number in the report is computed from the run folders here.
 
@@ -518,8 +518,8 @@ def _study_text(source: Path) -> tuple[str, str, dict[str, str]]:
     if summary.is_file():
         try:
             statuses = {k: v.get("status", "") for k, v in json.loads(summary.read_text()).items()}
-        except (OSError, ValueError, AttributeError):
-            statuses = {}
+        except (OSError, ValueError, AttributeError) as e:
+            raise ConfigError(f"{summary}: not a sweep summary (a JSON object of runs by key): {e}") from e
     return f"Exploration study: {name}", description, statuses
 
 
