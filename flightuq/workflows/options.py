@@ -43,7 +43,11 @@ if TYPE_CHECKING:
 
 EVALUATION_SEED = 12345  # `flightuq evaluate`'s start conditions
 RUNS_ON = ("local", "ray")  # `--runs-on`: where sweep, reproduce and explore train their runs (pool or Ray)
-STUDY_SCALES = ("quick", "paper", "paper-1m")  # `flightuq reproduce --scale`: the shipped studies/<scale>.toml
+STUDY_SCALES = (
+    "quick",
+    "paper",
+    "paper-1m",
+)  # `flightuq reproduce --scale`: the shipped studies/<scale>.toml
 EXPLORE_SCALES = {"quick": "exploration-quick", "full": "exploration"}  # `flightuq explore --scale` -> study
 FIELD_NORMALISATIONS = ("none", "minmax", "z", "gamma")  # `flightuq field --normalise`
 
