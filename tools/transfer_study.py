@@ -490,7 +490,9 @@ def figure(study: dict[str, Any], path: Path) -> None:
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("success rate on JSBSim [%]")
     handles, labels = axes[-1].get_legend_handles_labels()  # the storm panel has every method
-    fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), fontsize=8, frameon=False)
+    fig.legend(
+        handles, labels, loc="outside lower center", ncols=min(3, len(labels)), fontsize=8, frameon=False
+    )
     seeds = study["settings"]["seeds"]
     replicates = study["settings"].get("replicates", [])
     fig.suptitle(
