@@ -1,156 +1,283 @@
-"""A fused inference path for (u_e, u_a) at (s, pi(s)): what fields and the deployment monitor evaluate on
-many states or every decision, with the agent's arithmetic reordered for speed on the CPU."""
+"""One inference path for a trained agent: its deterministic action and the critics' (u_e, u_a).
+
+    actor      x -> relu(x W_l^T + b_l) for each hidden layer, then mean = x W^T + b (the head's first
+               act_dim outputs); the deterministic action is tanh(mean)
+    critic     per member i: x = [s, a], relu layers, then (mu_i, raw sigma_i);
+               sigma_i = softplus(raw sigma_i) + sigma_min, capped at sigma_max
+    u_e = Var_i(mu_i) (population variance, 1/N),  u_a = mean_i sigma_i^2
+
+`PolicyInference` holds the weights once, checked against that layout (`network_weights`), and runs the
+matmul layers on a backend: torch (`agent.torch_networks`, for a live `EnsembleSAC`: fields, the monitor,
+the trainer's snapshots) or numpy (`agent.numpy_networks`, for commands that must not import torch). The
+backend returns the members' raw outputs; sigma, u_e, u_a and the CVaR risk are computed here, in numpy,
+once for both. Rows go through `chunk_size` at a time (`check_chunk_size`: one rule for every backend).
+
+A run whose critic hidden layers multiply in bfloat16 (`matmul_precision`) is evaluated so by both backends
+(numpy emulates the rounding); the deployment monitor asks for float32 critics instead (`float32_critics`).
+Training keeps its own autograd layer (`agent.networks`); this module imports neither torch nor scipy.
+"""
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, Protocol
 
 import numpy as np
 
-# Rows per forward in `UncertaintyKernel`: one member's (rows, 256) float32 activations (1 MB) stay in a
-# core's L2 between the layers; 1024 ran fastest of 256..4096 (tools/bench_field.py --chunk).
-KERNEL_ROWS = 1024
+from flightuq.errors import ConfigError
+
+# Rows per backend call: one member's (1024, 256) float32 activations (1 MB) stay in a core's L2 between the
+# layers; 1024 ran fastest of 256..4096 for the torch backend (tools/bench_field.py --chunk).
+CHUNK_ROWS = 1024
+# torch's softplus returns x itself above this (beta = 1).
+_SOFTPLUS_LINEAR_ABOVE = 20.0
 
 
-class UncertaintyKernel:
-    """(u_e, u_a) at (s, pi(s)) for obs (B, obs_dim) as `agent.uncertainty.policy_uncertainty` computes
-    them, with the same operations in the same precision (the actor in float32, the critics' hidden
-    matmuls in the agent's `hidden_matmul_dtype`), reordered for inference on the CPU:
+def check_chunk_size(chunk_size: Any) -> int:
+    """`chunk_size` as rows per forward (None: CHUNK_ROWS); ConfigError unless an integer >= 1."""
+    if chunk_size is None:
+        return CHUNK_ROWS
+    if isinstance(chunk_size, bool) or not isinstance(chunk_size, int | np.integer) or chunk_size < 1:
+        raise ConfigError(f"chunk_size {chunk_size!r}: must be an integer >= 1 (rows per forward)")
+    return int(chunk_size)
 
-    - each member runs on its own (rows, width) slice, so its activations stay in cache between layers
-      (the ensemble-wide (N, rows, width) tensors do not);
-    - every intermediate goes into a buffer allocated once: fresh tensors of this size page-fault on
-      every allocation (an allocating ReLU ran 8x slower than an in-place one);
-    - the bfloat16 product is widened into float32 before the bias is added (the mixed-type add was half
-      the agent path's time in a profile); bit-identical (float32 addition either way);
-    - the first layer's bias is a row of the weight against a column of ones;
-    - Var_i(mu_i) as mean((mu - mean mu)^2), the means as sums of rows (`torch.var` over N rows costs ~25
-      ns an element).
 
-    `tests/test_fields.py` checks it against `policy_uncertainty` to float32 rounding (u_a comes out bit for
-    bit, u_e within ~3e-7 relative: the variance's summation order).
-    """
+def from_members(mu: Any, sigma: Any) -> tuple[Any, Any]:
+    """(u_e, u_a), each (B,), from member outputs mu, sigma (N, B): the population variance of the means
+    and the mean of the variances. numpy arrays or torch tensors (autograd flows through)."""
+    centred = mu - mu.mean(0)
+    return (centred * centred).mean(0), (sigma * sigma).mean(0)
 
-    def __init__(self, actor: Any, critic: Any, chunk_size: int = KERNEL_ROWS) -> None:
-        import torch
 
-        weights = [w.detach() for w in critic.weights]
-        biases = [b.detach() for b in critic.biases]
-        dtype = critic.hidden_matmul_dtype
-        self.chunk_size = chunk_size
-        self.obs_dim, self.act_dim = critic.obs_dim, critic.act_dim
-        self.sigma_min, self.sigma_max = critic.sigma_min, critic.sigma_max
-        self.device, self.dtype = weights[0].device, weights[0].dtype
-        self.actor_layers = [(lin.weight.detach().t(), lin.bias.detach()) for lin in actor.hidden]
-        self.actor_head = (actor.head.weight.detach().t(), actor.head.bias.detach())
-        self.members = [
-            (
-                torch.cat([weights[0][k], biases[0][k]]).contiguous(),
-                [
-                    (w[k].contiguous() if dtype is None else w[k].to(dtype), b[k, 0], dtype)
-                    for w, b in zip(weights[1:-1], biases[1:-1], strict=True)
-                ],
-                (weights[-1][k].t().contiguous(), biases[-1][k, 0][:, None]),
+def softplus(x: np.ndarray) -> np.ndarray:
+    """log(1 + e^x) as torch computes it (x itself above 20), in x's float type."""
+    return np.where(x > _SOFTPLUS_LINEAR_ABOVE, x, np.log1p(np.exp(np.minimum(x, _SOFTPLUS_LINEAR_ABOVE))))
+
+
+@dataclass(frozen=True)
+class NetworkWeights:
+    """The inference half of an `EnsembleSAC` in the layout this module knows, as arrays of one kind (numpy
+    or torch): actor layers (W (out, in), b (out,)) with >= 1 hidden layer, the head's mean rows, and critic
+    layers (W (N, in, out), b (N, 1, out)) with >= 1 hidden layer and 2 outputs (mu, raw sigma)."""
+
+    obs_dim: int
+    act_dim: int
+    actor: list[tuple[Any, Any]]
+    head: tuple[Any, Any]
+    critic: list[tuple[Any, Any]]
+
+    @property
+    def ensemble_size(self) -> int:
+        return int(self.critic[0][0].shape[0])
+
+
+def network_weights(tensors: Mapping[str, Any], obs_dim: int, act_dim: int) -> NetworkWeights:
+    """The actor's and the critic's tensors of a `state_tensors` mapping (other entries, e.g. the target
+    critic, are not read), checked against the layout of `NetworkWeights`: ConfigError naming the tensor for
+    anything else (a missing or unknown tensor, shapes that do not chain, a critic without 2 outputs)."""
+
+    def shape(name: str) -> tuple[int, ...]:
+        if name not in tensors:
+            raise ConfigError(
+                f"network layout: no tensor {name} (an actor and critic ensemble of EnsembleSAC)"
             )
-            for k in range(critic.ensemble_size)
-        ]
-        self._work: dict[int, dict[str, Any]] = {}
+        return tuple(int(n) for n in tensors[name].shape)
+
+    def expect(name: str, got: tuple[int, ...], want: tuple[int, ...]) -> None:
+        if got != want:
+            raise ConfigError(f"network layout: {name} has shape {got}, expected {want}")
+
+    used: set[str] = set()
+    actor, width = [], obs_dim
+    while f"actor.hidden.{len(actor)}.weight" in tensors:
+        name = f"actor.hidden.{len(actor)}"
+        out = shape(f"{name}.weight")[0]
+        expect(f"{name}.weight", shape(f"{name}.weight"), (out, width))
+        expect(f"{name}.bias", shape(f"{name}.bias"), (out,))
+        actor.append((tensors[f"{name}.weight"], tensors[f"{name}.bias"]))
+        used |= {f"{name}.weight", f"{name}.bias"}
+        width = out
+    expect("actor.head.weight", shape("actor.head.weight"), (2 * act_dim, width))
+    expect("actor.head.bias", shape("actor.head.bias"), (2 * act_dim,))
+    head = (tensors["actor.head.weight"][:act_dim], tensors["actor.head.bias"][:act_dim])
+    used |= {"actor.head.weight", "actor.head.bias"}
+
+    critic, width = [], obs_dim + act_dim
+    members = shape("critic.weights.0")[0]
+    while f"critic.weights.{len(critic)}" in tensors:
+        k = len(critic)
+        out = shape(f"critic.weights.{k}")[2]
+        expect(f"critic.weights.{k}", shape(f"critic.weights.{k}"), (members, width, out))
+        expect(f"critic.biases.{k}", shape(f"critic.biases.{k}"), (members, 1, out))
+        critic.append((tensors[f"critic.weights.{k}"], tensors[f"critic.biases.{k}"]))
+        used |= {f"critic.weights.{k}", f"critic.biases.{k}"}
+        width = out
+    if width != 2:
+        raise ConfigError(
+            f"network layout: the critic's last layer has {width} outputs, expected 2 (mu, raw sigma)"
+        )
+    if not actor or len(critic) < 2:
+        raise ConfigError("network layout: the actor and the critics need >= 1 hidden layer each")
+    unknown = sorted(k for k in tensors if k.split(".")[0] in ("actor", "critic") and k not in used)
+    if unknown:
+        raise ConfigError(f"network layout: unknown tensor {unknown[0]} (not an EnsembleSAC actor or critic)")
+    return NetworkWeights(obs_dim, act_dim, actor, head, critic)
+
+
+class Backend(Protocol):
+    """The matmul layers of `NetworkWeights` on one array library. Inputs are rows (B, obs_dim) and
+    (B, act_dim) in `dtype`, B <= the caller's chunk; the arrays returned are numpy views valid until the
+    next call."""
+
+    name: str
+    dtype: np.dtype
+    bfloat16: bool
+
+    def policy(self, obs: np.ndarray) -> np.ndarray:
+        """tanh(mean(s)), (B, act_dim)."""
+        ...
+
+    def heads(self, obs: np.ndarray, act: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """(the actions the critics were evaluated at, each member's (mu, raw sigma) as (N, 2, B)) at
+        `act`, or at the policy's deterministic action where `act` is None (actor, then critics)."""
+        ...
+
+
+class PolicyInference:
+    """A trained agent's deterministic policy and its critics' (u_e, u_a), in the agent's [-1, 1] action
+    space, on a torch or numpy backend (module docstring). `chunk_size` (None: CHUNK_ROWS) bounds the rows
+    per forward of every method; a method's own `chunk_size` overrides it for that call."""
+
+    def __init__(
+        self,
+        backend: Backend,
+        weights: NetworkWeights,
+        sigma_min: float,
+        sigma_max: float | None,
+        chunk_size: Any = None,
+    ) -> None:
+        self.backend = backend
+        self.obs_dim, self.act_dim = weights.obs_dim, weights.act_dim
+        self.ensemble_size = weights.ensemble_size
+        self.sigma_min = float(sigma_min)
+        self.sigma_max = None if sigma_max is None else float(sigma_max)
+        self.chunk_size = check_chunk_size(chunk_size)
 
     @classmethod
-    def of(cls, sac: Any, chunk_size: int = KERNEL_ROWS, critic: Any = None) -> UncertaintyKernel | None:
-        """The kernel for an `EnsembleSAC` (with `critic` in place of its own, e.g. a float32 view of it), or
-        None when its networks are not the layout this knows."""
-        try:
-            critic, actor = sac.critic if critic is None else critic, sac.actor
-            # >= 1 hidden layer each, and the critic's output is (mu, raw sigma) (`GaussianCriticEnsemble`)
-            known = len(critic.weights) >= 2 and critic.weights[-1].shape[2] == 2 and len(actor.hidden) >= 1
-            return cls(actor, critic, chunk_size) if known else None
-        except (AttributeError, TypeError, IndexError):
-            return None
+    def from_tensors(
+        cls,
+        tensors: Mapping[str, np.ndarray],
+        obs_dim: int,
+        act_dim: int,
+        agent_config: Any,
+        chunk_size: Any = None,
+    ) -> PolicyInference:
+        """On numpy, from a model file's `state_tensors` read as numpy arrays (no torch import), with the
+        run's `AgentConfig` (sigma range, matmul precision)."""
+        from flightuq.agent.numpy_networks import NumpyNetworks
 
-    def __call__(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        import torch
+        weights = network_weights(tensors, obs_dim, act_dim)
+        backend = NumpyNetworks(weights, bfloat16=agent_config.matmul_precision == "bfloat16")
+        return cls(backend, weights, agent_config.sigma_min, agent_config.sigma_max, chunk_size)
 
-        rows = np.ascontiguousarray(obs, dtype=np.float32).reshape(-1, self.obs_dim)
-        u_e, u_a = np.empty(len(rows), np.float32), np.empty(len(rows), np.float32)
-        with torch.inference_mode():
-            for start in range(0, len(rows), self.chunk_size):
-                o = torch.from_numpy(rows[start : start + self.chunk_size]).to(self.device)
-                e, a = self.forward(o)
-                u_e[start : start + len(o)] = e.cpu().numpy()
-                u_a[start : start + len(o)] = a.cpu().numpy()
+    @classmethod
+    def of_sac(cls, sac: Any, *, float32_critics: bool = False, chunk_size: Any = None) -> PolicyInference:
+        """On torch, from an `EnsembleSAC`'s networks as they are now (on their device, in their type),
+        the critics' hidden matmuls in the critic's `hidden_matmul_dtype` unless `float32_critics`."""
+        from flightuq.agent.torch_networks import TorchNetworks, module_tensors
+
+        weights = network_weights(module_tensors(sac), sac.obs_dim, sac.act_dim)
+        dtype = None if float32_critics else sac.critic.hidden_matmul_dtype
+        backend = TorchNetworks(weights, hidden_matmul_dtype=dtype)
+        return cls(backend, weights, sac.critic.sigma_min, sac.critic.sigma_max, chunk_size)
+
+    @property
+    def name(self) -> str:
+        """The backend's name ("torch", "numpy")."""
+        return self.backend.name
+
+    def act(self, obs: np.ndarray, deterministic: bool = True, chunk_size: Any = None) -> np.ndarray:
+        """Deterministic actions tanh(mean(s)) in [-1, 1]^act_dim, (B, act_dim) for obs (B, obs_dim)."""
+        if not deterministic:
+            raise ValueError("inference acts deterministically only (sampling needs the agent's generator)")
+        rows = self._rows(obs, self.obs_dim)
+        out = np.empty((len(rows), self.act_dim), self.backend.dtype)
+        for start, stop in self._chunks(len(rows), chunk_size):
+            out[start:stop] = self.backend.policy(rows[start:stop])
+        return out
+
+    def policy_and_uncertainty(
+        self, obs: np.ndarray, chunk_size: Any = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(deterministic action (B, act_dim), u_e (B,), u_a (B,)) at (s, pi(s)) for obs (B, obs_dim): the
+        actor and the critics in one forward per chunk."""
+        action, u_e, u_a, _ = self._evaluate(obs, None, chunk_size, want_action=True)
+        return action, u_e, u_a
+
+    def uncertainty_at(self, obs: np.ndarray, chunk_size: Any = None) -> tuple[np.ndarray, np.ndarray]:
+        """(u_e, u_a), each (B,), at (s, pi(s)) for obs (B, obs_dim)."""
+        _, u_e, u_a, _ = self._evaluate(obs, None, chunk_size)
         return u_e, u_a
 
-    def forward(self, obs: Any) -> tuple[Any, Any]:
-        """(u_e, u_a) tensors for an obs tensor (B, obs_dim); call under `torch.inference_mode()`."""
-        import torch
-        from torch.nn import functional as F
+    def uncertainty(
+        self, obs: np.ndarray, act: np.ndarray, chunk_size: Any = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(u_e, u_a), each (B,), at (s, a) for obs (B, obs_dim) and agent actions a (B, act_dim)."""
+        _, u_e, u_a, _ = self._evaluate(obs, act, chunk_size)
+        return u_e, u_a
 
-        ws = self._buffers(obs.shape[0])
-        x = obs
-        for (w, b), out in zip(self.actor_layers, ws["actor"], strict=True):
-            x = torch.addmm(b, x, w, out=out).relu_()
-        head = torch.addmm(self.actor_head[1], x, self.actor_head[0], out=ws["head"])
-        x0 = ws["x0"]
-        x0[:, : self.obs_dim] = obs
-        torch.tanh(head[:, : self.act_dim], out=x0[:, self.obs_dim : -1])  # the deterministic action
-        out = ws["out"]
-        for k, (first, hidden, (w_last, b_last)) in enumerate(self.members):
-            x = torch.mm(x0, first, out=ws["act"][0])
-            for i, (w, b, dtype) in enumerate(hidden, start=1):
-                x.relu_()
-                if dtype is None:
-                    x = torch.addmm(b, x, w, out=ws["act"][i])
-                else:
-                    product = torch.mm(ws["narrow"][i].copy_(x), w, out=ws["product"][i])
-                    x = ws["act"][i].copy_(product).add_(b)
-            torch.addmm(b_last, w_last, x.relu_().t(), out=out[k])
-        sigma = F.softplus(out[:, 1]) + self.sigma_min
+    def candidates(
+        self, obs: np.ndarray, act: np.ndarray, cvar_coefficient: float, chunk_size: Any = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(risk, u_e, u_a) at (s, a), agent actions: risk = mean_i CVaR_alpha(Z_i) = mean_i (mu_i - c sigma_i)
+        with c = `losses.cvar_coefficient(alpha)` (the actor's objective)."""
+        _, u_e, u_a, risk = self._evaluate(obs, act, chunk_size, cvar_coefficient=cvar_coefficient)
+        return risk, u_e, u_a
+
+    def _evaluate(
+        self,
+        obs: np.ndarray,
+        act: np.ndarray | None,
+        chunk_size: Any,
+        want_action: bool = False,
+        cvar_coefficient: float | None = None,
+    ) -> tuple[np.ndarray | None, np.ndarray, np.ndarray, np.ndarray | None]:
+        rows = self._rows(obs, self.obs_dim)
+        acts = None if act is None else self._rows(act, self.act_dim)
+        if acts is not None and len(acts) != len(rows):
+            raise ValueError(f"{len(rows)} observations but {len(acts)} actions")
+        dtype, n = self.backend.dtype, len(rows)
+        u_e, u_a = np.empty(n, dtype), np.empty(n, dtype)
+        action = np.empty((n, self.act_dim), dtype) if want_action else None
+        risk = None if cvar_coefficient is None else np.empty(n, dtype)
+        for start, stop in self._chunks(n, chunk_size):
+            taken, raw = self.backend.heads(rows[start:stop], None if acts is None else acts[start:stop])
+            mu, sigma = raw[:, 0], self._sigma(raw[:, 1])
+            u_e[start:stop], u_a[start:stop] = from_members(mu, sigma)
+            if action is not None:
+                action[start:stop] = taken
+            if risk is not None:
+                risk[start:stop] = (mu - dtype.type(cvar_coefficient) * sigma).mean(0)
+        return action, u_e, u_a, risk
+
+    def _sigma(self, raw: np.ndarray) -> np.ndarray:
+        sigma = softplus(raw)
+        sigma += sigma.dtype.type(self.sigma_min)
         if self.sigma_max is not None:
-            sigma = sigma.clamp(max=self.sigma_max)
-        mu = out[:, 0]
-        # from_members' population variance in two passes, the means as sums of the N rows: torch's var,
-        # sum and mean over the N rows (dim 0) cost 5-25 ns an element here
-        return _row_mean((mu - _row_mean(mu)).square_()), _row_mean(sigma.square_())
+            np.minimum(sigma, sigma.dtype.type(self.sigma_max), out=sigma)
+        return sigma
 
-    def _buffers(self, rows: int) -> dict[str, Any]:
-        if rows not in self._work:
-            import torch
+    def _rows(self, x: np.ndarray, width: int) -> np.ndarray:
+        return np.ascontiguousarray(x, dtype=self.backend.dtype).reshape(-1, width)
 
-            def buf(cols: int, dtype: Any = None) -> Any:
-                return torch.empty(rows, cols, dtype=dtype or self.dtype, device=self.device)
-
-            first, hidden, _ = self.members[0]
-            x0 = buf(self.obs_dim + self.act_dim + 1)
-            x0[:, -1] = 1.0
-            self._work[rows] = {
-                "x0": x0,
-                "actor": [buf(w.shape[1]) for w, _ in self.actor_layers],
-                "head": buf(self.actor_head[0].shape[1]),
-                "act": [buf(first.shape[1])] + [buf(w.shape[1]) for w, _, _ in hidden],
-                "narrow": [None] + [None if d is None else buf(w.shape[0], d) for w, _, d in hidden],
-                "product": [None] + [None if d is None else buf(w.shape[1], d) for w, _, d in hidden],
-                "out": torch.empty(len(self.members), 2, rows, dtype=self.dtype, device=self.device),
-            }
-        return self._work[rows]
+    def _chunks(self, n: int, chunk_size: Any) -> list[tuple[int, int]]:
+        step = self.chunk_size if chunk_size is None else check_chunk_size(chunk_size)
+        return [(start, min(start + step, n)) for start in range(0, n, step)]
 
 
-def _row_mean(x: Any) -> Any:
-    """x.mean(dim=0) for a few rows, as a sum of rows."""
-    total = x[0].clone()
-    for row in x[1:]:
-        total += row
-    return total.div_(x.shape[0])
-
-
-def policy_uncertainty_source(sac: Any, critic: Any = None) -> tuple[Any, str]:
-    """(obs -> (u_e, u_a) at (s, pi(s)), its name) for an `EnsembleSAC` (with `critic` in place of its own):
-    the fused kernel where its networks are the layout it knows, else the module forward
-    (`agent.uncertainty.policy_uncertainty`). The one place that choice is made."""
-    kernel = UncertaintyKernel.of(sac, critic=critic)
-    if kernel is not None:
-        return kernel, "ensemble-kernel"
-    from flightuq.agent.uncertainty import policy_uncertainty
-
-    actor, critic = sac.actor, sac.critic if critic is None else critic
-    return (lambda obs: policy_uncertainty(actor, critic, obs)), "policy_uncertainty"
+def policy_uncertainty_source(sac: Any) -> tuple[Any, str]:
+    """(obs -> (u_e, u_a) at (s, pi(s)), the backend's name) for an `EnsembleSAC` as its networks are now:
+    what the trainer's field snapshots evaluate."""
+    inference = PolicyInference.of_sac(sac)
+    return inference.uncertainty_at, inference.name

@@ -1,7 +1,8 @@
 """Deployment-facing view of a finished (or interrupted) run: act, uncertainty, and the replay buffer.
 
-`load_agent(run)` builds the torch agent; `load_agent(run, inference="numpy")` its forward passes in numpy
-(`numpy_networks`), for commands that only act and score decisions and need not import torch.
+`load_agent(run)` builds the torch agent; `load_agent(run, inference="numpy")` only its inference on numpy
+(`agent.inference.PolicyInference`), for commands that only act and score decisions and need not import
+torch. Either way acting deterministically and every uncertainty go through a `PolicyInference`.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import numpy as np
 from flightuq.agent.buffer import ReplayBuffer
 from flightuq.agent.checkpoint import final_or_newest
 from flightuq.agent.config import TrainConfig
-from flightuq.agent.numpy_networks import NumpyNetworks
+from flightuq.agent.inference import PolicyInference
 from flightuq.agent.spaces import to_agent_action, to_env_action
 from flightuq.errors import ConfigError
 
@@ -27,10 +28,12 @@ class TrainedAgent:
     """A trained agent loaded from a run folder, for inference.
 
     `act` returns env actions (the env's Box); `uncertainty` takes env actions too and returns (u_e, u_a)
-    of the critic ensemble, numpy arrays of shape (B,); `uncertainty_at` and `uncertainty_gradient` take
-    the policy's own deterministic action. `buffer` is the replay buffer saved with the model (actions in it
-    are in the agent's [-1, 1] space; `buffer_env_actions()` maps them to the env's). `agent` is the
-    `EnsembleSAC`, or its `NumpyNetworks` (deterministic acting and the uncertainties only)."""
+    of the critic ensemble, numpy arrays of shape (B,); `uncertainty_at`, `policy_and_uncertainty` and
+    `uncertainty_gradient` take the policy's own deterministic action. `buffer` is the replay buffer saved
+    with the model (actions in it are in the agent's [-1, 1] space; `buffer_env_actions()` maps them to the
+    env's). `agent` is the `EnsembleSAC`, or (numpy) its `PolicyInference` alone; `inference` is the
+    `PolicyInference` every deterministic action and uncertainty goes through (on torch built on first use
+    from the networks as they are then, in the run's matmul precision)."""
 
     def __init__(self, agent: Any, metadata: dict[str, Any], buffer_path: Path, source: Path) -> None:
         self.agent = agent
@@ -43,13 +46,23 @@ class TrainedAgent:
         self.action_high = np.asarray(metadata["action_high"], dtype=np.float32)
         self._buffer_path = buffer_path
         self._buffer: ReplayBuffer | None = None
+        self._inference = agent if isinstance(agent, PolicyInference) else None
+
+    @property
+    def inference(self) -> PolicyInference:
+        if self._inference is None:
+            self._inference = PolicyInference.of_sac(self.agent)
+        return self._inference
 
     def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
-        """Env actions for observations of shape (obs_dim,) or (B, obs_dim) (same leading shape back)."""
+        """Env actions for observations of shape (obs_dim,) or (B, obs_dim) (same leading shape back);
+        `deterministic=False` samples with the torch agent's generator."""
         obs = np.asarray(obs, dtype=np.float32)
-        action = to_env_action(
-            self.agent.act(obs, deterministic=deterministic), self.action_low, self.action_high
-        )
+        if deterministic or isinstance(self.agent, PolicyInference):
+            action = self.inference.act(obs, deterministic)
+        else:
+            action = self.agent.act(obs, deterministic=False)
+        action = to_env_action(action, self.action_low, self.action_high)
         return action[0] if obs.ndim == 1 else action
 
     def to_agent_action(self, env_action: np.ndarray) -> np.ndarray:
@@ -57,28 +70,30 @@ class TrainedAgent:
 
     def uncertainty(self, obs: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(u_e, u_a) for a batch of (observation, env action) pairs."""
-        return self.agent.uncertainty(obs, self.to_agent_action(action))
+        return self.inference.uncertainty(obs, self.to_agent_action(action))
 
     def uncertainty_at(self, obs: np.ndarray, chunk_size: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(u_e, u_a) at (s, pi(s)) with the deterministic action, for obs (B, obs_dim): arrays of shape (B,).
         `chunk_size` rows go through the networks at a time, so activation memory is bounded for any B."""
-        if isinstance(self.agent, NumpyNetworks):
-            return self.agent.uncertainty_at(obs, chunk_size)
-        from flightuq.agent.uncertainty import CHUNK_SIZE, policy_uncertainty
+        return self.inference.uncertainty_at(obs, chunk_size)
 
-        chunk = CHUNK_SIZE if chunk_size is None else chunk_size
-        return policy_uncertainty(self.agent.actor, self.agent.critic, obs, chunk)
+    def policy_and_uncertainty(
+        self, obs: np.ndarray, chunk_size: int | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(deterministic env actions (B, act_dim), u_e (B,), u_a (B,)) at (s, pi(s)) in one forward."""
+        action, u_e, u_a = self.inference.policy_and_uncertainty(obs, chunk_size)
+        return to_env_action(action, self.action_low, self.action_high), u_e, u_a
 
     def uncertainty_gradient(
         self, obs: np.ndarray, channel: str = "epistemic", chunk_size: int | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """The chosen uncertainty ("epistemic": u_e, "aleatoric": u_a) at (s, pi(s)), shape (B,), and its
-        gradient with respect to the observation through both the actor and the critics, (B, obs_dim)."""
-        if isinstance(self.agent, NumpyNetworks):
+        gradient with respect to the observation through both the actor and the critics, (B, obs_dim)
+        (autograd through the torch modules)."""
+        if isinstance(self.agent, PolicyInference):
             raise ValueError("uncertainty_gradient needs the torch agent: load_agent(run, inference='torch')")
-        from flightuq.agent.uncertainty import CHUNK_SIZE, policy_uncertainty_gradient
+        from flightuq.agent.uncertainty import policy_uncertainty_gradient
 
-        chunk_size = CHUNK_SIZE if chunk_size is None else chunk_size
         return policy_uncertainty_gradient(self.agent.actor, self.agent.critic, obs, channel, chunk_size)
 
     @property
@@ -112,7 +127,10 @@ def load_agent(
     model, buffer, tensors, meta = final_or_newest(run_dir, say, arrays=inference)
     config = TrainConfig.from_dict(meta["config"])
     if inference == "numpy":
-        networks = NumpyNetworks(tensors, config.agent, meta["obs_dim"], meta["act_dim"])
+        try:
+            networks = PolicyInference.from_tensors(tensors, meta["obs_dim"], meta["act_dim"], config.agent)
+        except ConfigError as e:
+            raise ConfigError(f"{model}: {e}") from None
         return TrainedAgent(networks, meta, buffer, model)
     from flightuq.agent.sac import EnsembleSAC
     from flightuq.agent.train import configure_runtime

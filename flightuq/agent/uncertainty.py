@@ -1,9 +1,11 @@
-"""Epistemic and aleatoric uncertainty of the critic ensemble (the paper's u_e and u_a).
+"""Epistemic and aleatoric uncertainty of the critic ensemble (the paper's u_e and u_a) on the training
+modules, through autograd where a gradient is wanted:
 
     u_e(s, a) = Var_i(mu_i(s, a))         variance of the member means (population variance, 1/N)
     u_a(s, a) = mean_i sigma_i(s, a)^2    mean of the member variances
 
-Both come from the same forward pass that gives the members' (mu_i, sigma_i).
+Both come from the same forward pass that gives the members' (mu_i, sigma_i), by `inference.from_members`
+(the one formula; inference itself, without gradients, is `agent.inference.PolicyInference`).
 """
 
 from __future__ import annotations
@@ -13,14 +15,12 @@ from collections.abc import Iterator
 import numpy as np
 import torch
 
+from flightuq.agent.inference import check_chunk_size, from_members
 from flightuq.agent.networks import GaussianCriticEnsemble, SquashedGaussianActor
 from flightuq.channels import CHANNELS
 from flightuq.errors import ConfigError
 
-
-def from_members(mu: torch.Tensor, sigma: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """(u_e, u_a), each of shape (B,), from member outputs mu, sigma of shape (N, B)."""
-    return mu.var(dim=0, correction=0), sigma.square().mean(dim=0)
+__all__ = ["ensemble_uncertainty", "from_members", "policy_uncertainty_gradient"]
 
 
 @torch.no_grad()
@@ -36,36 +36,15 @@ def ensemble_uncertainty(
     return u_e.cpu().numpy(), u_a.cpu().numpy()
 
 
-# Rows per forward: each critic layer then holds N x 16384 x width floats (84 MB at N = 5, width 256).
-CHUNK_SIZE = 16_384
-
-
-def policy_uncertainty(
-    actor: SquashedGaussianActor,
-    critic: GaussianCriticEnsemble,
-    obs: np.ndarray,
-    chunk_size: int = CHUNK_SIZE,
-) -> tuple[np.ndarray, np.ndarray]:
-    """(u_e, u_a) at (s, pi(s)), pi the deterministic action, for obs (B, obs_dim): one actor and one
-    ensemble forward per chunk of `chunk_size` rows. Two numpy arrays of shape (B,)."""
-    out_e, out_a = [], []
-    with torch.no_grad():
-        for o in _chunks(critic, obs, chunk_size):
-            u_e, u_a = from_members(*critic(o, actor.act(o)))
-            out_e.append(u_e.cpu().numpy())
-            out_a.append(u_a.cpu().numpy())
-    return _joined(out_e), _joined(out_a)
-
-
 def policy_uncertainty_gradient(
     actor: SquashedGaussianActor,
     critic: GaussianCriticEnsemble,
     obs: np.ndarray,
     channel: str = "epistemic",
-    chunk_size: int = CHUNK_SIZE,
+    chunk_size: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """u(s) = u_channel(s, pi(s)) and du/ds by autograd through the actor and the critics, for obs
-    (B, obs_dim): values (B,) and gradients (B, obs_dim), chunked as `policy_uncertainty`."""
+    (B, obs_dim): values (B,) and gradients (B, obs_dim), `chunk_size` rows at a time (`check_chunk_size`)."""
     if channel not in CHANNELS:
         raise ConfigError(f"channel: must be one of {', '.join(CHANNELS)} (got {channel!r})")
     which = CHANNELS.index(channel)
@@ -80,10 +59,11 @@ def policy_uncertainty_gradient(
     return _joined(values), _joined(grads, critic.obs_dim)
 
 
-def _chunks(critic: GaussianCriticEnsemble, obs: np.ndarray, chunk_size: int) -> Iterator[torch.Tensor]:
+def _chunks(
+    critic: GaussianCriticEnsemble, obs: np.ndarray, chunk_size: int | None
+) -> Iterator[torch.Tensor]:
     """Rows of obs as tensors of the critic's device and type, `chunk_size` at a time."""
-    if chunk_size < 1:
-        raise ConfigError(f"chunk_size: must be >= 1 (got {chunk_size})")
+    chunk_size = check_chunk_size(chunk_size)
     p = next(critic.parameters())
     rows = np.asarray(obs).reshape(-1, critic.obs_dim)
     for start in range(0, len(rows), chunk_size):

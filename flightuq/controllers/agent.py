@@ -16,7 +16,6 @@ class AgentController(StatelessController):
 
     def __init__(self, agent: Any) -> None:
         self.agent = agent
-        self._at_policy: Any = None  # obs -> (u_e, u_a) at (s, pi(s)), built on first use
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         return self.agent.act(obs, deterministic=True)
@@ -27,22 +26,7 @@ class AgentController(StatelessController):
 
     def uncertainty_at(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(u_e, u_a) at (s, π(s)) for a batch of observations."""
-        batch = np.atleast_2d(obs)
-        if self._at_policy is None:
-            self._at_policy = _at_policy_source(self.agent)
-        return self._at_policy(batch)
-
-
-def _at_policy_source(agent: Any) -> Any:
-    """(u_e, u_a) at (s, pi(s)): through the fused inference kernel for a `TrainedAgent` on torch (a field
-    of thousands of rows ran ~3x faster than the module forward), else what the agent offers (numpy)."""
-    if hasattr(getattr(agent, "agent", None), "critic"):
-        from flightuq.agent.inference import policy_uncertainty_source
-
-        return policy_uncertainty_source(agent.agent)[0]
-    if hasattr(agent, "uncertainty_at"):
-        return agent.uncertainty_at
-    return lambda batch: agent.uncertainty(batch, np.atleast_2d(agent.act(batch, deterministic=True)))
+        return self.agent.uncertainty_at(np.atleast_2d(obs))
 
 
 def policy_observation(agent: Any) -> list[str] | None:

@@ -1,52 +1,47 @@
 """The trained agent as the monitor's uncertainty source and as confident-action's candidate scorer.
 
-`AgentSource(agent)(obs)` gives (u_e, u_a) at (s, pi(s)) through `flightuq.agent.inference.UncertaintyKernel` (the
-actor and the critics with the same operations, per member, in cache-friendly order): on one row it costs
-~0.55x the networks' module forward, on the 32 rows of descend-uncertainty ~0.8x (tools/bench_monitor.py).
-Where the networks are not that kernel's layout it falls back to the module forward
-(`agent.inference.policy_uncertainty_source` makes that choice for every caller).
+`AgentSource(agent)(obs)` gives (u_e, u_a) at (s, pi(s)), `candidates` the risk and (u_e, u_a) at given
+actions, `policy_and_uncertainty` the policy's env action with (u_e, u_a) at it (a batch of aircraft in one
+forward): all through one `agent.inference.PolicyInference` on torch.
 
 The critics run with float32 matmuls: the bfloat16 hidden layers that `auto` picks for training batches
-cost ~2-5x more than float32 on a single row on this CPU, and deployment scores one row at a time. They run
-on a float32 view of the agent's critic (the same weights), so the agent itself is left as it was loaded.
+cost ~2-5x more than float32 on a single row on this CPU, and deployment scores one row at a time. The
+inference object is built from the agent's weights with its own matmul type, so the agent itself is left as
+it was loaded.
 """
 
 from __future__ import annotations
 
-import copy
 from typing import Any
 
 import numpy as np
-import torch
 
-from flightuq.agent.losses import gaussian_cvar
-from flightuq.agent.uncertainty import from_members
+from flightuq.agent.inference import PolicyInference
+from flightuq.agent.spaces import to_env_action
 
 
 class AgentSource:
     """obs (n, size) -> (u_e, u_a) at (s, pi(s)) for a `TrainedAgent`; `candidates` for given env actions."""
 
     def __init__(self, agent: Any) -> None:
-        self.agent = agent
-        # A shallow copy shares the parameters; only its matmul type differs (float32: module docstring).
-        self.critic = copy.copy(agent.agent.critic)
-        self.critic.hidden_matmul_dtype = None
-        self.cvar_alpha = float(agent.config.agent.cvar_alpha)
-        from flightuq.agent.inference import policy_uncertainty_source
+        from flightuq.agent.losses import cvar_coefficient
 
-        self._kernel, _ = policy_uncertainty_source(agent.agent, critic=self.critic)
+        self.agent = agent
+        self.inference = PolicyInference.of_sac(agent.agent, float32_critics=True)
+        self.cvar_alpha = float(agent.config.agent.cvar_alpha)
+        self._cvar_coefficient = cvar_coefficient(self.cvar_alpha)
 
     def __call__(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return self._kernel(np.asarray(obs, dtype=np.float32).reshape(-1, self.critic.obs_dim))
+        return self.inference.uncertainty_at(obs)
 
-    @torch.no_grad()
     def candidates(
         self, obs: np.ndarray, env_actions: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(risk value, u_e, u_a) at each (s, a): risk = mean over members of CVaR_alpha(Z_i), the actor's
         objective with the run's alpha."""
-        o = torch.from_numpy(np.asarray(obs, dtype=np.float32).reshape(-1, self.critic.obs_dim))
-        a = torch.from_numpy(np.asarray(self.agent.to_agent_action(env_actions), dtype=np.float32))
-        mu, sigma = self.critic(o, a.reshape(len(o), -1))
-        u_e, u_a = from_members(mu, sigma)
-        return gaussian_cvar(mu, sigma, self.cvar_alpha).mean(dim=0).numpy(), u_e.numpy(), u_a.numpy()
+        return self.inference.candidates(obs, self.agent.to_agent_action(env_actions), self._cvar_coefficient)
+
+    def policy_and_uncertainty(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(the policy's deterministic env actions (n, act_dim), u_e (n,), u_a (n,)) at (s, pi(s))."""
+        action, u_e, u_a = self.inference.policy_and_uncertainty(obs)
+        return to_env_action(action, self.agent.action_low, self.agent.action_high), u_e, u_a

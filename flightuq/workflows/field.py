@@ -1,8 +1,8 @@
 """`flightuq field`: a run's heading-averaged uncertainty field on a grid, as .npz, PNG and a recording.
 
 Everything the user gave is checked (and the run loaded) before the output folder is made, so bad input
-writes nothing. The network part goes through `UncertaintyKernel` when the agent has the ensemble layout
-it knows, else through the module forward (`agent.inference.policy_uncertainty_source`).
+writes nothing. The network part is the run's `agent.inference.PolicyInference` (torch, in the run's matmul
+precision).
 """
 
 from __future__ import annotations
@@ -128,10 +128,8 @@ def normaliser_for(
 
 
 def agent_source(agent: Any) -> tuple[PolicyUncertainty, str]:
-    """(obs -> (u_e, u_a) at (s, pi(s)), its name) for a loaded run: `policy_uncertainty_source`'s choice."""
-    from flightuq.agent.inference import policy_uncertainty_source  # torch: once the arguments are known good
-
-    return policy_uncertainty_source(agent.agent)
+    """(obs -> (u_e, u_a) at (s, pi(s)), the inference backend's name) for a loaded `TrainedAgent`."""
+    return agent.uncertainty_at, agent.inference.name
 
 
 def field_command(options: FieldOptions, say: Callable[[str], None] = print) -> FieldOutputs:

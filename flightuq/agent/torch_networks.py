@@ -1,0 +1,126 @@
+"""The torch backend of `agent.inference.PolicyInference`: an `EnsembleSAC`'s matmul layers with the agent's
+operations in the agent's precision (the actor in float32, the critics' hidden matmuls in the chosen
+`hidden_matmul_dtype`), arranged for inference on the CPU:
+
+- each critic member runs on its own (rows, width) slice, so its activations stay in cache between layers
+  (the ensemble-wide (N, rows, width) tensors do not);
+- every intermediate goes into a buffer allocated once per row count: fresh tensors of this size page-fault
+  on every allocation (an allocating ReLU ran 8x slower than an in-place one);
+- a bfloat16 product is widened into float32 before the bias is added (the mixed-type add was half the
+  module forward's time in a profile); the same values (float32 addition either way);
+- the first layer's bias is a row of its weight against a column of ones;
+- the narrow last layer as W^T x^T, so each member's (mu, raw sigma) come out as two rows.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+
+from flightuq.agent.inference import NetworkWeights
+
+# Row counts whose buffers are kept (a field uses one or two, the monitor a few); more are dropped first.
+_KEPT_SHAPES = 8
+
+
+def module_tensors(sac: Any) -> dict[str, torch.Tensor]:
+    """The actor's and the online critic's tensors of an `EnsembleSAC`, named as in its `state_tensors`
+    (detached views of the parameters, not copies)."""
+    return {
+        f"{prefix}.{name}": t.detach()
+        for prefix, module in (("actor", sac.actor), ("critic", sac.critic))
+        for name, t in module.state_dict().items()
+    }
+
+
+class TorchNetworks:
+    """`agent.inference.Backend` on torch, on the weights' device and in their float type."""
+
+    name = "torch"
+
+    def __init__(self, weights: NetworkWeights, hidden_matmul_dtype: torch.dtype | None) -> None:
+        first_w, first_b = weights.critic[0]
+        self.device, self.torch_dtype = first_w.device, first_w.dtype
+        self.dtype = np.dtype(str(self.torch_dtype).removeprefix("torch."))
+        self.bfloat16 = hidden_matmul_dtype == torch.bfloat16
+        self.obs_dim, self.act_dim = weights.obs_dim, weights.act_dim
+        self.actor_layers = [(w.t(), b) for w, b in weights.actor]
+        self.actor_head = (weights.head[0].t(), weights.head[1])
+        dtype = hidden_matmul_dtype
+        last_w, last_b = weights.critic[-1]
+        self.members = [
+            (
+                torch.cat([first_w[k], first_b[k]]).contiguous(),
+                [
+                    (w[k].contiguous() if dtype is None else w[k].to(dtype), b[k, 0], dtype)
+                    for w, b in weights.critic[1:-1]
+                ],
+                (last_w[k].t().contiguous(), last_b[k, 0][:, None]),
+            )
+            for k in range(weights.ensemble_size)
+        ]
+        self._work: dict[int, dict[str, Any]] = {}
+
+    def policy(self, obs: np.ndarray) -> np.ndarray:
+        with torch.inference_mode():
+            o = self._tensor(obs)
+            ws = self._buffers(len(o))
+            self._actor(o, ws)
+            return ws["x0"][:, self.obs_dim : -1].cpu().numpy()
+
+    def heads(self, obs: np.ndarray, act: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        with torch.inference_mode():
+            o = self._tensor(obs)
+            ws = self._buffers(len(o))
+            if act is None:
+                self._actor(o, ws)
+            else:
+                ws["x0"][:, self.obs_dim : -1] = self._tensor(act)
+            x0, out = ws["x0"], ws["out"]
+            x0[:, : self.obs_dim] = o
+            for k, (first, hidden, (w_last, b_last)) in enumerate(self.members):
+                x = torch.mm(x0, first, out=ws["act"][0])
+                for i, (w, b, dtype) in enumerate(hidden, start=1):
+                    x.relu_()
+                    if dtype is None:
+                        x = torch.addmm(b, x, w, out=ws["act"][i])
+                    else:
+                        product = torch.mm(ws["narrow"][i].copy_(x), w, out=ws["product"][i])
+                        x = ws["act"][i].copy_(product).add_(b)
+                torch.addmm(b_last, w_last, x.relu_().t(), out=out[k])
+            return x0[:, self.obs_dim : -1].cpu().numpy(), out.cpu().numpy()
+
+    def _actor(self, obs: torch.Tensor, ws: dict[str, Any]) -> None:
+        """The deterministic action into x0's action columns."""
+        x = obs
+        for (w, b), out in zip(self.actor_layers, ws["actor"], strict=True):
+            x = torch.addmm(b, x, w, out=out).relu_()
+        head = torch.addmm(self.actor_head[1], x, self.actor_head[0], out=ws["head"])
+        torch.tanh(head, out=ws["x0"][:, self.obs_dim : -1])
+
+    def _tensor(self, rows: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(rows).to(self.device)
+
+    def _buffers(self, rows: int) -> dict[str, Any]:
+        if rows not in self._work:
+            if len(self._work) >= _KEPT_SHAPES:
+                self._work.pop(next(iter(self._work)))
+
+            def buf(cols: int, dtype: Any = None) -> torch.Tensor:
+                return torch.empty(rows, cols, dtype=dtype or self.torch_dtype, device=self.device)
+
+            first, hidden, _ = self.members[0]
+            x0 = buf(self.obs_dim + self.act_dim + 1)
+            x0[:, -1] = 1.0
+            self._work[rows] = {
+                "x0": x0,
+                "actor": [buf(w.shape[1]) for w, _ in self.actor_layers],
+                "head": buf(self.act_dim),
+                "act": [buf(first.shape[1])] + [buf(w.shape[1]) for w, _, _ in hidden],
+                "narrow": [None] + [None if d is None else buf(w.shape[0], d) for w, _, d in hidden],
+                "product": [None] + [None if d is None else buf(w.shape[1], d) for w, _, d in hidden],
+                "out": torch.empty(len(self.members), 2, rows, dtype=self.torch_dtype, device=self.device),
+            }
+        return self._work[rows]
