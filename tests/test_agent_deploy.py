@@ -1,12 +1,16 @@
-"""The deployment API of a trained run: acting and uncertainty against formulas computed from the saved
-weights, u_e/u_a at the policy's own action (chunked), its gradient against central differences, and loading
-for inference whatever device the run trained on."""
+"""The deployment API of a trained run and its one inference object (`PolicyInference`, torch and numpy
+backends): acting, u_e/u_a and the CVaR risk against formulas computed from the saved weights, chunking
+(checked, and not changing any row beyond float32 rounding), the layout check, the gradient against central
+differences, and loading for inference whatever device the run trained on."""
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
+from statistics import NormalDist
 
 import numpy as np
 import pytest
@@ -15,10 +19,13 @@ import torch
 from flightuq.agent import load_agent
 from flightuq.agent.checkpoint import load_checkpoint, save_checkpoint
 from flightuq.agent.config import AgentConfig, TrainConfig
+from flightuq.agent.inference import PolicyInference
 from flightuq.agent.numpy_networks import to_bfloat16
+from flightuq.agent.sac import EnsembleSAC
 from flightuq.agent.train import Trainer
 from flightuq.agent.trained import INFERENCE
 from flightuq.agent.uncertainty import from_members
+from flightuq.deployment.sources import AgentSource
 from flightuq.errors import ConfigError
 
 torch.set_num_threads(1)
@@ -54,8 +61,9 @@ def mlp(layers, x: np.ndarray) -> np.ndarray:
     return x
 
 
-def reference(run: Path, obs: np.ndarray, agent_action: np.ndarray | None = None):
-    """(tanh of the actor's mean, u_e, u_a) from the saved weights, at agent_action or the policy's own."""
+def reference(run: Path, obs: np.ndarray, agent_action: np.ndarray | None = None, alpha: float = 0.5):
+    """(tanh of the actor's mean, u_e, u_a, mean_i CVaR_alpha(Z_i)) from the saved weights in float64, at
+    agent_action or the policy's own."""
     actor, critic = saved_networks(run)
     mean_action = np.tanh(mlp(actor, obs.astype(np.float64))[:, :1])
     a = mean_action if agent_action is None else agent_action
@@ -65,7 +73,16 @@ def reference(run: Path, obs: np.ndarray, agent_action: np.ndarray | None = None
         h = mlp([(w[i].T, b[i, 0]) for w, b in critic], x)
         mus.append(h[:, 0])
         sigmas.append(np.log1p(np.exp(h[:, 1])) + 0.1)
-    return mean_action, np.var(mus, axis=0), np.mean(np.square(sigmas), axis=0)
+    mus, sigmas = np.array(mus), np.array(sigmas)
+    z = NormalDist().inv_cdf(alpha)  # CVaR_alpha(N(mu, sigma^2)) = mu - sigma phi(z) / alpha
+    risk = np.mean(mus - sigmas * np.exp(-0.5 * z * z) / np.sqrt(2 * np.pi) / alpha, axis=0)
+    return mean_action, np.var(mus, axis=0), np.mean(np.square(sigmas), axis=0), risk
+
+
+def assert_u_close(got: tuple[np.ndarray, np.ndarray], want_e: np.ndarray, want_a: np.ndarray) -> None:
+    """float32 networks against the float64 formula: u_e is a variance of nearby means (cancellation)."""
+    np.testing.assert_allclose(got[0], want_e, rtol=1e-4, atol=1e-9)
+    np.testing.assert_allclose(got[1], want_a, rtol=1e-5)
 
 
 def observations(run: Path, n: int = 50) -> np.ndarray:
@@ -76,46 +93,98 @@ def observations(run: Path, n: int = 50) -> np.ndarray:
 def test_act_and_uncertainty_follow_the_saved_weights(run, inference):
     agent = load_agent(run, inference=inference)
     obs = observations(run)
-    mean_action, u_e, u_a = reference(run, obs)
+    mean_action, u_e, u_a, _ = reference(run, obs)
     np.testing.assert_allclose(agent.act(obs), mean_action, rtol=1e-5, atol=1e-6)  # Box(-1, 1)
     assert agent.act(obs[0]).shape == (1,)
-    got_e, got_a = agent.uncertainty(obs, agent.act(obs))
-    np.testing.assert_allclose(got_e, u_e, rtol=1e-4, atol=1e-9)
-    np.testing.assert_allclose(got_a, u_a, rtol=1e-5)
+    assert_u_close(agent.uncertainty(obs, agent.act(obs)), u_e, u_a)
+    action, *at_policy = agent.policy_and_uncertainty(obs)  # one forward: actor, then critics
+    np.testing.assert_allclose(action, mean_action, rtol=1e-5, atol=1e-6)
+    assert_u_close(at_policy, u_e, u_a)
     # On another action box, act and uncertainty map between env actions and the agent's [-1, 1].
     agent.action_low, agent.action_high = np.array([-2.0], np.float32), np.array([6.0], np.float32)
     np.testing.assert_allclose(agent.act(obs), -2.0 + 4.0 * (mean_action + 1.0), rtol=1e-5, atol=1e-5)
     env_action = np.full((len(obs), 1), 4.0, np.float32)  # agent action 0.5
-    _, ref_e, ref_a = reference(run, obs, np.full((len(obs), 1), 0.5))
-    got_e, got_a = agent.uncertainty(obs, env_action)
-    np.testing.assert_allclose(got_e, ref_e, rtol=1e-4, atol=1e-9)
-    np.testing.assert_allclose(got_a, ref_a, rtol=1e-5)
+    _, ref_e, ref_a, _ = reference(run, obs, np.full((len(obs), 1), 0.5))
+    assert_u_close(agent.uncertainty(obs, env_action), ref_e, ref_a)
+    np.testing.assert_allclose(agent.policy_and_uncertainty(obs)[0], agent.act(obs), rtol=1e-6)
     stored = agent.buffer.stored("actions")
     assert np.abs(stored).max() > 0.5
     np.testing.assert_allclose(agent.buffer_env_actions(), -2.0 + 4.0 * (stored + 1.0), rtol=1e-6)
 
 
-def test_uncertainty_at_is_taken_at_the_deterministic_action_in_bounded_chunks(run, monkeypatch):
-    agent = load_agent(run)
+@pytest.mark.parametrize("inference", INFERENCE)
+def test_uncertainty_at_is_taken_at_the_deterministic_action_in_bounded_chunks(run, inference):
+    agent = load_agent(run, inference=inference)
     obs = observations(run)
-    _, u_e, u_a = reference(run, obs)
+    _, u_e, u_a, _ = reference(run, obs)
+    backend = agent.inference.backend
     sizes: list[int] = []
-    forward = type(agent.agent.critic).forward
+    heads = backend.heads
 
-    def spy(self, o, a, **kw):
+    def spy(o, a):
         sizes.append(len(o))
-        return forward(self, o, a, **kw)
+        return heads(o, a)
 
-    monkeypatch.setattr(type(agent.agent.critic), "forward", spy)
-    got_e, got_a = agent.uncertainty_at(obs, chunk_size=16)
+    backend.heads = spy
+    got = agent.uncertainty_at(obs, chunk_size=16)
     assert sizes == [16, 16, 16, 2]
-    np.testing.assert_allclose(got_e, u_e, rtol=1e-4, atol=1e-9)
-    np.testing.assert_allclose(got_a, u_a, rtol=1e-5)
-    whole_e, _ = agent.uncertainty_at(obs)
-    np.testing.assert_allclose(whole_e, got_e, rtol=1e-5, atol=1e-10)
-    assert sizes[-1] == len(obs) and got_e.dtype == np.float32 and got_e.shape == got_a.shape == (50,)
-    empty = agent.uncertainty_at(obs[:0])
-    assert empty[0].shape == (0,)
+    assert_u_close(got, u_e, u_a)
+    whole = agent.uncertainty_at(obs)
+    assert sizes[-1] == len(obs)
+    # other row counts take other BLAS kernels: equal to float32 rounding, not to the bit
+    np.testing.assert_allclose(whole[0], got[0], rtol=1e-5, atol=1e-7 * float(np.abs(u_e).max()))
+    np.testing.assert_allclose(whole[1], got[1], rtol=1e-6)
+    assert got[0].dtype == np.float32 and got[0].shape == got[1].shape == (50,)
+    assert agent.uncertainty_at(obs[:0])[0].shape == (0,)
+
+
+@pytest.mark.parametrize("inference", INFERENCE)
+@pytest.mark.parametrize("chunk_size", [-1, 0, 2.5, True, "16"])
+def test_chunk_size_must_be_a_positive_integer_on_every_backend(run, inference, chunk_size):
+    agent = load_agent(run, inference=inference)
+    obs = observations(run, 4)
+    message = f"chunk_size {chunk_size!r}: must be an integer >= 1"
+    calls = [
+        lambda: agent.uncertainty_at(obs, chunk_size=chunk_size),
+        lambda: agent.policy_and_uncertainty(obs, chunk_size=chunk_size),
+        lambda: agent.inference.act(obs, chunk_size=chunk_size),
+        lambda: agent.inference.uncertainty(obs, obs[:, :1], chunk_size=chunk_size),
+    ]
+    if inference == "torch":
+        calls.append(lambda: agent.uncertainty_gradient(obs, chunk_size=chunk_size))
+    for call in calls:
+        with pytest.raises(ConfigError) as raised:
+            call()
+        assert message in str(raised.value) and "\n" not in str(raised.value)
+    with pytest.raises(ConfigError, match="chunk_size"):
+        PolicyInference(agent.inference.backend, *_weights_of(run), chunk_size=chunk_size)
+
+
+def _weights_of(run: Path):
+    from flightuq.agent.inference import network_weights
+
+    tensors, meta = load_checkpoint(run / "model.safetensors", arrays="numpy")
+    return network_weights(tensors, meta["obs_dim"], meta["act_dim"]), 0.1, None
+
+
+def test_the_monitor_source_scores_candidates_and_the_policy_from_the_saved_weights(run):
+    """`AgentSource`: the risk (mean over members of CVaR_alpha) and (u_e, u_a) at given env actions, and the
+    policy's action with (u_e, u_a) at it, against the float64 formulas."""
+    agent = load_agent(run)
+    source = AgentSource(agent)
+    obs = observations(run, 20)
+    alpha = agent.config.agent.cvar_alpha
+    mean_action, u_e, u_a, _ = reference(run, obs, alpha=alpha)
+    assert_u_close(source(obs), u_e, u_a)
+    action, *at_policy = source.policy_and_uncertainty(obs)
+    np.testing.assert_allclose(action, mean_action, rtol=1e-5, atol=1e-6)  # the env's Box is [-1, 1] here
+    assert_u_close(at_policy, u_e, u_a)
+    actions = np.linspace(-1.0, 1.0, len(obs), dtype=np.float32)[:, None]
+    _, ref_e, ref_a, ref_risk = reference(run, obs, actions.astype(np.float64), alpha)
+    risk, *u = source.candidates(obs, actions)
+    np.testing.assert_allclose(risk, ref_risk, rtol=1e-5, atol=1e-5)
+    assert_u_close(u, ref_e, ref_a)
+    assert source.inference.ensemble_size == 3 and not source.inference.backend.bfloat16
 
 
 @pytest.mark.parametrize("channel", ["epistemic", "aleatoric"])
@@ -128,7 +197,7 @@ def test_uncertainty_gradient_matches_central_differences(run, channel):
     obs = observations(run, 6).astype(np.float64)
     values, grad = agent.uncertainty_gradient(obs, channel, chunk_size=4)
     which = 0 if channel == "epistemic" else 1
-    np.testing.assert_allclose(values, agent.uncertainty_at(obs)[which], rtol=1e-12)
+    np.testing.assert_allclose(values, agent.uncertainty_at(obs)[which], rtol=1e-9)  # float64 inference
     h = 1e-6
     numeric = np.zeros_like(obs)
     for j in range(obs.shape[1]):
@@ -155,21 +224,63 @@ def test_uncertainty_gradient_matches_central_differences(run, channel):
         agent.uncertainty_gradient(obs, "total")
 
 
-def test_numpy_inference_takes_uncertainty_at_the_policy_action_in_chunks(run):
+def test_numpy_inference_refuses_what_needs_torch(run):
     agent = load_agent(run, inference="numpy")
     obs = observations(run)
-    _, u_e, u_a = reference(run, obs)
-    got_e, got_a = agent.uncertainty_at(obs, chunk_size=16)
-    np.testing.assert_allclose(got_e, u_e, rtol=1e-4, atol=1e-9)
-    np.testing.assert_allclose(got_a, u_a, rtol=1e-5)
-    np.testing.assert_array_equal(agent.uncertainty_at(obs)[1], got_a)  # chunking changes no row
-    assert got_e.dtype == np.float32 and agent.uncertainty_at(obs[:0])[0].shape == (0,)
     with pytest.raises(ValueError, match="acts deterministically only"):
         agent.act(obs, deterministic=False)
     with pytest.raises(ValueError, match="needs the torch agent"):
         agent.uncertainty_gradient(obs)
     with pytest.raises(ConfigError, match="inference 'jax': must be one of torch, numpy"):
         load_agent(run, inference="jax")
+
+
+def _bad_layouts():
+    def drop(t):
+        del t["critic.biases.1"]
+
+    def extra(t):
+        t["critic.norm.weight"] = np.ones(32, np.float32)
+
+    def wide(t):
+        t["critic.weights.2"] = np.concatenate([t["critic.weights.2"]] * 2, axis=2)[:, :, :3]
+        t["critic.biases.2"] = np.concatenate([t["critic.biases.2"]] * 2, axis=2)[:, :, :3]
+
+    def unchained(t):
+        t["actor.hidden.1.weight"] = t["actor.hidden.1.weight"][:, :31]
+
+    return [
+        (drop, "no tensor critic.biases.1"),
+        (extra, "unknown tensor critic.norm.weight"),
+        (wide, "last layer has 3 outputs, expected 2"),
+        (unchained, "actor.hidden.1.weight has shape (32, 31), expected (32, 32)"),
+    ]
+
+
+@pytest.mark.parametrize(("mutate", "message"), _bad_layouts(), ids=["missing", "extra", "wide", "shape"])
+def test_the_layout_check_refuses_networks_it_does_not_know(run, tmp_path, mutate, message):
+    """A network other than the known layout is refused in one line naming the tensor, by both backends'
+    constructor and by loading: never a silent other path, never a traceback from inside a matmul."""
+    tensors, meta = load_checkpoint(run / "model.safetensors", arrays="numpy")
+    tensors = dict(tensors)
+    mutate(tensors)
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        PolicyInference.from_tensors(tensors, meta["obs_dim"], meta["act_dim"], AgentConfig())
+    folder = tmp_path / "odd"
+    folder.mkdir()
+    save_checkpoint(
+        folder / "model.safetensors", {k: torch.from_numpy(v.copy()) for k, v in tensors.items()}, meta
+    )
+    (folder / "buffer.npz").write_bytes((run / "buffer.npz").read_bytes())
+    with pytest.raises(ConfigError) as raised:
+        load_agent(folder, inference="numpy")
+    assert str(raised.value).startswith(f"{folder / 'model.safetensors'}: network layout: ")
+
+
+def test_the_layout_check_refuses_networks_without_hidden_layers():
+    linear = EnsembleSAC(8, 1, AgentConfig(ensemble_size=3, hidden_sizes=()), for_training=False)
+    with pytest.raises(ConfigError, match=">= 1 hidden layer each"):
+        PolicyInference.of_sac(linear)
 
 
 def test_to_bfloat16_rounds_as_torch_does():
@@ -200,8 +311,11 @@ def test_numpy_inference_of_a_bfloat16_run_agrees_with_torch(tmp_path):
         np.testing.assert_allclose(got, want, rtol=3e-3)
         assert np.median(np.abs(got / want - 1)) < 1e-5
     # float32 products instead of bfloat16 ones differ by far more: the rounding is really emulated
-    on_numpy.agent.bfloat16 = False
-    loose = on_numpy.uncertainty_at(obs)[0]
+    tensors, meta = load_checkpoint(out / "model.safetensors", arrays="numpy")
+    float32 = replace(on_torch.config.agent, matmul_precision="float32")
+    loose = PolicyInference.from_tensors(tensors, meta["obs_dim"], meta["act_dim"], float32).uncertainty_at(
+        obs
+    )[0]
     assert np.median(np.abs(loose / on_torch.uncertainty_at(obs)[0] - 1)) > 1e-4
 
 

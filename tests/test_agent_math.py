@@ -53,9 +53,11 @@ def test_uncertainty_is_variance_of_means_and_mean_of_variances():
     assert u_e.shape == u_a.shape == (40,)
 
 
-def test_from_members_population_variance():
-    mu = torch.tensor([[1.0, 0.0], [3.0, 0.0], [5.0, 0.0]])
-    sigma = torch.tensor([[1.0, 2.0], [2.0, 2.0], [3.0, 2.0]])
+@pytest.mark.parametrize("array", [torch.tensor, np.array], ids=["torch", "numpy"])
+def test_from_members_population_variance(array):
+    """The one formula, on the training modules' tensors and on the inference object's numpy arrays."""
+    mu = array([[1.0, 0.0], [3.0, 0.0], [5.0, 0.0]])
+    sigma = array([[1.0, 2.0], [2.0, 2.0], [3.0, 2.0]])
     u_e, u_a = from_members(mu, sigma)
     assert u_e.tolist() == pytest.approx([8.0 / 3.0, 0.0])
     assert u_a.tolist() == pytest.approx([14.0 / 3.0, 4.0])

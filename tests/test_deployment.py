@@ -452,6 +452,6 @@ def test_the_agent_source_leaves_the_shared_critic_as_loaded():
     agent = SimpleNamespace(agent=sac, config=SimpleNamespace(agent=AgentConfig()), uncertainty_at=None)
     source = AgentSource(agent)
     assert sac.critic.hidden_matmul_dtype is torch.bfloat16  # untouched
-    assert source.critic.hidden_matmul_dtype is None and source.critic.weights[0] is sac.critic.weights[0]
+    assert not source.inference.backend.bfloat16  # the source's own matmul type
     source(np.zeros((2, 8), np.float32))
     assert all(torch.equal(before[k], v) for k, v in sac.critic.state_dict().items())

@@ -1,5 +1,6 @@
 """Uncertainty fields: the grid mean over headings of the critics' uncertainty at the policy's action, its
-fast paths (observations, network kernel) against the direct ones, and `flightuq field`."""
+fast paths (observations, the inference object on both backends) against the direct ones, and
+`flightuq field`."""
 
 from __future__ import annotations
 
@@ -10,10 +11,10 @@ import pytest
 import torch
 
 from flightuq.agent.config import AgentConfig, TrainConfig
-from flightuq.agent.inference import UncertaintyKernel, policy_uncertainty_source
+from flightuq.agent.inference import PolicyInference, policy_uncertainty_source
 from flightuq.agent.sac import EnsembleSAC
+from flightuq.agent.torch_networks import module_tensors
 from flightuq.agent.train import Trainer
-from flightuq.agent.uncertainty import policy_uncertainty
 from flightuq.cli import main
 from flightuq.episodes.fields import (
     GridObserver,
@@ -93,28 +94,66 @@ def test_policy_field_does_not_depend_on_the_batch():
         np.testing.assert_allclose(f.u_a, one.u_a, rtol=1e-12)
 
 
-@pytest.mark.parametrize("precision", ["float32", "bfloat16"])
+def formula_at_policy(sac: EnsembleSAC, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(u_e, u_a) at (s, pi(s)) from the networks' weights, in float64 numpy."""
+    t = {k: v.double().numpy() for k, v in module_tensors(sac).items()}
+    x = obs.astype(np.float64)
+    for i in range(len(sac.actor.hidden)):
+        x = np.maximum(x @ t[f"actor.hidden.{i}.weight"].T + t[f"actor.hidden.{i}.bias"], 0.0)
+    action = np.tanh(x @ t["actor.head.weight"][:1].T + t["actor.head.bias"][:1])
+    layers = len(sac.critic.weights)
+    mus, sigmas = [], []
+    for i in range(sac.critic.ensemble_size):
+        h = np.concatenate([obs, action], axis=1)
+        for k in range(layers):
+            h = h @ t[f"critic.weights.{k}"][i] + t[f"critic.biases.{k}"][i, 0]
+            h = np.maximum(h, 0.0) if k < layers - 1 else h
+        mus.append(h[:, 0])
+        sigmas.append(np.log1p(np.exp(h[:, 1])) + sac.critic.sigma_min)
+    return np.var(mus, axis=0), np.mean(np.square(sigmas), axis=0)
+
+
+def both_backends(sac: EnsembleSAC, chunk_size: int | None = None) -> list[PolicyInference]:
+    tensors = {k: v.numpy() for k, v in module_tensors(sac).items()}
+    return [
+        PolicyInference.of_sac(sac, chunk_size=chunk_size),
+        PolicyInference.from_tensors(tensors, sac.obs_dim, sac.act_dim, sac.config, chunk_size=chunk_size),
+    ]
+
+
 @pytest.mark.parametrize("hidden", [(32, 32), (24, 16, 8)])
-def test_kernel_equals_the_agents_policy_uncertainty(precision, hidden):
-    """Same operations in the same precision as `policy_uncertainty`: equal to float32 rounding."""
-    sac = EnsembleSAC(8, 1, AgentConfig(ensemble_size=3, hidden_sizes=hidden, matmul_precision=precision))
+def test_inference_equals_the_formula_on_both_backends(hidden):
+    """float32 networks on either backend, in chunks of 256, against the float64 formula."""
+    sac = EnsembleSAC(8, 1, AgentConfig(ensemble_size=3, hidden_sizes=hidden, matmul_precision="float32"))
     obs = np.random.default_rng(0).normal(size=(700, 8)).astype(np.float32)
-    want_e, want_a = policy_uncertainty(sac.actor, sac.critic, obs)
-    kernel = UncertaintyKernel.of(sac, chunk_size=256)
-    assert kernel is not None
-    got_e, got_a = kernel(obs)
-    np.testing.assert_allclose(got_e, want_e, rtol=1e-5, atol=1e-7 * float(np.abs(want_e).max()))
-    np.testing.assert_allclose(got_a, want_a, rtol=1e-5)
+    want_e, want_a = formula_at_policy(sac, obs)
+    for inference in both_backends(sac, chunk_size=256):
+        got_e, got_a = inference.uncertainty_at(obs)
+        np.testing.assert_allclose(got_e, want_e, rtol=1e-4, atol=1e-6 * float(np.abs(want_e).max()))
+        np.testing.assert_allclose(got_a, want_a, rtol=1e-5)
 
 
-def test_the_source_falls_back_to_the_module_forward_for_layouts_the_kernel_does_not_know():
-    linear = EnsembleSAC(8, 1, AgentConfig(ensemble_size=3, hidden_sizes=()))  # no hidden layer
-    source, name = policy_uncertainty_source(linear)
-    assert name == "policy_uncertainty" and UncertaintyKernel.of(linear) is None
+def test_bfloat16_critics_agree_between_the_backends():
+    """bfloat16 hidden matmuls: numpy rounds as torch does, the sums are float32 in each one's own order,
+    so the two agree to that order (a bfloat16 rounding boundary crossed now and then moves a row)."""
+    sac = EnsembleSAC(8, 1, AgentConfig(ensemble_size=3, hidden_sizes=(32, 32), matmul_precision="bfloat16"))
+    obs = np.random.default_rng(2).normal(size=(700, 8)).astype(np.float32)
+    on_torch, on_numpy = both_backends(sac)
+    assert on_torch.backend.bfloat16 and on_numpy.backend.bfloat16
+    for got, want in zip(on_numpy.uncertainty_at(obs), on_torch.uncertainty_at(obs), strict=True):
+        np.testing.assert_allclose(got, want, rtol=3e-3)
+        assert np.median(np.abs(got / want - 1)) < 1e-5
+    float32 = formula_at_policy(sac, obs)[0]  # without the rounding: further off than the two are
+    assert np.median(np.abs(on_torch.uncertainty_at(obs)[0] / float32 - 1)) > 1e-4
+
+
+def test_the_trainers_snapshot_source_is_the_torch_inference():
+    sac = EnsembleSAC(8, 1, AgentConfig(ensemble_size=3, hidden_sizes=(16, 16), matmul_precision="float32"))
+    source, name = policy_uncertainty_source(sac)
     obs = np.random.default_rng(1).normal(size=(5, 8)).astype(np.float32)
-    for got, want in zip(source(obs), policy_uncertainty(linear.actor, linear.critic, obs), strict=True):
-        np.testing.assert_array_equal(got, want)
-    assert policy_uncertainty_source(EnsembleSAC(8, 1, AgentConfig(ensemble_size=3)))[1] == "ensemble-kernel"
+    assert name == "torch"
+    for got, want in zip(source(obs), formula_at_policy(sac, obs), strict=True):
+        np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-9)
 
 
 def test_save_and_load_round_trip_atomically(tmp_path):
@@ -156,7 +195,9 @@ def test_field_command_writes_npz_png_and_recording(tiny_run, tmp_path, capsys):
     field, meta, extra = load_field(out / "field.npz")
     assert field.u_e.shape == (6, 9) and len(field.headings_deg) == 4
     assert meta["channel"] == "aleatoric" and meta["grid"] == [6, 9] and meta["normalise"] == "minmax"
-    assert meta["bounds"] == [-0.5, 0.5, 0.0, 3.0] and meta["model_step"] == 400
+    assert (
+        meta["bounds"] == [-0.5, 0.5, 0.0, 3.0] and meta["model_step"] == 400 and meta["evaluator"] == "torch"
+    )
     np.testing.assert_allclose(extra["normalised"], minmax(field.u_a))
 
     from flightuq.agent import load_agent
