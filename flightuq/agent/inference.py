@@ -27,17 +27,19 @@ import numpy as np
 
 from flightuq.errors import ConfigError
 
-# Rows per backend call: one member's (1024, 256) float32 activations (1 MB) stay in a core's L2 between the
-# layers; 1024 ran fastest of 256..4096 for the torch backend (tools/bench_field.py --chunk).
-CHUNK_ROWS = 1024
+# Rows per backend call unless a caller gives its own (`check_chunk_size`), by backend. torch: one member's
+# (1024, 256) float32 activations (1 MB) stay in a core's L2 between the layers, 1024 ran fastest of 256..4096
+# (tools/bench_field.py --chunk). numpy: OpenBLAS splits a product over its threads, and on (1024, 256) rows
+# its threads spent 1.8x the CPU time of 4096 rows (the same with one thread).
+CHUNK_ROWS = {"torch": 1024, "numpy": 4096}
 # torch's softplus returns x itself above this (beta = 1).
 _SOFTPLUS_LINEAR_ABOVE = 20.0
 
 
-def check_chunk_size(chunk_size: Any) -> int:
-    """`chunk_size` as rows per forward (None: CHUNK_ROWS); ConfigError unless an integer >= 1."""
+def check_chunk_size(chunk_size: Any, backend: str = "torch") -> int:
+    """`chunk_size` as rows per forward (None: the backend's CHUNK_ROWS); ConfigError unless an integer >= 1."""
     if chunk_size is None:
-        return CHUNK_ROWS
+        return CHUNK_ROWS[backend]
     if isinstance(chunk_size, bool) or not isinstance(chunk_size, int | np.integer) or chunk_size < 1:
         raise ConfigError(f"chunk_size {chunk_size!r}: must be an integer >= 1 (rows per forward)")
     return int(chunk_size)
@@ -146,8 +148,8 @@ class Backend(Protocol):
 
 class PolicyInference:
     """A trained agent's deterministic policy and its critics' (u_e, u_a), in the agent's [-1, 1] action
-    space, on a torch or numpy backend (module docstring). `chunk_size` (None: CHUNK_ROWS) bounds the rows
-    per forward of every method; a method's own `chunk_size` overrides it for that call."""
+    space, on a torch or numpy backend (module docstring). `chunk_size` (None: the backend's CHUNK_ROWS)
+    bounds the rows per forward of every method; a method's own `chunk_size` overrides it for that call."""
 
     def __init__(
         self,
@@ -162,7 +164,7 @@ class PolicyInference:
         self.ensemble_size = weights.ensemble_size
         self.sigma_min = float(sigma_min)
         self.sigma_max = None if sigma_max is None else float(sigma_max)
-        self.chunk_size = check_chunk_size(chunk_size)
+        self.chunk_size = check_chunk_size(chunk_size, backend.name)
 
     @classmethod
     def from_tensors(
