@@ -1,6 +1,8 @@
-"""Start-up latency of the command line: wall time of small commands, each the best of --repeat fresh processes.
+"""Start-up latency of the command line: wall time of small commands, each the best of --repeat fresh processes,
+before (the package at --baseline, default the last commit before the one inference object) and after (the
+working tree), the two sides' processes alternating, with the ratio.
 
-    .venv/bin/python tools/bench_cli.py [--repeat 5] [--run RUN]
+    .venv/bin/python tools/bench_cli.py [--repeat 5] [--run RUN] [--baseline REV|none]
 
 Floors (issue 21): `flightuq --help` and `flightuq scenario list` <= 0.3 s; `flightuq evaluate RUN --episodes 5`
 <= 2 s on the kinematic backend. Without --run a tiny run is trained into a temporary folder first (~10 s).
@@ -12,22 +14,29 @@ and `import torch`: evaluate loads the policy into numpy (`flightuq.agent.numpy_
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import tempfile
 import time
+from contextlib import nullcontext
 from pathlib import Path
+
+from baseline import BEFORE, ROOT, baseline_package
 
 FLOORS = {"flightuq --help": 0.3, "flightuq scenario list": 0.3, "flightuq evaluate RUN --episodes 5": 2.0}
 
 
-def best_of(argv: list[str], repeat: int, cwd: Path) -> float:
-    times = []
+def best_of(argv: list[str], repeat: int, cwd: Path, roots: dict[str, Path]) -> dict[str, float]:
+    """The best wall time of `argv` per side (its package root first on PYTHONPATH), sides alternating."""
+    times: dict[str, list[float]] = {side: [] for side in roots}
     for _ in range(repeat):
-        start = time.perf_counter()
-        subprocess.run(argv, cwd=cwd, check=True, capture_output=True)
-        times.append(time.perf_counter() - start)
-    return min(times)
+        for side, root in roots.items():
+            env = {**os.environ, "PYTHONPATH": str(root)}
+            start = time.perf_counter()
+            subprocess.run(argv, cwd=cwd, check=True, capture_output=True, env=env)
+            times[side].append(time.perf_counter() - start)
+    return {side: min(t) for side, t in times.items()}
 
 
 def tiny_run(folder: Path) -> Path:
@@ -37,6 +46,7 @@ def tiny_run(folder: Path) -> Path:
         [sys.executable, "-m", "flightuq.cli", *train, "--no-progress", "--out", str(run)],
         check=True,
         capture_output=True,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
     )
     return run
 
@@ -47,10 +57,15 @@ def main() -> None:
     parser.add_argument(
         "--run", type=Path, default=None, help="a trained run for evaluate (default: train one)"
     )
+    parser.add_argument(
+        "--baseline", default=BEFORE, help=f"git revision of the before side, or none (default {BEFORE})"
+    )
     args = parser.parse_args()
     cli = [sys.executable, "-m", "flightuq.cli"]
-    with tempfile.TemporaryDirectory() as tmp:
+    package = nullcontext(None) if args.baseline == "none" else baseline_package(args.baseline)
+    with tempfile.TemporaryDirectory() as tmp, package as before_root:
         cwd = Path(tmp)
+        roots = {"after": ROOT} if before_root is None else {"before": before_root, "after": ROOT}
         run = args.run.resolve() if args.run else tiny_run(cwd)
         cases = {
             "python -c pass": [sys.executable, "-c", "pass"],
@@ -65,13 +80,21 @@ def main() -> None:
             "flightuq evaluate RUN --episodes 5 --no-record": [
                 *cli, "evaluate", str(run), "--episodes", "5", "--no-record"
             ],
+            "flightuq fly --controller RUN --episodes 1": [
+                *cli, "fly", "--controller", str(run), "--episodes", "1", "--out", str(cwd / "fly")
+            ],
         }  # fmt: skip
-        print(f"{'command':<54s} {'best s':>7s}  floor")
+        header = " ".join(f"{side + ' s':>8s}" for side in roots)
+        ratio = f"  {'before/after':>12s}" if "before" in roots else ""
+        print(f"{'command':<54s} {header}{ratio}  floor (after)")
         for name, argv in cases.items():
-            seconds = best_of(argv, args.repeat, cwd)
+            seconds = best_of(argv, args.repeat, cwd, roots)
             floor = FLOORS.get(name)
-            verdict = "" if floor is None else f"<= {floor:g} s {'ok' if seconds <= floor else 'OVER'}"
-            print(f"{name:<54s} {seconds:7.3f}  {verdict}", flush=True)
+            after = seconds["after"]
+            verdict = "" if floor is None else f"<= {floor:g} s {'ok' if after <= floor else 'OVER'}"
+            shown = " ".join(f"{seconds[side]:8.3f}" for side in roots)
+            ratio = f"  {seconds['before'] / after:11.2f}x" if "before" in roots else ""
+            print(f"{name:<54s} {shown}{ratio}  {verdict}", flush=True)
 
 
 if __name__ == "__main__":
