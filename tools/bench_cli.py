@@ -1,20 +1,21 @@
-"""Start-up latency of the command line: wall time of small commands, each the best of --repeat fresh processes,
-before (the package at --baseline, default the last commit before the one inference object) and after (the
-working tree), the two sides' processes alternating, with the ratio.
+"""Start-up latency of the command line: wall and CPU time of small commands, each the best of --repeat fresh
+processes, before (the package at --baseline, default the last commit before the one inference object) and
+after (the working tree), the two sides' processes alternating, with the ratios.
 
     .venv/bin/python tools/bench_cli.py [--repeat 5] [--run RUN] [--baseline REV|none]
 
-Floors (issue 21): `flightuq --help` and `flightuq scenario list` <= 0.3 s; `flightuq evaluate RUN --episodes 5`
+Floors: `flightuq --help` and `flightuq scenario list` <= 0.3 s; `flightuq evaluate RUN --episodes 5`
 <= 2 s on the kinematic backend. Without --run a tiny run is trained into a temporary folder first (~10 s).
 The best of several runs is reported because the machine is shared: the minimum is the cost of the command,
 the rest is other people's load. Also prints `python -c pass` and `import flightuq` as the floor under all,
-and `import torch`: evaluate loads the policy into numpy (`flightuq.agent.numpy_networks`) to stay under it.
+and `import torch`: evaluate loads the policy into numpy (`flightuq.agent.inference`, numpy backend) to stay under it.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -27,16 +28,23 @@ from baseline import BEFORE, ROOT, baseline_package
 FLOORS = {"flightuq --help": 0.3, "flightuq scenario list": 0.3, "flightuq evaluate RUN --episodes 5": 2.0}
 
 
-def best_of(argv: list[str], repeat: int, cwd: Path, roots: dict[str, Path]) -> dict[str, float]:
-    """The best wall time of `argv` per side (its package root first on PYTHONPATH), sides alternating."""
-    times: dict[str, list[float]] = {side: [] for side in roots}
+def best_of(
+    argv: list[str], repeat: int, cwd: Path, roots: dict[str, Path]
+) -> dict[str, tuple[float, float]]:
+    """(best wall s, best CPU s: user + system of the process and its children) of `argv` per side (its
+    package root first on PYTHONPATH), sides alternating. On a busy machine the CPU time is the steadier."""
+    times: dict[str, list[tuple[float, float]]] = {side: [] for side in roots}
     for _ in range(repeat):
         for side, root in roots.items():
             env = {**os.environ, "PYTHONPATH": str(root)}
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
             start = time.perf_counter()
             subprocess.run(argv, cwd=cwd, check=True, capture_output=True, env=env)
-            times[side].append(time.perf_counter() - start)
-    return {side: min(t) for side, t in times.items()}
+            wall = time.perf_counter() - start
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu = after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
+            times[side].append((wall, cpu))
+    return {side: (min(w for w, _ in t), min(c for _, c in t)) for side, t in times.items()}
 
 
 def tiny_run(folder: Path) -> Path:
@@ -84,16 +92,26 @@ def main() -> None:
                 *cli, "fly", "--controller", str(run), "--episodes", "1", "--out", str(cwd / "fly")
             ],
         }  # fmt: skip
-        header = " ".join(f"{side + ' s':>8s}" for side in roots)
-        ratio = f"  {'before/after':>12s}" if "before" in roots else ""
-        print(f"{'command':<54s} {header}{ratio}  floor (after)")
+        print(
+            "best wall s / best CPU s of each side; ratios before/after (CPU time is the steadier when busy)"
+        )
+        print(
+            f"{'command':<54s} " + " ".join(f"{side + ' wall':>12s} {side + ' CPU':>11s}" for side in roots),
+            end="",
+        )
+        print(
+            f"  {'wall ratio':>10s} {'CPU ratio':>9s}" if "before" in roots else "", "  floor (after, wall)"
+        )
         for name, argv in cases.items():
             seconds = best_of(argv, args.repeat, cwd, roots)
             floor = FLOORS.get(name)
             after = seconds["after"]
-            verdict = "" if floor is None else f"<= {floor:g} s {'ok' if after <= floor else 'OVER'}"
-            shown = " ".join(f"{seconds[side]:8.3f}" for side in roots)
-            ratio = f"  {seconds['before'] / after:11.2f}x" if "before" in roots else ""
+            verdict = "" if floor is None else f"<= {floor:g} s {'ok' if after[0] <= floor else 'OVER'}"
+            shown = " ".join(f"{seconds[side][0]:12.3f} {seconds[side][1]:11.3f}" for side in roots)
+            ratio = ""
+            if "before" in roots:
+                was = seconds["before"]
+                ratio = f"  {was[0] / after[0]:9.2f}x {was[1] / after[1]:8.2f}x"
             print(f"{name:<54s} {shown}{ratio}  {verdict}", flush=True)
 
 

@@ -48,8 +48,9 @@ def check_chunk_size(chunk_size: Any, backend: str = "torch") -> int:
 def from_members(mu: Any, sigma: Any) -> tuple[Any, Any]:
     """(u_e, u_a), each (B,), from member outputs mu, sigma (N, B): the population variance of the means
     and the mean of the variances. numpy arrays or torch tensors (autograd flows through)."""
-    centred = mu - mu.mean(0)
-    return (centred * centred).mean(0), (sigma * sigma).mean(0)
+    n = mu.shape[0]  # means as sums over the members: numpy's mean costs ~3 us more per call on a few rows
+    centred = mu - mu.sum(0) / n
+    return (centred * centred).sum(0) / n, (sigma * sigma).sum(0) / n
 
 
 def softplus(x: np.ndarray) -> np.ndarray:
@@ -250,17 +251,28 @@ class PolicyInference:
         if acts is not None and len(acts) != len(rows):
             raise ValueError(f"{len(rows)} observations but {len(acts)} actions")
         dtype, n = self.backend.dtype, len(rows)
+        step = self.chunk_size if chunk_size is None else check_chunk_size(chunk_size)
+        if 0 < n <= step:  # one chunk (a decision, a fleet): no output buffers to fill
+            taken, raw = self.backend.heads(rows, acts)
+            mu, sigma = raw[:, 0], self._sigma(raw[:, 1])
+            u_e, u_a = from_members(mu, sigma)
+            risk = (
+                None
+                if cvar_coefficient is None
+                else (mu - dtype.type(cvar_coefficient) * sigma).sum(0) / len(mu)
+            )
+            return (taken.copy() if want_action else None), u_e, u_a, risk
         u_e, u_a = np.empty(n, dtype), np.empty(n, dtype)
         action = np.empty((n, self.act_dim), dtype) if want_action else None
         risk = None if cvar_coefficient is None else np.empty(n, dtype)
-        for start, stop in self._chunks(n, chunk_size):
+        for start, stop in self._chunks(n, step):
             taken, raw = self.backend.heads(rows[start:stop], None if acts is None else acts[start:stop])
             mu, sigma = raw[:, 0], self._sigma(raw[:, 1])
             u_e[start:stop], u_a[start:stop] = from_members(mu, sigma)
             if action is not None:
                 action[start:stop] = taken
             if risk is not None:
-                risk[start:stop] = (mu - dtype.type(cvar_coefficient) * sigma).mean(0)
+                risk[start:stop] = (mu - dtype.type(cvar_coefficient) * sigma).sum(0) / len(mu)
         return action, u_e, u_a, risk
 
     def _sigma(self, raw: np.ndarray) -> np.ndarray:
