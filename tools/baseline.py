@@ -2,8 +2,7 @@
 ratios measured in one run: each side runs in its own process with its own `flightuq` first on the path.
 
     with baseline_package("2f77806") as before:
-        run_side(before, [...])     # PYTHONPATH=before
-        run_side(ROOT, [...])       # PYTHONPATH=the working tree
+        run_sides({"before": before, "after": ROOT}, [...])   # each side's JSON line
 """
 
 from __future__ import annotations
@@ -45,10 +44,27 @@ def baseline_package(revision: str) -> Iterator[Path]:
         yield Path(folder)
 
 
-def run_side(package_root: Path, argv: list[str]) -> dict[str, Any]:
-    """Run `python argv` with `package_root` first on PYTHONPATH; the JSON object its last stdout line holds."""
-    env = {**os.environ, "PYTHONPATH": str(package_root)}
-    done = subprocess.run([sys.executable, *argv], env=env, capture_output=True, text=True, check=False)
-    if done.returncode != 0:
-        raise SystemExit(f"{' '.join(argv)} (PYTHONPATH={package_root}) failed:\n{done.stderr[-3000:]}")
-    return json.loads(done.stdout.strip().splitlines()[-1])
+def run_sides(roots: dict[str, Path], argv: list[str]) -> dict[str, dict[str, Any]]:
+    """Run `python argv --side SIDE` once per side at the same time, each with its package root first on
+    PYTHONPATH: the JSON object each one's last stdout line holds, by side. At the same time, so that on a shared machine
+    both sides see the same load (each measures its own CPU time); one after the other, a change in the
+    others' load between the two runs moved the ratios by up to 25 %."""
+    started = {
+        side: subprocess.Popen(
+            [sys.executable, *argv, "--side", side],
+            env={**os.environ, "PYTHONPATH": str(root)},
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for side, root in roots.items()
+    }
+    results = {}
+    for side, process in started.items():
+        out, err = process.communicate()
+        if process.returncode != 0:
+            raise SystemExit(
+                f"{' '.join(argv)} --side {side} (PYTHONPATH={roots[side]}) failed:\n{err[-3000:]}"
+            )
+        results[side] = json.loads(out.strip().splitlines()[-1])
+    return results

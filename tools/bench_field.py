@@ -5,7 +5,7 @@ trained one's; --run RUN for a trained run) on 200 x 200 cells x 36 headings = 1
 `flightuq field` does, and prints:
   * before/after: the network's CPU time on each path that evaluates (u_e, u_a) at (s, pi(s)) on many states,
     in the package at --baseline (default: the last commit before the one inference object) and in the
-    working tree, each in its own process, alternating, the best of --repeats: the field command's and the
+    working tree, each in its own process, the two at the same time, the best of --repeats: the field command's and the
     trainer's snapshots (torch), `fly`'s recorded field (numpy, a 10-row slice of the grid) and the study's
     snapshots from checkpoints (`TrainedAgent.uncertainty_at`, the same slice);
   * the wall and CPU time of the whole field, split into observation building and the network part;
@@ -14,7 +14,7 @@ trained one's; --run RUN for a trained run) on 200 x 200 cells x 36 headings = 1
     `torch.mm` calls with nothing else (each layer as x @ W or W^T @ x^T, whichever is faster), timed before
     and after the field (the faster is the ceiling), and the split of that matmul time by layer group;
   * the observation time as a ratio of the field's, and of the direct `Observer.observe` on every state;
-CPU times (thread time) are printed beside wall times: on a shared machine the wall time includes waiting.
+CPU times (the process's) are printed beside wall times: on a shared machine the wall time includes waiting.
 
     nice python tools/bench_field.py                       # full size, 1 torch thread
     nice python tools/bench_field.py --baseline none --chunk 512 1024 2048
@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from baseline import BEFORE, ROOT, baseline_package, run_side
+from baseline import BEFORE, ROOT, baseline_package, run_sides
 
 from flightuq.agent.config import AgentConfig
 from flightuq.agent.sac import EnsembleSAC
@@ -45,7 +45,7 @@ from flightuq.task.observation import Observer
 DEFAULT_CHUNK = 1024
 # Paths timed on each side: (key, what it is).
 PATHS = {
-    "field": "field command / trainer snapshots (torch), full size",
+    "field": "field command / trainer snapshots (torch), the whole grid",
     "numpy": "fly's recorded field (numpy), 10-row slice",
     "agent": "study snapshots, TrainedAgent.uncertainty_at (torch), 10-row slice",
 }
@@ -175,7 +175,8 @@ def measure_side(args: argparse.Namespace) -> dict[str, float]:
 
 
 def compare_sides(args: argparse.Namespace) -> None:
-    """Before/after CPU seconds of PATHS, each side in its own process, alternating, best of --repeats."""
+    """Before/after CPU seconds of PATHS, each side in its own process, the two at the same time, best of
+    --repeats."""
     argv = [
         str(Path(__file__).resolve()),
         *("--grid", *map(str, args.grid), "--headings", str(args.headings), "--threads", str(args.threads)),
@@ -184,8 +185,9 @@ def compare_sides(args: argparse.Namespace) -> None:
     best: dict[str, dict[str, float]] = {"before": {}, "after": {}}
     with baseline_package(args.baseline) as before_root:
         for _ in range(args.repeats):
-            for side, root in (("before", before_root), ("after", ROOT)):
-                for key, value in run_side(root, [*argv, "--side", side]).items():
+            results = run_sides({"before": before_root, "after": ROOT}, argv)
+            for side, seconds in results.items():
+                for key, value in seconds.items():
                     best[side][key] = min(best[side].get(key, float("inf")), value)
     print(f"\nbefore ({args.baseline}) / after (working tree), network CPU s, best of {args.repeats}:")
     print("| path | before s | after s | before / after |\n|:--|--:|--:|--:|")
@@ -205,7 +207,7 @@ def main() -> None:
     p.add_argument(
         "--baseline", default=BEFORE, help=f"git revision of the before side, or none (default {BEFORE})"
     )
-    p.add_argument("--repeats", type=int, default=2, help="processes per side for before/after (best kept)")
+    p.add_argument("--repeats", type=int, default=2, help="runs of both sides for before/after (best kept)")
     p.add_argument("--no-details", action="store_true", help="only the before/after ratios")
     p.add_argument("--side", choices=("before", "after"), help=argparse.SUPPRESS)  # one side's measurement
     args = p.parse_args()

@@ -2,7 +2,7 @@
 
 Times, per decision, on observations from the run's replay buffer (1 torch thread, float32 critics), in the
 package at --baseline (default: the last commit before the one inference object) and in the working tree,
-each in its own process, alternating (the best of --sides runs each):
+each in its own process, the two at the same time (the best of --sides runs each):
   * bare: the policy's decision alone (`AgentController.act`, what `flightuq fly` pays);
   * monitored, policy flying: the monitor's (u_e, u_a) at (s, pi(s)), its scores and state machine, and
     the policy's action (the actor pass is shared);
@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from baseline import BEFORE, ROOT, baseline_package, run_side
+from baseline import BEFORE, ROOT, baseline_package, run_sides
 
 BUDGET_US = 1000.0
 
@@ -165,10 +165,10 @@ def main() -> None:
     p.add_argument(
         "--baseline", default=BEFORE, help=f"git revision of the before side, or none (default {BEFORE})"
     )
-    p.add_argument("--sides", type=int, default=2, help="processes per side for before/after (best kept)")
-    p.add_argument("--side", action="store_true", help=argparse.SUPPRESS)  # one side's decision costs
+    p.add_argument("--sides", type=int, default=2, help="runs of both sides for before/after (best kept)")
+    p.add_argument("--side", choices=("before", "after"), help=argparse.SUPPRESS)  # one side's decision costs
     args = p.parse_args()
-    if args.side:
+    if args.side is not None:
         print(json.dumps(decision_costs(args.run, args.decisions, args.repeats)))
         return
     with tempfile.TemporaryDirectory(prefix="bench-monitor-") as tmp:
@@ -177,15 +177,15 @@ def main() -> None:
 
 
 def report(run: Path, args: argparse.Namespace) -> None:
-    argv = [str(Path(__file__).resolve()), str(run), "--side"]
+    argv = [str(Path(__file__).resolve()), str(run)]
     argv += ["--decisions", str(args.decisions), "--repeats", str(args.repeats)]
     best: dict[str, dict[str, float]] = {}
     package = nullcontext(None) if args.baseline == "none" else baseline_package(args.baseline)
     with package as before_root:
         sides = {"after": ROOT} if before_root is None else {"before": before_root, "after": ROOT}
         for _ in range(args.sides):
-            for side, root in sides.items():
-                for name, us in run_side(root, argv).items():
+            for side, costs in run_sides(sides, argv).items():
+                for name, us in costs.items():
                     best.setdefault(side, {})
                     best[side][name] = min(best[side].get(name, math.inf), us)
     print(
