@@ -206,7 +206,7 @@ class PolicyInference:
             raise ValueError("inference acts deterministically only (sampling needs the agent's generator)")
         rows = self._rows(obs, self.obs_dim)
         out = np.empty((len(rows), self.act_dim), self.backend.dtype)
-        for start, stop in self._chunks(len(rows), chunk_size):
+        for start, stop in self._chunks(len(rows), self._step(chunk_size)):
             out[start:stop] = self.backend.policy(rows[start:stop])
         return out
 
@@ -250,30 +250,34 @@ class PolicyInference:
         acts = None if act is None else self._rows(act, self.act_dim)
         if acts is not None and len(acts) != len(rows):
             raise ValueError(f"{len(rows)} observations but {len(acts)} actions")
-        dtype, n = self.backend.dtype, len(rows)
-        step = self.chunk_size if chunk_size is None else check_chunk_size(chunk_size)
+        n, step = len(rows), self._step(chunk_size)
         if 0 < n <= step:  # one chunk (a decision, a fleet): no output buffers to fill
-            taken, raw = self.backend.heads(rows, acts)
-            mu, sigma = raw[:, 0], self._sigma(raw[:, 1])
-            u_e, u_a = from_members(mu, sigma)
-            risk = (
-                None
-                if cvar_coefficient is None
-                else (mu - dtype.type(cvar_coefficient) * sigma).sum(0) / len(mu)
-            )
+            taken, u_e, u_a, risk = self._chunk(rows, acts, cvar_coefficient)
             return (taken.copy() if want_action else None), u_e, u_a, risk
+        dtype = self.backend.dtype
         u_e, u_a = np.empty(n, dtype), np.empty(n, dtype)
         action = np.empty((n, self.act_dim), dtype) if want_action else None
         risk = None if cvar_coefficient is None else np.empty(n, dtype)
         for start, stop in self._chunks(n, step):
-            taken, raw = self.backend.heads(rows[start:stop], None if acts is None else acts[start:stop])
-            mu, sigma = raw[:, 0], self._sigma(raw[:, 1])
-            u_e[start:stop], u_a[start:stop] = from_members(mu, sigma)
+            part = self._chunk(rows[start:stop], None if acts is None else acts[start:stop], cvar_coefficient)
+            u_e[start:stop], u_a[start:stop] = part[1], part[2]
             if action is not None:
-                action[start:stop] = taken
+                action[start:stop] = part[0]
             if risk is not None:
-                risk[start:stop] = (mu - dtype.type(cvar_coefficient) * sigma).sum(0) / len(mu)
+                risk[start:stop] = part[3]
         return action, u_e, u_a, risk
+
+    def _chunk(
+        self, rows: np.ndarray, acts: np.ndarray | None, cvar_coefficient: float | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+        """One backend call: (the actions the critics saw, a view into the backend's buffers; u_e; u_a;
+        mean_i (mu_i - c sigma_i) with c = `cvar_coefficient`, or None)."""
+        taken, raw = self.backend.heads(rows, acts)
+        mu, sigma = raw[:, 0], self._sigma(raw[:, 1])
+        u_e, u_a = from_members(mu, sigma)
+        if cvar_coefficient is None:
+            return taken, u_e, u_a, None
+        return taken, u_e, u_a, (mu - mu.dtype.type(cvar_coefficient) * sigma).sum(0) / len(mu)
 
     def _sigma(self, raw: np.ndarray) -> np.ndarray:
         sigma = softplus(raw)
@@ -285,8 +289,12 @@ class PolicyInference:
     def _rows(self, x: np.ndarray, width: int) -> np.ndarray:
         return np.ascontiguousarray(x, dtype=self.backend.dtype).reshape(-1, width)
 
-    def _chunks(self, n: int, chunk_size: Any) -> list[tuple[int, int]]:
-        step = self.chunk_size if chunk_size is None else check_chunk_size(chunk_size)
+    def _step(self, chunk_size: Any) -> int:
+        """Rows per backend call: `chunk_size` (checked) or this object's."""
+        return self.chunk_size if chunk_size is None else check_chunk_size(chunk_size)
+
+    @staticmethod
+    def _chunks(n: int, step: int) -> list[tuple[int, int]]:
         return [(start, min(start + step, n)) for start in range(0, n, step)]
 
 
