@@ -130,8 +130,8 @@ def network_weights(tensors: Mapping[str, Any], obs_dim: int, act_dim: int) -> N
 
 class Backend(Protocol):
     """The matmul layers of `NetworkWeights` on one array library. Inputs are rows (B, obs_dim) and
-    (B, act_dim) in `dtype`, B <= the caller's chunk; the arrays returned are numpy views valid until the
-    next call."""
+    (B, act_dim) in `dtype`, B <= the caller's chunk; `policy` returns an array of its own, `heads` numpy
+    views valid until the next call."""
 
     name: str
     dtype: np.dtype
@@ -205,8 +205,11 @@ class PolicyInference:
         if not deterministic:
             raise ValueError("inference acts deterministically only (sampling needs the agent's generator)")
         rows = self._rows(obs, self.obs_dim)
+        step = self._step(chunk_size)
+        if 0 < len(rows) <= step:  # one chunk: a decision
+            return self.backend.policy(rows)
         out = np.empty((len(rows), self.act_dim), self.backend.dtype)
-        for start, stop in self._chunks(len(rows), self._step(chunk_size)):
+        for start, stop in self._chunks(len(rows), step):
             out[start:stop] = self.backend.policy(rows[start:stop])
         return out
 
@@ -287,7 +290,7 @@ class PolicyInference:
         return sigma
 
     def _rows(self, x: np.ndarray, width: int) -> np.ndarray:
-        return np.ascontiguousarray(x, dtype=self.backend.dtype).reshape(-1, width)
+        return np.asarray(x, dtype=self.backend.dtype).reshape(-1, width)
 
     def _step(self, chunk_size: Any) -> int:
         """Rows per backend call: `chunk_size` (checked) or this object's."""

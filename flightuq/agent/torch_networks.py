@@ -68,7 +68,7 @@ class TorchNetworks:
             o = self._tensor(obs)
             ws = self._buffers(len(o))
             self._actor(o, ws)
-            return ws["x0"][:, self.obs_dim : -1].cpu().numpy()
+            return ws["x0"][:, self.obs_dim : -1].cpu().numpy().copy()
 
     def heads(self, obs: np.ndarray, act: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         with torch.inference_mode():
@@ -101,7 +101,7 @@ class TorchNetworks:
         torch.tanh(head, out=ws["x0"][:, self.obs_dim : -1])
 
     def _tensor(self, rows: np.ndarray) -> torch.Tensor:
-        return torch.from_numpy(rows).to(self.device)
+        return torch.from_numpy(np.ascontiguousarray(rows)).to(self.device)
 
     def _buffers(self, rows: int) -> dict[str, Any]:
         if rows not in self._work:
