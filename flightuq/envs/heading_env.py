@@ -9,7 +9,8 @@ in zones; in turbulence the aircraft may upset (a failure).
 
 ## Action space
 `Box(-1, 1, (1,), float32)`: a heading change of a · `max_heading_change_deg` (20° in the paper). Values outside
-[-1, 1] are clipped.
+[-1, 1] are clipped; an action of another shape or one that is NaN or infinite is a `ValueError`
+(`flightuq.envs.actions`).
 
 ## Observation space
 `Box((5 + 3·n_detectors,), float32)`: see `flightuq.task.observation` for the table (heading as sin/cos, goal
@@ -69,6 +70,7 @@ import numpy as np
 from flightuq.dynamics.kinematic import KinematicDynamics
 from flightuq.dynamics.state import AircraftState, Dynamics
 from flightuq.dynamics.weather import Weather
+from flightuq.envs.actions import single_action
 from flightuq.envs.render_modes import RENDER_FPS, RENDER_MODES, open_view
 from flightuq.envs.uniforms import UniformStream
 from flightuq.errors import ConfigError
@@ -156,7 +158,7 @@ class HeadingEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         assert self._stream is not None, "reset() first"
-        change = self.task.heading_change_deg(np.asarray(action).flat[0])
+        change = self.task.heading_change_deg(single_action(action))
         if extra := self.weather.decision_draws:
             # Drawn whatever the backend, so both see the same detection draws for the same seed.
             draws = self._stream.take(1 + extra)

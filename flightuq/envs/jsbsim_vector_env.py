@@ -67,6 +67,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from flightuq.dynamics.jsbsim_overlay import check_model
+from flightuq.envs.actions import batch_actions
 from flightuq.envs.jsbsim_slice import SliceStep, SliceTiming, merge_info
 from flightuq.envs.vector_env import sub_env_seeds
 from flightuq.envs.workers import InlineWorkers, ProcessWorkers, RayWorkers
@@ -179,7 +180,7 @@ class JSBSimVectorEnv(VectorEnv):
         if self._pending:
             raise AlreadyPendingCallError("step_async() while a step is in flight: step_wait() first", "step")
         assert self._reset_done, "reset() first"
-        a = np.asarray(actions, dtype=np.float32).reshape(self.num_envs, -1)
+        a = batch_actions(actions, self.num_envs).astype(np.float32).reshape(self.num_envs, 1)
         self.workers.call("step", [(a[f : f + n],) for f, n in self.slices])
         self._pending = True
 

@@ -28,6 +28,7 @@ from gymnasium.vector.utils import batch_space
 
 from flightuq.dynamics.kinematic import KinematicModel
 from flightuq.dynamics.state import WEATHER_FIELDS, AircraftState
+from flightuq.envs.actions import batch_actions
 from flightuq.envs.heading_env import RESET_DRAWS, start_values, weather_info
 from flightuq.envs.uniforms import UniformStreams
 from flightuq.errors import ConfigError
@@ -137,9 +138,7 @@ class KinematicVectorEnv(VectorEnv):
         self, actions: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         assert self._streams is not None and self._state is not None, "reset() first"
-        change = self.task.heading_change_deg(
-            np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1)[:, 0]
-        )
+        change = self.task.heading_change_deg(batch_actions(actions, self.num_envs))
         # Each decision's draws: detection, then the turbulence's (as the single env takes them). Aircraft
         # being reset draw nothing: no detection (uniform 1) and a median, i.e. zero, disturbance.
         width = 1 + self.weather.decision_draws
