@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -61,8 +62,8 @@ class Number:
 @dataclass(frozen=True)
 class PathArg:
     """A path that must be (or, for an output, may become) `kind`:
-    - "folder-out": a folder to write into, created if missing, so not an existing file;
-    - "file-out": a file to write, not an existing folder, in a folder that exists;
+    - "folder-out": a folder to write into, created if missing, so not an existing file, and writable;
+    - "file-out": a file to write, not an existing folder, in a folder that exists and is writable;
     - "folder-in": an existing folder (a run); "file-in": an existing file."""
 
     kind: str
@@ -72,20 +73,43 @@ class PathArg:
     def __call__(self, text: str) -> Path:
         path = Path(text)
         noun = self.noun or ("folder" if self.kind.startswith("folder") else "file")
-        problem = {
-            "folder-out": path.exists()
-            and not path.is_dir()
-            and f"{_is(path)}; allowed: a folder (new or existing)",
-            "file-out": (path.is_dir() and "is a folder; allowed: a file name")
-            or (not path.parent.is_dir() and f"no folder {path.parent} to write it in"),
-            "folder-in": not path.is_dir()
-            and (f"{_is(path)}; allowed: a {noun}" if path.exists() else f"no such {noun}"),
-            "file-in": not path.is_file()
-            and (f"{_is(path)}; allowed: a {noun}" if path.exists() else f"no such {noun}"),
-        }[self.kind]
+        problem = {  # each checked only for its own kind: an output's check makes a folder
+            "folder-out": lambda: (
+                f"{_is(path)}; allowed: a folder (new or existing)"
+                if path.exists() and not path.is_dir()
+                else unwritable(path)
+            ),
+            "file-out": lambda: (
+                (path.is_dir() and "is a folder; allowed: a file name")
+                or (not path.parent.is_dir() and f"no folder {path.parent} to write it in")
+                or unwritable(path.parent)
+            ),
+            "folder-in": lambda: (
+                not path.is_dir()
+                and (f"{_is(path)}; allowed: a {noun}" if path.exists() else f"no such {noun}")
+            ),
+            "file-in": lambda: (
+                not path.is_file()
+                and (f"{_is(path)}; allowed: a {noun}" if path.exists() else f"no such {noun}")
+            ),
+        }[self.kind]()
         if problem:
             raise argparse.ArgumentTypeError(f"{text}: {problem}")
         return path
+
+
+def unwritable(folder: Path) -> str | None:
+    """Why nothing can be written into `folder` (existing or to be made), or None: a folder is made and
+    removed in it, or in its nearest existing parent, as making it would need (/proc, /sys, a read-only or
+    someone else's folder fail here, before a command has done any work)."""
+    base = Path(folder)
+    while not base.exists() and base != base.parent:
+        base = base.parent
+    try:
+        Path(tempfile.mkdtemp(dir=base, prefix=".flightuq-write-check-")).rmdir()
+    except OSError as e:
+        return f"cannot be written ({base}: {e.strerror or e}); allowed: a folder this user can write"
+    return None
 
 
 def _is(path: Path) -> str:

@@ -1,6 +1,8 @@
 """`flightuq` command line. Each subcommand lives in `flightuq/commands/<name>.py` with a `register()`.
 
-User errors (`FlightUQError`, and argparse's own) print one line and exit with code 2; Ctrl-C exits with 130.
+User errors (`FlightUQError`, and argparse's own) print one line and exit with code 2, as does a write the
+machine refuses (a full disk, a read-only folder); Ctrl-C exits with 130. A failed command removes the output
+folders it made and left empty.
 Building the parser imports no workflow: the command modules import theirs when they run, so `--help` and
 the small commands start at once (`tools/bench_cli.py`; tests/test_cli_inputs.py checks torch, matplotlib and
 rerun stay unloaded).
@@ -9,6 +11,7 @@ rerun stay unloaded).
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import re
 import sys
@@ -89,12 +92,32 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except FlightUQError as e:
+        _discard_empty_folders()
         label = "error: " if e.exit_code == 2 else ""  # other codes report an outcome, not a mistake
         print(f"flightuq {args.command}: {label}{e}", file=sys.stderr)
         return e.exit_code
     except KeyboardInterrupt:
+        _discard_empty_folders()
         print(f"flightuq {args.command}: interrupted", file=sys.stderr)
         return 130
+    except OSError as e:
+        if e.errno not in _WRITE_ERRNOS:
+            raise  # a bug, not the machine's disk or permissions
+        _discard_empty_folders()
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"flightuq {args.command}: error: cannot write {where}{e.strerror or e}", file=sys.stderr)
+        return 2
+
+
+# What the machine, not the command, can make a write fail with: a full disk or quota, a read-only or
+# forbidden folder, a file too large. The atomic writes leave no half file behind.
+_WRITE_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EFBIG}
+
+
+def _discard_empty_folders() -> None:
+    from flightuq.workflows.common import discard_empty_folders
+
+    discard_empty_folders()
 
 
 if __name__ == "__main__":

@@ -14,11 +14,12 @@ from typing import Any
 import numpy as np
 
 from flightuq.agent.buffer import ReplayBuffer
-from flightuq.agent.checkpoint import final_or_newest
+from flightuq.agent.checkpoint import buffer_file, final_or_newest, load_checkpoint
 from flightuq.agent.config import TrainConfig
 from flightuq.agent.numpy_networks import NumpyNetworks
 from flightuq.agent.spaces import to_agent_action, to_env_action
 from flightuq.errors import ConfigError
+from flightuq.run_files import BUFFER_FILE
 
 INFERENCE = ("torch", "numpy")
 
@@ -101,7 +102,8 @@ def load_agent(
     *,
     inference: str = "torch",
 ) -> TrainedAgent:
-    """The final model of a run, or its newest readable checkpoint if training did not finish, on `device`
+    """The final model of a run, or its newest readable checkpoint if training did not finish (or the
+    checkpoint file `run_dir` names: RUN/model.safetensors, RUN/checkpoints/step_N.safetensors), on `device`
     whatever device it was trained on (inference needs no optimiser or generator state). Which checkpoint
     stood in for a missing final model is said (`say`, default stderr), never silently. `inference="numpy"`
     loads the networks into numpy (no torch import; CPU)."""
@@ -109,7 +111,11 @@ def load_agent(
         raise ConfigError(f"inference {inference!r}: must be one of {', '.join(INFERENCE)}")
     run_dir = Path(run_dir)
     say = say or (lambda line: print(line, file=sys.stderr))
-    model, buffer, tensors, meta = final_or_newest(run_dir, say, arrays=inference)
+    if run_dir.is_file():
+        model, buffer = run_dir, _buffer_beside(run_dir)
+        tensors, meta = load_checkpoint(model, inference)
+    else:
+        model, buffer, tensors, meta = final_or_newest(run_dir, say, arrays=inference)
     config = TrainConfig.from_dict(meta["config"])
     if inference == "numpy":
         networks = NumpyNetworks(tensors, config.agent, meta["obs_dim"], meta["act_dim"])
@@ -124,3 +130,11 @@ def load_agent(
     for module in (agent.actor, agent.critic, agent.target_critic):
         module.eval().requires_grad_(False)
     return TrainedAgent(agent, meta, buffer, model)
+
+
+def _buffer_beside(model: Path) -> Path:
+    """The replay buffer saved with a checkpoint file: RUN/buffer.npz beside RUN/model.safetensors,
+    checkpoints/buffer_N.npz beside checkpoints/step_N.safetensors (read only if asked for)."""
+    if model.stem.startswith("step_") and model.stem[5:].isdigit():
+        return buffer_file(model.parent.parent, int(model.stem[5:]))
+    return model.with_name(BUFFER_FILE)

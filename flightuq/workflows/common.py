@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import sys
@@ -10,6 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from flightuq.arguments import unwritable
 from flightuq.errors import ConfigError
 from flightuq.registration import BACKENDS
 from flightuq.run_files import parse_run_scenario
@@ -29,6 +31,16 @@ class RecordingOptions:
     def wanted(self) -> bool:
         return self.record or self.connect is not None or self.spawn
 
+    def check(self) -> None:
+        """ConfigError for a bad viewer URL or FLIGHTUQ_RECORDER_PROCESS, before a command does any work
+        (a viewer that does not start or listen is found when the recorder opens)."""
+        if not self.wanted:
+            return
+        from flightuq.recording.transport.placement import default_offload
+
+        self.connect_url()
+        default_offload()
+
     def connect_url(self) -> str | None:
         if self.connect is None:
             return None
@@ -37,20 +49,38 @@ class RecordingOptions:
         return DEFAULT_CONNECT_URL if self.connect == "default" else check_connect_url(self.connect)
 
 
+_made: list[Path] = []  # the folders `run_folder` made (the outermost new one), for `discard_empty_folders`
+
+
 def run_folder(out: Path | None, command: str) -> Path:
     """`out`, or runs/<command>-<time>; created."""
     folder = out if out is not None else Path("runs") / f"{command}-{time.strftime('%Y%m%d-%H%M%S')}"
     check_out_folder(folder)
+    outermost = next((p for p in reversed((folder, *folder.parents)) if not p.exists()), None)
     folder.mkdir(parents=True, exist_ok=True)
+    if outermost is not None:
+        _made.append(outermost)
     return folder
 
 
+def discard_empty_folders() -> None:
+    """Remove the folders `run_folder` made that are still empty (with their new parents): a command that
+    fails after making its output folder leaves nothing behind (the command line calls this on an error)."""
+    while _made:
+        top = _made.pop()
+        for folder in sorted((p for p in (top, *top.rglob("*")) if p.is_dir()), key=lambda p: -len(p.parts)):
+            with contextlib.suppress(OSError):  # not empty: it holds what the command wrote
+                folder.rmdir()
+
+
 def check_out_folder(folder: Path, option: str = "--out") -> None:
-    """ConfigError unless `folder` is a folder or can become one (the command line checks the same as it
-    parses; this covers the Python API and default folders)."""
+    """ConfigError unless `folder` is a folder or can become one and can be written (the command line
+    checks the same as it parses; this covers the Python API and default folders)."""
     for part in (folder, *folder.parents):
         if part.exists() and not part.is_dir():
             raise ConfigError(f"{option} {folder}: {part} is a file; allowed: a folder (new or existing)")
+    if problem := unwritable(folder):
+        raise ConfigError(f"{option} {folder}: {problem}")
 
 
 def viewer_hint(recording: Path) -> str:
@@ -95,7 +125,8 @@ def open_recorder(
 
 
 def run_scenario(agent: Any, override: str | None) -> Scenario:
-    """`override` if given, else the scenario the run trained on; its observation must fit the agent."""
+    """`override` if given, else the scenario the run trained on; its observation must fit the agent (a
+    message names --scenario only where the user gave it)."""
     from flightuq.controllers.agent import check_scenario_fits
 
     if override is not None:
@@ -103,6 +134,25 @@ def run_scenario(agent: Any, override: str | None) -> Scenario:
     elif agent.scenario is not None:
         scenario = parse_run_scenario(agent.scenario, agent.source.parent)
     else:
-        raise ConfigError("--scenario: the run records no scenario; give one (bundled name or .toml path)")
-    check_scenario_fits(agent, scenario)
+        raise ConfigError(
+            f"{agent.source.parent}: the run records no scenario; give --scenario (bundled name or .toml path)"
+        )
+    check_scenario_fits(agent, scenario, "--scenario" if override is not None else "the run's own scenario")
     return scenario
+
+
+def controller_on_scenario(spec: str, scenario: str | None) -> tuple[Any, Scenario]:
+    """(controller, scenario) for `--controller spec` and `--scenario scenario`: a built-in controller
+    flies `scenario` (default: paper); a run folder or checkpoint flies `scenario` if given, else the
+    scenario the run trained on, as `evaluate` and `deploy` do."""
+    from flightuq.controllers import BUILT_IN, load_controller
+    from flightuq.scenario import DEFAULT_SCENARIO
+
+    if spec in BUILT_IN:
+        flown = load_scenario(DEFAULT_SCENARIO if scenario is None else scenario)
+        return load_controller(spec, flown), flown
+    from flightuq.controllers.agent import AgentController
+    from flightuq.controllers.loading import load_run_agent
+
+    agent = load_run_agent(spec)
+    return AgentController(agent), run_scenario(agent, scenario)

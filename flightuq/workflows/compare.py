@@ -7,11 +7,15 @@ import json
 from collections.abc import Callable
 from typing import Any
 
-from flightuq.controllers import load_controller
 from flightuq.episodes.compare import STILL_AIR, EpisodeComparison, markdown_report, timed_comparison
 from flightuq.fileio import atomic_write
-from flightuq.scenario import load_scenario
-from flightuq.workflows.common import check_episodes, open_recorder, run_folder, viewer_hint
+from flightuq.workflows.common import (
+    check_episodes,
+    controller_on_scenario,
+    open_recorder,
+    run_folder,
+    viewer_hint,
+)
 from flightuq.workflows.options import CompareOptions
 
 
@@ -19,8 +23,8 @@ def compare(options: CompareOptions, say: Callable[[str], None] = print) -> dict
     """The comparison report; `compare.md`, `compare.json`, `divergence.png` (and `compare.rrd`) in the run
     folder."""
     check_episodes(options.episodes)
-    scenario = load_scenario(options.scenario)
-    controller = load_controller(options.controller, scenario)
+    options.recording.check()
+    controller, scenario = controller_on_scenario(options.controller, options.scenario)
     folder = run_folder(options.out, "compare")
     recorder = open_recorder(
         "compare", options.recording, folder, "compare.rrd", label="compare", scenario=scenario

@@ -1,10 +1,12 @@
 """Deploy a trained run behind the uncertainty monitor: the same starts flown with and without it.
 
-Writes into the run folder (default RUN/deploy/<scenario>-<backend>-seed<seed>-<contingency>-<channel>-
-<normalise>-t<threshold>-r<release>-d<dwell>, `default_folder_name`): deploy.json, deploy.md,
+Writes into the run folder (default RUN/deploy/<scenario>-<hash>-<backend>-seed<seed>-<contingency>-<channel>-
+<normalise>-t<threshold>-r<release>-d<dwell>, `default_folder_name`; <hash> is the resolved scenario's, so an
+edited copy under the same name gets its own folder): deploy.json, deploy.md,
 deploy.rrd (both flights, tracks coloured by controller, the controller lane, the normalised series against
 the threshold, the fields) and figure2.png (the paper's Figure 2). RUN/normalisation.json is computed
-beside the model on first use. Every option is checked before anything is loaded or written.
+beside the model on first use. Every option, and that every output folder can be written, is checked
+before anything is loaded or written.
 """
 
 from __future__ import annotations
@@ -17,17 +19,20 @@ from typing import Any
 
 import gymnasium as gym
 
+from flightuq.arguments import unwritable
 from flightuq.deployment.contingencies import check_contingency
 from flightuq.deployment.monitor import DEFAULT_THRESHOLD, check_channel, check_thresholds
 from flightuq.deployment.normalisation import Normaliser, check_method
+from flightuq.deployment.normalisation_file import scenario_key
 from flightuq.episodes.episode import Episode
 from flightuq.errors import ConfigError
 from flightuq.fileio import atomic_write
-from flightuq.run_files import BUFFER_FILE, MODEL_FILE
+from flightuq.run_files import BUFFER_FILE, MODEL_FILE, NORMALISATION_FILE
 from flightuq.scenario import Scenario
 from flightuq.workflows.common import (
     check_backend,
     check_episodes,
+    check_out_folder,
     open_recorder,
     run_folder,
     run_scenario,
@@ -54,6 +59,7 @@ class Deployment:
 
 def check_options(options: DeployOptions) -> tuple[float, float]:
     """Every option that needs no file; returns (engage, release)."""
+    options.recording.check()
     check_episodes(options.episodes)
     check_backend(options.backend)
     check_channel(options.channel)
@@ -63,13 +69,22 @@ def check_options(options: DeployOptions) -> tuple[float, float]:
     return check_thresholds(options.normalise, threshold, options.release, options.dwell)
 
 
-def default_folder_name(scenario: str, options: DeployOptions, engage: float, release: float) -> str:
+def default_folder_name(scenario: Scenario, options: DeployOptions, engage: float, release: float) -> str:
     """Every setting that changes the flights is in the name, so that comparing contingencies (or channels,
-    scales, thresholds) keeps each one's results instead of overwriting the last."""
+    scales, thresholds, or two versions of a scenario file) keeps each one's results instead of overwriting
+    the last. The scenario is `<name>-<hash of the resolved scenario>` (`scenario_key`)."""
     return (
-        f"{scenario}-{options.backend}-seed{options.seed}-{options.contingency}-{options.channel}-"
+        f"{scenario_key(scenario)}-{options.backend}-seed{options.seed}-{options.contingency}-{options.channel}-"
         f"{options.normalise}-t{engage:g}-r{release:g}-d{options.dwell}"
     )
+
+
+def check_writable(options: DeployOptions) -> None:
+    """The output folder, and the run folder where RUN/normalisation.json is still to be written, can be
+    written: checked before the run is loaded, so that a refusal leaves both as they were."""
+    check_out_folder(options.out or Path(options.run) / "deploy", "--out" if options.out else "RUN")
+    if not (Path(options.run) / NORMALISATION_FILE).is_file() and (problem := unwritable(options.run)):
+        raise ConfigError(f"RUN {options.run}: {problem} (deploy writes {NORMALISATION_FILE} there)")
 
 
 def check_run(run: Path, needed_by: str = "deploy") -> tuple[Path, Path]:
@@ -179,10 +194,12 @@ def deploy(options: DeployOptions, say: Callable[[str], None] = print) -> Deploy
     from flightuq.deployment.report import deployment_report, markdown_report
 
     engage, release = check_options(options)
+    check_run(options.run)
+    check_writable(options)
     setup = prepare(options, engage, release, say)
     scenario = setup.scenario
     folder = options.out or Path(options.run) / "deploy" / default_folder_name(
-        scenario.name, options, engage, release
+        scenario, options, engage, release
     )
     run_folder(folder, "deploy")
     bare, monitored = fly_both(setup, options, folder)
@@ -198,6 +215,10 @@ def deploy(options: DeployOptions, say: Callable[[str], None] = print) -> Deploy
         "run": str(options.run),
         "step": setup.agent.step,
         "scenario": scenario.name,
+        # Which scenario exactly: its file's name can stay while its content changes.
+        "scenario_key": scenario_key(scenario),
+        "scenario_source": scenario.source,
+        "scenario_resolved": scenario.to_dict(),
         "backend": options.backend,
         "seed": options.seed,
         "monitor": monitor,

@@ -14,7 +14,7 @@ from flightuq.workflows.options import EvaluateOptions
 
 
 def evaluate(options: EvaluateOptions, say: Callable[[str], None] = print) -> dict[str, Any]:
-    """The evaluation summary (also printed as JSON, and written to `options.output` if given).
+    """The evaluation summary (also printed as JSON, and written to `options.out` if given).
 
     The first `record_episodes` of the evaluated episodes are recorded as flown (sub-env i of the vector env
     is seeded seed + i, as a single env seeded so), with the agent's per-decision uncertainty and its fields.
@@ -29,6 +29,7 @@ def evaluate(options: EvaluateOptions, say: Callable[[str], None] = print) -> di
     check_backend(options.backend)
     if options.recording.wanted and options.record_episodes < 1:
         raise ConfigError(f"--record-episodes: must be >= 1, or --no-record (got {options.record_episodes})")
+    options.recording.check()
     if not Path(options.run).is_dir():
         raise ConfigError(f"{options.run}: no such run folder")
     agent = load_agent(options.run, inference="numpy")  # acting and scoring only: no torch import
@@ -69,6 +70,6 @@ def evaluate(options: EvaluateOptions, say: Callable[[str], None] = print) -> di
             result["recording"] = str(recording)
     text = json.dumps(result, indent=2)
     say(text)
-    if options.output is not None:
-        atomic_write(options.output, text + "\n")
+    if options.out is not None:
+        atomic_write(options.out, text + "\n")
     return result

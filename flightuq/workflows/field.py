@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from flightuq.arguments import MAX_GRID_POINTS
+from flightuq.arguments import MAX_GRID_POINTS, unwritable
 from flightuq.callables import PolicyUncertainty
 from flightuq.channels import CHANNELS, WATCHED
 from flightuq.episodes.fields import (
@@ -26,8 +26,9 @@ from flightuq.episodes.fields import (
     scenario_grid,
 )
 from flightuq.errors import ConfigError
+from flightuq.run_files import NORMALISATION_FILE
 from flightuq.scenario import Scenario
-from flightuq.workflows.common import open_recorder, run_folder, run_scenario, viewer_hint
+from flightuq.workflows.common import check_out_folder, open_recorder, run_folder, run_scenario, viewer_hint
 from flightuq.workflows.options import FIELD_NORMALISATIONS, FieldOptions
 
 MAX_HEADINGS = 360
@@ -103,6 +104,23 @@ def check_calibration(options: FieldOptions) -> None:
         check_run(options.run, needed_by=f"--normalise {options.normalise}")
 
 
+def check_outputs(options: FieldOptions) -> None:
+    """The output folder, and for z and gamma the run folder (RUN/normalisation.json, if still to be
+    written), can be written; the recording options are good: checked before any work."""
+    options.recording.check()
+    if options.out is not None:
+        check_out_folder(options.out)
+    norm_file = Path(options.run) / NORMALISATION_FILE
+    if (
+        options.normalise in ("z", "gamma")
+        and not norm_file.is_file()
+        and (problem := unwritable(options.run))
+    ):
+        raise ConfigError(
+            f"--normalise {options.normalise}: RUN {options.run}: {problem} ({norm_file.name} goes there)"
+        )
+
+
 def normaliser_for(
     agent: Any, options: FieldOptions, say: Callable[[str], None] = print
 ) -> tuple[Scorer | None, dict[str, Any] | None]:
@@ -139,6 +157,7 @@ def field_command(options: FieldOptions, say: Callable[[str], None] = print) -> 
     `record`) `field.rrd` into the output folder, and print where and the field's min/median/max."""
     check_field_options(options)
     check_calibration(options)
+    check_outputs(options)
     agent = load_run(options.run)
     scenario = run_scenario(agent, options.scenario)
     lat, lon = field_grid(scenario, options)

@@ -11,16 +11,17 @@ from typing import Any
 
 import gymnasium as gym
 
-from flightuq.controllers import Controller, load_controller
+from flightuq.controllers import Controller
 from flightuq.episodes.episode import Episode
 from flightuq.episodes.loop import fly_episode
 from flightuq.episodes.summary import outcome_table, summarize
 from flightuq.fileio import atomic_write
-from flightuq.scenario import Scenario, load_scenario
+from flightuq.scenario import Scenario
 from flightuq.workflows.common import (
     RecordingOptions,
     check_backend,
     check_episodes,
+    controller_on_scenario,
     open_recorder,
     run_folder,
     viewer_hint,
@@ -39,11 +40,12 @@ class Flights:
 
 
 def fly(options: FlyOptions, say: Callable[[str], None] = print) -> Flights:
-    """Fly `options.episodes` episodes (reset seeds seed, seed + 1, ...), print the table, write the report."""
-    scenario = load_scenario(options.scenario)
+    """Fly `options.episodes` episodes (reset seeds seed, seed + 1, ...), print the table, write the report.
+    A run's policy flies the run's own scenario unless `options.scenario` is given."""
     check_episodes(options.episodes)
     check_backend(options.backend)
-    controller = load_controller(options.controller, scenario)
+    options.recording.check()
+    controller, scenario = controller_on_scenario(options.controller, options.scenario)
     folder = run_folder(options.out, "fly")
     episodes, recording = fly_and_record(
         scenario,

@@ -41,7 +41,6 @@ from flightuq.workflows.common import RecordingOptions
 if TYPE_CHECKING:
     from flightuq.episodes.episode import SwitchEvent
 
-EVALUATION_SEED = 12345  # `flightuq evaluate`'s start conditions
 RUN_PLACES = ("local", "ray")  # where `flightuq sweep` trains its runs: a process pool or a Ray cluster
 STUDY_SCALES = ("quick", "paper")  # `flightuq reproduce --scale`: the shipped studies/<scale>.toml
 EXPLORE_SCALES = {"quick": "exploration-quick", "full": "exploration"}  # `flightuq explore --scale` -> study
@@ -98,7 +97,16 @@ def _backend() -> Any:
 
 def _controller(default: str = "baseline") -> Any:
     return option(
-        default, "'baseline', 'hold-heading' or a training run folder / checkpoint (default: {default})"
+        default,
+        "'baseline', 'hold-heading', a training run folder or a checkpoint (.safetensors) in one (default: "
+        "{default})",
+    )
+
+
+def _flown_scenario() -> Any:
+    # None: the run's own for a run's controller (as evaluate and deploy), else DEFAULT_SCENARIO.
+    return option(
+        None, f"bundled name or .toml path (default: a run's own scenario; {DEFAULT_SCENARIO} for a built-in)"
     )
 
 
@@ -106,7 +114,12 @@ def _episodes(default: int, help: str = "episodes to fly (default: {default})") 
     return option(default, help, type=COUNT)
 
 
-def _seed(default: int, what: str) -> Any:
+# One seed convention on every command that flies: episode k (sub-env k of an evaluation) is reset with
+# --seed + k, default 0, so the same seed gives the same starts on fly, evaluate, compare, deploy and demo.
+EPISODE_SEEDS = "episode k is reset with seed + k"
+
+
+def _seed(default: int = 0, what: str = EPISODE_SEEDS) -> Any:
     return option(default, f"{what}, >= 0 (default: {{default}})", type=SEED)
 
 
@@ -141,21 +154,21 @@ def _cpus_per_run() -> Any:
 
 @dataclass
 class FlyOptions:
-    scenario: str = _scenario()
+    scenario: str | None = _flown_scenario()
     backend: str = _backend()
     controller: str = _controller()
     episodes: int = _episodes(5)
-    seed: int = _seed(0, "episode k is reset with seed + k")
+    seed: int = _seed()
     out: Path | None = _out("fly")
     recording: RecordingOptions = recording()
 
 
 @dataclass
 class CompareOptions:
-    scenario: str = _scenario()
+    scenario: str | None = _flown_scenario()
     controller: str = _controller()
     episodes: int = _episodes(5)
-    seed: int = _seed(0, "episode k is reset with seed + k")
+    seed: int = _seed()
     out: Path | None = _out("compare")
     recording: RecordingOptions = recording()
 
@@ -166,8 +179,8 @@ class EvaluateOptions:
     episodes: int = _episodes(100)
     backend: str = _backend()
     scenario: str | None = _run_scenario()  # None: the run's own
-    seed: int = _seed(EVALUATION_SEED, "seed of the start conditions")
-    output: Path | None = option(None, "also write the JSON to this file", type=OUT_FILE)
+    seed: int = _seed()
+    out: Path | None = option(None, "also write the JSON to this file", type=OUT_FILE)
     recording: RecordingOptions = recording()
     record_episodes: int = option(
         5,
@@ -182,7 +195,7 @@ class DemoOptions:
     scenario: str = _scenario()
     controller: str = _controller("train")
     episodes: int = _episodes(3)
-    seed: int = _seed(0, "episode k is reset with seed + k")
+    seed: int = _seed()
     out: Path | None = _out("demo")
     recording: RecordingOptions = recording()
     steps: int = option(40_000, "training steps (default: {default})", type=Integer(1))
@@ -232,7 +245,7 @@ class DeployOptions:
     )
     backend: str = _backend()
     episodes: int = _episodes(10, "starts to fly, each twice (default: {default})")
-    seed: int = _seed(0, "episode k is reset with seed + k")
+    seed: int = _seed()
     channel: str = option(
         "both",
         f"uncertainty to watch: {', '.join(WATCHED)} (both: the larger score; default: {{default}}, the "
@@ -249,8 +262,9 @@ class DeployOptions:
     contingency: str = option("descend-uncertainty", _deploy_help("contingency"))
     out: Path | None = option(
         None,
-        "output folder (default: RUN/deploy/<scenario>-<backend>-seed<seed>-<contingency>-<channel>-"
-        "<normalise>-t<threshold>-r<release>-d<dwell>: another setting does not overwrite the last one's)",
+        "output folder (default: RUN/deploy/<scenario>-<hash>-<backend>-seed<seed>-<contingency>-<channel>-"
+        "<normalise>-t<threshold>-r<release>-d<dwell>, <hash> the resolved scenario's: another setting or an "
+        "edited scenario file does not overwrite the last one's)",
         type=OUT_FOLDER,
     )
     recording: RecordingOptions = recording()

@@ -19,17 +19,27 @@ _URL_SCHEMES = ("rerun://", "rerun+http://", "rerun+https://")
 
 def check_connect_url(url: str) -> str:
     """A viewer URL as `rr.GrpcSink` takes it; a bare host:port or port is completed. Raises ConfigError."""
-    url = url.strip()
+    given = url = url.strip()
     if url.isdigit():
         url = f"127.0.0.1:{url}"
     if "://" not in url:
         url = f"rerun+http://{url}/proxy"
-    if not url.startswith(_URL_SCHEMES) or not url.rstrip("/").endswith("/proxy"):
+    if not url.startswith(_URL_SCHEMES) or not url.rstrip("/").endswith("/proxy") or not _host_and_port(url):
         raise ConfigError(
-            f"--rerun-connect: '{url}' is not a Rerun viewer URL; allowed: rerun+http://HOST:PORT/proxy "
+            f"--rerun-connect: '{given}' is not a Rerun viewer URL; allowed: rerun+http://HOST:PORT/proxy "
             f"(also rerun:// or rerun+https://), HOST:PORT or PORT (default {DEFAULT_CONNECT_URL})"
         )
     return url
+
+
+def _host_and_port(url: str) -> bool:
+    """The URL names a host, and a port (if any) that is a number in 1..65535."""
+    address = urlsplit(url.replace("rerun://", "rerun+https://", 1))
+    try:
+        port = address.port  # ValueError for "xx" or a number out of range
+    except ValueError:
+        return False
+    return bool(address.hostname) and port != 0
 
 
 def live_viewers(connect: str | None, spawn: bool, spawn_port: int) -> list[str]:
