@@ -112,6 +112,12 @@ def unwritable(folder: Path) -> str | None:
     return None
 
 
+def not_a_folder(path: Path, noun: str = "run folder") -> str:
+    """Why `path` is not the folder wanted, for a message: "no such run folder", or what it is instead
+    ("is a file; allowed: a run folder")."""
+    return f"{_is(path)}; allowed: a {noun}" if path.exists() else f"no such {noun}"
+
+
 def _is(path: Path) -> str:
     """What an existing path is, for a message: "is a folder", "is a file", or neither (a device, a pipe)."""
     if path.is_dir():

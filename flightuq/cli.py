@@ -38,6 +38,12 @@ class Parser(argparse.ArgumentParser):
     """argparse, but an error is one line naming the option, then where to look (not the whole usage).
     Subcommand parsers are of this class too (add_subparsers passes the class on)."""
 
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        # A word starting with "-" and a digit is a value, not an option: `--bounds -1,1,0,3` as well as
+        # `--seed -1` (Python 3.13's own rule; 3.11 took only a single number so).
+        self._negative_number_matcher = re.compile(r"^-\.?\d")
+
     def error(self, message: str) -> NoReturn:
         # "argument --seed: -1: must be ..." -> "--seed -1: must be ...", as the workflows word theirs.
         message = re.sub(r"^argument ([^:]+): ", r"\1 ", message)
@@ -104,8 +110,8 @@ def main(argv: list[str] | None = None) -> int:
         if e.errno not in _WRITE_ERRNOS:
             raise  # a bug, not the machine's disk or permissions
         _discard_empty_folders()
-        where = f"{e.filename}: " if e.filename else ""
-        print(f"flightuq {args.command}: error: cannot write {where}{e.strerror or e}", file=sys.stderr)
+        where = f" {e.filename}" if e.filename else ""
+        print(f"flightuq {args.command}: error: cannot write{where}: {e.strerror or e}", file=sys.stderr)
         return 2
 
 

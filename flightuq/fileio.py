@@ -33,8 +33,10 @@ def atomic_open(path: str | Path) -> Iterator[BinaryIO]:
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         Path(tmp).unlink(missing_ok=True)
+        if isinstance(e, OSError) and e.filename is None:
+            e.filename = str(path)  # a full disk at write or fsync: name the file it was for
         raise
 
 
@@ -53,10 +55,10 @@ def default_file_mode() -> int:
 
 
 def read_text(path: str | Path, *, error: type[FlightUQError] = ConfigError) -> str:
-    """The file's text (UTF-8)."""
+    """The file's text (UTF-8; a byte-order mark that some Windows editors write first is dropped)."""
     path = Path(path)
     try:
-        return path.read_bytes().decode("utf-8")
+        return path.read_bytes().decode("utf-8-sig")
     except FileNotFoundError:
         raise error(f"{path}: no such file") from None
     except IsADirectoryError:

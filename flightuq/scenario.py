@@ -383,6 +383,7 @@ _SCHEMA: dict[str, tuple[Key, ...]] = {
         ),
     ),
 }
+MAX_ZONE_RADIUS_M = 1_000_000.0
 _DETECTOR_SCHEMA: tuple[Key, ...] = (
     Key("lat_deg", "float", REQUIRED, _range(-90.0, 90.0), "deg", "detector latitude"),
     Key("lon_deg", "float", REQUIRED, _range(-180.0, 180.0), "deg", "detector longitude"),
@@ -391,7 +392,16 @@ _DETECTOR_SCHEMA: tuple[Key, ...] = (
 _ZONE_SCHEMA: tuple[Key, ...] = (
     Key("lat_deg", "float", REQUIRED, _range(-90.0, 90.0), "deg", "zone centre latitude"),
     Key("lon_deg", "float", REQUIRED, _range(-180.0, 180.0), "deg", "zone centre longitude"),
-    Key("radius_m", "float", REQUIRED, _range(0.0, None, lo_open=True), "m", "zone radius (geodesic)"),
+    # 1000 km: far larger than any flying area here, small enough to stay a zone (a radius past ~20,000 km
+    # would cover the globe, and a geodesic circle that large is not what anyone meant).
+    Key(
+        "radius_m",
+        "float",
+        REQUIRED,
+        _range(0.0, MAX_ZONE_RADIUS_M, lo_open=True),
+        "m",
+        "zone radius (geodesic)",
+    ),
     Key(
         "severity",
         "severity",
@@ -433,8 +443,12 @@ def resolve_path(name_or_path: str | Path) -> Path:
     """A bundled scenario name ("paper") or a path to a TOML file."""
     p = Path(name_or_path)
     if p.suffix == ".toml" or p.parent != Path(".") or p.exists():
+        if p.is_dir():
+            raise ScenarioError(
+                f"{p}: is a folder; allowed: a scenario file (.toml) or a bundled name ({', '.join(bundled_scenarios())})"
+            )
         if not p.is_file():
-            raise ScenarioError(f"{p}: no such scenario file")
+            raise ScenarioError(f"{p}: no such scenario file" if not p.exists() else f"{p}: not a file")
         return p
     bundled = bundled_dir("scenarios") / f"{name_or_path}.toml"
     if not bundled.is_file():

@@ -831,8 +831,10 @@ class _Parent:
 
 def read_parent(run: Path, say: Callable[[str], None]) -> _Parent:
     """The parent of --init-from RUN (its final model, else its newest checkpoint); ConfigError naming it."""
+    from flightuq.arguments import not_a_folder
+
     if not run.is_dir():
-        raise ConfigError(f"--init-from {run}: no such run folder")
+        raise ConfigError(f"--init-from {run}: {not_a_folder(run)}")
     try:
         model, buffer, tensors, meta = final_or_newest(run, say, "--init-from")
     except ConfigError as e:

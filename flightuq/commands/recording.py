@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from flightuq.arguments import IN_FILE, OUT_FILE
 
@@ -62,8 +63,31 @@ def _verify(args: argparse.Namespace) -> int:
         for line in output.splitlines()
         if line.startswith(("Error", '"', "'")) and not line.startswith("Error: Verification failed")
     ]
-    # Only a recording cut short (no footer) can be completed; repair rejects an empty or foreign file too.
-    repairable = not has_footer(src) and any("footer" in p.lower() for p in problems)
-    hint = f"; `flightuq recording repair {src}` completes it" if repairable else ""
+    # Only a recording cut short (no footer) can be completed, and only if some of it is whole: `repair`
+    # is advised only where a trial repair (into a temporary folder) recovers something.
+    cut_short = not has_footer(src) and any("footer" in p.lower() for p in problems)
+    hint = ""
+    if cut_short:
+        why = _trial_repair(src)
+        hint = (
+            f"; `flightuq recording repair {src}` completes it"
+            if why is None
+            else f"; it was cut short before anything in it was complete, so repair cannot recover it ({why})"
+        )
     print(f"{src}: not valid: {'; '.join(problems) or 'rerun rrd verify failed'}{hint}")
     return 1
+
+
+def _trial_repair(src: Path) -> str | None:
+    """Why `repair` would fail on `src`, or None when it recovers a recording from it."""
+    import tempfile
+
+    from flightuq.errors import ConfigError
+    from flightuq.recording import repair
+
+    with tempfile.TemporaryDirectory(prefix="flightuq-verify-") as folder:
+        try:
+            repair(src, Path(folder) / "trial.rrd")
+        except ConfigError as e:
+            return str(e).split(": ", 1)[-1]
+    return None

@@ -32,13 +32,16 @@ class RecordingOptions:
         return self.record or self.connect is not None or self.spawn
 
     def check(self) -> None:
-        """ConfigError for a bad viewer URL or FLIGHTUQ_RECORDER_PROCESS, before a command does any work
-        (a viewer that does not start or listen is found when the recorder opens)."""
+        """ConfigError for a bad viewer URL, no viewer listening there, or a bad FLIGHTUQ_RECORDER_PROCESS,
+        before a command does any work (a viewer --rerun-spawn cannot start is found when the recorder
+        opens; the command line then removes the output folder it made)."""
         if not self.wanted:
             return
         from flightuq.recording.transport.placement import default_offload
+        from flightuq.recording.transport.viewers import live_viewers
 
-        self.connect_url()
+        if self.connect is not None:
+            live_viewers(self.connect_url(), spawn=False, spawn_port=0)
         default_offload()
 
     def connect_url(self) -> str | None:

@@ -41,6 +41,7 @@ def demo(options: DemoOptions, say: Callable[[str], None] = print) -> Path:
     from flightuq.workflows.fly import fly_and_record
 
     check_episodes(options.episodes)
+    options.recording.check()
     scenario = load_scenario(options.scenario)
     spec = options.controller
     trained = spec == "train"

@@ -19,7 +19,7 @@ from typing import Any
 
 import gymnasium as gym
 
-from flightuq.arguments import unwritable
+from flightuq.arguments import not_a_folder, unwritable
 from flightuq.deployment.contingencies import check_contingency
 from flightuq.deployment.monitor import DEFAULT_THRESHOLD, check_channel, check_thresholds
 from flightuq.deployment.normalisation import Normaliser, check_method
@@ -91,7 +91,7 @@ def check_run(run: Path, needed_by: str = "deploy") -> tuple[Path, Path]:
     """The run's final model and its replay buffer; `needed_by` is what the user asked for that needs them."""
     run = Path(run)
     if not run.is_dir():
-        raise ConfigError(f"RUN {run}: no such run folder")
+        raise ConfigError(f"RUN {run}: {not_a_folder(run)}")
     for name in (MODEL_FILE, BUFFER_FILE):
         if not (run / name).is_file():
             if needed_by != "deploy":  # e.g. field --normalise z: name the option the user typed

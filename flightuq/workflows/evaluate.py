@@ -7,6 +7,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from flightuq.arguments import not_a_folder
 from flightuq.errors import ConfigError
 from flightuq.fileio import atomic_write
 from flightuq.workflows.common import check_backend, check_episodes, run_folder
@@ -31,7 +32,7 @@ def evaluate(options: EvaluateOptions, say: Callable[[str], None] = print) -> di
         raise ConfigError(f"--record-episodes: must be >= 1, or --no-record (got {options.record_episodes})")
     options.recording.check()
     if not Path(options.run).is_dir():
-        raise ConfigError(f"{options.run}: no such run folder")
+        raise ConfigError(f"RUN {options.run}: {not_a_folder(Path(options.run))}")
     agent = load_agent(options.run, inference="numpy")  # acting and scoring only: no torch import
     env_id = agent.config.env_id
     if not env_id.startswith("flightuq/"):

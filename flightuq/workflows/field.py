@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from flightuq.arguments import MAX_GRID_POINTS, unwritable
+from flightuq.arguments import MAX_GRID_POINTS, not_a_folder, unwritable
 from flightuq.callables import PolicyUncertainty
 from flightuq.channels import CHANNELS, WATCHED
 from flightuq.episodes.fields import (
@@ -75,7 +75,7 @@ def check_field_options(options: FieldOptions) -> None:
 def load_run(run: Path) -> Any:
     """The run's `TrainedAgent`; ConfigError naming RUN when the folder is missing or holds no model."""
     if not Path(run).is_dir():
-        raise ConfigError(f"RUN {run}: no such run folder (a `flightuq train` output folder)")
+        raise ConfigError(f"RUN {run}: {not_a_folder(Path(run))} (a `flightuq train` output folder)")
     from flightuq.agent import load_agent  # torch only once the arguments are known good
 
     try:

@@ -325,7 +325,7 @@ class FieldOptions:
     headings: int = option(36, "headings averaged per point (default: {default})", parse=parse_headings)
     bounds: tuple[float, float, float, float] | None = option(
         None,
-        "area in degrees, e.g. --bounds=-1,1,-0.5,3.5 (with '=' when LAT0 is negative); default: the "
+        "area in degrees, e.g. --bounds -1,1,-0.5,3.5; default: the "
         "scenario's start, detectors and goal line with a 0.5 deg margin",
         metavar="LAT0,LAT1,LON0,LON1",
         parse=parse_bounds,
