@@ -201,6 +201,8 @@ def build_report(
         "percent_of_distance": None if cal is None else cal["percent_of_distance"],
         "limit_percent": CALIBRATION_PERCENT,
         "within_limit": None if cal is None else cal["percent_of_distance"] <= CALIBRATION_PERCENT,
+        # The limit is the turn model's, set in still air; in turbulence the backends draw different gusts.
+        "turbulence": scenario.turbulence.severity > 0 or bool(scenario.turbulence_zones),
     }
     report["backends"] = {}
     for name in (*BACKENDS, STILL_AIR):
@@ -322,7 +324,26 @@ def markdown_report(report: dict[str, Any]) -> str:
             f"{cal['median_position_divergence_m']:.0f} m = {cal['percent_of_distance']:.2f} % of the "
             f"distance flown ({verdict} the {cal['limit_percent']:.0f} % limit)."
         )
+        lines += ["", _calibration_note(cal)]
     return "\n".join(lines) + "\n"
+
+
+def _calibration_note(cal: dict[str, Any]) -> str:
+    """What the limit is, and whether it applies to this scenario."""
+    note = (
+        f"The limit is the kinematic model's calibration target: its turn, fitted to JSBSim's, keeps the "
+        f"replayed tracks within {cal['limit_percent']:.0f} % of the distance flown after {cal['decision']} "
+        "decisions in still air (`flightuq compare --scenario paper` checks it)."
+    )
+    if cal.get("turbulence"):
+        note += (
+            " This scenario has turbulence: the kinematic model's gusts match JSBSim's statistically, not "
+            "gust by gust (docs/weather.md), so the open-loop tracks drift apart like a random walk and a "
+            "divergence beyond the limit here says nothing against the calibration."
+        )
+    elif cal["within_limit"] is False:
+        note += " Outside it, the fast model's tracks are not a stand-in for JSBSim's on this scenario."
+    return note
 
 
 def timed_comparison(

@@ -136,7 +136,7 @@ def _earlier_and_faster(a: Any, r: Any, total_steps: int) -> str:
 
 def _describe_curve(c: Any) -> str:
     if c is None:
-        return "no u_e records"
+        return "no u_e curve (fewer than 3 u_e records)"
     return f"peak at {c[0]:.0f}, half-life {'>' if c[2] else ''}{c[1]:.0f}"
 
 

@@ -51,6 +51,7 @@ def explore(options: ExploreOptions, say: Callable[[str], None] = print) -> Expl
 
     if options.report_only is not None:
         source = report_source(options.report_only)
+        check_ladder(source)
         return ExploreResult(build_report(source, options.out or source, say), [])
     from flightuq.study.grid import load_plan
 
@@ -62,6 +63,24 @@ def explore(options: ExploreOptions, say: Callable[[str], None] = print) -> Expl
     )
     result = sweep_study(config, folder, options, say)
     return ExploreResult(build_report(folder, folder, say), result.failed)
+
+
+def check_ladder(source: Path) -> None:
+    """ConfigError unless the runs under `source` are an exploration study's: sparse tasks (no heading
+    shaping) with evaluations during training, which every measure of the report is made of."""
+    from flightuq.study.data import load_runs
+
+    for run in load_runs(source):
+        heading = (run.scenario or {}).get("reward", {}).get("heading_weight")
+        interval = run.config.get("eval_interval", 0)
+        if heading != 0 or not interval:
+            why = "no scenario record" if run.scenario is None else f"heading_weight = {heading}"
+            raise ConfigError(
+                f"--report-only {source}: {run.key} is not an exploration study run ({why}, evaluations "
+                f"every {interval} steps); allowed: a folder of `flightuq explore` runs (sparse rewards, "
+                "heading_weight = 0, with eval_interval > 0). For a paper study use `flightuq reproduce "
+                "--report-only`"
+            )
 
 
 def build_report(source: Path, out: Path, say: Callable[[str], None] = print) -> Path:

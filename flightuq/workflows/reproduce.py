@@ -200,19 +200,24 @@ def _figure_2_source(
 
 
 def _stored_settings(source: Path) -> tuple[StudySettings, str]:
-    """The [study] table of the sweep.toml a sweep folder keeps. Without one, the defaults, with the field
-    steps the runs' own snapshots were taken at (the first four), else the paper's 100-400 k."""
+    """The [study] table of the sweep.toml a sweep folder keeps (the defaults without one). Where it sets
+    no field_steps (a plain `flightuq sweep`, or no sweep.toml), the steps the runs' own snapshots were
+    taken at (the first four), else the paper's 100-400 k."""
+    import dataclasses
+
     from flightuq.study.data import load_runs
     from flightuq.study.settings import StudySettings
 
     path = source / "sweep.toml"
-    if not path.is_file():
+    data = read_toml(path) if path.is_file() else {}
+    table = data.get("study", {})
+    settings = StudySettings.from_table(table, path)
+    if "field_steps" not in table:
         written = sorted({step for run in load_runs(source) for step in run.fields})
-        steps = tuple(written[:4]) if len(written) >= 2 else StudySettings().field_steps
-        return StudySettings(field_steps=steps), f"Study report: {source.resolve().name}"
-    data = read_toml(path)
+        if len(written) >= 2:
+            settings = dataclasses.replace(settings, field_steps=tuple(written[:4]))
     name = data.get("sweep", {}).get("name", source.resolve().name)
-    return StudySettings.from_table(data.get("study", {}), path), f"Study report: {name}"
+    return settings, f"Study report: {name}"
 
 
 def _plain(verdict: Verdict) -> dict[str, Any]:
