@@ -68,18 +68,17 @@ def _verify(args: argparse.Namespace) -> int:
     cut_short = not has_footer(src) and any("footer" in p.lower() for p in problems)
     hint = ""
     if cut_short:
-        why = _trial_repair(src)
         hint = (
             f"; `flightuq recording repair {src}` completes it"
-            if why is None
-            else f"; it was cut short before anything in it was complete, so repair cannot recover it ({why})"
+            if _repairable(src)
+            else "; it was cut short before any part of it was complete, so `repair` cannot recover it"
         )
     print(f"{src}: not valid: {'; '.join(problems) or 'rerun rrd verify failed'}{hint}")
     return 1
 
 
-def _trial_repair(src: Path) -> str | None:
-    """Why `repair` would fail on `src`, or None when it recovers a recording from it."""
+def _repairable(src: Path) -> bool:
+    """Whether `repair` recovers a recording from `src` (tried into a temporary folder)."""
     import tempfile
 
     from flightuq.errors import ConfigError
@@ -88,6 +87,6 @@ def _trial_repair(src: Path) -> str | None:
     with tempfile.TemporaryDirectory(prefix="flightuq-verify-") as folder:
         try:
             repair(src, Path(folder) / "trial.rrd")
-        except ConfigError as e:
-            return str(e).split(": ", 1)[-1]
-    return None
+        except ConfigError:
+            return False
+    return True
