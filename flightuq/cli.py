@@ -95,21 +95,21 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as e:  # --help, --version, a bad option: argparse has printed what it had to say
         return e.code if isinstance(e.code, int) else 2
+    from flightuq.workflows.common import no_empty_folders_on_error
+
     try:
-        return int(args.func(args) or 0)
+        with no_empty_folders_on_error():
+            return int(args.func(args) or 0)
     except FlightUQError as e:
-        _discard_empty_folders()
         label = "error: " if e.exit_code == 2 else ""  # other codes report an outcome, not a mistake
         print(f"flightuq {args.command}: {label}{e}", file=sys.stderr)
         return e.exit_code
     except KeyboardInterrupt:
-        _discard_empty_folders()
         print(f"flightuq {args.command}: interrupted", file=sys.stderr)
         return 130
     except OSError as e:
         if e.errno not in _WRITE_ERRNOS:
             raise  # a bug, not the machine's disk or permissions
-        _discard_empty_folders()
         where = f" {e.filename}" if e.filename else ""
         print(f"flightuq {args.command}: error: cannot write{where}: {e.strerror or e}", file=sys.stderr)
         return 2
@@ -118,12 +118,6 @@ def main(argv: list[str] | None = None) -> int:
 # What the machine, not the command, can make a write fail with: a full disk or quota, a read-only or
 # forbidden folder, a file too large. The atomic writes leave no half file behind.
 _WRITE_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EFBIG}
-
-
-def _discard_empty_folders() -> None:
-    from flightuq.workflows.common import discard_empty_folders
-
-    discard_empty_folders()
 
 
 if __name__ == "__main__":

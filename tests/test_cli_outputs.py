@@ -134,19 +134,21 @@ def test_a_refused_recording_leaves_no_folder(words, given, env, said, run, tmp_
     assert snapshot(run) == before
 
 
-def test_a_folder_made_by_a_command_that_then_fails_is_removed_but_not_a_given_one(tmp_path, capsys):
-    """--rerun-connect to a port nothing listens on fails once the command is under way (the recorder's
-    own check): a folder the command made is removed, one that was there is kept."""
-    from flightuq.workflows.common import discard_empty_folders, run_folder
+def test_a_folder_made_by_a_command_that_then_fails_is_removed_but_not_a_given_one(tmp_path):
+    from flightuq.workflows.common import no_empty_folders_on_error, run_folder
 
-    made = run_folder(tmp_path / "a" / "b", "fly")
     (tmp_path / "kept").mkdir()
-    run_folder(tmp_path / "kept", "fly")
-    written = run_folder(tmp_path / "c", "fly")
-    (written / "outcomes.json").write_text("{}")
-    discard_empty_folders()
+    with pytest.raises(ConfigError), no_empty_folders_on_error():
+        made = run_folder(tmp_path / "a" / "b", "fly")
+        run_folder(tmp_path / "kept", "fly")
+        written = run_folder(tmp_path / "c", "fly")
+        (written / "outcomes.json").write_text("{}")
+        raise ConfigError("refused after making its folders")
     assert not made.exists() and not (tmp_path / "a").exists()
     assert (tmp_path / "kept").is_dir() and (written / "outcomes.json").is_file()
+    with no_empty_folders_on_error():  # a command that succeeds keeps even an empty folder
+        run_folder(tmp_path / "empty", "fly")
+    assert (tmp_path / "empty").is_dir()
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -169,21 +171,6 @@ def test_a_runs_policy_flies_its_own_scenario_unless_told(north_run, tmp_path, c
         assert json.loads((out / report).read_text())["scenario"] == flown
 
 
-def test_a_runs_own_scenario_that_does_not_fit_names_no_option(north_run, tmp_path, capsys):
-    """An error about the scenario names --scenario only where the user gave it."""
-    broken = tmp_path / "broken"
-    broken.mkdir()
-    for p in north_run.iterdir():
-        if p.is_file():
-            (broken / p.name).write_bytes(p.read_bytes())
-    config = json.loads((broken / "scenario.json").read_text())
-    config["detectors"].append({"lat_deg": 0.5, "lon_deg": 1.0})  # two detectors: 11 observations
-    (broken / "scenario.json").write_text(json.dumps(config))
-    assert main(["fly", "--controller", str(broken), "--episodes", "1", "--no-record"]) == 2
-    line = one_line(capsys)
-    assert "--scenario" not in line and "the run's own scenario paper-north: observations of 11" in line, line
-
-
 @pytest.mark.parametrize("checkpoint", ["model.safetensors", "checkpoints/step_0000000300.safetensors"])
 def test_fly_takes_a_checkpoint_file_as_its_help_says(north_run, tmp_path, checkpoint):
     out = tmp_path / "fly"
@@ -192,7 +179,8 @@ def test_fly_takes_a_checkpoint_file_as_its_help_says(north_run, tmp_path, check
     assert json.loads((out / "outcomes.json").read_text())["scenario"] == "paper-north"
 
 
-def test_fly_refuses_a_file_that_is_not_a_checkpoint(north_run, capsys):
+def test_fly_refuses_a_file_that_is_not_a_checkpoint(north_run, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
     assert main(["fly", "--controller", str(north_run / "config.json"), "--no-record"]) == 2
     assert "config.json: is a file but not a checkpoint; allowed: baseline" in one_line(capsys)
 

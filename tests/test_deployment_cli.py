@@ -87,6 +87,7 @@ def test_deploy_end_to_end_on_the_kinematic_backend(run, short_scenario, tmp_pat
     out = tmp_path / "kin"
     # A low Gamma threshold: the tiny agent hands over at once and rarely gets control back.
     args = ["deploy", str(run), "--scenario", str(short_scenario), "--episodes", "2", "--out", str(out)]
+    args += ["--contingency", "descend-uncertainty"]
     assert (
         main([*args, "--normalise", "gamma", "--threshold", "0.05", "--release", "0.02", "--dwell", "1"]) == 0
     )

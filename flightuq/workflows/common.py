@@ -7,6 +7,7 @@ import os
 import shutil
 import sys
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -66,13 +67,27 @@ def run_folder(out: Path | None, command: str) -> Path:
     return folder
 
 
+@contextlib.contextmanager
+def no_empty_folders_on_error() -> Iterator[None]:
+    """Around a command: if it fails, the folders `run_folder` made for it that are still empty go (with
+    their new parents), so a refused command leaves nothing behind."""
+    _made.clear()
+    try:
+        yield
+    except BaseException:
+        discard_empty_folders()
+        raise
+    finally:
+        _made.clear()
+
+
 def discard_empty_folders() -> None:
-    """Remove the folders `run_folder` made that are still empty (with their new parents): a command that
-    fails after making its output folder leaves nothing behind (the command line calls this on an error)."""
+    """Remove the folders `run_folder` made that are still empty, deepest first (a folder holding what the
+    command wrote stays)."""
     while _made:
         top = _made.pop()
         for folder in sorted((p for p in (top, *top.rglob("*")) if p.is_dir()), key=lambda p: -len(p.parts)):
-            with contextlib.suppress(OSError):  # not empty: it holds what the command wrote
+            with contextlib.suppress(OSError):  # not empty
                 folder.rmdir()
 
 

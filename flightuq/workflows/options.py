@@ -43,6 +43,12 @@ if TYPE_CHECKING:
 
 RUN_PLACES = ("local", "ray")  # where `flightuq sweep` trains its runs: a process pool or a Ray cluster
 STUDY_SCALES = ("quick", "paper")  # `flightuq reproduce --scale`: the shipped studies/<scale>.toml
+# `flightuq deploy`'s default contingency, also the demo's. The baseline flies to the goal around the detector;
+# the paper's descend-uncertainty (and confident-action, which falls back to it) turns back at the goal line,
+# where u_e rises (no data lies past it). On a demo-sized agent (10 k steps) on paper-north, 3 episodes,
+# seed 0: baseline 3 of 3 monitored flights reached the goal (1-3 switches each), descend-uncertainty 0 of 3
+# (all truncated, 3-5 switches), confident-action 0 of 3; alone 3 of 3 (docs/deployment.md).
+DEPLOY_CONTINGENCY = "baseline"
 EXPLORE_SCALES = {"quick": "exploration-quick", "full": "exploration"}  # `flightuq explore --scale` -> study
 FIELD_NORMALISATIONS = ("none", "minmax", "z", "gamma")  # `flightuq field --normalise`
 
@@ -209,9 +215,7 @@ class DemoOptions:
     # `--deploy/--no-deploy` (the command's) chooses between this and None: no deployment step.
     deploy_scenario: str | None = "paper-north"
     deploy_episodes: int = 3
-    # The baseline flies to the goal around the detector. The paper's descend-uncertainty turns back at the goal
-    # line, where u_e rises (no data lies past it): the demo agent then never crossed (3 of 3 truncated).
-    deploy_contingency: str = "baseline"
+    deploy_contingency: str = DEPLOY_CONTINGENCY  # as `flightuq deploy`'s default
 
 
 def _deploy_help(name: str) -> Callable[[], str]:
@@ -229,8 +233,8 @@ def _deploy_help(name: str) -> Callable[[], str]:
             "threshold": "engage above this score (default: "
             + ", ".join(f"{k} {v:g}" for k, v in DEFAULT_THRESHOLD.items())
             + ")",
-            "contingency": f"who flies while engaged: {', '.join(CONTINGENCIES)} (default: {{default}}, the "
-            "paper's)",
+            "contingency": f"who flies while engaged: {', '.join(CONTINGENCIES)} (default: {{default}}; "
+            "descend-uncertainty is the paper's heuristic)",
         }[name]
 
     return text
@@ -259,7 +263,7 @@ class DeployOptions:
         None, "return control below this score (default: half the threshold)", type=Number()
     )
     dwell: int = option(3, "decisions under --release before returning (default: {default})", type=COUNT)
-    contingency: str = option("descend-uncertainty", _deploy_help("contingency"))
+    contingency: str = option(DEPLOY_CONTINGENCY, _deploy_help("contingency"))
     out: Path | None = option(
         None,
         "output folder (default: RUN/deploy/<scenario>-<hash>-<backend>-seed<seed>-<contingency>-<channel>-"

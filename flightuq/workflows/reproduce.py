@@ -161,6 +161,7 @@ def _deploy(study: StudyData, settings: StudySettings, out: Path) -> tuple[dict[
             channel="aleatoric",
             normalise="minmax",
             threshold=0.6,
+            contingency="descend-uncertainty",  # the paper's heuristic, whatever deploy's default
             out=out / _safe(run.key),
             recording=RecordingOptions(record=False),
         )
