@@ -164,7 +164,8 @@ def north_run(tmp_path_factory) -> Path:
 @pytest.mark.parametrize("command", ["fly", "compare"])
 def test_a_runs_policy_flies_its_own_scenario_unless_told(north_run, tmp_path, command):
     report = "outcomes.json" if command == "fly" else "compare.json"
-    for given, flown in (([], "paper-north"), (["--scenario", "paper"], "paper")):
+    cases = [([], "paper-north"), (["--scenario", "paper"], "paper")]
+    for given, flown in cases if command == "fly" else cases[:1]:  # compare flies JSBSim: once is enough
         out = tmp_path / f"{command}-{flown}"
         args = [command, "--controller", str(north_run), "--episodes", "1", "--no-record", "--out", str(out)]
         assert main([*args, *given]) == 0

@@ -110,6 +110,8 @@ def check_outputs(options: FieldOptions) -> None:
     options.recording.check()
     if options.out is not None:
         check_out_folder(options.out)
+    else:
+        check_out_folder(Path("runs"), "the default output folder")  # runs/field-<time> goes there
     norm_file = Path(options.run) / NORMALISATION_FILE
     if (
         options.normalise in ("z", "gamma")
