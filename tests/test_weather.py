@@ -76,7 +76,9 @@ def test_scenario_check_rejects_a_bad_weather_file_with_exit_2(tmp_path):
         [sys.executable, "-m", "flightuq.cli", "scenario", "check", str(bad)], capture_output=True, text=True
     )
     assert r.returncode == 2
-    assert r.stderr.strip().endswith("key 'turbulence_zones[0].radius_m': must be > 0 (got -5.0)")
+    assert r.stderr.strip().endswith(
+        "key 'turbulence_zones[0].radius_m': must be > 0 and <= 1e+06 (got -5.0)"
+    )
     assert len(r.stderr.strip().splitlines()) == 1
 
 
