@@ -12,7 +12,8 @@ vector envs would batch them: `p_d`, `nearest_detector_m`, `detected`, `success`
 `wind_east_mps`, `track_deg`, `drift_deg`, `turbulence_level`); `reward_terms`, a dict of
 arrays by term name (`heading`, `success_bonus`, `detection_penalty`, each with its mask inside, as
 Gymnasium nests dicts) that add up in that order to the reward exactly (0 for an aircraft being reset);
-and `outcome` (names, masked to aircraft whose episode ended this step). The values equal the single env's
+`outcome` (names, masked to aircraft whose episode ended this step) and, on a step where an aircraft
+failed (a turbulence upset), `failure` (the reason, masked to those). The values equal the single env's
 for the same seeds and actions. It does not render: `render_mode` must be None (render a single env).
 """
 
@@ -27,7 +28,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from flightuq.dynamics.kinematic import KinematicModel
-from flightuq.dynamics.state import WEATHER_FIELDS, AircraftState
+from flightuq.dynamics.state import FLIGHT_FIELDS, WEATHER_FIELDS, AircraftState
 from flightuq.envs.actions import batch_actions
 from flightuq.envs.heading_env import RESET_DRAWS, start_values, weather_info
 from flightuq.envs.uniforms import UniformStreams
@@ -37,14 +38,6 @@ from flightuq.task.observation import observation_space
 from flightuq.task.task import OUTCOMES, RUNNING, Task
 
 _OUTCOME_NAMES = np.array(OUTCOMES, dtype=object)
-STATE_FIELDS = (
-    "lat_deg",
-    "lon_deg",
-    "heading_deg",
-    "altitude_m",
-    "airspeed_mps",
-    "bank_deg",
-)  # AircraftState's arrays
 
 
 def sub_env_seeds(seed: int | list[int | None] | None, num_envs: int) -> list[int | None]:
@@ -116,8 +109,8 @@ class KinematicVectorEnv(VectorEnv):
         """Put back a state from `get_state`; False where it is for another number of aircraft."""
         if len(arrays.get("decisions", ())) != self.num_envs:
             return False
-        self._state = AircraftState(*(np.array(arrays[f]) for f in STATE_FIELDS), failure=meta["failure"])
-        for f in self._state_fields()[len(STATE_FIELDS) :]:
+        self._state = AircraftState(*(np.array(arrays[f]) for f in FLIGHT_FIELDS), failure=meta["failure"])
+        for f in self._state_fields()[len(FLIGHT_FIELDS) :]:
             setattr(self._state, f, np.array(arrays[f]))
         self._decisions[:] = arrays["decisions"]
         self._autoreset[:] = arrays["autoreset"]
@@ -125,7 +118,7 @@ class KinematicVectorEnv(VectorEnv):
         return True
 
     def _state_fields(self) -> tuple[str, ...]:
-        return STATE_FIELDS if self.weather.still_air else (*STATE_FIELDS, *WEATHER_FIELDS)
+        return FLIGHT_FIELDS if self.weather.still_air else (*FLIGHT_FIELDS, *WEATHER_FIELDS)
 
     def _start(self, idx: np.ndarray) -> AircraftState:
         assert self._streams is not None
@@ -202,4 +195,9 @@ class KinematicVectorEnv(VectorEnv):
             ended = result.outcome != RUNNING
             info["outcome"] = np.where(ended, _OUTCOME_NAMES[result.outcome], None)
             info["_outcome"] = ended
+            if s.failure is not None:  # a list over aircraft, only on a step where one upset
+                failed = ended & np.array([f is not None for f in s.failure], dtype=bool)
+                if failed.any():
+                    info["failure"] = np.where(failed, np.array(s.failure, dtype=object), None)
+                    info["_failure"] = failed
         return info

@@ -1,4 +1,4 @@
-"""The local backend: runs in a pool of worker processes, each training in the driver's sweep folder.
+"""`--runs-on local`: runs in a pool of worker processes, each training in the driver's sweep folder.
 
 Workers are spawned (not forked: the driver has torch loaded, and a fork of its thread pools can hang) and
 each uses one torch thread. Progress is read from the runs' metrics.jsonl, which the workers append to.
@@ -31,10 +31,6 @@ class Job:
 
 
 OnDone = Callable[[Job, dict[str, Any]], None]
-
-
-def default_workers() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
 def worker_info() -> dict[str, Any]:

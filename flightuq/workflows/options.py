@@ -41,7 +41,7 @@ from flightuq.workflows.common import RecordingOptions
 if TYPE_CHECKING:
     from flightuq.episodes.episode import SwitchEvent
 
-RUN_PLACES = ("local", "ray")  # where `flightuq sweep` trains its runs: a process pool or a Ray cluster
+RUNS_ON = ("local", "ray")  # `--runs-on`: where sweep, reproduce and explore train their runs (pool or Ray)
 STUDY_SCALES = ("quick", "paper")  # `flightuq reproduce --scale`: the shipped studies/<scale>.toml
 # `flightuq deploy`'s default contingency, also the demo's. The baseline flies to the goal around the detector;
 # the paper's descend-uncertainty (and confident-action, which falls back to it) turns back at the goal line,
@@ -65,11 +65,13 @@ def option(
     action: str | type | None = None,
     parse: Callable[[str], Any] | None = None,
     shown: Callable[[Any], str] | None = None,
+    was: tuple[str, str] | None = None,
 ) -> Any:
     """A field and its option: `flag` (default `--` + the name with dashes; a required field is a positional
     argument named `metavar`), the argument `type` (from `flightuq.arguments`), argparse `choices` or
     `action`, and `parse`: text given on the command line -> the field's value (its errors are the
-    workflow's one-line `ConfigError`s). `shown` writes the default where the help says `{default}`."""
+    workflow's one-line `ConfigError`s). `shown` writes the default where the help says `{default}`; `was`
+    = (old flag, why): the option's former spelling, refused in one line that names the new one."""
     metadata = {
         "help": help,
         "flag": flag,
@@ -79,6 +81,7 @@ def option(
         "action": action,
         "parse": parse,
         "shown": shown,
+        "was": was,
     }
     if factory is not None:
         return field(default_factory=factory, metadata=metadata)
@@ -141,9 +144,17 @@ def _progress() -> Any:
     return option(True, "no progress bar", flag="--no-progress", action="store_false")
 
 
-# --backend, --workers, --address, --cpus-per-run: where sweep, reproduce and explore train their runs.
-def _place() -> Any:
-    return option("local", "local process pool or Ray (default: {default})", choices=RUN_PLACES)
+# --runs-on, --workers, --address, --cpus-per-run: where sweep, reproduce and explore train their runs.
+def _runs_on() -> Any:
+    return option(
+        "local",
+        "where the runs train: a local process pool or Ray (default: {default})",
+        choices=RUNS_ON,
+        was=(
+            "--backend",
+            "--runs-on local|ray says where the runs train, the config's backend key the dynamics",
+        ),
+    )
 
 
 def _workers() -> Any:
@@ -349,7 +360,7 @@ class SweepOptions:
     config: Path = option(help="sweep config (.toml)", metavar="CONFIG", type=IN_FILE)
     # None: runs/sweep-<name>
     out: Path | None = option(None, "sweep folder (default: runs/sweep-<name>)", type=OUT_FOLDER)
-    backend: str = _place()
+    runs_on: str = _runs_on()
     workers: int | None = _workers()  # None: the cores this process may use
     address: str | None = _address()  # Ray: an existing cluster; None: a local instance
     cpus_per_run: float = _cpus_per_run()
@@ -373,7 +384,7 @@ class ReproduceOptions:
         "only rebuild figures and report from the finished sweep (or folder of run folders) DIR, into "
         "--out or DIR/report"
     )
-    backend: str = _place()
+    runs_on: str = _runs_on()
     workers: int | None = _workers()
     address: str | None = _address()
     cpus_per_run: float = _cpus_per_run()
@@ -393,7 +404,7 @@ class ExploreOptions:
     report_only: Path | None = _report_only(
         "only rebuild measures, figures and report from the finished study folder DIR, into --out or DIR"
     )
-    backend: str = _place()
+    runs_on: str = _runs_on()
     workers: int | None = _workers()
     address: str | None = _address()
     cpus_per_run: float = _cpus_per_run()
