@@ -1,6 +1,8 @@
 """`flightuq` command line. Each subcommand lives in `flightuq/commands/<name>.py` with a `register()`.
 
-User errors (`FlightUQError`, and argparse's own) print one line and exit with code 2; Ctrl-C exits with 130.
+User errors (`FlightUQError`, and argparse's own) print one line and exit with code 2, as does a write the
+machine refuses (a full disk, a read-only folder); Ctrl-C exits with 130. A failed command removes the output
+folders it made and left empty.
 Building the parser imports no workflow: the command modules import theirs when they run, so `--help` and
 the small commands start at once (`tools/bench_cli.py`; tests/test_cli_inputs.py checks torch, matplotlib and
 rerun stay unloaded).
@@ -9,6 +11,7 @@ rerun stay unloaded).
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import re
 import sys
@@ -34,6 +37,12 @@ _COMMANDS = (
 class Parser(argparse.ArgumentParser):
     """argparse, but an error is one line naming the option, then where to look (not the whole usage).
     Subcommand parsers are of this class too (add_subparsers passes the class on)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        # A word starting with "-" and a digit is a value, not an option: `--bounds -1,1,0,3` as well as
+        # `--seed -1` (Python 3.13's own rule; 3.11 took only a single number so).
+        self._negative_number_matcher = re.compile(r"^-\.?\d")
 
     def error(self, message: str) -> NoReturn:
         # "argument --seed: -1: must be ..." -> "--seed -1: must be ...", as the workflows word theirs.
@@ -86,8 +95,11 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as e:  # --help, --version, a bad option: argparse has printed what it had to say
         return e.code if isinstance(e.code, int) else 2
+    from flightuq.workflows.common import no_empty_folders_on_error
+
     try:
-        return int(args.func(args) or 0)
+        with no_empty_folders_on_error():
+            return int(args.func(args) or 0)
     except FlightUQError as e:
         label = "error: " if e.exit_code == 2 else ""  # other codes report an outcome, not a mistake
         print(f"flightuq {args.command}: {label}{e}", file=sys.stderr)
@@ -95,6 +107,17 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"flightuq {args.command}: interrupted", file=sys.stderr)
         return 130
+    except OSError as e:
+        if e.errno not in _WRITE_ERRNOS:
+            raise  # a bug, not the machine's disk or permissions
+        where = f" {e.filename}" if e.filename else ""
+        print(f"flightuq {args.command}: error: cannot write{where}: {e.strerror or e}", file=sys.stderr)
+        return 2
+
+
+# What the machine, not the command, can make a write fail with: a full disk or quota, a read-only or
+# forbidden folder, a file too large. The atomic writes leave no half file behind.
+_WRITE_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EFBIG}
 
 
 if __name__ == "__main__":
