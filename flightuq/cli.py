@@ -27,6 +27,7 @@ _COMMANDS = (
     "sweep",
     "reproduce",
     "explore",
+    "safety",
     "recording",
 )
 

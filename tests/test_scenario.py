@@ -242,5 +242,7 @@ def test_a_ring_start_lies_between_its_radii_at_every_bearing_the_same_on_single
 
 
 def test_a_ring_needs_a_point_centre():
-    with pytest.raises(ScenarioError, match=r"^ring\.toml: key 'start\.radius_m': a ring is drawn around one"):
+    with pytest.raises(
+        ScenarioError, match=r"^ring\.toml: key 'start\.radius_m': a ring is drawn around one"
+    ):
         _ring(radius_m=[1.0, 2.0], lat_deg=[0.0, 1.0])

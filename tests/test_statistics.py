@@ -96,7 +96,9 @@ def test_auroc_interval_brackets_the_pooled_auroc_and_separates_a_useful_score_f
     flat_p = np.concatenate([p for a in agents_p for p in a])
     assert ci.estimate == pytest.approx(auroc(flat_s, flat_p))
     assert ci.low < ci.estimate < ci.high and ci.low > 0.75  # Phi(1.5 / sqrt 2) = 0.86
-    noise = auroc_interval([[rng.normal(size=20) for _ in range(30)] for _ in range(4)], agents_p, replicates=200)
+    noise = auroc_interval(
+        [[rng.normal(size=20) for _ in range(30)] for _ in range(4)], agents_p, replicates=200
+    )
     assert ci_verdict(noise, 0.5) == STRADDLES
 
 

@@ -380,3 +380,45 @@ class ExploreOptions:
     address: str | None = _address()
     cpus_per_run: float = _cpus_per_run()
     progress: bool = _progress()
+
+
+SAFETY_SCALES = {"quick": "safety-quick", "full": "safety"}  # `flightuq safety --scale` -> studies/<file>
+
+
+def parse_shift_names(text: str) -> tuple[str, ...]:
+    """ "paper,ring" -> ("paper", "ring") (checked against the study's shifts by the workflow)."""
+    from flightuq.errors import ConfigError
+
+    names = tuple(n.strip() for n in text.split(","))
+    if not all(names):
+        raise ConfigError(f"--shifts {text}: must be shift names separated by commas, e.g. paper,ring")
+    return names
+
+
+@dataclass
+class SafetyOptions:
+    scale: str = option(
+        "quick",
+        f"{' or '.join(SAFETY_SCALES)} (quick: <= 8 min on 2 cores, a pipeline check; full: the design of "
+        "docs/safety.md, <= 90 min), or a study .toml (default: {default})",
+    )
+    # The study folder (default runs/safety-<scale>); with report_only, the report's.
+    out: Path | None = option(None, "study folder (default runs/safety-<scale>)", type=OUT_FOLDER)
+    report_only: Path | None = _report_only(
+        "only rebuild report.md, safety.json and the figures from the finished study folder DIR, into --out "
+        "or DIR"
+    )
+    # Where the agents train and the flights run: a local process pool or Ray (the sweep's --backend).
+    runs_on: str = option("local", "local process pool or Ray (default: {default})", choices=RUN_PLACES)
+    workers: int | None = _workers()
+    address: str | None = _address()
+    cpus_per_run: float = _cpus_per_run()
+    # None: every shift of the study
+    shifts: tuple[str, ...] | None = option(
+        None,
+        "fly only these shifts, e.g. paper,ring (default: all)",
+        metavar="NAMES",
+        parse=parse_shift_names,
+    )
+    recording: RecordingOptions = recording()
+    progress: bool = _progress()

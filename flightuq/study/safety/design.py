@@ -123,7 +123,9 @@ class SafetyDesign:
             for channel in self.channels:
                 arms += [Arm(MONITOR, channel, contingency, t) for t in thresholds]
         arms += [Arm(RANDOM, a.channel, a.contingency, a.threshold) for a in arms if a.kind == MONITOR]
-        arms += [Arm(CONFORMAL, self.calibrated_channel, CALIBRATED_CONTINGENCY, alpha=a) for a in self.alphas]
+        arms += [
+            Arm(CONFORMAL, self.calibrated_channel, CALIBRATED_CONTINGENCY, alpha=a) for a in self.alphas
+        ]
         return tuple(arms)
 
     def arms_of(self, shift: Shift) -> tuple[Arm, ...]:
@@ -173,7 +175,9 @@ class SafetyDesign:
         except ConfigError as e:
             raise ConfigError(str(e).replace(f"{where}normalise {normalise}", f"{where}normalise")) from None
         if normalise != "z":
-            fail("normalise", f"only z is supported by the study (thresholds are z-scores; got {normalise!r})")
+            fail(
+                "normalise", f"only z is supported by the study (thresholds are z-scores; got {normalise!r})"
+            )
         channels = _strings(table.get("channels", list(WATCHED)), "channels", WATCHED, fail)
         calibrated = table.get("calibrated_channel", "both")
         if calibrated not in WATCHED:
@@ -243,7 +247,9 @@ def _shifts(raw: Any, arm_names: set[str], fail: Any) -> tuple[Shift, ...]:
             fail(f"{at}scenario", "must be a bundled scenario name or a .toml path")
         changes = s.get("set", {})
         if not isinstance(changes, dict):
-            fail(f"{at}set", "must be a table of scenario keys, e.g. { detectors = [{ lat_deg = 0.0, ... }] }")
+            fail(
+                f"{at}set", "must be a table of scenario keys, e.g. { detectors = [{ lat_deg = 0.0, ... }] }"
+            )
         backend = s.get("backend", "kinematic")
         if backend not in BACKENDS:
             fail(f"{at}backend", f"must be one of {', '.join(sorted(BACKENDS))} (got {backend!r})")
@@ -253,7 +259,10 @@ def _shifts(raw: Any, arm_names: set[str], fail: Any) -> tuple[Shift, ...]:
                 fail(f"{at}arms", "must be a non-empty list of arm names")
             unknown = [a for a in arms if a not in arm_names]
             if unknown:
-                fail(f"{at}arms", f"unknown arm {unknown[0]!r}; the design's arms are {', '.join(sorted(arm_names))}")
+                fail(
+                    f"{at}arms",
+                    f"unknown arm {unknown[0]!r}; the design's arms are {', '.join(sorted(arm_names))}",
+                )
             if POLICY not in arms:
                 fail(f"{at}arms", "must include 'policy' (every difference is taken against it)")
         texts = {}
@@ -290,3 +299,16 @@ def check_shift(name: str, design: SafetyDesign, option: str = "--shift") -> Shi
         return design.shift(name)
     except ConfigError:
         raise ConfigError(f"{option} {name}: unknown shift; allowed: {', '.join(design.names)}") from None
+
+
+def load_design(path: Path, text: str | None = None) -> SafetyDesign:
+    """The design of the safety config at `path` (or of its `text`, as a Ray worker gets it)."""
+    import tomllib
+
+    from flightuq.fileio import read_text
+
+    try:
+        data = tomllib.loads(read_text(path) if text is None else text)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{path}: not valid TOML ({e})") from None
+    return SafetyDesign.from_table(data.get("study", {}), path)

@@ -1,0 +1,276 @@
+"""The safety study: its design's bad input is one line, arms fly paired starts, the random control copies
+its arm's switching, and a tiny study runs end to end, writes its report and resumes without re-flying."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flightuq.errors import ConfigError
+from flightuq.study.safety.control import RandomMonitor, SwitchingStats, conformal_threshold, switching_stats
+from flightuq.study.safety.design import SafetyDesign, load_design
+
+ROOT = Path(__file__).resolve().parents[1]
+
+TINY = """
+[sweep]
+name = "tiny-safety"
+
+[train]
+scenario = "paper"
+total_steps = 300
+num_envs = 4
+learning_starts = 100
+hidden_sizes = [16, 16]
+ensemble_size = 2
+batch_size = 32
+lambda_e = 1e-3
+checkpoint_interval = 300
+keep_checkpoints = 1
+
+[grid]
+seed = [0]
+
+[study]
+episodes = 3
+calibration_episodes = 3
+jsbsim_episodes = 0
+channels = ["both"]
+alphas = [0.1]
+horizons = [5]
+recorded_pairs = 1
+
+[[study.monitor]]
+contingency = "baseline"
+thresholds = [1.0]
+
+[[study.shift]]
+name = "paper"
+scenario = "paper"
+set = { timing = { max_decisions = 80 } }  # short episodes: the tiny agent does not reach the goal
+moved = "nothing"
+observed = "-"
+
+[[study.shift]]
+name = "long-range"
+scenario = "paper"
+set = { detectors = [{ lat_deg = 0.0, lon_deg = 1.5, range_m = 25000.0 }], timing = { max_decisions = 80 } }
+moved = "the detector's range"
+observed = "no"
+"""
+
+
+def _design(extra: str = "", **study: object) -> SafetyDesign:
+    import tomllib
+
+    data = tomllib.loads(TINY + extra)
+    data["study"].update(study)
+    return SafetyDesign.from_table(data["study"], "s.toml")
+
+
+def test_the_shipped_designs_load_with_every_shift_and_the_arms_of_docs_safety_md():
+    full = load_design(ROOT / "studies" / "safety.toml")
+    assert len(full.arms) == 35 and full.episodes == 200
+    assert {a.name for a in full.arms if a.kind == "random"} == {
+        a.name.replace("monitor-", "random-") for a in full.arms if a.kind == "monitor"
+    }
+    quick = load_design(ROOT / "studies" / "safety-quick.toml")
+    assert quick.names == full.names and len(quick.shifts) == 11
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (
+            {"monitor": [{"contingency": "baseline", "thresholds": []}]},
+            r"study\.monitor\[0\]\.thresholds: must be a non-empty list",
+        ),
+        ({"alphas": [0.0]}, r"study\.alphas: must be a number in \(0, 1\) \(got 0\.0\)"),
+        ({"alphas": [1.5]}, r"study\.alphas: must be a number in \(0, 1\)"),
+        ({"channels": ["fear"]}, r"study\.channels: must be a non-empty list of epistemic, aleatoric, both"),
+        ({"episodes": 0}, r"study\.episodes: must be an integer >= 1"),
+        ({"colour": 1}, r"study\.colour: unknown key"),
+        (
+            {"shift": [{"name": "x", "scenario": "no-such-scenario"}]},
+            r"study\.shift\[0\]\.scenario: .*no-such-scenario",
+        ),
+        (
+            {
+                "shift": [
+                    {
+                        "name": "x",
+                        "scenario": "paper",
+                        "set": {"detectors": [{"lat_deg": 0.0, "lon_deg": 1.5, "range_m": -1.0}]},
+                    }
+                ]
+            },
+            r"study\.shift\[0\]\.set: .*detectors\[0\]\.range_m",
+        ),
+        (
+            {"shift": [{"name": "x", "scenario": "paper", "arms": ["policy", "nope"]}]},
+            r"study\.shift\[0\]\.arms: unknown arm 'nope'",
+        ),
+    ],
+)
+def test_bad_design_input_is_one_line_naming_the_key(change, message):
+    with pytest.raises(ConfigError, match=r"^s\.toml: " + message) as e:
+        _design(**change)
+    assert "\n" not in str(e.value)
+
+
+def test_an_unknown_shift_on_the_command_line_is_one_line_exit_2(tmp_path):
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "flightuq.cli",
+            "safety",
+            "--scale",
+            "quick",
+            "--shifts",
+            "paper,moon",
+            "--out",
+            str(tmp_path / "s"),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.strip().splitlines() == [
+        "flightuq safety: error: --shifts moon: unknown shift; allowed: paper, ring, paper-north, "
+        "detector-on-route, long-range, paper-wind, paper-wind-random, paper-storm, paper-737, jsbsim-paper, "
+        "jsbsim-paper-north"
+    ]
+    assert not (tmp_path / "s").exists()
+
+
+def test_the_random_control_hands_over_and_holds_as_the_arm_it_copies_measured():
+    from flightuq.deployment.monitor import Monitor
+
+    stats = SwitchingStats(engage_probability=0.05, mean_hold=6.0, engagements=0, policy_decisions=0)
+    monitor = RandomMonitor(Monitor("both", 1.0, 0.5, 3), stats)
+    flags = []
+    for episode in range(200):
+        monitor.seed(episode)
+        monitor.reset()
+        flags.append(np.array([monitor.step(0.0, 0.0).engaged for _ in range(100)]))
+    measured = switching_stats(flags)
+    assert measured.engage_probability == pytest.approx(0.05, rel=0.15)
+    assert measured.mean_hold == pytest.approx(6.0, rel=0.15)
+    monitor.seed(7)
+    monitor.reset()
+    again = [monitor.step(5.0, 5.0).engaged for _ in range(100)]  # the scores play no part
+    assert again == list(flags[7])
+
+
+def test_conformal_threshold_covers_1_minus_alpha_of_fresh_scores():
+    rng = np.random.default_rng(0)
+    misses = []
+    for _ in range(300):
+        t = conformal_threshold(rng.gamma(2.0, size=99), 0.1)
+        misses.append(np.mean(rng.gamma(2.0, size=2000) > t))
+    assert np.mean(misses) <= 0.1 + 0.01
+    assert conformal_threshold(np.arange(5.0), 0.01) == np.inf  # too few scores for alpha
+
+
+@pytest.fixture(scope="module")
+def tiny_study(tmp_path_factory):
+    from flightuq.workflows.common import RecordingOptions
+    from flightuq.workflows.options import SafetyOptions
+    from flightuq.workflows.safety import safety
+
+    folder = tmp_path_factory.mktemp("safety")
+    config = folder / "tiny.toml"
+    config.write_text(TINY)
+    lines: list[str] = []
+    options = SafetyOptions(
+        scale=str(config),
+        out=folder / "study",
+        workers=1,
+        progress=False,
+        recording=RecordingOptions(record=False),
+    )
+    result = safety(options, say=lines.append)
+    return options, result, lines
+
+
+def test_paired_starts_are_the_same_in_every_arm(tiny_study):
+    from flightuq.study.safety.cells import read_cells
+
+    _, result, _ = tiny_study
+    cells = [c for c in read_cells(result.folder) if c.shift == "long-range"]
+    assert {c.arm for c in cells} == {
+        "policy",
+        "baseline",
+        "monitor-both-baseline-t1",
+        "random-both-baseline-t1",
+        "conformal-both-a0.1",
+    }
+    starts = {c.arm: [r["seed"] for r in c.rows] for c in cells}
+    assert all(s == [100_000, 100_001, 100_002] for s in starts.values())
+
+    # The same seed is the same start whoever flies: the first recorded position of every arm agrees.
+    import gymnasium as gym
+
+    from flightuq.controllers.baseline import BaselineController
+    from flightuq.episodes.loop import fly_episode
+    from flightuq.registration import KINEMATIC_ID
+    from flightuq.study.safety.flying import load_setup
+    from flightuq.study.safety.shifts import shift_scenario
+
+    design = load_design(result.folder / "sweep.toml")
+    scenario = shift_scenario(design.shift("long-range"))
+    setup = load_setup("main/seed=0", result.folder / "runs" / "main" / "seed=0")
+    env = gym.make(KINEMATIC_ID, scenario=scenario)
+    a = fly_episode(env, setup.policy, seed=100_001)
+    b = fly_episode(env, BaselineController(scenario), seed=100_001)
+    assert (a.lat_deg[0], a.lon_deg[0], a.heading_deg[0]) == (b.lat_deg[0], b.lon_deg[0], b.heading_deg[0])
+    policy = next(c for c in cells if c.arm == "policy")
+    assert policy.rows[1]["decisions"] == len(a.step) - 1 and policy.rows[1]["outcome"] == a.outcome
+
+
+def test_the_tiny_study_writes_report_and_safety_json_with_every_cell(tiny_study):
+    _, result, lines = tiny_study
+    assert result.failed == []
+    data = json.loads((result.folder / "safety.json").read_text())
+    assert set(data) == {"design", "verdict_rules", "measures", "episodes"}
+    assert set(data["measures"]["shifts"]) == {"paper", "long-range"}
+    arm = data["measures"]["shifts"]["paper"]["arms"]["monitor-both-baseline-t1"]
+    assert set(arm) >= {"rates", "vs_policy", "vs_random", "verdict"}
+    assert arm["verdict"] in ("safer", "less safe", "no detectable effect", "no better than random switching")
+    assert len(data["episodes"]) == 2 * 5 * 3 + 3  # shifts x arms x starts (one agent), and calibration
+    assert sum(r["shift"] == "calibration" for r in data["episodes"]) == 3
+    assert {"auroc", "risk_coverage", "takeaway"} <= set(data["measures"]["shifts"]["long-range"])
+    calibration = data["measures"]["calibration"]["conformal-both-a0.1"]
+    assert set(calibration["shifts"]) == {"paper", "long-range"} and "achieved" in calibration
+    report = (result.folder / "report.md").read_text()
+    assert "## What to take from it" in report and "## long-range" in report and "## Verdict rules" in report
+    for png in ("failure-differences.png", "risk-coverage-paper.png", "auroc.png"):
+        assert (result.folder / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_study_resumes_without_reflying_and_report_only_rebuilds(tiny_study, tmp_path):
+    from dataclasses import replace
+
+    from flightuq.study.safety.cells import cell_path
+    from flightuq.workflows.safety import safety
+
+    options, result, _ = tiny_study
+    cell = cell_path(result.folder, "main/seed=0", "paper", "baseline")
+    before = cell.stat().st_mtime_ns
+    removed = cell_path(result.folder, "main/seed=0", "long-range", "random-both-baseline-t1")
+    removed.unlink()
+    lines: list[str] = []
+    safety(options, say=lines.append)
+    assert cell.stat().st_mtime_ns == before  # finished cells are skipped
+    assert removed.is_file()  # the missing one was flown again, from its monitored arm's stored switching
+    assert any("long-range: 1 arm(s) flown" in line for line in lines)
+    assert not any("paper: " in line and "flown" in line for line in lines)
+    rebuilt = safety(replace(options, report_only=result.folder, out=tmp_path / "again"), say=lambda _l: None)
+    assert rebuilt.report.read_text().startswith("# Safety study")
