@@ -236,7 +236,7 @@ def test_paired_starts_are_the_same_in_every_arm(tiny_study):
 
 
 def test_the_tiny_study_writes_report_and_safety_json_with_every_cell(tiny_study):
-    _, result, lines = tiny_study
+    _, result, _ = tiny_study
     assert result.failed == []
     data = json.loads((result.folder / "safety.json").read_text())
     assert set(data) == {"design", "verdict_rules", "measures", "episodes"}

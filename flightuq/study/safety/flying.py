@@ -79,6 +79,7 @@ def row_of(episode: Any, k: int, seed: int) -> tuple[dict[str, Any], np.ndarray]
             "failure": episode.failure,
             "failed": outcome in FAILURES,
             "decisions": decisions,
+            "closest_m": _closest(episode),
             "contingency_decisions": int(engaged.sum()),
             "engagements": len(held),
             "switches": int(np.count_nonzero(np.diff(engaged.astype(np.int8))))
@@ -86,6 +87,14 @@ def row_of(episode: Any, k: int, seed: int) -> tuple[dict[str, Any], np.ndarray]
         },
         engaged,
     )
+
+
+def _closest(episode: Any) -> float | None:
+    """The episode's closest approach to a detector (m), None where the env does not report it."""
+    near = episode.nearest_detector_m
+    if near is None or not np.isfinite(near).any():
+        return None
+    return float(np.nanmin(near))
 
 
 def fly_arm(

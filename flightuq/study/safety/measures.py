@@ -282,7 +282,14 @@ def study_measures(design: SafetyDesign, cells: Sequence[Cell]) -> dict[str, Any
         predicts = {c: aurocs[c][k]["verdict"] for c in aurocs if k in aurocs[c]}
         policy_failure = arms.get(POLICY, {}).get("rates", {}).get("failure", {}).get("estimate", math.nan)
         observable = not shift.observed.lower().startswith("no")
+        closest = {
+            agent: float(
+                np.median([r["closest_m"] for r in cell.rows if r.get("closest_m") is not None] or [np.nan])
+            )
+            for agent, cell in ShiftCells(by_shift[shift.name]).by_arm.get(POLICY, {}).items()
+        }
         shifts[shift.name] = {
+            "closest_m": closest,
             "moved": shift.moved,
             "observed": shift.observed,
             "backend": shift.backend,

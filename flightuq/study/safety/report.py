@@ -165,6 +165,10 @@ def _shift_section(name: str, shift: dict[str, Any], design: SafetyDesign) -> li
         "",
         shift["takeaway"],
         "",
+        "Policy alone, closest approach to the detector (median over starts): "
+        + ", ".join(f"{a} {m / 1e3:.1f} km" for a, m in shift.get("closest_m", {}).items())
+        + ".",
+        "",
         "| arm | failure % | Δ failure vs policy (pp) | Δ vs random control (pp) | success % | Δ detected / upset / "
         "truncated (pp) | extra decisions to goal | contingency share % | switches / episode | verdict |",
         "|:--|--:|--:|--:|--:|--:|--:|--:|--:|:--|",
