@@ -1,5 +1,6 @@
-"""The safety study: its design's bad input is one line, arms fly paired starts, the random control copies
-its arm's switching, and a tiny study runs end to end, writes its report and resumes without re-flying."""
+"""The safety study: its design's bad input is one line, arms fly paired starts, the random control flies
+its monitored arm's measured switching, and a tiny study runs end to end, writes its report and resumes
+without re-flying."""
 
 from __future__ import annotations
 
@@ -8,11 +9,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from flightuq.errors import ConfigError
-from flightuq.study.safety.control import RandomMonitor, SwitchingStats, conformal_threshold, switching_stats
 from flightuq.study.safety.design import SafetyDesign, load_design
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -150,35 +149,6 @@ def test_an_unknown_shift_on_the_command_line_is_one_line_exit_2(tmp_path):
     assert not (tmp_path / "s").exists()
 
 
-def test_the_random_control_hands_over_and_holds_as_the_arm_it_copies_measured():
-    from flightuq.deployment.monitor import Monitor
-
-    stats = SwitchingStats(engage_probability=0.05, mean_hold=6.0, engagements=0, policy_decisions=0)
-    monitor = RandomMonitor(Monitor("both", 1.0, 0.5, 3), stats)
-    flags = []
-    for episode in range(200):
-        monitor.seed(episode)
-        monitor.reset()
-        flags.append(np.array([monitor.step(0.0, 0.0).engaged for _ in range(100)]))
-    measured = switching_stats(flags)
-    assert measured.engage_probability == pytest.approx(0.05, rel=0.15)
-    assert measured.mean_hold == pytest.approx(6.0, rel=0.15)
-    monitor.seed(7)
-    monitor.reset()
-    again = [monitor.step(5.0, 5.0).engaged for _ in range(100)]  # the scores play no part
-    assert again == list(flags[7])
-
-
-def test_conformal_threshold_covers_1_minus_alpha_of_fresh_scores():
-    rng = np.random.default_rng(0)
-    misses = []
-    for _ in range(300):
-        t = conformal_threshold(rng.gamma(2.0, size=99), 0.1)
-        misses.append(np.mean(rng.gamma(2.0, size=2000) > t))
-    assert np.mean(misses) <= 0.1 + 0.01
-    assert conformal_threshold(np.arange(5.0), 0.01) == np.inf  # too few scores for alpha
-
-
 @pytest.fixture(scope="module")
 def tiny_study(tmp_path_factory):
     from flightuq.workflows.common import RecordingOptions
@@ -214,6 +184,10 @@ def test_paired_starts_are_the_same_in_every_arm(tiny_study):
     }
     starts = {c.arm: [r["seed"] for r in c.rows] for c in cells}
     assert all(s == [100_000, 100_001, 100_002] for s in starts.values())
+    by_arm = {c.arm: c for c in cells}
+    # The random control flew with the rates its monitored arm measured on the same starts.
+    assert by_arm["random-both-baseline-t1"].switching == by_arm["monitor-both-baseline-t1"].switching
+    assert set(by_arm["monitor-both-baseline-t1"].switching) >= {"rate", "mean_hold", "engagements"}
 
     # The same seed is the same start whoever flies: the first recorded position of every arm agrees.
     import gymnasium as gym

@@ -155,7 +155,10 @@ def build_report(source: Path, out: Path, say: Callable[[str], None] = print) ->
     drawn = figures.draw_all(design, measures, out)
     recording = out / "pairs.rrd" if (out / "pairs.rrd").is_file() else None
     atomic_write(out / "safety.json", json.dumps(safety_json(design, measures, cells), indent=1))
-    atomic_write(out / "report.md", render(design, measures, drawn, recording, source))
+    from flightuq.fileio import read_toml
+
+    name = read_toml(config).get("sweep", {}).get("name", source.resolve().name)
+    atomic_write(out / "report.md", render(design, measures, drawn, recording, source, name))
     say(f"report in {out / 'report.md'}")
     for name, shift in measures["shifts"].items():
         say(f"  {name}: {shift['takeaway']}")

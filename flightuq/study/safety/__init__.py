@@ -3,7 +3,6 @@ alone, the baseline, the monitor and its random-switching controls, over distrib
 
 design     the [study] table of a safety config: shifts, arms, episodes (checked, one-line errors)
 shifts     a shift's scenario: a bundled scenario changed by scenario keys
-control    the random-switching monitor and the conformal threshold
 flying     `fly_arm`: one (agent, shift, arm)'s episodes, as per-episode rows
 cells      one file per (agent, shift, arm): written atomically, skipped when present
 jobs       what is left to fly, flown locally or on Ray

@@ -1,10 +1,12 @@
 """`fly_arm`: one (agent, shift, arm)'s episodes on paired starts, as per-episode rows.
 
 Start k of every arm is reset with `seeds[k]`, whatever flies it, so the arms of an (agent, shift) are
-paired start by start. The policy alone and the baseline fly as one batch on the kinematic vector env
-(`fly_batch`: sub-env i is the single-env loop's episode seeded seeds[0] + i); the monitored arms and
-their random controls fly the single-episode loop behind `monitored_controller`; JSBSim flies every arm
-episode by episode. This module is the one place that decides how an arm is flown.
+paired start by start. Every arm flies as one batch over the vector env's aircraft (sub-env i reset with
+seeds[0] + i, which is the single-env loop's episode seeded so): the policy and the baseline alone with
+`fly_alone_batch`, the monitor with `fly_monitored_batch` and a `BatchMonitor`, the random-switching control
+with the same loop and a `RandomSwitching` gate matched to its monitored arm's measured rates. JSBSim's
+vector env steps its aircraft in this process (`workers_on="inline"`: a study worker is one core already).
+This module is the one place that decides how an arm is flown.
 """
 
 from __future__ import annotations
@@ -17,9 +19,8 @@ from typing import Any
 import numpy as np
 
 from flightuq.channels import POLICY as POLICY_CONTROLLER
-from flightuq.registration import BACKENDS, KINEMATIC_ID
+from flightuq.registration import BACKENDS, JSBSIM_ID
 from flightuq.scenario import Scenario
-from flightuq.study.safety.control import RandomMonitor, SwitchingStats, holds
 from flightuq.study.safety.design import BASELINE, DWELL, POLICY, RANDOM, Arm
 
 FAILURES = ("detected", "failure", "truncated")  # every outcome but success fails the flight
@@ -55,38 +56,33 @@ def load_setup(key: str, run: Path) -> AgentSetup:
 
 @dataclass
 class ArmFlights:
-    """What `fly_arm` returns: one row per episode; per episode its per-decision engaged flags and, for
-    the policy alone, its per-decision scores (s_e, s_a), shape (decisions, 2)."""
+    """What `fly_arm` returns: one row per episode, the episodes themselves (their controller lanes give
+    the switching a random control copies) and, for the policy alone, each episode's per-decision scores
+    (s_e, s_a), shape (decisions, 2)."""
 
     rows: list[dict[str, Any]]
-    engaged: list[np.ndarray]
+    episodes: list[Any]
     scores: list[np.ndarray] = field(default_factory=list)
     threshold: float = math.nan  # the engage threshold flown (z)
 
 
-def row_of(episode: Any, k: int, seed: int) -> tuple[dict[str, Any], np.ndarray]:
-    """An episode's row and its per-decision engaged flags (a controller other than the policy flew)."""
-    decisions = len(episode.step) - 1
-    names = np.asarray(episode.controller[:decisions], dtype=object)
-    engaged = names != POLICY_CONTROLLER
-    _, held = holds(engaged)
+def row_of(episode: Any, k: int, seed: int) -> dict[str, Any]:
+    """An episode's row: outcome, decisions, how many of them the contingency flew, hand-overs, switches."""
+    decisions = episode.decisions
+    engaged = np.asarray(episode.controller[:decisions], dtype=object) != POLICY_CONTROLLER
     outcome = str(episode.outcome)
-    return (
-        {
-            "index": k,
-            "seed": seed,
-            "outcome": outcome,
-            "failure": episode.failure,
-            "failed": outcome in FAILURES,
-            "decisions": decisions,
-            "closest_m": _closest(episode),
-            "contingency_decisions": int(engaged.sum()),
-            "engagements": len(held),
-            "switches": int(np.count_nonzero(np.diff(engaged.astype(np.int8))))
-            + int(bool(engaged[:1].any())),
-        },
-        engaged,
-    )
+    return {
+        "index": k,
+        "seed": seed,
+        "outcome": outcome,
+        "failure": episode.failure,
+        "failed": outcome in FAILURES,
+        "decisions": decisions,
+        "closest_m": _closest(episode),
+        "contingency_decisions": int(engaged.sum()),
+        "engagements": int((engaged & ~np.r_[False, engaged[:-1]]).sum()),
+        "switches": int(np.count_nonzero(np.diff(np.r_[False, engaged].astype(np.int8)))),
+    }
 
 
 def _closest(episode: Any) -> float | None:
@@ -105,103 +101,85 @@ def fly_arm(
     seeds: range,
     *,
     threshold: float | None = None,
-    control: SwitchingStats | None = None,
+    control: dict[str, Any] | None = None,
 ) -> ArmFlights:
     """Fly `arm` from every start in `seeds` (module docstring). `threshold` overrides the arm's own (a
-    conformal arm's, calibrated per agent); `control` is the switching a random arm copies."""
-    if arm.kind in (POLICY, BASELINE) and backend == "kinematic":
-        return _fly_batched(setup, scenario, arm, seeds)
-    import gymnasium as gym
-
-    from flightuq.episodes.loop import fly_episode
-
-    controller, monitor = _controller(setup, scenario, arm, threshold, control)
-    env = gym.make(BACKENDS[backend], scenario=scenario)
-    rows, engaged, scores = [], [], []
-    try:
-        for k, seed in enumerate(seeds):
-            if isinstance(monitor, RandomMonitor):
-                monitor.seed(seed)
-            episode = fly_episode(env, controller, index=k, seed=seed)
-            row, flags = row_of(episode, k, seed)
-            rows.append(row)
-            engaged.append(flags)
-            if arm.kind == POLICY:  # JSBSim: the loop scored every state at (s, pi(s))
-                scores.append(_scored(setup, episode.u_e, episode.u_a, row["decisions"]))
-    finally:
-        env.close()
-    flown = monitor.engage if monitor is not None else math.nan
-    return ArmFlights(rows, engaged, scores, flown)
-
-
-def _fly_batched(setup: AgentSetup, scenario: Scenario, arm: Arm, seeds: range) -> ArmFlights:
-    from flightuq.controllers.baseline import BaselineController
-    from flightuq.episodes.batched import fly_batch
+    conformal arm's, calibrated per agent); `control` is the measured switching (`SwitchingRates.to_dict`)
+    of the monitored arm a random arm copies."""
+    from flightuq.deployment.batched import fly_alone_batch, fly_monitored_batch
     from flightuq.registration import make_vector_env
 
-    if seeds.step != 1:
-        raise ValueError("fly_arm: batched starts must be consecutive seeds")
-    controller = setup.policy if arm.kind == POLICY else BaselineController(scenario)
-    env = make_vector_env(KINEMATIC_ID, len(seeds), scenario)
+    if seeds.step != 1 or not len(seeds):
+        raise ValueError("fly_arm: the starts must be consecutive seeds")
+    options = {"workers_on": "inline"} if BACKENDS[backend] == JSBSIM_ID else {}
+    env = make_vector_env(BACKENDS[backend], len(seeds), scenario, **options)
+    engage = math.nan
     try:
-        # The source scores (s, pi(s)): for the policy alone that is the action taken.
-        uncertainty = (lambda obs, _action: setup.source(obs)) if arm.kind == POLICY else None
-        episodes = fly_batch(env, controller, seed=seeds.start, uncertainty=uncertainty)
+        if arm.kind in (POLICY, BASELINE):
+            from flightuq.controllers.baseline import BaselineController
+
+            controller = setup.policy if arm.kind == POLICY else BaselineController(scenario)
+            scored = arm.kind == POLICY  # the scores at (s, pi(s)) the policy alone flew past
+            episodes = fly_alone_batch(
+                env,
+                scenario,
+                controller,
+                source=setup.source if scored else None,
+                normaliser=setup.normaliser if scored else None,
+                seed=seeds.start,
+            )
+        else:
+            gate = _gate(arm, threshold, control)
+            engage = gate.engage
+            episodes = fly_monitored_batch(
+                env,
+                scenario,
+                policy=setup.policy,
+                source=setup.source,
+                normaliser=setup.normaliser,
+                gate=gate,
+                contingency=arm.contingency,
+                seed=seeds.start,
+            )
     finally:
         env.close()
-    rows, engaged, scores = [], [], []
-    for k, (seed, episode) in enumerate(zip(seeds, episodes, strict=True)):
-        row, flags = row_of(episode, k, seed)
-        if arm.kind == BASELINE:  # the baseline flies every decision: all of it is "contingency"
-            flags = np.ones(row["decisions"], dtype=bool)
+    rows = [row_of(e, k, seed) for k, (seed, e) in enumerate(zip(seeds, episodes, strict=True))]
+    if arm.kind == BASELINE:  # the baseline flies every decision: all of it is "contingency", no switching
+        for row in rows:
             row.update(contingency_decisions=row["decisions"], engagements=0, switches=0)
-        rows.append(row)
-        engaged.append(flags)
-        if arm.kind == POLICY:
-            scores.append(_scored(setup, episode.u_e, episode.u_a, row["decisions"]))
-    return ArmFlights(rows, engaged, scores)
+    scores = [_scores(e) for e in episodes] if arm.kind == POLICY else []
+    return ArmFlights(rows, list(episodes), scores, engage)
 
 
-def _scored(setup: AgentSetup, u_e: Any, u_a: Any, decisions: int) -> np.ndarray:
-    s_e, s_a = setup.normaliser.score(np.asarray(u_e[:decisions]), np.asarray(u_a[:decisions]))
-    return np.stack([np.asarray(s_e, dtype=np.float64), np.asarray(s_a, dtype=np.float64)], axis=1)
+def _scores(episode: Any) -> np.ndarray:
+    n = episode.decisions
+    return np.stack(
+        [np.asarray(episode.u_e_norm[:n], np.float64), np.asarray(episode.u_a_norm[:n], np.float64)], axis=1
+    )
 
 
-def _controller(
-    setup: AgentSetup,
-    scenario: Scenario,
-    arm: Arm,
-    threshold: float | None,
-    control: SwitchingStats | None,
-) -> tuple[Any, Any]:
-    """(controller, its monitor or None) flying `arm`."""
-    if arm.kind == POLICY:
-        return setup.policy, None
-    if arm.kind == BASELINE:
-        from flightuq.controllers.baseline import BaselineController
+def release_of(engage: float) -> float:
+    """Release at half the threshold (deploy's default); a threshold <= 0 gets no hysteresis band."""
+    return engage / 2 if engage > 0 else engage
 
-        return BaselineController(scenario), None
-    from flightuq.deployment.monitored import monitored_controller
+
+NEVER = 1e300  # the engage threshold of a conformal arm whose alpha the calibration flights cannot promise
+
+
+def _gate(arm: Arm, threshold: float | None, control: dict[str, Any] | None) -> Any:
+    from flightuq.deployment.batch_monitor import BatchMonitor
+    from flightuq.deployment.random_switching import RandomSwitching
 
     engage = arm.threshold if threshold is None else threshold
-    release = engage / 2 if engage > 0 else engage  # release at half the threshold, as deploy's default
-    controller = monitored_controller(
-        scenario,
-        setup.source,
-        setup.normaliser,
-        policy=setup.policy,
-        channel=arm.channel,
-        engage=engage,
-        release=release,
-        dwell=DWELL,
-        contingency=arm.contingency,
-    )
-    if arm.kind == RANDOM:
-        if control is None:
-            raise ValueError(f"fly_arm: {arm.name} needs the switching of {arm.control_of}")
-        controller.monitor = RandomMonitor(controller.monitor, control)
-        # Contingencies that read the monitor (confident-action's release) keep reading the same thresholds.
-        fallback = controller.contingency
-        if getattr(fallback, "monitor", None) is not None:
-            fallback.monitor = controller.monitor
-    return controller, controller.monitor
+    engage = engage if math.isfinite(engage) else NEVER
+    if arm.kind != RANDOM:
+        return BatchMonitor(arm.channel, engage, release_of(engage), DWELL)
+    if control is None:
+        raise ValueError(f"fly_arm: {arm.name} needs the measured switching of {arm.control_of}")
+    rate = control.get("rate")
+    mean_hold = control.get("mean_hold")
+    # to_dict writes a non-finite value as None: no opportunity to hand over (rate 0), nothing handed back
+    # (a hold to the episode's end) or nothing handed over (any hold: it is never drawn).
+    rate = 0.0 if rate is None else float(rate)
+    mean_hold = (math.inf if control.get("engagements") else 1.0) if mean_hold is None else float(mean_hold)
+    return RandomSwitching(rate, mean_hold, channel=arm.channel, release=release_of(arm.threshold))

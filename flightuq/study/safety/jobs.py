@@ -71,7 +71,7 @@ def plan_jobs(
 
 def fly_job(job: Job, design: SafetyDesign) -> Iterator[Cell]:
     """The job's cells, one by one as each arm's flights end."""
-    from flightuq.study.safety.control import SwitchingStats, switching_stats
+    from flightuq.deployment.random_switching import switching_rates
     from flightuq.study.safety.flying import fly_arm, load_setup
     from flightuq.study.safety.shifts import shift_scenario
 
@@ -93,18 +93,12 @@ def fly_job(job: Job, design: SafetyDesign) -> Iterator[Cell]:
         t0 = time.perf_counter()
         control = None
         if arm.kind == RANDOM:
-            stats = switching.get(arm.control_of or "")
-            if stats is None:
+            control = switching.get(arm.control_of or "")
+            if control is None:
                 raise RuntimeError(f"{job.agent} {job.shift}: {arm.name} before {arm.control_of}")
-            control = SwitchingStats(
-                stats["engage_probability"],
-                stats["mean_hold"],
-                stats["engagements"],
-                stats["policy_decisions"],
-            )
         threshold = job.thresholds.get(arm.name) if arm.kind == CONFORMAL else None
         flights = fly_arm(setup, scenario, backend, arm, seeds, threshold=threshold, control=control)
-        measured = switching_stats(flights.engaged).to_dict() if arm.monitored else None
+        measured = switching_rates(flights.episodes).to_dict() if arm.monitored else None
         if measured is not None:
             switching[arm.name] = measured
         yield Cell(
@@ -114,7 +108,8 @@ def fly_job(job: Job, design: SafetyDesign) -> Iterator[Cell]:
             backend,
             flights.rows,
             threshold=None if arm.kind in ("policy", "baseline") else _finite(flights.threshold),
-            switching=measured if arm.kind != RANDOM else {**(control.to_dict() if control else {})},
+            # A random control keeps the rates it copied (its own lanes measure the same, within noise).
+            switching=measured if arm.kind != RANDOM else control,
             wall_s=time.perf_counter() - t0,
             scores=flights.scores if arm.kind == POLICY else None,
         )

@@ -12,9 +12,9 @@ from typing import Any
 import numpy as np
 
 from flightuq.channels import WATCHED
+from flightuq.deployment.normalisation import conformal_threshold
 from flightuq.study.safety import verdicts as v
 from flightuq.study.safety.cells import Cell
-from flightuq.study.safety.control import conformal_threshold
 from flightuq.study.safety.design import BASELINE, CALIBRATION, CONFORMAL, MONITOR, POLICY, Arm, SafetyDesign
 from flightuq.study.statistics import Interval, auroc_interval, hierarchical_bootstrap, paired_difference
 

@@ -49,16 +49,28 @@ def record_pairs(design: SafetyDesign, folder: Path, agents: dict[str, Path], re
     shift_name, arm_name, seeds = chosen
     import gymnasium as gym
 
+    from flightuq.deployment.monitored import monitored_controller
     from flightuq.episodes.loop import fly_episode
     from flightuq.registration import KINEMATIC_ID
-    from flightuq.study.safety.flying import _controller, load_setup
+    from flightuq.study.safety.design import DWELL
+    from flightuq.study.safety.flying import load_setup, release_of
     from flightuq.study.safety.shifts import shift_scenario
     from flightuq.workflows.common import open_recorder
 
     scenario = shift_scenario(design.shift(shift_name))
     setup = load_setup(agent, agents[agent])
     arm = next(a for a in design.arms if a.name == arm_name)
-    monitored, _ = _controller(setup, scenario, arm, None, None)
+    monitored = monitored_controller(
+        scenario,
+        setup.source,
+        setup.normaliser,
+        policy=setup.policy,
+        channel=arm.channel,
+        engage=arm.threshold,
+        release=release_of(arm.threshold),
+        dwell=DWELL,
+        contingency=arm.contingency,
+    )
     recorder = open_recorder("flight", recording, folder, RECORDING_FILE, label="safety", scenario=scenario)
     if recorder is None:
         return None

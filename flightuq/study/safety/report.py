@@ -88,11 +88,12 @@ def render(
     figures: dict[str, Path],
     recording: Path | None,
     source: Path,
+    name: str,
 ) -> str:
     shifts = measures["shifts"]
     agents = sorted({a for s in shifts.values() for arm in s["arms"].values() for a in arm["agents"]})
     lines = [
-        f"# Safety study: does the uncertainty monitor make flights safer? ({Path(design.source).stem})",
+        f"# Safety study: does the uncertainty monitor make flights safer? ({name})",
         "",
     ]
     if design.description:
