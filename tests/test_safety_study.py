@@ -248,3 +248,41 @@ def test_the_study_resumes_without_reflying_and_report_only_rebuilds(tiny_study,
     assert not any("paper: " in line and "flown" in line for line in lines)
     rebuilt = safety(replace(options, report_only=result.folder, out=tmp_path / "again"), say=lambda _l: None)
     assert rebuilt.report.read_text().startswith("# Safety study")
+
+
+def _ci(low: float, high: float):
+    from flightuq.study.statistics import Interval
+
+    return Interval((low + high) / 2, low, high, 5, 1000)
+
+
+@pytest.mark.parametrize(
+    ("vs_policy", "vs_random", "expected"),
+    [
+        ((-0.2, -0.1), (-0.1, -0.05), "safer"),
+        ((-0.2, -0.1), (-0.1, 0.02), "no better than random switching"),
+        ((-0.2, -0.1), None, "safer"),
+        ((-0.05, 0.05), (-0.1, -0.05), "no detectable effect"),
+        ((0.01, 0.1), (-0.1, -0.05), "less safe"),
+    ],
+)
+def test_arm_verdicts_follow_the_ci_rules(vs_policy, vs_random, expected):
+    from flightuq.study.safety.verdicts import arm_verdict
+
+    assert arm_verdict(_ci(*vs_policy), _ci(*vs_random) if vs_random else None) == expected
+
+
+def test_the_takeaway_says_the_monitor_does_not_help_and_why():
+    from flightuq.study.safety.verdicts import shift_takeaway
+
+    unobservable = shift_takeaway({"m": "no detectable effect"}, {"both": "no detectable signal"}, False, 0.3)
+    assert unobservable.startswith("**the monitor does not help here**")
+    assert "the hazard is not in the observation" in unobservable
+    random_only = shift_takeaway(
+        {"m": "no better than random switching"}, {"both": "predicts failure"}, True, 0.3
+    )
+    assert "no more than random switching" in random_only
+    nothing = shift_takeaway({"m": "no detectable effect"}, {}, True, 0.0)
+    assert "never failed" in nothing
+    helps = shift_takeaway({"m": "safer", "n": "no detectable effect"}, {}, True, 0.3)
+    assert helps.startswith("the monitor helps here: 1 of 2")

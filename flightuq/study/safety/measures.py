@@ -277,7 +277,9 @@ def study_measures(design: SafetyDesign, cells: Sequence[Cell]) -> dict[str, Any
             continue
         arms = shift_measures(design, by_shift[shift.name])
         aurocs = auroc_measures(design, by_shift[shift.name])
-        monitored = {n: a["verdict"] for n, a in arms.items() if "verdict" in a}
+        # The takeaway weighs the arms that have a random control (a conformal arm's verdict is against the
+        # policy alone only).
+        monitored = {n: a["verdict"] for n, a in arms.items() if "verdict" in a and "vs_random" in a}
         k = str(max(design.horizons))
         predicts = {c: aurocs[c][k]["verdict"] for c in aurocs if k in aurocs[c]}
         policy_failure = arms.get(POLICY, {}).get("rates", {}).get("failure", {}).get("estimate", math.nan)

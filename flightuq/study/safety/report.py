@@ -125,6 +125,8 @@ def render(
         f"- AUROC: **{v.PREDICTS}** if its CI lies above AUROC_CHANCE = {v.AUROC_CHANCE:g}, **{v.ANTI}** if "
         f"below, **{v.NO_SIGNAL}** otherwise. Calibration **{v.HOLDS}** unless the achieved false-alarm rate's "
         "CI lies above α.",
+        "- A conformal arm has no random control of its own: its verdict is against the policy alone, and the "
+        "takeaways weigh only the arms that have one.",
         "- Failure = detected, turbulence upset (`failure`) or truncated. A random-switching control hands over "
         "with the probability per policy decision and holds for the mean number of decisions its monitored arm "
         "measured (per agent and shift), without looking at the uncertainty.",
