@@ -286,3 +286,19 @@ def test_the_takeaway_says_the_monitor_does_not_help_and_why():
     assert "never failed" in nothing
     helps = shift_takeaway({"m": "safer", "n": "no detectable effect"}, {}, True, 0.3)
     assert helps.startswith("the monitor helps here: 1 of 2")
+
+
+def test_a_design_edited_after_its_cells_were_flown_is_refused_before_anything_changes(tiny_study, tmp_path):
+    from dataclasses import replace
+
+    from flightuq.workflows.safety import safety
+
+    options, result, _ = tiny_study
+    edited = tmp_path / "edited.toml"
+    edited.write_text(TINY.replace("episodes = 3\n", "episodes = 4\n", 1))
+    before = sorted(p.stat().st_mtime_ns for p in result.folder.rglob("*.json"))
+    with pytest.raises(
+        ConfigError, match=r"edited\.toml: changed since the cells in .* were flown \(episodes\)"
+    ):
+        safety(replace(options, scale=str(edited)), say=lambda _l: None)
+    assert sorted(p.stat().st_mtime_ns for p in result.folder.rglob("*.json")) == before

@@ -78,6 +78,7 @@ def safety(options: SafetyOptions, say: Callable[[str], None] = print) -> Safety
         cpus_per_run=options.cpus_per_run,
         progress=options.progress,
     )
+    _check_flown_design(design, folder)
     say(f"[1/4] training {len(plan.runs)} agent(s) ({plan.name}) -> {folder / 'runs'}")
     swept = sweep_study(config, folder, places, say)
     failed = [f"run {key}: did not train" for key in swept.failed]
@@ -123,6 +124,32 @@ def safety(options: SafetyOptions, say: Callable[[str], None] = print) -> Safety
             say(f"representative pairs recorded: {recorded}")
     report = build_report(folder, folder, say)
     return SafetyResult(folder, report, failed, time.perf_counter() - t0)
+
+
+DESIGN_FILE = "safety-design.json"
+
+
+def _check_flown_design(design: SafetyDesign, folder: Path) -> None:
+    """ConfigError, before anything is written, when the cells in `folder` were flown by another design
+    (other starts, arms or shifts would be read as this one's); else the design is recorded there."""
+    import json
+
+    from flightuq.fileio import atomic_write, read_json
+    from flightuq.study.safety.report import flown_design
+
+    now = flown_design(design)
+    path = folder / DESIGN_FILE
+    if path.is_file():
+        before = read_json(path)
+        changed = sorted(k for k in set(now) | set(before) if now.get(k) != before.get(k))
+        if changed:
+            raise ConfigError(
+                f"{design.source}: changed since the cells in {folder} were flown ({', '.join(changed)}); give a "
+                "new --out, or delete the cells it no longer describes"
+            )
+        return
+    folder.mkdir(parents=True, exist_ok=True)
+    atomic_write(path, json.dumps(now, indent=1))
 
 
 def _calibrated(folder: Path, agent: str) -> bool:

@@ -3,6 +3,7 @@ safety.json too, beside one row per episode)."""
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -56,6 +57,15 @@ def _design(design: SafetyDesign) -> dict[str, Any]:
             for s in design.shifts
         ],
     }
+
+
+def flown_design(design: SafetyDesign) -> dict[str, Any]:
+    """What decides the flights (not the words): a study folder's cells belong to one such design."""
+    data = _design(design)
+    for key in ("source", "description"):
+        data.pop(key)
+    data["shifts"] = [{k: v for k, v in s.items() if k not in ("moved", "observed")} for s in data["shifts"]]
+    return json.loads(json.dumps(data))
 
 
 def _rules() -> dict[str, Any]:
