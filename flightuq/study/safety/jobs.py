@@ -214,7 +214,8 @@ def _run_ray(
     started = not ray.is_initialized()
     if started:
         ray.init(
-            address=address,
+            # "local": a fresh instance of `workers` CPUs, never a cluster some other process started here.
+            address=address or "local",
             num_cpus=None if address else workers,
             include_dashboard=False,
             log_to_driver=False,
