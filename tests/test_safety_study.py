@@ -302,3 +302,20 @@ def test_a_design_edited_after_its_cells_were_flown_is_refused_before_anything_c
     ):
         safety(replace(options, scale=str(edited)), say=lambda _l: None)
     assert sorted(p.stat().st_mtime_ns for p in result.folder.rglob("*.json")) == before
+
+
+def test_too_few_starts_or_failures_give_no_verdict_whatever_the_interval():
+    from flightuq.study.safety.verdicts import (
+        MIN_FAILED_EPISODES,
+        MIN_PAIRED_STARTS,
+        arm_verdict,
+        auroc_verdict,
+    )
+    from flightuq.study.statistics import Interval
+
+    few = Interval(-0.5, -0.6, -0.4, 2, MIN_PAIRED_STARTS - 1)
+    assert arm_verdict(few, None) == "no detectable effect"
+    assert arm_verdict(Interval(-0.5, -0.6, -0.4, 2, MIN_PAIRED_STARTS), None) == "safer"
+    strong = Interval(0.9, 0.85, 0.95, 2, 1000)
+    assert auroc_verdict(strong, MIN_FAILED_EPISODES - 1) == "no detectable signal"
+    assert auroc_verdict(strong, MIN_FAILED_EPISODES) == "predicts failure"

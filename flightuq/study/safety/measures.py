@@ -178,11 +178,13 @@ def auroc_measures(design: SafetyDesign, cells: Sequence[Cell]) -> dict[str, Any
                 }
                 continue
             ci = auroc_interval(scores, labels)
+            failed = sum(r["failed"] for cell in policy for r in cell.rows)
             out[channel][str(k)] = {
                 "auroc": ci.to_dict(),
                 "positives": n_pos,
                 "decisions": n_all,
-                "verdict": v.auroc_verdict(ci),
+                "verdict": v.auroc_verdict(ci, failed),
+                "failed_episodes": failed,
             }
     return out
 

@@ -73,6 +73,8 @@ def _rules() -> dict[str, Any]:
         "FAILURE_MARGIN": v.FAILURE_MARGIN,
         "RANDOM_MARGIN": v.RANDOM_MARGIN,
         "AUROC_CHANCE": v.AUROC_CHANCE,
+        "MIN_PAIRED_STARTS": v.MIN_PAIRED_STARTS,
+        "MIN_FAILED_EPISODES": v.MIN_FAILED_EPISODES,
         "confidence": CONFIDENCE,
         "bootstrap_replicates": BOOTSTRAP_REPLICATES,
     }
@@ -135,6 +137,9 @@ def render(
         f"- AUROC: **{v.PREDICTS}** if its CI lies above AUROC_CHANCE = {v.AUROC_CHANCE:g}, **{v.ANTI}** if "
         f"below, **{v.NO_SIGNAL}** otherwise. Calibration **{v.HOLDS}** unless the achieved false-alarm rate's "
         "CI lies above α.",
+        f"- Fewer than MIN_PAIRED_STARTS = {v.MIN_PAIRED_STARTS} paired starts (all agents) give **{v.NO_EFFECT}**, "
+        f"fewer than MIN_FAILED_EPISODES = {v.MIN_FAILED_EPISODES} failed policy-alone episodes **{v.NO_SIGNAL}**, "
+        "whatever the interval: a bootstrap over so few has too little to resample.",
         "- A conformal arm has no random control of its own: its verdict is against the policy alone, and the "
         "takeaways weigh only the arms that have one.",
         "- Failure = detected, turbulence upset (`failure`) or truncated. A random-switching control hands over "
