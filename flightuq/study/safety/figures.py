@@ -15,6 +15,7 @@ from typing import Any
 from flightuq.study.figures import pyplot, save_figure
 from flightuq.study.safety.design import POLICY, SafetyDesign
 
+PANELS_PER_ROW = 4
 CHANNEL_COLOURS = {"epistemic": "tab:blue", "aleatoric": "tab:orange", "both": "tab:green"}
 
 
@@ -29,15 +30,19 @@ def draw_all(design: SafetyDesign, measures: dict[str, Any], out: Path) -> dict[
 def failure_differences(measures: dict[str, Any], out: Path) -> Path:
     plt = pyplot()
     shifts = measures["shifts"]
+    columns = min(max(len(shifts), 1), PANELS_PER_ROW)
+    rows = -(-max(len(shifts), 1) // columns)
     fig, axes = plt.subplots(
-        1,
-        max(len(shifts), 1),
-        figsize=(3.2 * max(len(shifts), 1), 0.28 * _rows(shifts) + 2),
+        rows,
+        columns,
+        figsize=(3.6 * columns, rows * (0.22 * _rows(shifts) + 1.6)),
         sharey=True,
         squeeze=False,
     )
     names = sorted({a for s in shifts.values() for a in s["arms"] if a != POLICY}, key=_arm_order)
-    for ax, (shift_name, shift) in zip(axes[0], shifts.items(), strict=False):
+    for ax in axes.flat[len(shifts) :]:
+        ax.set_visible(False)
+    for ax, (shift_name, shift) in zip(axes.flat, shifts.items(), strict=False):
         for i, arm in enumerate(names):
             d = shift["arms"].get(arm, {}).get("vs_policy")
             if not d:
@@ -58,8 +63,10 @@ def failure_differences(measures: dict[str, Any], out: Path) -> Path:
         ax.set_title(f"{shift_name}\n(n = {n} starts per arm)", fontsize=8)
         ax.set_xlabel("failure rate − policy alone (pp)", fontsize=7)
         ax.tick_params(labelsize=6)
-    axes[0][0].set_yticks(range(len(names)), names, fontsize=6)
+    for row in axes:
+        row[0].set_yticks(range(len(names)), names, fontsize=6)
     axes[0][0].invert_yaxis()
+    fig.subplots_adjust(hspace=0.45)
     fig.suptitle(
         "Paired failure-rate differences against the policy alone, 95 % hierarchical bootstrap CI", fontsize=9
     )
