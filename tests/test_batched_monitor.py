@@ -17,6 +17,7 @@ from flightuq.deployment import (
     fly_monitored_batch,
     monitored_controller,
 )
+from flightuq.deployment import batched as batched_module
 from flightuq.deployment.batched import policy_and_scores
 from flightuq.episodes.episode import EPISODE_SERIES
 from flightuq.episodes.loop import fly_episode
@@ -79,9 +80,14 @@ NORMALISER = Normaliser.from_params("z", {"mean": 0.5, "std": 1.0}, {"mean": 1.0
 MONITOR = {"channel": "both", "engage": 1.5, "release": 0.8, "dwell": 2}
 
 
-def fly_single(env_id, scenario, contingency, seeds):
+def fly_single(env_id, scenario, contingency, seeds, src=None):
     controller = monitored_controller(
-        scenario, Source(), NORMALISER, policy=FunctionController(to_goal), contingency=contingency, **MONITOR
+        scenario,
+        Source() if src is None else src,
+        NORMALISER,
+        policy=FunctionController(to_goal),
+        contingency=contingency,
+        **MONITOR,
     )
     env = gym.make(env_id, scenario=scenario)
     try:
@@ -113,11 +119,13 @@ def assert_same(single, batched):
 @pytest.mark.parametrize(
     "contingency", ["descend-uncertainty", "confident-action", "baseline", "hold-heading"]
 )
-def test_each_aircraft_of_the_batch_is_the_single_loop_bit_for_bit(contingency):
+def test_each_aircraft_of_the_batch_is_the_single_loop_bit_for_bit(contingency, monkeypatch):
     m = 8
-    single = fly_single(KINEMATIC_ID, SCENARIO, contingency, range(11, 11 + m))
+    alone = Source()
+    single = fly_single(KINEMATIC_ID, SCENARIO, contingency, range(11, 11 + m), alone)
     env = make_vector_env(KINEMATIC_ID, m, SCENARIO)
     src = Source()
+    monkeypatch.setattr(batched_module, "PAD_ROWS", 1)  # count the rows themselves
     try:
         batched = fly_monitored_batch(
             env,
@@ -141,8 +149,10 @@ def test_each_aircraft_of_the_batch_is_the_single_loop_bit_for_bit(contingency):
     lanes = np.concatenate([ep.controller for ep in batched])
     if contingency == "confident-action":
         assert {"confident-action", "descend-uncertainty"} <= set(lanes)  # it falls back too
-    # The source is called a bounded number of times a decision for all aircraft together.
-    assert src.calls <= 2 * max(ep.decisions for ep in batched)
+    # The same rows scored as one aircraft at a time (probe rows that rode in a forward are not scored
+    # again), in at most two source calls a decision for all aircraft together.
+    assert src.rows == alone.rows
+    assert src.calls <= 2 * max(ep.decisions for ep in batched) < alone.calls
 
 
 def test_the_policy_rows_and_the_probe_rows_share_one_call():
@@ -150,7 +160,8 @@ def test_the_policy_rows_and_the_probe_rows_share_one_call():
     obs = np.random.default_rng(0).uniform(-1, 1, (5, 8)).astype(np.float32)
     probes = np.random.default_rng(1).uniform(-1, 1, (64, 8)).astype(np.float32)
     action, u_e, _ = policy_and_scores(FunctionController(to_goal), src, obs, probes)
-    assert src.calls == 1 and src.rows == 69 and action.shape == (5, 1)
+    assert src.calls == 1 and src.rows == 96 and action.shape == (5, 1)  # 69 padded to 3 x 32
+    assert len(u_e) == 69
     np.testing.assert_array_equal(u_e[5:], source(probes)[0])
 
     class Joint:  # a one-forward inference entry: (agent action, u_e, u_a) for every row
@@ -210,3 +221,41 @@ def test_a_jsbsim_batch_equals_the_jsbsim_single_loop():
         env.close()
     assert_same(single, batched)
     assert all(ep.events for ep in batched)
+
+
+def test_every_arm_starts_from_the_same_states_on_the_same_seed():
+    from flightuq.deployment.batched import Arm, fly_arm
+
+    arms = [
+        Arm("policy"),
+        Arm("baseline"),
+        Arm("monitor", engage=1.5, release=0.8, dwell=2),
+        Arm("random", rate=0.1, mean_hold=3.0, release=0.8, contingency="confident-action"),
+    ]
+    flown = []
+    for arm in arms:
+        env = make_vector_env(KINEMATIC_ID, 3, SCENARIO)
+        try:
+            flown.append(
+                fly_arm(
+                    env,
+                    SCENARIO,
+                    arm,
+                    policy=FunctionController(to_goal),
+                    source=Source(),
+                    normaliser=NORMALISER,
+                    seed=40,
+                )
+            )
+        finally:
+            env.close()
+    for name in ("lat_deg", "lon_deg", "heading_deg"):
+        starts = {tuple(float(getattr(ep, name)[0]) for ep in episodes) for episodes in flown}
+        assert len(starts) == 1, name
+    assert [set(np.concatenate([ep.controller for ep in eps])) for eps in flown[:2]] == [
+        {"policy"},
+        {"baseline"},
+    ]
+    assert all(ep.u_e_norm is not None for eps in flown for ep in eps)  # the policy's scores in every arm
+    with pytest.raises(ValueError, match="arm kind 'coin'"):
+        Arm("coin")
