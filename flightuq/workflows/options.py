@@ -426,8 +426,7 @@ class SafetyOptions:
         "only rebuild report.md, safety.json and the figures from the finished study folder DIR, into --out "
         "or DIR"
     )
-    # Where the agents train and the flights run: a local process pool or Ray (the sweep's --backend).
-    runs_on: str = option("local", "local process pool or Ray (default: {default})", choices=RUN_PLACES)
+    runs_on: str = _runs_on()  # where the agents train and the flights run
     workers: int | None = _workers()
     address: str | None = _address()
     cpus_per_run: float = _cpus_per_run()

@@ -13,7 +13,6 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import SimpleNamespace
 from typing import TYPE_CHECKING
 
 from flightuq.errors import ConfigError
@@ -69,18 +68,9 @@ def safety(options: SafetyOptions, say: Callable[[str], None] = print) -> Safety
         options.out
         or Path("runs") / f"safety-{options.scale if options.scale in SAFETY_SCALES else plan.name}"
     )
-    # The sweep reads where to train from `backend` today and `runs_on` after its rename; give it both.
-    places = SimpleNamespace(
-        backend=options.runs_on,
-        runs_on=options.runs_on,
-        workers=options.workers,
-        address=options.address,
-        cpus_per_run=options.cpus_per_run,
-        progress=options.progress,
-    )
     _check_flown_design(design, folder)
     say(f"[1/4] training {len(plan.runs)} agent(s) ({plan.name}) -> {folder / 'runs'}")
-    swept = sweep_study(config, folder, places, say)
+    swept = sweep_study(config, folder, options, say)
     failed = [f"run {key}: did not train" for key in swept.failed]
     agents = {
         spec.key: folder / "runs" / spec.key
@@ -89,9 +79,9 @@ def safety(options: SafetyOptions, say: Callable[[str], None] = print) -> Safety
     }
     if not agents:
         raise ConfigError(f"{folder}: no agent finished training; nothing to fly")
-    from flightuq.study.pool import default_workers
+    from flightuq.cores import usable_cores
 
-    workers = options.workers or default_workers()
+    workers = options.workers or usable_cores()
     say(f"[2/4] calibration flights ({design.calibration_episodes} per agent, held out)")
     failed += run_jobs(
         plan_jobs(design, folder, agents, shifts, CALIBRATION),

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from flightuq.scenario import Scenario, load_scenario, parse_scenario
-from flightuq.study.safety.design import Shift
+
+if TYPE_CHECKING:  # the design validates shifts with this module
+    from flightuq.study.safety.design import Shift
 
 
 def merged(base: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:
