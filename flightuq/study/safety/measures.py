@@ -304,7 +304,9 @@ def study_measures(design: SafetyDesign, cells: Sequence[Cell]) -> dict[str, Any
         }
     return {
         "shifts": shifts,
-        "calibration": calibration_measures(design, calibration, by_shift),
+        "calibration": calibration_measures(
+            design, calibration, {s.name: by_shift[s.name] for s in design.shifts if s.name in by_shift}
+        ),
         "in_distribution": _in_distribution(design),
     }
 

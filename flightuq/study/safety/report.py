@@ -229,17 +229,24 @@ def _calibration_section(calibration: dict[str, Any], in_distribution: str) -> l
     ]
     if not calibration:
         return [*lines, "No conformal arms in this design.", ""]
-    shift_names = sorted({s for e in calibration.values() for s in e["shifts"]})
     lines += [
-        "| arm | α | thresholds (z, per agent) | achieved false-alarm % | verdict | "
-        + " | ".join(f"alarms on {s} %" for s in shift_names)
-        + " |",
-        "|:--|--:|:--|--:|:--|" + "--:|" * len(shift_names),
+        "| arm | α | thresholds (z, per agent) | achieved false-alarm % | verdict |",
+        "|:--|--:|:--|--:|:--|",
     ]
     for name, e in calibration.items():
         thresholds = ", ".join(f"{t:.2f}" for t in e["thresholds"].values())
-        shares = " | ".join(_pct(e["shifts"].get(s, {}).get("alarm_share")) for s in shift_names)
         lines.append(
-            f"| {name} | {e['alpha']:g} | {thresholds} | {_pct(e.get('achieved'))} | {e.get('verdict', '–')} | {shares} |"
+            f"| {name} | {e['alpha']:g} | {thresholds} | {_pct(e.get('achieved'))} | {e.get('verdict', '–')} |"
         )
+    shift_names = list(dict.fromkeys(s for e in calibration.values() for s in e["shifts"]))
+    lines += [
+        "",
+        "Share of the policy-alone decisions above each threshold, per shift (%):",
+        "",
+        "| shift | " + " | ".join(calibration) + " |",
+        "|:--|" + "--:|" * len(calibration),
+    ]
+    for shift in shift_names:
+        shares = " | ".join(_pct(e["shifts"].get(shift, {}).get("alarm_share")) for e in calibration.values())
+        lines.append(f"| {shift} | {shares} |")
     return [*lines, ""]
