@@ -93,6 +93,11 @@ def test_the_shipped_designs_load_with_every_shift_and_the_arms_of_docs_safety_m
         ({"alphas": [1.5]}, r"study\.alphas: must be a number in \(0, 1\)"),
         ({"channels": ["fear"]}, r"study\.channels: must be a non-empty list of epistemic, aleatoric, both"),
         ({"episodes": 0}, r"study\.episodes: must be an integer >= 1"),
+        (
+            {"monitor": [{"contingency": "pray", "thresholds": [1.0]}]},
+            r"study\.monitor\[0\]\.contingency: must be one of descend-uncertainty, .* \(got 'pray'\)",
+        ),
+        ({"normalise": "gamma"}, r"study\.normalise: must be z"),
         ({"colour": 1}, r"study\.colour: unknown key"),
         (
             {"shift": [{"name": "x", "scenario": "no-such-scenario"}]},

@@ -166,18 +166,11 @@ class SafetyDesign:
             if isinstance(v, bool) or not isinstance(v, int) or v < minimum:
                 fail(key, f"must be an integer >= {minimum} (got {v!r})")
             values[key] = v
-        from flightuq.deployment.contingencies import check_contingency
-        from flightuq.deployment.normalisation import check_method
+        from flightuq.deployment.contingencies import CONTINGENCIES
 
         normalise = table.get("normalise", "z")
-        try:
-            check_method(normalise, f"{where}normalise")
-        except ConfigError as e:
-            raise ConfigError(str(e).replace(f"{where}normalise {normalise}", f"{where}normalise")) from None
         if normalise != "z":
-            fail(
-                "normalise", f"only z is supported by the study (thresholds are z-scores; got {normalise!r})"
-            )
+            fail("normalise", f"must be z: the study's thresholds are z-scores (got {normalise!r})")
         channels = _strings(table.get("channels", list(WATCHED)), "channels", WATCHED, fail)
         calibrated = table.get("calibrated_channel", "both")
         if calibrated not in WATCHED:
@@ -200,10 +193,11 @@ class SafetyDesign:
         for i, m in enumerate(raw_monitors):
             _known(m, MONITOR_KEYS, f"monitor[{i}].", fail)
             contingency = m.get("contingency")
-            try:
-                check_contingency(contingency, option=f"{where}monitor[{i}].contingency")
-            except ConfigError as e:
-                raise ConfigError(str(e).replace(f" {contingency}:", ":", 1)) from None
+            if contingency not in CONTINGENCIES:
+                fail(
+                    f"monitor[{i}].contingency",
+                    f"must be one of {', '.join(CONTINGENCIES)} (got {contingency!r})",
+                )
             thresholds = m.get("thresholds")
             if not isinstance(thresholds, list) or not thresholds:
                 fail(f"monitor[{i}].thresholds", "must be a non-empty list of z-score thresholds > 0")
