@@ -170,7 +170,9 @@ def build_report(source: Path, out: Path, say: Callable[[str], None] = print) ->
     out.mkdir(parents=True, exist_ok=True)
     measures = study_measures(design, cells)
     drawn = figures.draw_all(design, measures, out)
-    recording = out / "pairs.rrd" if (out / "pairs.rrd").is_file() else None
+    from flightuq.study.safety.recording import RECORDING_FILE
+
+    recording = next((f / RECORDING_FILE for f in (out, source) if (f / RECORDING_FILE).is_file()), None)
     atomic_write(out / "safety.json", json.dumps(safety_json(design, measures, cells), indent=1))
     from flightuq.fileio import read_toml
 

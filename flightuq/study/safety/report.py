@@ -154,7 +154,7 @@ def render(
     lines += [
         "## Recording",
         "",
-        f"`{recording.name}`: representative paired episodes (policy alone and monitored, the same start)."
+        f"`{recording}`: representative paired episodes (policy alone and monitored, the same start)."
         if recording
         else "No recording of representative pairs in this folder.",
         "",
