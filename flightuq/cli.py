@@ -30,6 +30,7 @@ _COMMANDS = (
     "sweep",
     "reproduce",
     "explore",
+    "safety",
     "recording",
 )
 
