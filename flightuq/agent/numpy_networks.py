@@ -11,9 +11,12 @@ its own order, so the two agree to float32 summation order, not to the bit).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from flightuq.agent.inference import NetworkWeights
+if TYPE_CHECKING:  # the weights' type only: inference imports this backend
+    from flightuq.agent.inference import NetworkWeights
 
 
 def to_bfloat16(x: np.ndarray) -> np.ndarray:

@@ -14,12 +14,14 @@ operations in the agent's precision (the actor in float32, the critics' hidden m
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
 
-from flightuq.agent.inference import NetworkWeights
+if TYPE_CHECKING:  # the weights' type only: inference imports this backend
+    from flightuq.agent.inference import NetworkWeights
+
 
 # Row counts whose buffers are kept (a field uses one or two, the monitor a few); more are dropped first.
 _KEPT_SHAPES = 8
