@@ -48,7 +48,9 @@ def join_ray(asked_by: str, address: str | None, local_cpus: int) -> tuple[Any, 
         check_reachable(address)
     try:
         ray.init(
-            address=address,
+            # "local": a new instance of its own; with no address Ray would join one that another process
+            # on this machine started (`ray start`), with that one's CPUs
+            address=address or "local",
             num_cpus=None if address else local_cpus,
             include_dashboard=False,
             log_to_driver=False,

@@ -43,7 +43,7 @@ def test_an_instance_already_joined_is_used_as_it_is(monkeypatch):
 def test_a_local_instance_gets_the_cpus_asked_for_and_a_cluster_its_own(monkeypatch):
     ray = fake_ray(monkeypatch, initialized=False)
     assert join_ray("--runs-on ray", None, 3) == (ray, True)
-    assert ray.inits[-1]["address"] is None and ray.inits[-1]["num_cpus"] == 3
+    assert ray.inits[-1]["address"] == "local" and ray.inits[-1]["num_cpus"] == 3
     assert join_ray("--runs-on ray", "auto", 3) == (ray, True)  # Ray's own name: not checked here
     assert ray.inits[-1]["address"] == "auto" and ray.inits[-1]["num_cpus"] is None
 

@@ -207,23 +207,10 @@ def run_jobs(
 def _run_ray(
     jobs: list[Job], config: Path, folder: Path, workers: int, address: str | None, say: Callable[[str], None]
 ) -> list[str]:
-    from flightuq.ray_cluster import import_ray, join_ray
+    from flightuq.ray_cluster import join_ray
     from flightuq.study.bundle import pack
 
-    if address is not None:
-        ray, started = join_ray("--runs-on ray", address, workers)
-    else:
-        # A fresh local instance of `workers` CPUs ("local"), never a cluster another process started here.
-        ray = import_ray("--runs-on ray")
-        started = not ray.is_initialized()
-        if started:
-            ray.init(
-                address="local",
-                num_cpus=workers,
-                include_dashboard=False,
-                log_to_driver=False,
-                logging_level="ERROR",
-            )
+    ray, started = join_ray("--runs-on ray", address, workers)  # no address: a fresh local instance
     failures = []
     try:
         task = ray.remote(num_cpus=1, max_retries=0)(_ray_job)
