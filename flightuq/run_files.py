@@ -11,6 +11,8 @@ them; evaluate, deploy, field, sweep and the studies read them through these nam
     normalisation.json   the deployment monitor's normalisation statistics (`flightuq deploy`)
     fields/step-<N>.npz  the `--field-steps` snapshots
     checkpoints/         `flightuq.agent.checkpoint`
+    training.rrd         the metrics as a Rerun recording (`train --record`)
+    train.lock           held (flock) while a trainer writes the folder (`flightuq.agent.train_folder`)
 
 JSON records are written atomically (the old file or the new one, never half); JSONL records are appended
 a line at a time, and a last line cut short by a kill is dropped on reading (`fileio.read_jsonl`).
@@ -39,6 +41,28 @@ BUFFER_FILE = "buffer.npz"
 RUNAWAY_FILE = "runaway.json"
 NORMALISATION_FILE = "normalisation.json"
 FIELDS_DIR = "fields"
+CHECKPOINT_DIR = "checkpoints"
+TRAINING_RECORDING = "training.rrd"
+LOCK_FILE = "train.lock"
+# Every name a run folder may hold: a folder with others is not one of ours.
+RUN_ENTRIES = frozenset(
+    {
+        CONFIG_FILE,
+        SCENARIO_FILE,
+        METRICS_FILE,
+        EVALS_FILE,
+        DIVERGED_FILE,
+        PARENT_FILE,
+        MODEL_FILE,
+        BUFFER_FILE,
+        RUNAWAY_FILE,
+        NORMALISATION_FILE,
+        FIELDS_DIR,
+        CHECKPOINT_DIR,
+        TRAINING_RECORDING,
+        LOCK_FILE,
+    }
+)
 
 
 def field_file(out: str | Path, target_step: int) -> Path:

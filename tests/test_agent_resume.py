@@ -20,7 +20,8 @@ from flightuq.agent.buffer import ReplayBuffer
 from flightuq.agent.checkpoint import checkpoint_paths, load_checkpoint, save_checkpoint
 from flightuq.agent.config import AgentConfig, TrainConfig
 from flightuq.agent.sac import Batch, EnsembleSAC, noise_seed
-from flightuq.agent.train import INTERRUPT_NOTE, Trainer
+from flightuq.agent.train import Trainer
+from flightuq.agent.train_signals import INTERRUPT_NOTE
 from flightuq.cli import main
 from flightuq.errors import ConfigError
 

@@ -15,7 +15,8 @@ from test_agent_training import tiny as training_run
 from flightuq.agent.checkpoint import checkpoint_paths
 from flightuq.agent.config import TrainConfig
 from flightuq.agent.runaway import QBounds, q_bounds, return_range
-from flightuq.agent.train import Trainer, TrainingRunaway, _postfix
+from flightuq.agent.train import Trainer, TrainingRunaway
+from flightuq.agent.train_metrics import postfix
 from flightuq.cli import main
 from flightuq.scenario import load_scenario
 
@@ -80,7 +81,7 @@ def test_a_normal_tiny_run_is_not_flagged(tmp_path):
     assert all(r["q_low"] < r["q_mean"] < r["q_high"] and r["u_e"] < r["u_e_high"] for r in learning)
     assert not any(r["runaway"] for r in records)
     assert not (out / "runaway.json").exists() and summary["runaway_step"] is None
-    assert "RUNAWAY" not in _postfix(records[-1])
+    assert "RUNAWAY" not in postfix(records[-1])
 
 
 @pytest.fixture(scope="module")
@@ -124,7 +125,7 @@ def test_a_huge_exploration_weight_is_flagged_once_and_training_goes_on(tmp_path
         f"runaway at step {first['step']}: mean Q {first['q_mean']:.4g} outside [{first['q_low']:.4g}, "
         f"{first['q_high']:.4g}] (lambda_e = 1e+06); wrote {out / 'runaway.json'}"
     ]
-    assert _postfix(first).endswith(" RUNAWAY")
+    assert postfix(first).endswith(" RUNAWAY")
 
 
 def test_stop_on_runaway_exits_3_keeps_the_last_checkpoint_and_stops_again_on_resume(

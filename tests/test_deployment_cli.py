@@ -15,8 +15,9 @@ import torch
 from support.readback import Recording
 
 from flightuq.agent.config import AgentConfig, TrainConfig
-from flightuq.agent.train import BUFFER_FILE, MODEL_FILE, Trainer
+from flightuq.agent.train import Trainer
 from flightuq.cli import main
+from flightuq.run_files import BUFFER_FILE, MODEL_FILE
 from flightuq.workflows import deploy as deploy_workflow
 
 torch.set_num_threads(1)

@@ -20,7 +20,8 @@ from flightuq.agent.buffer import ReplayBuffer
 from flightuq.agent.checkpoint import checkpoint_paths, load_checkpoint
 from flightuq.agent.config import BACKEND_IDS, AgentConfig, TrainConfig
 from flightuq.agent.stand_in import WorkerSteppedEnv
-from flightuq.agent.train import Trainer, _postfix
+from flightuq.agent.train import Trainer
+from flightuq.agent.train_metrics import postfix
 from flightuq.agent.trained import load_agent
 from flightuq.cli import main
 from flightuq.run_files import PARENT_FILE
@@ -128,7 +129,7 @@ def test_metrics_carry_the_learner_wait_share_and_the_bar_shows_it(tmp_path, sho
     shares = [r["learner_wait_share"] for r in records]
     assert all(0.0 <= s <= 1.0 for s in shares) and max(shares) > 0.3
     assert all(r["episodes_restarted"] == 0 for r in records)
-    bar = _postfix(records[-1])
+    bar = postfix(records[-1])
     assert "dec/s" in bar and f"wait {100 * shares[-1]:.0f}%" in bar
 
 

@@ -18,10 +18,9 @@ from safetensors import SafetensorError
 
 from flightuq.errors import ConfigError
 from flightuq.fileio import atomic_write
-from flightuq.run_files import BUFFER_FILE, MODEL_FILE
+from flightuq.run_files import BUFFER_FILE, CHECKPOINT_DIR, MODEL_FILE
 
 _META_KEY = "flightuq"
-CHECKPOINT_DIR = "checkpoints"
 T = TypeVar("T")
 ARRAY_KINDS = ("torch", "numpy")
 

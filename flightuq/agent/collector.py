@@ -29,8 +29,14 @@ Arrays = dict[str, np.ndarray]
 class Collector:
     """Steps a vector env with a policy of the agent's [-1, 1] actions and stores the real transitions."""
 
-    def __init__(self, env: gym.vector.VectorEnv, act_low: np.ndarray, act_high: np.ndarray) -> None:
-        self.env, self.act_low, self.act_high = env, act_low, act_high
+    def __init__(
+        self,
+        env: gym.vector.VectorEnv,
+        act_low: np.ndarray,
+        act_high: np.ndarray,
+        clock: Callable[[], float] = time.perf_counter,
+    ) -> None:
+        self.env, self.act_low, self.act_high, self.clock = env, act_low, act_high, clock
         n = env.num_envs
         self.obs: np.ndarray | None = None
         self.autoreset = np.zeros(n, dtype=bool)  # this step resets these envs: no transition
@@ -38,7 +44,7 @@ class Collector:
         self.recent: deque[tuple[float, float, float]] = deque(maxlen=100)  # (return, success, detected)
         self.step = 0  # transitions stored so far
         self.episodes = 0
-        self.wait_s = 0.0  # time blocked on the env's step
+        self.wait_s = 0.0  # time blocked on the env's step, by `clock`
 
     def reset(self, seed: int) -> None:
         """Fresh episodes in every env (episodes in progress are dropped)."""
@@ -59,15 +65,15 @@ class Collector:
         action = policy(self.obs)
         env_action = to_env_action(action, self.act_low, self.act_high)
         if while_stepping is None:
-            started = time.perf_counter()
+            started = self.clock()
             next_obs, reward, terminated, truncated, info = self.env.step(env_action)
         else:
             self.env.step_async(env_action)
             n_new = int((~self.autoreset).sum())
             while_stepping(n_new, self.step + n_new)
-            started = time.perf_counter()
+            started = self.clock()
             next_obs, reward, terminated, truncated, info = self.env.step_wait()
-        self.wait_s += time.perf_counter() - started
+        self.wait_s += self.clock() - started
         real = ~self.autoreset
         # `terminated` alone zeroes the bootstrap: a truncated episode's next state still has a value.
         buffer.add(self.obs[real], action[real], reward[real], next_obs[real], terminated[real])

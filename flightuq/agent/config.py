@@ -413,6 +413,23 @@ def resumable_flags() -> list[str]:
     ]
 
 
+def nothing_learned(
+    config: TrainConfig, steps: str = "--steps", starts: str = "--learning-starts"
+) -> str | None:
+    """Why a run of `config` would learn nothing (None where it learns): every one of its steps at or below
+    learning_starts, the steps of uniform random actions before the first gradient step. `steps` and
+    `starts` name the two settings as the command calls them."""
+    starts_at = config.agent.learning_starts
+    if config.total_steps > starts_at:
+        return None
+    unchanged = "; the parent's weights would come out unchanged" if config.init_from else ""
+    return (
+        f"{steps} {config.total_steps} is not above {starts} {starts_at} (the steps of uniform random actions "
+        f"before the first gradient step): the run would learn nothing{unchanged}; give {steps} above "
+        f"{starts_at}" + (" or a lower --learning-starts" if starts == "--learning-starts" else "")
+    )
+
+
 def auto_matmul_precision(device: str) -> str:
     """bfloat16 where its matmuls were measured to pay: CPUs with AMX tiles (Sapphire Rapids and later
     Xeons), whose bfloat16 bmm ran 7x float32's here. Elsewhere float32: without AMX, bfloat16 matmuls on a

@@ -53,7 +53,7 @@ def configure(args: argparse.Namespace) -> tuple[TrainConfig, Path, bool]:
     """(config, run folder, resuming?) for `flightuq train`'s parsed arguments (`args.out`, `args.resume`
     and the config options)."""
     if args.resume is None:
-        config = apply_options(TrainConfig(), args)
+        config = with_parent_shape(apply_options(TrainConfig(), args), given=set(vars(args)))
         out = args.out or Path("runs") / f"{Path(config.scenario).stem}-seed{config.agent.seed}"
         return config, out, False
     if args.out is not None and Path(args.out) != Path(args.resume):
@@ -65,6 +65,23 @@ def configure(args: argparse.Namespace) -> tuple[TrainConfig, Path, bool]:
     # Whether to draw a progress bar is this invocation's business, not the run's.
     config = apply_options(dataclasses.replace(saved, progress=TrainConfig().progress), args)
     return config, args.resume, True
+
+
+def with_parent_shape(config: TrainConfig, given: set[str]) -> TrainConfig:
+    """With --init-from RUN: the networks' shape (ensemble size, hidden sizes) of RUN's config where
+    --ensemble or --hidden is not given (a value given that differs is the trainer's one-line refusal). A
+    parent without a readable config.json is left to the trainer to refuse."""
+    if config.init_from is None:
+        return config
+    path = Path(config.init_from) / CONFIG_FILE
+    if not path.is_file():
+        return config
+    try:
+        parent = read_config(path).agent
+    except ConfigError:
+        return config
+    shape = {name: getattr(parent, name) for name in ("ensemble_size", "hidden_sizes") if name not in given}
+    return dataclasses.replace(config, agent=dataclasses.replace(config.agent, **shape))
 
 
 def read_config(path: Path) -> TrainConfig:

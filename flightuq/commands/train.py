@@ -47,20 +47,30 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Exit codes: 0 trained; 2 bad input, or a run folder that cannot be written; 3 diverged (or ran away
+    with --stop-on-runaway); 130 after Ctrl-C and 143 after SIGTERM, each with a checkpoint at the step it
+    stopped (`flightuq.agent.train_signals`)."""
+    from flightuq.agent.config import nothing_learned
     from flightuq.agent.options import configure
     from flightuq.agent.train import Trainer
+    from flightuq.errors import ConfigError
 
     config, out, resume = configure(args)
     if resume:
         _check_steps_left(config, out, steps_given="total_steps" in vars(args))
+    else:
+        _check_not_foreign(out)
+    why = nothing_learned(config.resolved().validate())  # a bad value is named first
+    if why is not None:
+        raise ConfigError(why)
     trainer = Trainer(config, out, resume=resume)
     if resume:
         print(f"resuming {out} from {trainer.resumed_from.name} (step {trainer.step})", file=sys.stderr)
     try:
         with _training_stream(args, trainer, out) as on_log:
             last = trainer.run(on_log=on_log)  # TrainingDiverged: exit code 3, via the CLI
-    except KeyboardInterrupt:
-        raise Interrupted(f"interrupted at step {trainer.step}; {_how_to_continue(out)}") from None
+    except KeyboardInterrupt as e:
+        raise _interrupted(e, trainer.step, out) from None
     finally:
         trainer.close()
     succ = last.get("success_rate")
@@ -74,6 +84,34 @@ def run(args: argparse.Namespace) -> int:
         )
     )
     return 0
+
+
+def _interrupted(e: KeyboardInterrupt, step: int, out: Path) -> Interrupted:
+    """Ctrl-C: exit 130; SIGTERM: 143 (128 + the signal's number, as a shell reports a job it ended)."""
+    import signal
+
+    terminated = getattr(e, "signum", None) == signal.SIGTERM
+    error = Interrupted(
+        f"{'terminated (SIGTERM)' if terminated else 'interrupted'} at step {step}; {_how_to_continue(out)}"
+    )
+    if terminated:
+        error.exit_code = 128 + signal.SIGTERM
+    return error
+
+
+def _check_not_foreign(out: Path) -> None:
+    """A new run goes into a new or empty folder, a run folder of ours (refused there if the run exists), or
+    one holding only files a run writes: not into a folder of other files."""
+    from flightuq.agent.train_folder import foreign_entries
+    from flightuq.errors import ConfigError
+
+    foreign = foreign_entries(out)
+    if foreign:
+        shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
+        raise ConfigError(
+            f"--out {out}: not a flightuq run folder (it holds {shown}); allowed: a new or empty folder, or "
+            "a run's folder (--resume RUN to continue it)"
+        )
 
 
 def _check_steps_left(config: Any, out: Path, *, steps_given: bool) -> None:
@@ -131,10 +169,10 @@ def _training_stream(args: argparse.Namespace, trainer: Any, out: Path) -> Itera
         return
     from flightuq.recording import TrainingRecorder
     from flightuq.recording.training_stream import TrainingStream
-    from flightuq.run_files import FIELDS_DIR
+    from flightuq.run_files import FIELDS_DIR, TRAINING_RECORDING
 
     recorder = TrainingRecorder(
-        out / "training.rrd" if args.record else None,
+        out / TRAINING_RECORDING if args.record else None,
         recording_id=f"train-{out.name}-step{trainer.step}",
         scenario=trainer.scenario,
         connect=recording_options(args).connect_url(),

@@ -8,10 +8,11 @@ read (so the next call starts in step); a worker that dies is reported so too, n
 
 - `ProcessWorkers`: one daemon process per slice; commands (the actions) go pickled through a
   `multiprocessing` pipe, results into shared memory (`_Board`), the pipe carrying a few bytes to say they
-  are there (pickling a step's ~20 small arrays cost 0.1 ms a step; the board 0.03 ms). The workers ignore SIGINT (Ctrl-C reaches the
-  whole process group: the parent decides, and `close()` ends them), and each leaves when its pipe closes,
-  so a parent that dies, even by SIGKILL, leaves no worker behind: with "fork" each worker closes the
-  parent's ends of its own and the earlier workers' pipes.
+  are there (pickling a step's ~20 small arrays cost 0.1 ms a step; the board 0.03 ms). The workers ignore
+  SIGINT and SIGTERM (Ctrl-C reaches the whole process group, and a scheduler's SIGTERM may: the parent
+  decides, and `close()` ends them), and each leaves when its pipe closes, so a parent that dies, even by
+  SIGKILL, leaves no worker behind: with "fork" each worker closes the parent's ends of its own and the
+  earlier workers' pipes.
 - `RayWorkers`: one Ray actor (1 CPU) per slice, on a local Ray started for the purpose (W CPUs) or on the
   cluster at `address`; an instance this process already joined is used as it is. Ray is imported only here.
 - `InlineWorkers`: the slices in this process, run at `gather` (for debugging, and the reference the
@@ -150,7 +151,10 @@ def _serve(
     board: tuple[Any, int, list[str]],
 ) -> None:
     """A worker process: build the slice, then run the parent's commands until "close" or the pipe closes."""
+    # Ctrl-C and SIGTERM are the parent's to handle (a scheduler's SIGTERM may reach the whole process
+    # group): it finishes the step, checkpoints, then closes us.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     for c in inherited:  # the parent's pipe ends a forked child holds: closed, so EOF means the parent left
         c.close()
     try:
@@ -277,7 +281,7 @@ class ProcessWorkers(_Workers):
         for proc in self._procs:
             proc.join(max(0.0, deadline - time.monotonic()))
             if proc.is_alive():
-                proc.terminate()
+                proc.kill()  # SIGTERM is ignored (see `_serve`)
                 proc.join(CLOSE_TIMEOUT_S)
         for conn in self._conns:
             conn.close()

@@ -16,11 +16,15 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from flightuq.fileio import atomic_write
 from flightuq.scenario import load_scenario
 from flightuq.workflows.common import check_episodes, run_folder, viewer_hint
 from flightuq.workflows.options import DemoOptions
+
+if TYPE_CHECKING:
+    from flightuq.agent import TrainConfig
 
 SHOWN = (
     "success_rate",
@@ -44,6 +48,8 @@ def demo(options: DemoOptions, say: Callable[[str], None] = print) -> Path:
     scenario = load_scenario(options.scenario)
     spec = options.controller
     trained = spec == "train"
+    if trained:
+        check_learns(options)
     # A given controller is loaded (and checked against the scenario) before anything is written.
     controller = None if trained else load_controller(spec, scenario)
     folder = run_folder(options.out, "demo")
@@ -81,19 +87,36 @@ def demo(options: DemoOptions, say: Callable[[str], None] = print) -> Path:
     return folder
 
 
+def demo_config(options: DemoOptions) -> TrainConfig:
+    """The demo agent's training config."""
+    from flightuq.agent import AgentConfig, TrainConfig
+
+    return TrainConfig(
+        scenario=options.scenario,
+        total_steps=options.steps,
+        agent=AgentConfig(seed=options.seed, lambda_e=options.lambda_e),
+    ).validate()
+
+
+def check_learns(options: DemoOptions) -> None:
+    """--steps at or below the agent's learning_starts would train an agent that learned nothing: refused
+    before anything is written."""
+    from flightuq.agent.config import nothing_learned
+    from flightuq.errors import ConfigError
+
+    why = nothing_learned(demo_config(options), starts="the agent's learning_starts")
+    if why is not None:
+        raise ConfigError(why)
+
+
 def train_and_evaluate(options: DemoOptions, folder: Path, say: Callable[[str], None] = print) -> Path:
     """Train the demo agent into folder/agent and evaluate it; returns the run folder."""
-    from flightuq.agent import AgentConfig, TrainConfig, load_agent
+    from flightuq.agent import load_agent
     from flightuq.agent.train import train
     from flightuq.episodes.evaluation import evaluate_policy, evaluation_seed
 
     run_dir = folder / "agent"
-    config = TrainConfig(
-        scenario=options.scenario,
-        total_steps=options.steps,
-        agent=AgentConfig(seed=options.seed, lambda_e=options.lambda_e),
-    )
-    config.validate()
+    config = demo_config(options)
     say(
         f"[1/4] training the ensemble distributional SAC agent for {options.steps} steps "
         f"(λ_e = {options.lambda_e:g}, annealed) -> {run_dir}\n"
