@@ -121,16 +121,67 @@ def test_the_same_seed_trains_the_same_overlapped_run(tmp_path, short_scenario):
         assert torch.equal(a[k], b[k]), k
 
 
-def test_metrics_carry_the_learner_wait_share_and_the_bar_shows_it(tmp_path, short_scenario):
-    """A 3 ms worker step and tiny networks (updates much faster than the step): the learner mostly waits."""
-    config = tiny(short_scenario, total=600)
-    Trainer(config, tmp_path / "r", env=WorkerSteppedEnv(4, str(short_scenario), step_time_s=0.003)).run()
+class FakeClock:
+    """The trainer's clock, advanced only by the env's step and the gradient steps, by known durations."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+class ClockedEnv(WorkerSteppedEnv):
+    """The stand-in whose step takes `step_s` on the fake clock from step_async: step_wait moves the clock
+    to the step's end if the learner has not passed it."""
+
+    def __init__(self, num_envs: int, scenario: str, clock: FakeClock, step_s: float) -> None:
+        super().__init__(num_envs, scenario)
+        self.clock, self.step_s, self.ready = clock, step_s, 0.0
+
+    def step_async(self, actions):
+        super().step_async(actions)
+        self.ready = self.clock.now + self.step_s
+
+    def step_wait(self):
+        self.clock.now = max(self.clock.now, self.ready)
+        return super().step_wait()
+
+
+def test_the_learner_wait_share_is_the_waited_time_over_the_interval_and_the_bar_shows_it(
+    tmp_path, short_scenario
+):
+    """A worker step of 3 s and gradient steps of 0.25 s on a fake clock, 4 aircraft and 1 update per
+    transition: a step that trains overlaps 4 x 0.25 = 1 s of updates with the 3 s step and waits 2 s; the
+    reset step after each 40-decision episode (all 4 aircraft end together) stores nothing, trains nothing
+    and waits 3 s. So each interval of 200 decisions is 50 steps with transitions and one reset step, 153 s;
+    the first (steps 4..200) trains only at its last step (step 200 = learning_starts) and waits 153 - 1 s,
+    the later ones wait 50 x 2 + 3 s. Rates: 200 decisions and the updates over 153 s."""
+    clock = FakeClock()
+    config = tiny(short_scenario, total=600, updates_per_step=1.0, learning_starts=200)
+    trainer = Trainer(
+        config, tmp_path / "r", env=ClockedEnv(4, str(short_scenario), clock, step_s=3.0), clock=clock
+    )
+    update = trainer.agent.update
+
+    def timed_update(*args, **kwargs):
+        clock.now += 0.25
+        return update(*args, **kwargs)
+
+    trainer.agent.update = timed_update
+    trainer.run()
     records = read_jsonl(tmp_path / "r" / "metrics.jsonl")
-    shares = [r["learner_wait_share"] for r in records]
-    assert all(0.0 <= s <= 1.0 for s in shares) and max(shares) > 0.3
+    assert [r["step"] for r in records] == [200, 400, 600]
+    wall = 51 * 3.0
+    assert [r["learner_wait_share"] for r in records] == pytest.approx(
+        [(wall - 1.0) / wall, (50 * 2.0 + 3.0) / wall, (50 * 2.0 + 3.0) / wall], rel=1e-12
+    )
+    assert [r["env_steps_per_s"] for r in records] == pytest.approx([200 / wall] * 3, rel=1e-12)
+    assert [r["grad_steps_per_s"] for r in records] == pytest.approx([4 / wall, 200 / wall, 200 / wall])
+    assert records[-1]["wall_s"] == pytest.approx(3 * wall)
     assert all(r["episodes_restarted"] == 0 for r in records)
     bar = postfix(records[-1])
-    assert "dec/s" in bar and f"wait {100 * shares[-1]:.0f}%" in bar
+    assert "dec/s" in bar and "wait 67%" in bar  # 103 / 153
 
 
 # --------------------------------------------------------------------------------------------------
