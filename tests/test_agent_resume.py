@@ -21,7 +21,7 @@ from flightuq.agent.checkpoint import checkpoint_paths, load_checkpoint, save_ch
 from flightuq.agent.config import AgentConfig, TrainConfig
 from flightuq.agent.sac import Batch, EnsembleSAC, noise_seed
 from flightuq.agent.train import Trainer
-from flightuq.agent.train_signals import INTERRUPT_NOTE
+from flightuq.agent.train_signals import NOTES
 from flightuq.cli import main
 from flightuq.errors import ConfigError
 
@@ -104,13 +104,14 @@ class Interrupted(Exception):
     pass
 
 
-@pytest.mark.parametrize("how", ["killed", "ctrl-c"])
+@pytest.mark.parametrize("how", ["killed", "ctrl-c", "sigterm"])
 def test_an_interrupted_run_resumes_exactly_like_the_uninterrupted_one(tmp_path, short_scenario, how):
     """Kinematic vector env, 4 aircraft: interrupted mid log interval, mid episodes, resumed, it writes the
     same metrics and evaluations and ends with the same weights, optimiser, generators, collector state and
     buffer as the run that was never interrupted. Killed: it resumes from its checkpoint at 1400 steps;
-    Ctrl-C (SIGINT) at the log record after 1500: it writes a checkpoint at that step first and resumes
-    from there."""
+    Ctrl-C (SIGINT) or SIGTERM at the log record after 1500: it writes a checkpoint at that step first and
+    resumes from there."""
+    signum = {"ctrl-c": signal.SIGINT, "sigterm": signal.SIGTERM}.get(how)
     config = tiny_run(short_scenario, 1800, eval_interval=900, lambda_e=1e-2, lambda_e_schedule="linear")
     Trainer(config, tmp_path / "straight").run()
     said: list[str] = []
@@ -119,18 +120,19 @@ def test_an_interrupted_run_resumes_exactly_like_the_uninterrupted_one(tmp_path,
     def interrupt(record: dict) -> None:
         if record["step"] > 1500 and not at:
             at.append(record["step"])
-            if how == "killed":
+            if signum is None:
                 raise Interrupted
-            os.kill(os.getpid(), signal.SIGINT)
+            os.kill(os.getpid(), signum)
 
-    with pytest.raises(Interrupted if how == "killed" else KeyboardInterrupt):
+    with pytest.raises(Interrupted if signum is None else KeyboardInterrupt) as stopped:
         Trainer(config, tmp_path / "cut", say=said.append).run(on_log=interrupt)
-    expected = 1400 if how == "killed" else at[0]
+    expected = 1400 if signum is None else at[0]
     assert checkpoint_paths(tmp_path / "cut")[0][0] == expected
-    assert how == "killed" or expected % 700 != 0  # the interrupt's own checkpoint, off the periodic ones
-    assert said == ([] if how == "killed" else [INTERRUPT_NOTE])
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the trainer's handler is gone
-    said = []
+    assert signum is None or expected % 700 != 0  # the interrupt's own checkpoint, off the periodic ones
+    assert said == ([] if signum is None else [NOTES[signum]])
+    assert signum is None or stopped.value.signum == signum
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the trainer's handlers are gone
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
     said: list[str] = []
     resumed = Trainer(config, tmp_path / "cut", resume=True, say=said.append)
     assert resumed.step == expected and said == []
