@@ -60,9 +60,9 @@ def run(args: argparse.Namespace) -> int:
         _check_steps_left(config, out, steps_given="total_steps" in vars(args))
     else:
         _check_not_foreign(out)
-    why = nothing_learned(config.resolved().validate())  # a bad value is named first
-    if why is not None:
-        raise ConfigError(why)
+        why = nothing_learned(config.resolved().validate())  # a bad value is named first
+        if why is not None:
+            raise ConfigError(why)
     trainer = Trainer(config, out, resume=resume)
     if resume:
         print(f"resuming {out} from {trainer.resumed_from.name} (step {trainer.step})", file=sys.stderr)
