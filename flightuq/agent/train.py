@@ -177,7 +177,7 @@ class Trainer:
             if made:
                 remove_if_only_lock(self.out)
             if isinstance(e, OSError) and e.errno in WRITE_ERRORS:
-                raise self._write_failed(e) from None
+                raise self._write_failed(e, "while starting") from None
             raise
 
     def _build(self, resume: bool, parent: Parent | None, overlap: bool | None) -> None:
@@ -332,7 +332,7 @@ class Trainer:
         except OSError as e:
             if e.errno not in WRITE_ERRORS:
                 raise
-            raise self._write_failed(e) from None
+            raise self._write_failed(e, f"at step {self.step}") from None
         finally:
             self._bar.close()
             self._lock.release()
@@ -484,7 +484,7 @@ class Trainer:
             f"last good checkpoint: {last}"
         )
 
-    def _write_failed(self, e: OSError) -> TrainingWriteFailed:
+    def _write_failed(self, e: OSError, when: str) -> TrainingWriteFailed:
         found = checkpoint_paths(self.out)
         how = (
             f"last good checkpoint: step {found[0][0]}; once there is space, `flightuq train --resume "
@@ -494,7 +494,7 @@ class Trainer:
             "(with the same options) starts again"
         )
         return TrainingWriteFailed(
-            f"--out {self.out}: cannot write ({e.strerror or e}) at step {self.step}; training stopped; {how}"
+            f"--out {self.out}: cannot write ({e.strerror or e}) {when}; training stopped; {how}"
         )
 
     # ----------------------------------------------------------------------------------------------

@@ -39,8 +39,9 @@ class RunLock:
 
     def __init__(self, out: Path, option: str) -> None:
         self.path = out / LOCK_FILE
+        self._fd: int | None = None
         try:
-            self._fd: int | None = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+            self._fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
         except OSError as e:
             raise ConfigError(f"{option} {out}: cannot write there ({e.strerror})") from None
         try:
@@ -60,6 +61,9 @@ class RunLock:
         if self._fd is not None:
             os.close(self._fd)  # closing the descriptor drops the flock
             self._fd = None
+
+    def __del__(self) -> None:  # a trainer dropped without close(): its folder is free again
+        self.release()
 
 
 def _read_pid(fd: int) -> str:
