@@ -41,7 +41,7 @@ class StepClock:
     """A vector env that records the time of every step_async; closing it leaves the env open (it is reused)."""
 
     def __init__(self, env: JSBSimVectorEnv) -> None:
-        self.env, self.times = env, []
+        self.env, self.times, self.waits = env, [], []
         for name in ("num_envs", "single_observation_space", "single_action_space", "metadata"):
             setattr(self, name, getattr(env, name))
 
@@ -50,7 +50,7 @@ class StepClock:
         return self
 
     def reset(self, **kwargs: Any) -> Any:
-        self.times = []
+        self.times, self.waits = [], []
         return self.env.reset(**kwargs)
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -58,7 +58,11 @@ class StepClock:
         self.env.step_async(actions)
 
     def step_wait(self) -> Any:
-        return self.env.step_wait()
+        started = time.perf_counter()
+        try:
+            return self.env.step_wait()
+        finally:
+            self.waits.append(time.perf_counter() - started)
 
     def step(self, actions: np.ndarray) -> Any:
         self.step_async(actions)
@@ -70,10 +74,13 @@ class StepClock:
     def close(self) -> None:
         pass
 
-    def period(self) -> float:
-        """Mean seconds between step_async calls after the warm-up."""
+    def period(self) -> tuple[float, float]:
+        """(mean seconds between step_async calls after the warm-up, the part of them outside step_wait:
+        the caller's own serial work per step)."""
         times = self.times[WARM_STEPS:]
-        return (times[-1] - times[0]) / (len(times) - 1)
+        period = (times[-1] - times[0]) / (len(times) - 1)
+        waits = self.waits[WARM_STEPS : len(self.times) - 1]
+        return period, period - sum(waits) / len(waits)
 
 
 def config_for(num_envs: int, steps: int, workers: int, progress: bool) -> TrainConfig:
@@ -88,8 +95,9 @@ def config_for(num_envs: int, steps: int, workers: int, progress: bool) -> Train
     )
 
 
-def env_alone(clock: StepClock, config: TrainConfig) -> float:
-    """Seconds per vector step of the env stepped as the trainer steps it before learning starts."""
+def env_alone(clock: StepClock, config: TrainConfig) -> tuple[float, float]:
+    """(seconds per vector step, of which serial in this process) of the env stepped as the trainer steps
+    it before learning starts."""
     seed = config.agent.seed
     rng = np.random.default_rng(seed)
     low, high = clock.single_action_space.low, clock.single_action_space.high
@@ -100,8 +108,9 @@ def env_alone(clock: StepClock, config: TrainConfig) -> float:
     return clock.period()
 
 
-def training_loop(clock: StepClock, config: TrainConfig, folder: Path) -> float:
-    """Seconds per vector step of `Trainer.run` on the env, learning not started."""
+def training_loop(clock: StepClock, config: TrainConfig, folder: Path) -> tuple[float, float]:
+    """(seconds per vector step, of which serial in this process) of `Trainer.run` on the env, learning not
+    started."""
     trainer = Trainer(config, folder, env=clock, say=lambda line: None)
     trainer.run()
     return clock.period()
@@ -116,8 +125,8 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     print(f"cores {len(os.sched_getaffinity(0))}, load average at start {os.getloadavg()}")
     clocks = {w: StepClock(JSBSimVectorEnv(args.num_envs, "paper", workers=w)) for w in WORKERS}
-    alone: dict[int, list[float]] = {w: [] for w in WORKERS}
-    loop: dict[int, list[float]] = {w: [] for w in WORKERS}
+    alone: dict[int, list[tuple[float, float]]] = {w: [] for w in WORKERS}
+    loop: dict[int, list[tuple[float, float]]] = {w: [] for w in WORKERS}
     try:
         with tempfile.TemporaryDirectory() as tmp:
             for r in range(args.repeats):
@@ -128,24 +137,21 @@ def main(argv: list[str] | None = None) -> None:
     finally:
         for clock in clocks.values():
             clock.env.close()
-    med = {
-        (kind, w): statistics.median(runs[w])
-        for kind, runs in (("alone", alone), ("loop", loop))
-        for w in WORKERS
-    }
     print(
         f"M = {args.num_envs} aircraft, {args.steps} decisions a run, median of {args.repeats} interleaved "
-        "runs (ms per vector step; each run's figures in brackets)"
+        "runs: ms per vector step [each run], and of it the serial part outside step_wait"
     )
+    med: dict[tuple[str, int], float] = {}
     for kind, runs in (("env alone", alone), ("training loop", loop)):
-        key = "alone" if kind == "env alone" else "loop"
-        cells = "  ".join(
-            f"W={w}: {1e3 * med[(key, w)]:.1f} [{', '.join(f'{1e3 * t:.0f}' for t in runs[w])}]"
-            for w in WORKERS
-        )
-        print(f"{kind:>14}: {cells}")
-    env_ratio = med[("alone", 1)] / med[("alone", 2)]
-    loop_ratio = med[("loop", 1)] / med[("loop", 2)]
+        cells = []
+        for w in WORKERS:
+            med[(kind, w)] = statistics.median(p for p, _ in runs[w])
+            serial = statistics.median(s for _, s in runs[w])
+            each = ", ".join(f"{1e3 * p:.0f}" for p, _ in runs[w])
+            cells.append(f"W={w}: {1e3 * med[(kind, w)]:.1f} [{each}] serial {1e3 * serial:.2f}")
+        print(f"{kind:>14}: {'  '.join(cells)}")
+    env_ratio = med[("env alone", 1)] / med[("env alone", 2)]
+    loop_ratio = med[("training loop", 1)] / med[("training loop", 2)]
     quotient = loop_ratio / env_ratio
     print(f"W2/W1 decisions/s: env alone {env_ratio:.3f}, training loop {loop_ratio:.3f}")
     print(
