@@ -6,9 +6,10 @@ For M aircraft on the JSBSim vector env with W = 1 and W = 2 local workers (one 
 - training loop: `Trainer.run` on the same env, learning not started (`learning_starts` above `--steps`), so
   what it adds over the env alone is the parent's serial work per step (policy, buffer, bookkeeping, logs).
 Both fly the same trajectories (the same seeds and actions) and are timed by the same clock: the period
-between consecutive `step_async` calls after `WARM_STEPS` steps. Printed: the median over `--repeats`
-interleaved runs of the seconds per vector step, the W2/W1 ratios of decisions/s of each, and their quotient
-(training-loop ratio / env-alone ratio; goal >= 0.9). The load average is printed at the start and the end:
+between consecutive `step_async` calls after `WARM_STEPS` steps, and of it the serial part (outside
+`step_wait`: what the caller does between two steps while the workers are idle). Printed: the median over
+`--repeats` interleaved runs (which of the two goes first alternates) of the seconds per vector step, the
+W2/W1 ratios of decisions/s of each, and their quotient (training-loop ratio / env-alone ratio; goal >= 0.9). The load average is printed at the start and the end:
 the figures of a busy machine are not those of a quiet one.
 
     python tools/bench_train_scaling.py [--num-envs 8] [--steps 800] [--repeats 3] [--progress]
@@ -132,8 +133,12 @@ def main(argv: list[str] | None = None) -> None:
             for r in range(args.repeats):
                 for w in WORKERS:
                     config = config_for(args.num_envs, args.steps, w, args.progress)
-                    alone[w].append(env_alone(clocks[w], config))
-                    loop[w].append(training_loop(clocks[w], config, Path(tmp) / f"w{w}-{r}"))
+                    # Alternating which goes first cancels a load that rises or falls during the run.
+                    for kind in ("alone", "loop")[:: 1 if r % 2 == 0 else -1]:
+                        if kind == "alone":
+                            alone[w].append(env_alone(clocks[w], config))
+                        else:
+                            loop[w].append(training_loop(clocks[w], config, Path(tmp) / f"w{w}-{r}"))
     finally:
         for clock in clocks.values():
             clock.env.close()
