@@ -1,4 +1,4 @@
-"""Training on a backend whose aircraft step in workers (issue 20), on a stand-in for the JSBSim vector env
+"""Training on a backend whose aircraft step in workers, on a stand-in for the JSBSim vector env
 (`flightuq.agent.stand_in.WorkerSteppedEnv`: the kinematic env behind step_async/step_wait, no saveable
 state): the overlapped order of data and updates, resume with episodes restarted, --backend and the worker
 options, --init-from, the sweep's backend key, and the bad inputs that are one line and exit 2."""

@@ -1,4 +1,4 @@
-"""Overlap of the learner's gradient steps with the workers' env step (issue 20's training floor).
+"""Overlap of the learner's gradient steps with the workers' env step (the training loop's floor).
 
 On the stand-in for a worker-stepped env (`flightuq.agent.stand_in.WorkerSteppedEnv`: each step takes
 T_env of wall time from step_async, the learner free meanwhile), trains the real agent with overlap on and
