@@ -178,11 +178,14 @@ def test_a_full_disk_at_a_checkpoint_is_one_line_leaves_no_partial_file_and_resu
 # SIGTERM
 
 
-def test_sigterm_stops_train_at_a_step_with_a_checkpoint_and_exit_143(tmp_path):
-    """The signal sent to the whole process group, as a scheduler may: the trainer checkpoints the step it
-    is at, says how to continue and exits 143; the resume continues from that very step."""
+@pytest.mark.parametrize("backend", ["kinematic", "jsbsim"])
+def test_sigterm_stops_train_at_a_step_with_a_checkpoint_and_exit_143(tmp_path, backend):
+    """The signal sent to the whole process group, as a scheduler may (the JSBSim workers get it too and
+    ignore it): the trainer checkpoints the step it is at, says how to continue and exits 143; the resume
+    continues from that very step."""
     out = tmp_path / "run"
-    args = tiny_args(steps=10_000_000, log_every="100", checkpoint_every="100000000", out=str(out))
+    workers = {"backend": "jsbsim", "env_workers": "2"} if backend == "jsbsim" else {}
+    args = tiny_args(steps=10_000_000, log_every="20", checkpoint_every="100000000", **workers, out=str(out))
     proc = subprocess.Popen(
         [sys.executable, "-m", "flightuq.cli", *args],
         env=subprocess_env(),
