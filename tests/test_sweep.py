@@ -243,11 +243,11 @@ def test_a_runaway_run_is_failed_and_done_stopped_where_asked(tmp_path, monkeypa
     Either way the study reads the trainer's runaway.json and counts the run as failed."""
     import dataclasses
 
-    import flightuq.agent.train as train
+    import flightuq.agent.train_guards as guards
     from flightuq.agent.runaway import QBounds
     from flightuq.study.data import load_run
 
-    monkeypatch.setattr(train, "q_bounds", lambda *a, **k: QBounds(-1e-9, 1e-9, 1e-18))
+    monkeypatch.setattr(guards, "q_bounds", lambda *a, **k: QBounds(-1e-9, 1e-9, 1e-18))
     spec = specs(write_config(tmp_path))[FRESH]
     spec = RunSpec(spec.group, spec.name, dataclasses.replace(spec.config, stop_on_runaway=stop))
     folder = tmp_path / "run"

@@ -3,7 +3,8 @@ to total_steps with periodic metrics, evaluations, checkpoints and field snapsho
 runaway guards, and a stop at a step boundary on Ctrl-C or SIGTERM. Each job besides the loop has its
 module: the run folder and its lock (`train_folder`), writing checkpoints (`train_state`), --init-from
 (`train_parent`), metrics and the progress bar (`train_metrics`), evaluations (`train_evaluation`), field
-snapshots (`train_snapshots`), signals (`train_signals`). The files are named in `flightuq.run_files`.
+snapshots (`train_snapshots`), signals (`train_signals`), the runaway check (`train_guards`). The files are
+named in `flightuq.run_files`.
 
 Run folder (`out`): config.json, scenario.json (flightuq envs), metrics.jsonl (one record per log
 interval, `train_metrics`), evals.jsonl, checkpoints/step_<N>.safetensors + buffer_<N>.npz (the last
@@ -52,7 +53,7 @@ from flightuq.agent.buffer import ReplayBuffer
 from flightuq.agent.checkpoint import checkpoint_paths, load_checkpoint, newest_readable
 from flightuq.agent.collector import Collector
 from flightuq.agent.config import TrainConfig, resume_conflicts
-from flightuq.agent.runaway import RECORD_KEYS, q_bounds, return_range
+from flightuq.agent.runaway import return_range
 from flightuq.agent.sac import Batch, Diverged, EnsembleSAC
 from flightuq.agent.schedules import scheduled_value
 from flightuq.agent.spaces import check_spaces, make_training_env
@@ -64,6 +65,7 @@ from flightuq.agent.train_folder import (
     remove_if_only_lock,
     start_run_folder,
 )
+from flightuq.agent.train_guards import check_runaway, runaway_record
 from flightuq.agent.train_metrics import LogWindow, interval_rates, metrics_record, postfix, progress_bar
 from flightuq.agent.train_parent import Parent, read_parent
 from flightuq.agent.train_signals import StopRequest
@@ -429,7 +431,7 @@ class Trainer:
         # The weight at the log boundary that opened this interval: the schedules only decrease, so it is the
         # largest the interval's updates used, and a resume (its window opens at the checkpoint) sees it too.
         opened = max(0, self._next_log - self.config.log_interval)
-        verdict = self._check_runaway(self.last, self.lambda_e_at(opened))
+        verdict = check_runaway(self.returns, self.last, self.lambda_e_at(opened), self.config.agent.lambda_a)
         append_line(self.out, METRICS_FILE, self.last)
         if verdict is not None and self.runaway is None:
             self._flag_runaway(self.last, verdict)
@@ -444,34 +446,9 @@ class Trainer:
         self.window = LogWindow(self.step, self.agent.updates, wait_s=self.collector.wait_s, t=self.clock())
         self._next_log = _next_multiple(self.step, self.config.log_interval)
 
-    def _check_runaway(self, rec: dict[str, Any], lambda_e: float) -> str | None:
-        """Put q_low, q_high, u_e_high and runaway into `rec`; the verdict (None: in bounds)."""
-        if self.returns is None:
-            rec.update(q_low=None, q_high=None, u_e_high=None, runaway=False)
-            return None
-        bounds = q_bounds(
-            self.returns,
-            lambda_e=lambda_e,
-            lambda_a=self.config.agent.lambda_a,
-            u_e=rec["u_e"],
-            u_a=rec["u_a"],
-            entropy_coef=rec["entropy_coef"],
-            log_prob=rec["log_prob"],
-        )
-        verdict = bounds.verdict(rec["q_mean"], rec["u_e"])
-        rec.update(q_low=bounds.q_low, q_high=bounds.q_high, u_e_high=bounds.u_e_high)
-        rec["runaway"] = verdict is not None
-        return verdict
-
     def _flag_runaway(self, rec: dict[str, Any], verdict: str) -> None:
         """The first flag: runaway.json and one line."""
-        self.runaway = {k: rec[k] for k in RECORD_KEYS}
-        self.runaway.update(
-            updates=rec["updates"],
-            what=verdict,
-            stopped=self.config.stop_on_runaway,
-            last_good_checkpoint=last_good(self.out),
-        )
+        self.runaway = runaway_record(rec, verdict, self.config.stop_on_runaway, last_good(self.out))
         path = write_record(self.out, RUNAWAY_FILE, self.runaway)
         self.say(f"runaway at step {rec['step']}: {verdict} (lambda_e = {rec['lambda_e']:g}); wrote {path}")
 
