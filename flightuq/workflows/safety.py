@@ -54,6 +54,7 @@ def safety(options: SafetyOptions, say: Callable[[str], None] = print) -> Safety
     from flightuq.workflows.sweep import report_source, sweep_study
 
     t0 = time.perf_counter()
+    options.recording.check()  # a bad viewer URL is refused now, not after an hour of flights
     if options.report_only is not None:
         source = report_source(options.report_only)
         report = build_report(source, options.out or source, say)
