@@ -15,8 +15,9 @@ import torch
 from support.readback import Recording
 
 from flightuq.agent.config import AgentConfig, TrainConfig
-from flightuq.agent.train import BUFFER_FILE, MODEL_FILE, Trainer
+from flightuq.agent.train import Trainer
 from flightuq.cli import main
+from flightuq.run_files import BUFFER_FILE, MODEL_FILE
 from flightuq.workflows import deploy as deploy_workflow
 
 torch.set_num_threads(1)
@@ -87,6 +88,7 @@ def test_deploy_end_to_end_on_the_kinematic_backend(run, short_scenario, tmp_pat
     out = tmp_path / "kin"
     # A low Gamma threshold: the tiny agent hands over at once and rarely gets control back.
     args = ["deploy", str(run), "--scenario", str(short_scenario), "--episodes", "2", "--out", str(out)]
+    args += ["--contingency", "descend-uncertainty"]
     assert (
         main([*args, "--normalise", "gamma", "--threshold", "0.05", "--release", "0.02", "--dwell", "1"]) == 0
     )

@@ -7,6 +7,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from flightuq.arguments import not_a_folder
 from flightuq.errors import ConfigError
 from flightuq.fileio import atomic_write
 from flightuq.workflows.common import check_backend, check_episodes, run_folder
@@ -14,7 +15,7 @@ from flightuq.workflows.options import EvaluateOptions
 
 
 def evaluate(options: EvaluateOptions, say: Callable[[str], None] = print) -> dict[str, Any]:
-    """The evaluation summary (also printed as JSON, and written to `options.output` if given).
+    """The evaluation summary (also printed as JSON, and written to `options.out` if given).
 
     The first `record_episodes` of the evaluated episodes are recorded as flown (sub-env i of the vector env
     is seeded seed + i, as a single env seeded so), with the agent's per-decision uncertainty and its fields.
@@ -29,8 +30,9 @@ def evaluate(options: EvaluateOptions, say: Callable[[str], None] = print) -> di
     check_backend(options.backend)
     if options.recording.wanted and options.record_episodes < 1:
         raise ConfigError(f"--record-episodes: must be >= 1, or --no-record (got {options.record_episodes})")
+    options.recording.check()
     if not Path(options.run).is_dir():
-        raise ConfigError(f"{options.run}: no such run folder")
+        raise ConfigError(f"RUN {options.run}: {not_a_folder(Path(options.run))}")
     agent = load_agent(options.run, inference="numpy")  # acting and scoring only: no torch import
     env_id = agent.config.env_id
     if not env_id.startswith("flightuq/"):
@@ -69,6 +71,6 @@ def evaluate(options: EvaluateOptions, say: Callable[[str], None] = print) -> di
             result["recording"] = str(recording)
     text = json.dumps(result, indent=2)
     say(text)
-    if options.output is not None:
-        atomic_write(options.output, text + "\n")
+    if options.out is not None:
+        atomic_write(options.out, text + "\n")
     return result

@@ -1,8 +1,8 @@
 """`flightuq field`: a run's heading-averaged uncertainty field on a grid, as .npz, PNG and a recording.
 
 Everything the user gave is checked (and the run loaded) before the output folder is made, so bad input
-writes nothing. The network part goes through `UncertaintyKernel` when the agent has the ensemble layout
-it knows, else through the module forward (`agent.inference.policy_uncertainty_source`).
+writes nothing. The network part is the run's `agent.inference.PolicyInference` (torch, in the run's matmul
+precision).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from flightuq.arguments import MAX_GRID_POINTS
+from flightuq.arguments import MAX_GRID_POINTS, not_a_folder, unwritable
 from flightuq.callables import PolicyUncertainty
 from flightuq.channels import CHANNELS, WATCHED
 from flightuq.episodes.fields import (
@@ -26,8 +26,9 @@ from flightuq.episodes.fields import (
     scenario_grid,
 )
 from flightuq.errors import ConfigError
+from flightuq.run_files import NORMALISATION_FILE
 from flightuq.scenario import Scenario
-from flightuq.workflows.common import open_recorder, run_folder, run_scenario, viewer_hint
+from flightuq.workflows.common import check_out_folder, open_recorder, run_folder, run_scenario, viewer_hint
 from flightuq.workflows.options import FIELD_NORMALISATIONS, FieldOptions
 
 MAX_HEADINGS = 360
@@ -74,7 +75,7 @@ def check_field_options(options: FieldOptions) -> None:
 def load_run(run: Path) -> Any:
     """The run's `TrainedAgent`; ConfigError naming RUN when the folder is missing or holds no model."""
     if not Path(run).is_dir():
-        raise ConfigError(f"RUN {run}: no such run folder (a `flightuq train` output folder)")
+        raise ConfigError(f"RUN {run}: {not_a_folder(Path(run))} (a `flightuq train` output folder)")
     from flightuq.agent import load_agent  # torch only once the arguments are known good
 
     try:
@@ -103,6 +104,25 @@ def check_calibration(options: FieldOptions) -> None:
         check_run(options.run, needed_by=f"--normalise {options.normalise}")
 
 
+def check_outputs(options: FieldOptions) -> None:
+    """The output folder, and for z and gamma the run folder (RUN/normalisation.json, if still to be
+    written), can be written; the recording options are good: checked before any work."""
+    options.recording.check()
+    if options.out is not None:
+        check_out_folder(options.out)
+    else:
+        check_out_folder(Path("runs"), "the default output folder")  # runs/field-<time> goes there
+    norm_file = Path(options.run) / NORMALISATION_FILE
+    if (
+        options.normalise in ("z", "gamma")
+        and not norm_file.is_file()
+        and (problem := unwritable(options.run))
+    ):
+        raise ConfigError(
+            f"--normalise {options.normalise}: RUN {options.run}: {problem} ({norm_file.name} goes there)"
+        )
+
+
 def normaliser_for(
     agent: Any, options: FieldOptions, say: Callable[[str], None] = print
 ) -> tuple[Scorer | None, dict[str, Any] | None]:
@@ -128,10 +148,8 @@ def normaliser_for(
 
 
 def agent_source(agent: Any) -> tuple[PolicyUncertainty, str]:
-    """(obs -> (u_e, u_a) at (s, pi(s)), its name) for a loaded run: `policy_uncertainty_source`'s choice."""
-    from flightuq.agent.inference import policy_uncertainty_source  # torch: once the arguments are known good
-
-    return policy_uncertainty_source(agent.agent)
+    """(obs -> (u_e, u_a) at (s, pi(s)), the inference backend's name) for a loaded `TrainedAgent`."""
+    return agent.uncertainty_at, agent.inference.name
 
 
 def field_command(options: FieldOptions, say: Callable[[str], None] = print) -> FieldOutputs:
@@ -139,6 +157,7 @@ def field_command(options: FieldOptions, say: Callable[[str], None] = print) -> 
     `record`) `field.rrd` into the output folder, and print where and the field's min/median/max."""
     check_field_options(options)
     check_calibration(options)
+    check_outputs(options)
     agent = load_run(options.run)
     scenario = run_scenario(agent, options.scenario)
     lat, lon = field_grid(scenario, options)

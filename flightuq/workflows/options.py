@@ -41,13 +41,18 @@ from flightuq.workflows.common import RecordingOptions
 if TYPE_CHECKING:
     from flightuq.episodes.episode import SwitchEvent
 
-EVALUATION_SEED = 12345  # `flightuq evaluate`'s start conditions
 RUNS_ON = ("local", "ray")  # `--runs-on`: where sweep, reproduce and explore train their runs (pool or Ray)
 STUDY_SCALES = (
     "quick",
     "paper",
     "paper-1m",
 )  # `flightuq reproduce --scale`: the shipped studies/<scale>.toml
+# `flightuq deploy`'s default contingency, also the demo's. The baseline flies to the goal around the detector;
+# the paper's descend-uncertainty (and confident-action, which falls back to it) turns back at the goal line,
+# where u_e rises (no data lies past it). On a demo-sized agent (10 k steps) on paper-north, 3 episodes,
+# seed 0: baseline 3 of 3 monitored flights reached the goal (1-3 switches each), descend-uncertainty 0 of 3
+# (all truncated, 3-5 switches), confident-action 0 of 3; alone 3 of 3 (docs/deployment.md).
+DEPLOY_CONTINGENCY = "baseline"
 EXPLORE_SCALES = {"quick": "exploration-quick", "full": "exploration"}  # `flightuq explore --scale` -> study
 FIELD_NORMALISATIONS = ("none", "minmax", "z", "gamma")  # `flightuq field --normalise`
 
@@ -105,7 +110,16 @@ def _backend() -> Any:
 
 def _controller(default: str = "baseline") -> Any:
     return option(
-        default, "'baseline', 'hold-heading' or a training run folder / checkpoint (default: {default})"
+        default,
+        "'baseline', 'hold-heading', a training run folder or a checkpoint (.safetensors) in one (default: "
+        "{default})",
+    )
+
+
+def _flown_scenario() -> Any:
+    # None: the run's own for a run's controller (as evaluate and deploy), else DEFAULT_SCENARIO.
+    return option(
+        None, f"bundled name or .toml path (default: a run's own scenario; {DEFAULT_SCENARIO} for a built-in)"
     )
 
 
@@ -113,7 +127,12 @@ def _episodes(default: int, help: str = "episodes to fly (default: {default})") 
     return option(default, help, type=COUNT)
 
 
-def _seed(default: int, what: str) -> Any:
+# One seed convention on every command that flies: episode k (sub-env k of an evaluation) is reset with
+# --seed + k, default 0, so the same seed gives the same starts on fly, evaluate, compare, deploy and demo.
+EPISODE_SEEDS = "episode k is reset with seed + k"
+
+
+def _seed(default: int = 0, what: str = EPISODE_SEEDS) -> Any:
     return option(default, f"{what}, >= 0 (default: {{default}})", type=SEED)
 
 
@@ -156,21 +175,21 @@ def _cpus_per_run() -> Any:
 
 @dataclass
 class FlyOptions:
-    scenario: str = _scenario()
+    scenario: str | None = _flown_scenario()
     backend: str = _backend()
     controller: str = _controller()
     episodes: int = _episodes(5)
-    seed: int = _seed(0, "episode k is reset with seed + k")
+    seed: int = _seed()
     out: Path | None = _out("fly")
     recording: RecordingOptions = recording()
 
 
 @dataclass
 class CompareOptions:
-    scenario: str = _scenario()
+    scenario: str | None = _flown_scenario()
     controller: str = _controller()
     episodes: int = _episodes(5)
-    seed: int = _seed(0, "episode k is reset with seed + k")
+    seed: int = _seed()
     out: Path | None = _out("compare")
     recording: RecordingOptions = recording()
 
@@ -181,8 +200,8 @@ class EvaluateOptions:
     episodes: int = _episodes(100)
     backend: str = _backend()
     scenario: str | None = _run_scenario()  # None: the run's own
-    seed: int = _seed(EVALUATION_SEED, "seed of the start conditions")
-    output: Path | None = option(None, "also write the JSON to this file", type=OUT_FILE)
+    seed: int = _seed()
+    out: Path | None = option(None, "also write the JSON to this file", type=OUT_FILE)
     recording: RecordingOptions = recording()
     record_episodes: int = option(
         5,
@@ -197,7 +216,7 @@ class DemoOptions:
     scenario: str = _scenario()
     controller: str = _controller("train")
     episodes: int = _episodes(3)
-    seed: int = _seed(0, "episode k is reset with seed + k")
+    seed: int = _seed()
     out: Path | None = _out("demo")
     recording: RecordingOptions = recording()
     steps: int = option(40_000, "training steps (default: {default})", type=Integer(1))
@@ -211,9 +230,7 @@ class DemoOptions:
     # `--deploy/--no-deploy` (the command's) chooses between this and None: no deployment step.
     deploy_scenario: str | None = "paper-north"
     deploy_episodes: int = 3
-    # The baseline flies to the goal around the detector. The paper's descend-uncertainty turns back at the goal
-    # line, where u_e rises (no data lies past it): the demo agent then never crossed (3 of 3 truncated).
-    deploy_contingency: str = "baseline"
+    deploy_contingency: str = DEPLOY_CONTINGENCY  # as `flightuq deploy`'s default
 
 
 def _deploy_help(name: str) -> Callable[[], str]:
@@ -231,8 +248,8 @@ def _deploy_help(name: str) -> Callable[[], str]:
             "threshold": "engage above this score (default: "
             + ", ".join(f"{k} {v:g}" for k, v in DEFAULT_THRESHOLD.items())
             + ")",
-            "contingency": f"who flies while engaged: {', '.join(CONTINGENCIES)} (default: {{default}}, the "
-            "paper's)",
+            "contingency": f"who flies while engaged: {', '.join(CONTINGENCIES)} (default: {{default}}; "
+            "descend-uncertainty is the paper's heuristic)",
         }[name]
 
     return text
@@ -247,7 +264,7 @@ class DeployOptions:
     )
     backend: str = _backend()
     episodes: int = _episodes(10, "starts to fly, each twice (default: {default})")
-    seed: int = _seed(0, "episode k is reset with seed + k")
+    seed: int = _seed()
     channel: str = option(
         "both",
         f"uncertainty to watch: {', '.join(WATCHED)} (both: the larger score; default: {{default}}, the "
@@ -268,11 +285,12 @@ class DeployOptions:
         "held-out flights of the policy on its own scenario (split conformal; in (0, 1), e.g. 0.05)",
         type=Number(),
     )
-    contingency: str = option("descend-uncertainty", _deploy_help("contingency"))
+    contingency: str = option(DEPLOY_CONTINGENCY, _deploy_help("contingency"))
     out: Path | None = option(
         None,
-        "output folder (default: RUN/deploy/<scenario>-<backend>-seed<seed>-<contingency>-<channel>-"
-        "<normalise>-t<threshold>-r<release>-d<dwell>: another setting does not overwrite the last one's)",
+        "output folder (default: RUN/deploy/<scenario>-<hash>-<backend>-seed<seed>-<contingency>-<channel>-"
+        "<normalise>-t<threshold>-r<release>-d<dwell>, <hash> the resolved scenario's: another setting or an "
+        "edited scenario file does not overwrite the last one's)",
         type=OUT_FOLDER,
     )
     recording: RecordingOptions = recording()
@@ -333,7 +351,7 @@ class FieldOptions:
     headings: int = option(36, "headings averaged per point (default: {default})", parse=parse_headings)
     bounds: tuple[float, float, float, float] | None = option(
         None,
-        "area in degrees, e.g. --bounds=-1,1,-0.5,3.5 (with '=' when LAT0 is negative); default: the "
+        "area in degrees, e.g. --bounds -1,1,-0.5,3.5; default: the "
         "scenario's start, detectors and goal line with a 0.5 deg margin",
         metavar="LAT0,LAT1,LON0,LON1",
         parse=parse_bounds,
@@ -413,4 +431,45 @@ class ExploreOptions:
     address: str | None = _address()
     cpus_per_run: float = _cpus_per_run()
     seeds: int | None = _seeds()
+    progress: bool = _progress()
+
+
+SAFETY_SCALES = {"quick": "safety-quick", "full": "safety"}  # `flightuq safety --scale` -> studies/<file>
+
+
+def parse_shift_names(text: str) -> tuple[str, ...]:
+    """ "paper,ring" -> ("paper", "ring") (checked against the study's shifts by the workflow)."""
+    from flightuq.errors import ConfigError
+
+    names = tuple(n.strip() for n in text.split(","))
+    if not all(names):
+        raise ConfigError(f"--shifts {text}: must be shift names separated by commas, e.g. paper,ring")
+    return names
+
+
+@dataclass
+class SafetyOptions:
+    scale: str = option(
+        "quick",
+        f"{' or '.join(SAFETY_SCALES)} (quick: <= 8 min on 2 cores, a pipeline check; full: the design of "
+        "docs/safety.md, <= 90 min), or a study .toml (default: {default})",
+    )
+    # The study folder (default runs/safety-<scale>); with report_only, the report's.
+    out: Path | None = option(None, "study folder (default runs/safety-<scale>)", type=OUT_FOLDER)
+    report_only: Path | None = _report_only(
+        "only rebuild report.md, safety.json and the figures from the finished study folder DIR, into --out "
+        "or DIR"
+    )
+    runs_on: str = _runs_on()  # where the agents train and the flights run
+    workers: int | None = _workers()
+    address: str | None = _address()
+    cpus_per_run: float = _cpus_per_run()
+    # None: every shift of the study
+    shifts: tuple[str, ...] | None = option(
+        None,
+        "fly only these shifts, e.g. paper,ring (default: all)",
+        metavar="NAMES",
+        parse=parse_shift_names,
+    )
+    recording: RecordingOptions = recording()
     progress: bool = _progress()
