@@ -7,6 +7,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -19,8 +20,9 @@ from safetensors.torch import load_file
 
 import flightuq.agent.checkpoint as checkpoint
 from flightuq.agent.checkpoint import checkpoint_paths
-from flightuq.agent.train_folder import foreign_entries
+from flightuq.agent.train_folder import foreign_entries, open_run_folder
 from flightuq.cli import build_parser, main
+from flightuq.errors import ConfigError
 from flightuq.fileio import atomic_open, atomic_write
 from flightuq.run_files import CONFIG_FILE, LOCK_FILE
 
@@ -122,8 +124,11 @@ def test_an_out_folder_that_cannot_be_made_is_one_line_and_exit_2(tmp_path, caps
         out = tmp_path / "file" / "run"
     else:
         out = Path("/proc/flightuq-run")
+    # the command line refuses it as it parses --out; the trainer itself (the Python API) as it makes it
     assert main([*tiny_args(), "--out", str(out)]) == 2
-    assert f"--out {out}: cannot make the folder (" in one_line(capsys)
+    assert f"--out {out}: cannot be written (" in one_line(capsys)
+    with pytest.raises(ConfigError, match=rf"^--out {re.escape(str(out))}: cannot make the folder \("):
+        open_run_folder(out, resume=False)
     assert not out.exists()
 
 
