@@ -262,7 +262,7 @@ def test_the_success_band_is_over_seeds_at_the_nominal_steps_not_the_union_of_fl
         if seed == 2:  # a run written by the trainer that records the due step
             evals = [{**e, "due_step": e["step"] - late} for e in evals]
         _run_folder(tmp_path, "sparse-1", 0.0, seed, evals, flown)
-    measures = [ex.measure_run(r) for r in load_runs(tmp_path)]
+    measures = [ex.measure_run(r, ex.read_observations(r.folder)) for r in load_runs(tmp_path)]
     assert {m.eval_steps for m in measures} == {(1000, 2000)}
     steps, median, low, high = success_band(measures)
     # One x per evaluation, each the median over the three seeds (a union of the flown steps would give six
@@ -280,7 +280,7 @@ def test_the_success_figure_states_n_and_draws_every_panel(tmp_path):
     for seed in (0, 1, 2):
         for lam in (0.0, 10.0):
             _run_folder(tmp_path, "sparse-1", lam, seed, _evals((1000, 0.5), (2000, 1.0), (3000, 1.0)), flown)
-    measures = [ex.measure_run(r) for r in load_runs(tmp_path)]
+    measures = [ex.measure_run(r, ex.read_observations(r.folder)) for r in load_runs(tmp_path)]
     (panel,) = success_figure(measures, tmp_path / "s.png").data["axes"]
     assert panel["artists"] > 0 and "λe=0 pair_min (n=3)" in panel["legend"]
     assert "3 seeds in all" in panel["suptitle"] and "20 episodes per evaluation" in panel["suptitle"]
@@ -341,11 +341,11 @@ def test_the_shipped_studies_plan_the_design(tmp_path):
 
 def test_a_corrupt_sweep_summary_is_one_line_naming_the_file(tmp_path):
     from flightuq.errors import ConfigError
-    from flightuq.workflows import explore
+    from flightuq.study.exploration_report import study_text
 
     (tmp_path / "summary.json").write_text('{"scenario=sparse-1": {"status": "done"}')  # cut off
     with pytest.raises(ConfigError, match=r"summary\.json: not a sweep summary") as e:
-        explore._study_text(tmp_path)
+        study_text(tmp_path)
     assert "\n" not in str(e.value)
     (tmp_path / "summary.json").write_text('{"scenario=sparse-1": {"status": "done"}}')
-    assert explore._study_text(tmp_path)[2] == {"scenario=sparse-1": "done"}
+    assert study_text(tmp_path)[2] == {"scenario=sparse-1": "done"}

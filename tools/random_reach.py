@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from flightuq.workflows.explore import random_reach
+from flightuq.study.random_reach import random_reach
 
 LADDER = ("sparse-0.5", "sparse-1", "sparse-2", "sparse-3")
 WARM_UP_STEPS = 2_000  # AgentConfig.learning_starts' default

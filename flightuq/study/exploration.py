@@ -368,8 +368,9 @@ def read_observations(folder: Path) -> np.ndarray | None:
     return ReplayBuffer.load(path).chronological("observations")
 
 
-def measure_run(run: Any) -> RunMeasures:
-    """The measures of a `flightuq.study.data.RunData` (its folder's buffer read for the coverage)."""
+def measure_run(run: Any, observations: np.ndarray | None) -> RunMeasures:
+    """The measures of a `flightuq.study.data.RunData`; `observations`: its buffer's
+    (`read_observations`), for the coverage."""
     from flightuq.run_files import parse_run_scenario
 
     scenario = parse_run_scenario(run.scenario, run.key)
@@ -378,7 +379,7 @@ def measure_run(run: Any) -> RunMeasures:
     detector = scenario.detectors[0]
     third = run.total_steps // 3
     cov_third = cov_final = None
-    obs = read_observations(run.folder) if run.folder is not None else None
+    obs = observations
     n = 0 if obs is None else len(obs)
     if obs is not None and n:
         lat, lon = positions_from_observations(
