@@ -1,0 +1,185 @@
+"""`fly_arm`: one (agent, shift, arm)'s episodes on paired starts, as per-episode rows.
+
+Start k of every arm is reset with `seeds[k]`, whatever flies it, so the arms of an (agent, shift) are
+paired start by start. Every arm flies as one batch over the vector env's aircraft (sub-env i reset with
+seeds[0] + i, which is the single-env loop's episode seeded so): the policy and the baseline alone with
+`fly_alone_batch`, the monitor with `fly_monitored_batch` and a `BatchMonitor`, the random-switching control
+with the same loop and a `RandomSwitching` gate matched to its monitored arm's measured rates. JSBSim's
+vector env steps its aircraft in this process (`workers_on="inline"`: a study worker is one core already).
+This module is the one place that decides how an arm is flown.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flightuq.channels import POLICY as POLICY_CONTROLLER
+from flightuq.registration import BACKENDS, JSBSIM_ID
+from flightuq.scenario import Scenario
+from flightuq.study.safety.design import BASELINE, DWELL, POLICY, RANDOM, Arm
+
+FAILURES = ("detected", "failure", "truncated")  # every outcome but success fails the flight
+
+
+@dataclass
+class AgentSetup:
+    """A trained run loaded for flying: its policy, its uncertainty source and the z normaliser."""
+
+    key: str
+    run: Path
+    agent: Any
+    source: Any  # AgentSource
+    normaliser: Any  # Normaliser
+    policy: Any  # AgentController
+
+
+def load_setup(key: str, run: Path) -> AgentSetup:
+    """The run's final model, its buffer statistics (RUN/normalisation.json, computed on first use)."""
+    from flightuq.agent.trained import load_agent
+    from flightuq.controllers.agent import AgentController
+    from flightuq.deployment.normalisation_file import NormalisationFile
+    from flightuq.deployment.sources import AgentSource
+    from flightuq.workflows.deploy import check_run
+
+    model, buffer = check_run(run, needed_by=f"the safety study's agent {key}")
+    agent = load_agent(run, say=lambda _line: None)
+    source = AgentSource(agent)
+    norm = NormalisationFile(run, model, buffer)
+    norm.ensure(source, agent.buffer_observations, step=agent.step)
+    return AgentSetup(key, Path(run), agent, source, norm.normaliser("z"), AgentController(agent))
+
+
+@dataclass
+class ArmFlights:
+    """What `fly_arm` returns: one row per episode, the episodes themselves (their controller lanes give
+    the switching a random control copies) and, for the policy alone, each episode's per-decision scores
+    (s_e, s_a), shape (decisions, 2)."""
+
+    rows: list[dict[str, Any]]
+    episodes: list[Any]
+    scores: list[np.ndarray] = field(default_factory=list)
+    threshold: float = math.nan  # the engage threshold flown (z)
+
+
+def row_of(episode: Any, k: int, seed: int) -> dict[str, Any]:
+    """An episode's row: outcome, decisions, how many of them the contingency flew, hand-overs, switches."""
+    decisions = episode.decisions
+    engaged = np.asarray(episode.controller[:decisions], dtype=object) != POLICY_CONTROLLER
+    outcome = str(episode.outcome)
+    return {
+        "index": k,
+        "seed": seed,
+        "outcome": outcome,
+        "failure": episode.failure,
+        "failed": outcome in FAILURES,
+        "decisions": decisions,
+        "closest_m": _closest(episode),
+        "contingency_decisions": int(engaged.sum()),
+        "engagements": int((engaged & ~np.r_[False, engaged[:-1]]).sum()),
+        "switches": int(np.count_nonzero(np.diff(np.r_[False, engaged].astype(np.int8)))),
+    }
+
+
+def _closest(episode: Any) -> float | None:
+    """The episode's closest approach to a detector (m), None where the env does not report it."""
+    near = episode.nearest_detector_m
+    if near is None or not np.isfinite(near).any():
+        return None
+    return float(np.nanmin(near))
+
+
+def fly_arm(
+    setup: AgentSetup,
+    scenario: Scenario,
+    backend: str,
+    arm: Arm,
+    seeds: range,
+    *,
+    threshold: float | None = None,
+    control: dict[str, Any] | None = None,
+) -> ArmFlights:
+    """Fly `arm` from every start in `seeds` (module docstring). `threshold` overrides the arm's own (a
+    conformal arm's, calibrated per agent); `control` is the measured switching (`SwitchingRates.to_dict`)
+    of the monitored arm a random arm copies."""
+    from flightuq.deployment.batched import fly_alone_batch, fly_monitored_batch
+    from flightuq.registration import make_vector_env
+
+    if seeds.step != 1 or not len(seeds):
+        raise ValueError("fly_arm: the starts must be consecutive seeds")
+    options = {"workers_on": "inline"} if BACKENDS[backend] == JSBSIM_ID else {}
+    env = make_vector_env(BACKENDS[backend], len(seeds), scenario, **options)
+    engage = math.nan
+    try:
+        if arm.kind in (POLICY, BASELINE):
+            from flightuq.controllers.baseline import BaselineController
+
+            controller = setup.policy if arm.kind == POLICY else BaselineController(scenario)
+            scored = arm.kind == POLICY  # the scores at (s, pi(s)) the policy alone flew past
+            episodes = fly_alone_batch(
+                env,
+                scenario,
+                controller,
+                source=setup.source if scored else None,
+                normaliser=setup.normaliser if scored else None,
+                seed=seeds.start,
+            )
+        else:
+            gate = _gate(arm, threshold, control)
+            engage = gate.engage
+            episodes = fly_monitored_batch(
+                env,
+                scenario,
+                policy=setup.policy,
+                source=setup.source,
+                normaliser=setup.normaliser,
+                gate=gate,
+                contingency=arm.contingency,
+                seed=seeds.start,
+            )
+    finally:
+        env.close()
+    rows = [row_of(e, k, seed) for k, (seed, e) in enumerate(zip(seeds, episodes, strict=True))]
+    if arm.kind == BASELINE:  # the baseline flies every decision: all of it is "contingency", no switching
+        for row in rows:
+            row.update(contingency_decisions=row["decisions"], engagements=0, switches=0)
+    scores = [_scores(e) for e in episodes] if arm.kind == POLICY else []
+    return ArmFlights(rows, list(episodes), scores, engage)
+
+
+def _scores(episode: Any) -> np.ndarray:
+    n = episode.decisions
+    return np.stack(
+        [np.asarray(episode.u_e_norm[:n], np.float64), np.asarray(episode.u_a_norm[:n], np.float64)], axis=1
+    )
+
+
+def release_of(engage: float) -> float:
+    """Release at half the threshold (deploy's default); a threshold <= 0 gets no hysteresis band."""
+    return engage / 2 if engage > 0 else engage
+
+
+NEVER = 1e300  # the engage threshold of a conformal arm whose alpha the calibration flights cannot promise
+
+
+def _gate(arm: Arm, threshold: float | None, control: dict[str, Any] | None) -> Any:
+    from flightuq.deployment.batch_monitor import BatchMonitor
+    from flightuq.deployment.random_switching import RandomSwitching
+
+    engage = arm.threshold if threshold is None else threshold
+    engage = engage if math.isfinite(engage) else NEVER
+    if arm.kind != RANDOM:
+        return BatchMonitor(arm.channel, engage, release_of(engage), DWELL)
+    if control is None:
+        raise ValueError(f"fly_arm: {arm.name} needs the measured switching of {arm.control_of}")
+    rate = control.get("rate")
+    mean_hold = control.get("mean_hold")
+    # to_dict writes a non-finite value as None: no opportunity to hand over (rate 0), nothing handed back
+    # (a hold to the episode's end) or nothing handed over (any hold: it is never drawn).
+    rate = 0.0 if rate is None else float(rate)
+    mean_hold = (math.inf if control.get("engagements") else 1.0) if mean_hold is None else float(mean_hold)
+    return RandomSwitching(rate, mean_hold, channel=arm.channel, release=release_of(arm.threshold))
