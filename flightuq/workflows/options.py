@@ -427,7 +427,7 @@ class SafetyOptions:
         "or DIR"
     )
     # Where the agents train and the flights run: a local process pool or Ray (the sweep's --backend).
-    runs_on: str = option("local", "local process pool or Ray (default: {default})", choices=RUN_PLACES)
+    runs_on: str = option("local", "local process pool or Ray (default: {default})", choices=RUNS_ON)
     workers: int | None = _workers()
     address: str | None = _address()
     cpus_per_run: float = _cpus_per_run()
