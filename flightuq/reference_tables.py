@@ -31,7 +31,7 @@ def observation_reference() -> str:
     return "\n".join(line for line in observation_doc.splitlines() if line.startswith("|"))
 
 
-_ARRAYS = ("detectors", "turbulence_zones")  # arrays of tables: [[name]]
+_ARRAYS = ("detectors", "turbulence_zones", "turbulence_cells")  # arrays of tables: [[name]]
 
 
 def _show(v: object) -> str:

@@ -91,6 +91,8 @@ class Reward:
 class Observation:
     distance_scale_m: float
     wind: bool  # append the wind relative to the aircraft (tailwind, wind to the right) / airspeed
+    weather: bool = False  # append a weather radar: the nearest turbulence zones and cells
+    weather_zones: int = 2  # how many zones the radar shows (K)
 
 
 @dataclass(frozen=True)
@@ -115,6 +117,18 @@ class TurbulenceZone:
 
 
 @dataclass(frozen=True)
+class TurbulenceCell:
+    """A turbulence disc drawn once per episode: each a fixed value or a [min, max] range (uniform; the
+    severity uniform over the whole levels from min to max), present with `probability`."""
+
+    lat_deg: tuple[float, float]
+    lon_deg: tuple[float, float]
+    radius_m: tuple[float, float]
+    severity: tuple[int, int]
+    probability: float
+
+
+@dataclass(frozen=True)
 class Kinematic:
     turn_model: str  # "coordinated" (bank-limited rate after a lag) or "uniform" (paper)
     turn_lag_s: float
@@ -136,6 +150,7 @@ class Scenario:
     wind: Wind
     turbulence: Turbulence
     turbulence_zones: tuple[TurbulenceZone, ...] = ()
+    turbulence_cells: tuple[TurbulenceCell, ...] = ()
     source: str = field(default="<built-in>", compare=False)
 
     def to_dict(self) -> dict[str, Any]:
@@ -145,6 +160,10 @@ class Scenario:
             out[section] = {k: _plain(v) for k, v in vars(getattr(self, section)).items()}
         out["detectors"] = [vars(d).copy() for d in self.detectors]
         out["turbulence_zones"] = [vars(z).copy() for z in self.turbulence_zones]
+        if self.turbulence_cells:  # only where there are any: older run files read back unchanged
+            out["turbulence_cells"] = [
+                {k: _plain(v) for k, v in vars(c).items()} for c in self.turbulence_cells
+            ]
         return out
 
 
@@ -218,10 +237,22 @@ def _severity() -> Check:
     return check
 
 
+def _severity_range() -> Check:
+    inner = _severity()
+    allowed = f"{inner.allowed} (or [min, max] of them, min <= max)"  # type: ignore[attr-defined]
+
+    def check(v: tuple[int, int]) -> str | None:
+        return None if inner(v[0]) is None and inner(v[1]) is None and v[0] <= v[1] else allowed
+
+    check.allowed = allowed  # type: ignore[attr-defined]
+    return check
+
+
 @dataclass(frozen=True)
 class Key:
     name: str
-    kind: str  # "float", "int", "str", "bool", "range" ([min, max] floats), "severity" (name or level)
+    # "float", "int", "str", "bool", "range" ([min, max] floats), "severity" (name or level), "severity_range"
+    kind: str
     default: Any
     check: Check | None
     unit: str
@@ -347,6 +378,24 @@ _SCHEMA: dict[str, tuple[Key, ...]] = {
             "",
             "also observe the wind: tailwind and wind to the right of the aircraft, / airspeed (2 columns)",
         ),
+        Key(
+            "weather",
+            "bool",
+            False,
+            None,
+            "",
+            "also observe a weather radar: for the nearest weather_zones turbulence zones and cells, the distance "
+            "to the edge, the bearing relative to the heading (sin, cos) and the severity (4 columns each)",
+        ),
+        Key(
+            "weather_zones",
+            "int",
+            2,
+            _range(1, 8),
+            "",
+            "how many zones the weather radar shows, nearest edge first; fewer present: padded (see "
+            "flightuq.task.observation)",
+        ),
     ),
     "kinematic": (
         Key(
@@ -416,6 +465,37 @@ _ZONE_SCHEMA: tuple[Key, ...] = (
         "turbulence inside the zone; where zones overlap, or a zone lies in [turbulence], the most severe wins",
     ),
 )
+_CELL_SCHEMA: tuple[Key, ...] = (
+    Key("lat_deg", "range", REQUIRED, _ordered(_range(-90.0, 90.0)), "deg", "cell centre latitude, uniform"),
+    Key(
+        "lon_deg", "range", REQUIRED, _ordered(_range(-180.0, 180.0)), "deg", "cell centre longitude, uniform"
+    ),
+    Key(
+        "radius_m",
+        "range",
+        REQUIRED,
+        _ordered(_range(0.0, None, lo_open=True)),
+        "m",
+        "cell radius (geodesic), uniform",
+    ),
+    Key(
+        "severity",
+        "severity_range",
+        REQUIRED,
+        _severity_range(),
+        "",
+        "turbulence inside the cell, uniform over the levels from min to max; the most severe of every zone, "
+        "cell and [turbulence] wins",
+    ),
+    Key(
+        "probability",
+        "float",
+        1.0,
+        _range(0.0, 1.0, lo_open=True),
+        "",
+        "chance the cell is there in an episode (several cells with probabilities: a drawn number of cells)",
+    ),
+)
 _SECTIONS = tuple(_SCHEMA)
 _SECTION_TYPES = {
     "aircraft": Aircraft,
@@ -432,8 +512,14 @@ _SECTION_TYPES = {
 
 
 def schema() -> dict[str, tuple[Key, ...]]:
-    """Every section's keys, plus ``detectors`` and ``turbulence_zones`` (arrays of tables), for documentation."""
-    return {**_SCHEMA, "detectors": _DETECTOR_SCHEMA, "turbulence_zones": _ZONE_SCHEMA}
+    """Every section's keys, plus ``detectors``, ``turbulence_zones`` and ``turbulence_cells`` (arrays of
+    tables), for documentation."""
+    return {
+        **_SCHEMA,
+        "detectors": _DETECTOR_SCHEMA,
+        "turbulence_zones": _ZONE_SCHEMA,
+        "turbulence_cells": _CELL_SCHEMA,
+    }
 
 
 # --------------------------------------------------------------------------------------------------
@@ -478,7 +564,7 @@ def parse_scenario(data: dict[str, Any], *, source: str = "<dict>", default_name
         got = f" (got {value!r})" if show_value else ""
         raise ScenarioError(f"{source}: key '{key}': {allowed}{got}")
 
-    top_keys = {"name", "description", "detectors", "turbulence_zones", *_SECTIONS}
+    top_keys = {"name", "description", "detectors", "turbulence_zones", "turbulence_cells", *_SECTIONS}
     for k in data:
         if k not in top_keys:
             fail(
@@ -519,6 +605,13 @@ def parse_scenario(data: dict[str, Any], *, source: str = "<dict>", default_name
         TurbulenceZone(**_parse_table(z, _ZONE_SCHEMA, f"turbulence_zones[{i}]", fail))
         for i, z in enumerate(raw_zones)
     )
+    raw_cells = data.get("turbulence_cells", [])
+    if not isinstance(raw_cells, list) or not all(isinstance(c, dict) for c in raw_cells):
+        fail("turbulence_cells", "must be an array of tables ([[turbulence_cells]])", raw_cells)
+    cells = tuple(
+        TurbulenceCell(**_parse_table(c, _CELL_SCHEMA, f"turbulence_cells[{i}]", fail))
+        for i, c in enumerate(raw_cells)
+    )
     wind: Wind = sections["wind"]
     airspeed = sections["aircraft"].airspeed_mps
     if wind.speed_mps[1] >= airspeed:
@@ -555,6 +648,7 @@ def parse_scenario(data: dict[str, Any], *, source: str = "<dict>", default_name
         description=description,
         detectors=detectors,
         turbulence_zones=zones,
+        turbulence_cells=cells,
         source=source,
         **sections,
     )
@@ -621,6 +715,10 @@ def _coerce(v: Any, key: Key, full: str, fail: Callable[..., None]) -> Any:
         if isinstance(v, int) and not isinstance(v, bool):
             return v  # the range is the key's check
         fail(full, f"must be {key.check.allowed}", v)  # type: ignore[union-attr]
+    if key.kind == "severity_range":
+        one = Key(key.name, "severity", key.default, _severity(), key.unit, key.doc)
+        pair = v if isinstance(v, list) and len(v) == 2 else [v, v]
+        return tuple(_coerce(x, one, full, fail) for x in pair)
     if key.kind == "range":
         if isinstance(v, int | float) and not isinstance(v, bool):
             x = number(v, "a number or [min, max]")

@@ -92,6 +92,7 @@ class JSBSimDynamics:
         self.weather = Weather(self.scenario)
         self.wind_mps = (0.0, 0.0)  # the episode's steady wind (north, east), the vector it blows towards
         self.turbulence_level = 0  # the level JSBSim flies now
+        self.cells = np.zeros((1, 0, 4))  # the episode's turbulence cells (dynamics/weather.py)
         self._level_peak = 0  # the largest level flown in the current decision
 
     # ----------------------------------------------------------------------------------------------
@@ -104,6 +105,7 @@ class JSBSimDynamics:
         heading_deg: np.ndarray | float,
         seed: int | None = None,
         wind: tuple[float, float] | None = None,
+        cells: np.ndarray | None = None,
     ) -> AircraftState:
         """Trimmed straight and level flight at the scenario's altitude and true airspeed.
 
@@ -114,6 +116,7 @@ class JSBSimDynamics:
         lat, lon, heading = (_first(v) for v in (lat_deg, lon_deg, heading_deg))
         north, east = (0.0, 0.0) if wind is None else (_first(wind[0]) + 0.0, _first(wind[1]) + 0.0)
         self.wind_mps = (north, east)
+        self.cells = np.zeros((1, 0, 4)) if cells is None else np.asarray(cells, np.float64)
         fdm["flightuq/ap/engage"] = 0
         if seed is not None:
             fdm["simulation/randomseed"] = int(seed) % (2**31 - 1)
@@ -168,7 +171,7 @@ class JSBSimDynamics:
             # depends on the seed alone, whatever the FDM flew before. FGWinds keeps its own generator.
             if seed is not None:
                 fdm["atmosphere/randomseed"] = int(seed) % (2**31 - 1)
-            self._set_turbulence(self.weather.level(lat, lon))
+            self._set_turbulence(self.weather.level(lat, lon, self.cells))
         self._level_peak = 0  # no decision flown yet
         self._clear_peaks()
         state = self._read_state()
@@ -191,7 +194,7 @@ class JSBSimDynamics:
         self.target_heading_deg = _wrap(current + change if math.isfinite(change) else current)
         fdm["flightuq/ap/heading-target-deg"] = self.target_heading_deg
         self._clear_peaks()
-        zones = bool(self.weather.zones)
+        zones = bool(self.weather.zones or self.weather.cells)
         self._level_peak = 0 if zones else self.turbulence_level
         remaining = self.frames_per_decision
         while remaining > 0:
@@ -199,7 +202,9 @@ class JSBSimDynamics:
                 # The level where the aircraft is, once per simulated second (the chunk the guards are read
                 # at): 50 m of flight at 50 m/s (140 m for the 737) against zones kilometres across, and one
                 # geodesic per zone costs far less than the chunk's 120 FDM frames.
-                level = self.weather.level(fdm["position/lat-geod-deg"], fdm["position/long-gc-deg"])
+                level = self.weather.level(
+                    fdm["position/lat-geod-deg"], fdm["position/long-gc-deg"], self.cells
+                )
                 if level != self.turbulence_level:
                     self._set_turbulence(level)
                 self._level_peak = max(self._level_peak, level)
@@ -264,6 +269,7 @@ class JSBSimDynamics:
             # True ground track: the heading plus the wind's (and the turbulence's) drift.
             track_deg=np.array([_wrap(math.degrees(math.atan2(v_east, v_north)))]),
             turbulence_level=np.array([self._level_peak], dtype=np.int64),
+            cells=self.cells,
         )
 
     def _set_turbulence(self, level: int) -> None:

@@ -53,11 +53,17 @@ class KinematicModel:
         self.turbulence = TurbulenceResponse.for_scenario(scenario) if self.weather.has_turbulence else None
 
     def initial_state(
-        self, lat_deg: T, lon_deg: T, heading_deg: T, wind: tuple[T, T] | None = None
+        self,
+        lat_deg: T,
+        lon_deg: T,
+        heading_deg: T,
+        wind: tuple[T, T] | None = None,
+        cells: np.ndarray | None = None,
     ) -> AircraftState:
         """Level, unbanked, at the scenario's altitude and speed. Floats in give a float (single) state.
 
-        `wind` (north, east m/s, the vector it blows towards) is needed where the scenario has weather."""
+        `wind` (north, east m/s, the vector it blows towards) is needed where the scenario has weather;
+        `cells` ((n, cells, 4), `Weather.episode_cells`) where it has turbulence cells."""
         if isinstance(lat_deg, np.ndarray):
             lat = np.array(lat_deg, dtype=np.float64)
             state = AircraftState(
@@ -79,6 +85,8 @@ class KinematicModel:
             state.track_deg = self._track(state.heading_deg, *wind)
             # No decision flown yet, so no turbulence flown through.
             state.turbulence_level = np.zeros(state.n, np.int64) if xp is np else 0
+            assert cells is not None or not self.weather.cells, "a scenario with cells needs the episode's"
+            state.cells = np.zeros((state.n, 0, 4)) if cells is None else np.asarray(cells, np.float64)
         return state
 
     def _track(self, heading_deg: T, wind_north: T, wind_east: T) -> T:
@@ -149,7 +157,7 @@ class KinematicModel:
         right = right + (we * cos_h - wn * sin_h) * total
         d_heading = 0.0
         upset: Any = False if xp is not np else np.zeros(state.n, dtype=bool)
-        level = self.weather.level(state.lat_deg, state.lon_deg)
+        level = self.weather.level(state.lat_deg, state.lon_deg, state.cells)
         if self.turbulence is not None:
             assert disturbance is not None, "a scenario with turbulence needs the decision's draws"
             d_heading, d_along, d_cross, upset = self.turbulence.disturbance(level, disturbance)
@@ -176,6 +184,7 @@ class KinematicModel:
             wind_east_mps=we,
             track_deg=wrap_deg(self._track(heading, wn, we)),
             turbulence_level=level,
+            cells=state.cells,
         )
 
 
@@ -195,8 +204,9 @@ class KinematicDynamics:
         heading_deg: float,
         seed: int | None = None,
         wind: tuple[float, float] | None = None,
+        cells: np.ndarray | None = None,
     ) -> AircraftState:
-        self.state = self.model.initial_state(float(lat_deg), float(lon_deg), float(heading_deg), wind)
+        self.state = self.model.initial_state(float(lat_deg), float(lon_deg), float(heading_deg), wind, cells)
         return self.state
 
     def step(self, heading_change_deg: float, disturbance: list[float] | None = None) -> AircraftState:

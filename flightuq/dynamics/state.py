@@ -37,6 +37,9 @@ class AircraftState:
     wind_east_mps: Any = field(default=None, metadata=_WEATHER)
     track_deg: Any = field(default=None, metadata=_WEATHER)
     turbulence_level: Any = field(default=None, metadata=_WEATHER)
+    # The episode's turbulence cells, (n, cells, 4) float64 (lat, lon, radius, level; see dynamics/weather.py),
+    # also for a single aircraft; (n, 0, 4) in a scenario without cells.
+    cells: Any = field(default=None, metadata=_WEATHER)
 
     @property
     def n(self) -> int:
@@ -86,10 +89,13 @@ class Dynamics(Protocol):
         heading_deg: float,
         seed: int | None = None,
         wind: tuple[float, float] | None = None,
+        cells: np.ndarray | None = None,
     ) -> AircraftState:
         """Place the aircraft (trimmed, at the scenario's altitude and airspeed) and return its state.
 
         `wind`: the episode's steady wind as the (north, east) m/s it blows towards, None for calm.
+        `cells`: the episode's turbulence cells, (1, cells, 4) (`Weather.episode_cells`); passed only where
+        the scenario has cells.
         Single-aircraft backends (what `HeadingEnv` drives) get floats and may return float or (1,)-array state.
         """
         ...

@@ -8,6 +8,12 @@
   at each position: the most severe of `[turbulence] severity` (everywhere) and of every
   `[[turbulence_zones]]` disc (geodesic radius) containing the position. JSBSim flies its own Dryden
   turbulence at that level; the kinematic model a calibrated per-decision disturbance (`turbulence.py`).
+- **Moving cells.** `[[turbulence_cells]]` are discs like zones whose centre, radius and severity are ranges,
+  drawn once per episode from the env's own stream after the wind (`CELL_DRAWS` per cell: presence, lat,
+  lon, radius, severity), so the same seed gives the same cells on either backend and in single and vector
+  envs. The episode's cells travel with the aircraft state (`AircraftState.cells`, (n, cells, 4): lat, lon,
+  radius, level; level 0 where a cell is absent). Scenarios without cells take no draws for them: their
+  episodes, fixed zones included, are bit-identical to those before cells existed.
 
 Scenarios without either are still air: no draws are taken for it, so their episodes are bit-identical to
 those before weather existed.
@@ -28,6 +34,8 @@ WIND_DRAWS = 2  # U[0,1) draws per reset when the wind is randomised: speed, dir
 # U[0,1) draws per decision where the scenario has turbulence anywhere: the kinematic model's heading,
 # along-track and cross-track disturbance and its upset draw (JSBSim flies its own turbulence).
 TURBULENCE_DRAWS = 4
+CELL_DRAWS = 5  # U[0,1) draws per cell per reset: presence, lat, lon, radius, severity
+CELL_COLUMNS = ("lat_deg", "lon_deg", "radius_m", "level")  # the last axis of `AircraftState.cells`
 
 
 def without_weather(scenario: Scenario) -> Scenario:
@@ -38,6 +46,7 @@ def without_weather(scenario: Scenario) -> Scenario:
         wind=Wind((0.0, 0.0), (0.0, 0.0)),
         turbulence=Turbulence(0),
         turbulence_zones=(),
+        turbulence_cells=(),
         name=f"{scenario.name} (still air)",
     )
 
@@ -71,14 +80,23 @@ class Weather:
         self._from = wind.from_deg
         self.randomised_wind = wind.speed_mps[0] != wind.speed_mps[1] or wind.from_deg[0] != wind.from_deg[1]
         self.has_wind = wind.speed_mps[1] > 0.0
-        self.reset_draws = WIND_DRAWS if self.randomised_wind else 0
+        self.cells = scenario.turbulence_cells
+        self.wind_draws = WIND_DRAWS if self.randomised_wind else 0
+        self.reset_draws = self.wind_draws + CELL_DRAWS * len(self.cells)
         self.background_level = scenario.turbulence.severity
         self.zones = tuple(z for z in scenario.turbulence_zones if z.severity > self.background_level)
         self._zone_lat = np.array([z.lat_deg for z in self.zones])
         self._zone_lon = np.array([z.lon_deg for z in self.zones])
         self._zone_radius = np.array([z.radius_m for z in self.zones])
         self._zone_level = np.array([z.severity for z in self.zones], dtype=np.int64)
-        self.max_level = max([self.background_level, *(z.severity for z in self.zones)])
+        cell_levels = [c.severity[1] for c in self.cells]
+        self.max_level = max([self.background_level, *(z.severity for z in self.zones), *cell_levels])
+        bounds = np.array(
+            [[*c.lat_deg, *c.lon_deg, *c.radius_m, *c.severity] for c in self.cells], float
+        ).reshape(-1, 8)
+        self._cell_lo = bounds[:, 0::2].reshape(len(self.cells), 4)
+        self._cell_span = (bounds[:, 1::2] - bounds[:, 0::2]).reshape(len(self.cells), 4)
+        self._cell_p = np.array([c.probability for c in self.cells])
         self.has_turbulence = self.max_level > 0
         self.decision_draws = TURBULENCE_DRAWS if self.has_turbulence else 0
 
@@ -99,12 +117,37 @@ class Weather:
         north, east = wind_towards(speed, direction)
         return north + 0.0, east + 0.0  # + 0.0: a calm wind is +0.0, not -0.0
 
-    def level(self, lat_deg: Any, lon_deg: Any) -> Any:
-        """MIL-F-8785C level at positions: an int64 array for arrays, an int for floats."""
+    def episode_cells(self, draws: np.ndarray) -> np.ndarray:
+        """(n, cells, 4) lat, lon, radius, level per aircraft from `draws` (n, `CELL_DRAWS` x cells) U[0,1)
+        (the reset draws after the wind's). Level 0 marks a cell absent this episode."""
+        n, k = draws.shape[0], len(self.cells)
+        u = draws.reshape(n, k, CELL_DRAWS)
+        out = self._cell_lo + self._cell_span * u[:, :, 1:]
+        # Whole levels, each of min..max equally likely (u < 1, so floor never reaches max + 1).
+        out[:, :, 3] = self._cell_lo[:, 3] + np.floor((self._cell_span[:, 3] + 1.0) * u[:, :, 4])
+        out[:, :, 3] *= u[:, :, 0] < self._cell_p
+        return out
+
+    def nominal_cells(self, n: int) -> np.ndarray:
+        """(n, cells, 4): every cell present at the middle of its ranges, the severity rounded up; what
+        observations off an episode (fields on grids) see, as they see the middle of the wind's ranges."""
+        mid = self._cell_lo + self._cell_span / 2.0
+        mid[:, 3] = np.ceil(mid[:, 3])
+        return np.broadcast_to(mid, (n, *mid.shape)).copy()
+
+    def level(self, lat_deg: Any, lon_deg: Any, cells: np.ndarray | None = None) -> Any:
+        """MIL-F-8785C level at positions: an int64 array for arrays, an int for floats. `cells`: the
+        episode's (n, cells, 4) (`episode_cells`), needed where the scenario has cells."""
         if not isinstance(lat_deg, np.ndarray):
-            if not self.zones:  # the single env's every decision: no arrays where nothing varies
+            if not self.zones and not self.cells:  # the single env's every decision: no arrays then
                 return self.background_level
-            return int(self.level(np.array([lat_deg], float), np.array([lon_deg], float))[0])
+            return int(self.level(np.array([lat_deg], float), np.array([lon_deg], float), cells)[0])
+        if self.cells:
+            assert cells is not None, "a scenario with turbulence cells needs the episode's cells"
+            return np.maximum(self._zone_level_at(lat_deg, lon_deg), _cell_level_at(lat_deg, lon_deg, cells))
+        return self._zone_level_at(lat_deg, lon_deg)
+
+    def _zone_level_at(self, lat_deg: np.ndarray, lon_deg: np.ndarray) -> np.ndarray:
         out = np.full(lat_deg.shape, self.background_level, dtype=np.int64)
         if not self.zones:
             return out
@@ -117,3 +160,13 @@ class Weather:
         )
         inside = dist.reshape(k, n) <= self._zone_radius[:, None]
         return np.maximum(out, np.where(inside, self._zone_level[:, None], 0).max(axis=0))
+
+
+def _cell_level_at(lat_deg: np.ndarray, lon_deg: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """The most severe level of the cells (n, k, 4) containing each aircraft's position (0 if none)."""
+    n, k = cells.shape[0], cells.shape[1]
+    dist, _ = inverse(
+        np.repeat(lat_deg, k), np.repeat(lon_deg, k), cells[:, :, 0].ravel(), cells[:, :, 1].ravel()
+    )
+    inside = dist.reshape(n, k) <= cells[:, :, 2]
+    return np.where(inside, cells[:, :, 3], 0.0).max(axis=1).astype(np.int64)

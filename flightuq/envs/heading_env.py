@@ -153,8 +153,11 @@ class HeadingEnv(gym.Env[np.ndarray, np.ndarray]):
                 start[i] = float(options[key])
         weather = {}  # still air passes no wind: a backend written before weather keeps working
         if not self.weather.still_air:
-            north, east = self.weather.episode_wind(np.array([draws[RESET_DRAWS:]]))
+            drawn = np.array([draws[RESET_DRAWS:]])
+            north, east = self.weather.episode_wind(drawn[:, : self.weather.wind_draws])
             weather["wind"] = (float(north[0]), float(east[0]))
+            if self.weather.cells:
+                weather["cells"] = self.weather.episode_cells(drawn[:, self.weather.wind_draws :])
         self._state = self.dynamics.reset(*start, seed=backend_seed(draws[3]), **weather)
         self._decisions = 0
         obs, p_d, nearest = self.task.start(self._state)

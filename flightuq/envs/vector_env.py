@@ -109,7 +109,8 @@ class KinematicVectorEnv(VectorEnv):
             return False
         self._state = AircraftState(*(np.array(arrays[f]) for f in FLIGHT_FIELDS), failure=meta["failure"])
         for f in self._state_fields()[len(FLIGHT_FIELDS) :]:
-            setattr(self._state, f, np.array(arrays[f]))
+            if f in arrays:  # a state saved before the episode's cells were part of it has none
+                setattr(self._state, f, np.array(arrays[f]))
         self._decisions[:] = arrays["decisions"]
         self._autoreset[:] = arrays["autoreset"]
         self._streams = UniformStreams.from_state(arrays, meta["generators"])
@@ -122,8 +123,16 @@ class KinematicVectorEnv(VectorEnv):
         assert self._streams is not None
         draws = self._streams.take(idx, RESET_DRAWS + self.weather.reset_draws)
         start = start_values(self.scenario, draws[:, :3])
-        wind = None if self.weather.still_air else self.weather.episode_wind(draws[:, RESET_DRAWS:])
-        return self.model.initial_state(start[:, 0], start[:, 1], start[:, 2], wind)
+        weather = draws[:, RESET_DRAWS:]
+        wind = (
+            None
+            if self.weather.still_air
+            else self.weather.episode_wind(weather[:, : self.weather.wind_draws])
+        )
+        cells = (
+            self.weather.episode_cells(weather[:, self.weather.wind_draws :]) if self.weather.cells else None
+        )
+        return self.model.initial_state(start[:, 0], start[:, 1], start[:, 2], wind, cells)
 
     def step(
         self, actions: np.ndarray

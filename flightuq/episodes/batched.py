@@ -105,7 +105,9 @@ class BatchRecord:
         """The episodes; `controller` one name for all, or (decisions, n) names; `events` per sub-env."""
         wall = time.perf_counter() - self.t0
         n = self.n
-        states = {k: np.stack([r[k] for r in self.rows]) for k in (*STATE_INFO_KEYS, *WEATHER_INFO_KEYS)}  # (T + 1, n)
+        states = {
+            k: np.stack([r[k] for r in self.rows]) for k in (*STATE_INFO_KEYS, *WEATHER_INFO_KEYS)
+        }  # (T + 1, n)
         reward = np.stack(self.rewards)
         action = np.stack([*self.actions, np.full(n, np.nan)])
         term_names = sorted({k for t in self.terms for k in t})

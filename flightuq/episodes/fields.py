@@ -96,26 +96,17 @@ class GridObserver:
     def observe(self, start: int = 0, stop: int | None = None) -> np.ndarray:
         """(cells x headings, obs) float32 for cells [start, stop) (row-major over the grid)."""
         stop = self.cells if stop is None else min(stop, self.cells)
-        g = self._geometry
-        cells = Geometry(
-            g.goal_distance_m[start:stop],
-            g.detector_distance_m[:, start:stop],
-            g.detector_bearing_deg[:, start:stop],
-        )
-        return observe_at_headings(self.observer, cells, self.headings_deg)
+        return observe_at_headings(self.observer, self._geometry.take(start, stop), self.headings_deg)
 
 
 def observe_at_headings(observer: Observer, points: Geometry, headings_deg: np.ndarray) -> np.ndarray:
     """Observations of every point of `points` (array geometry) at every heading, point-major and
     heading-minor, from the geodesics measured once per point. Where the scenario observes the wind they see
-    its nominal wind (the middle of its ranges: no episode is at hand)."""
+    its nominal wind (the middle of its ranges: no episode is at hand), and its weather radar the nominal
+    cells (`Weather.nominal_cells`)."""
     h = len(headings_deg)
     n = len(points.goal_distance_m)
-    repeated = Geometry(
-        np.repeat(points.goal_distance_m, h),
-        np.repeat(points.detector_distance_m, h, axis=1),
-        np.repeat(points.detector_bearing_deg, h, axis=1),
-    )
+    repeated = points.repeat(h)
     wind = None
     if observer.observes_wind:
         wind = tuple(np.full(n * h, w) for w in observer.nominal_wind)

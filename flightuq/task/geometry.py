@@ -9,6 +9,7 @@ import numpy as np
 
 from flightuq.geodesy import inverse, parallel_arc_m, wrap_deg
 from flightuq.scenario import Scenario
+from flightuq.task.radar import RadarReturn, WeatherRadar
 
 
 @dataclass(frozen=True)
@@ -23,6 +24,26 @@ class Geometry:
     goal_distance_m: Any
     detector_distance_m: Any
     detector_bearing_deg: Any
+    # The weather radar ((K, n) arrays, also for one aircraft) where the scenario observes the weather.
+    radar: RadarReturn | None = None
+
+    def take(self, start: int, stop: int) -> Geometry:
+        """Aircraft [start, stop) of array geometry."""
+        return Geometry(
+            self.goal_distance_m[start:stop],
+            self.detector_distance_m[:, start:stop],
+            self.detector_bearing_deg[:, start:stop],
+            None if self.radar is None else self.radar.take(start, stop),
+        )
+
+    def repeat(self, times: int) -> Geometry:
+        """Each aircraft of array geometry `times` times over, in place (a, a, b, b, ...)."""
+        return Geometry(
+            np.repeat(self.goal_distance_m, times),
+            np.repeat(self.detector_distance_m, times, axis=1),
+            np.repeat(self.detector_bearing_deg, times, axis=1),
+            None if self.radar is None else self.radar.repeat(times),
+        )
 
     @property
     def nearest_detector_m(self) -> Any:
@@ -39,6 +60,7 @@ class GeometryModel:
         self._detectors = tuple((d.lat_deg, d.lon_deg) for d in scenario.detectors)
         self._det_lat = np.array([d[0] for d in self._detectors])[:, None]
         self._det_lon = np.array([d[1] for d in self._detectors])[:, None]
+        self.radar = WeatherRadar(scenario) if scenario.observation.weather else None
 
     def goal_distance(self, lat_deg: Any, lon_deg: Any) -> Any:
         if self.goal.line == "meridian":
@@ -51,12 +73,16 @@ class GeometryModel:
             else (along if before else -along)
         )
 
-    def measure(self, lat_deg: Any, lon_deg: Any) -> Geometry:
-        """Geometry for arrays of positions, or for one position given as floats."""
+    def measure(self, lat_deg: Any, lon_deg: Any, cells: np.ndarray | None = None) -> Geometry:
+        """Geometry for arrays of positions, or for one position given as floats; `cells` the episode's
+        turbulence cells for the radar (None: the scenario's nominal ones)."""
         goal = self.goal_distance(lat_deg, lon_deg)
         if not isinstance(lat_deg, np.ndarray):
             pairs = [inverse(lat_deg, lon_deg, dlat, dlon) for dlat, dlon in self._detectors]
-            return Geometry(goal, tuple(p[0] for p in pairs), tuple(p[1] for p in pairs))
+            radar = None
+            if self.radar is not None:  # arrays of one: the same operations as the vector env's
+                radar = self.radar.measure(np.array([lat_deg], float), np.array([lon_deg], float), cells)
+            return Geometry(goal, tuple(p[0] for p in pairs), tuple(p[1] for p in pairs), radar)
         shape = (self._det_lat.shape[0], lat_deg.shape[0])
         dist, az = inverse(
             np.broadcast_to(lat_deg, shape).ravel(),
@@ -64,4 +90,5 @@ class GeometryModel:
             np.broadcast_to(self._det_lat, shape).ravel(),
             np.broadcast_to(self._det_lon, shape).ravel(),
         )
-        return Geometry(goal, dist.reshape(shape), az.reshape(shape))
+        radar = None if self.radar is None else self.radar.measure(lat_deg, lon_deg, cells)
+        return Geometry(goal, dist.reshape(shape), az.reshape(shape), radar)

@@ -15,10 +15,18 @@ uncertainty fields do exactly that).
 | 7 + 3j       | cos(bearing_j - heading)  | -    |                                                 |
 | 5 + 3n       | tailwind                  | m/s  | / airspeed; only with `observation.wind = true`  |
 | 6 + 3n       | wind to the right         | m/s  | / airspeed (n = number of detectors)            |
+| w + 4j       | weather zone j edge distance | m | / distance_scale_m; < 0 inside; only with `observation.weather = true` |
+| w + 1 + 4j   | sin(bearing_j - heading)  | -    | bearing_j = azimuth to the zone's centre         |
+| w + 2 + 4j   | cos(bearing_j - heading)  | -    | (w = 5 + 3n, + 2 with wind)                     |
+| w + 3 + 4j   | weather zone j severity   | -    | MIL-F-8785C level / 7                           |
 
 The wind columns are the episode's steady wind, resolved along and across the aircraft's heading. Where no
 episode is at hand (observations on grids), `observe` takes the middle of the scenario's wind ranges unless it
 is given a wind.
+
+The weather columns are a radar (`flightuq.task.radar`): the `weather_zones` (K) nearest turbulence zones
+and cells, nearest edge first; slots without one read edge distance 1, sin and cos 0, severity 0. Off an
+episode they show the scenario's nominal cells (each at the middle of its ranges).
 """
 
 from __future__ import annotations
@@ -43,10 +51,14 @@ def observation_names(scenario: Scenario) -> list[str]:
         names += [f"detector{j}_{n}" for n in _PER_DETECTOR]
     if scenario.observation.wind:
         names += list(_WIND)
+    if scenario.observation.weather:
+        for j in range(scenario.observation.weather_zones):
+            names += [f"weather{j}_{n}" for n in _PER_ZONE]
     return names
 
 
 _WIND = ("wind_tail", "wind_right")
+_PER_ZONE = ("edge_distance", "sin_bearing", "cos_bearing", "severity")
 
 
 # No two points on WGS84 are further apart than half the equator (20 037.5 km), along a parallel or a geodesic.
@@ -79,20 +91,27 @@ class Observer:
         self._airspeed = scenario.aircraft.airspeed_mps
         wind = scenario.wind
         self.nominal_wind = wind_towards(sum(wind.speed_mps) / 2.0, sum(wind.from_deg) / 2.0)
-        self.size = 5 + 3 * len(scenario.detectors) + (len(_WIND) if self.observes_wind else 0)
+        self.observes_weather = scenario.observation.weather
+        self.size = len(observation_names(scenario))
 
     def observe(
-        self, lat_deg: Any, lon_deg: Any, heading_deg: Any, wind: tuple[Any, Any] | None = None
+        self,
+        lat_deg: Any,
+        lon_deg: Any,
+        heading_deg: Any,
+        wind: tuple[Any, Any] | None = None,
+        cells: np.ndarray | None = None,
     ) -> np.ndarray:
         """Observations of shape (n, size), float32, for aircraft at the given positions and headings
-        (and winds, (north, east) m/s towards; the scenario's nominal wind if None)."""
+        (and winds, (north, east) m/s towards; the scenario's nominal wind if None; and turbulence cells,
+        (n, cells, 4) as `Weather.episode_cells` gives them, the nominal cells if None)."""
         lat, lon, hdg = np.broadcast_arrays(
             *(np.atleast_1d(np.asarray(x, np.float64)) for x in (lat_deg, lon_deg, heading_deg))
         )
         if self.observes_wind:
             north, east = self.nominal_wind if wind is None else wind
             wind = tuple(np.broadcast_to(np.asarray(w, np.float64), hdg.shape).ravel() for w in (north, east))
-        return self.from_geometry(self.geometry.measure(lat.ravel(), lon.ravel()), hdg.ravel(), wind)
+        return self.from_geometry(self.geometry.measure(lat.ravel(), lon.ravel(), cells), hdg.ravel(), wind)
 
     def from_geometry(
         self, geometry: Geometry, heading_deg: Any, wind: tuple[Any, Any] | None = None
@@ -123,9 +142,34 @@ class Observer:
                 (north * cos_h + east * sin_h) / self._airspeed,
                 (east * cos_h - north * sin_h) / self._airspeed,
             ]
+        if self.observes_weather:
+            columns += self._radar_columns(xp, geometry, h)
         if xp is np:
             out = np.empty((len(heading_deg), self.size), dtype=np.float32)
             for i, column in enumerate(columns):
                 out[:, i] = column
             return out
         return np.array(columns, dtype=np.float32)
+
+    def _radar_columns(self, xp: Any, geometry: Geometry, h: Any) -> list[Any]:
+        radar = geometry.radar
+        assert radar is not None, "a scenario that observes the weather measures its radar"
+        columns: list[Any] = []
+        for j in range(radar.edge_m.shape[0]):
+            edge, bearing, severity, present = (
+                a[j] for a in (radar.edge_m, radar.bearing_deg, radar.severity, radar.present)
+            )
+            if xp is not np:  # one aircraft: its floats, through the same formulas
+                edge, bearing, severity, present = (
+                    float(edge[0]),
+                    float(bearing[0]),
+                    float(severity[0]),
+                    present[0],
+                )
+            rel = xp.radians(bearing) - h
+            if xp is np:
+                sin_rel, cos_rel = np.where(present, np.sin(rel), 0.0), np.where(present, np.cos(rel), 0.0)
+            else:
+                sin_rel, cos_rel = (xp.sin(rel), xp.cos(rel)) if present else (0.0, 0.0)
+            columns += [edge / self._scale, sin_rel, cos_rel, severity]
+        return columns

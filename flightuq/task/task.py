@@ -84,7 +84,7 @@ class Task:
 
     def start(self, state: AircraftState) -> tuple[np.ndarray, Any, Any]:
         """Observation, p_d and nearest-detector distance at the start of an episode."""
-        geometry = self.geometry.measure(state.lat_deg, state.lon_deg)
+        geometry = self.geometry.measure(state.lat_deg, state.lon_deg, state.cells)
         obs = self.observer.from_geometry(geometry, state.heading_deg, _wind(state))
         return obs, self.detection.probability(geometry.detector_distance_m), geometry.nearest_detector_m
 
@@ -95,7 +95,7 @@ class Task:
         outcome, with the observation of shape (size,).
         """
         xp = namespace(state.lat_deg)
-        geometry = self.geometry.measure(state.lat_deg, state.lon_deg)
+        geometry = self.geometry.measure(state.lat_deg, state.lon_deg, state.cells)
         if state.failure is None:
             failure = False if xp is not np else np.zeros(state.n, dtype=bool)
         elif xp is np:
