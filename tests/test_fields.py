@@ -193,7 +193,7 @@ def test_z_scores_come_from_the_runs_buffer_statistics(tiny_run, tmp_path):
         (["--bounds", "0,1,2"], "--bounds 0,1,2: must be LAT0,LAT1,LON0,LON1"),
         (["--bounds=1,0,0,3"], "--bounds 1,0,0,3: LAT0,LAT1,LON0,LON1 with -90 <= LAT0 < LAT1 <= 90"),
         (["--channel", "fear"], "--channel fear: must be one of epistemic, aleatoric, both"),
-        (["--normalise", "log"], "--normalise log: must be one of none, minmax, z, gamma"),
+        (["--normalise", "log"], "--normalise log: must be one of none, minmax, robust-minmax, z, gamma"),
         (["--headings", "0"], "--headings 0: must be an integer in 1..360"),
     ],
 )

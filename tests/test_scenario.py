@@ -128,11 +128,19 @@ def test_missing_file_and_unknown_name():
 
 def test_schema_defaults_validate_and_cover_every_field():
     zone = {"lat_deg": 0.0, "lon_deg": 1.0, "radius_m": 5000.0, "severity": "light"}
-    s = parse_scenario({"detectors": [{"lat_deg": 0.0, "lon_deg": 1.5}], "turbulence_zones": [zone]})
+    cell = {"lat_deg": [0.0, 0.5], "lon_deg": 1.0, "radius_m": [5000.0, 9000.0], "severity": ["light", 6]}
+    s = parse_scenario(
+        {
+            "detectors": [{"lat_deg": 0.0, "lon_deg": 1.5}],
+            "turbulence_zones": [zone],
+            "turbulence_cells": [cell],
+        }
+    )
     resolved = s.to_dict()
     assert parse_scenario(resolved) == s  # the resolved form reads back as the same scenario
+    assert s.turbulence_cells[0].severity == (3, 6) and s.turbulence_cells[0].lon_deg == (1.0, 1.0)
     for section, keys in schema().items():
-        if section in ("detectors", "turbulence_zones"):
+        if section in ("detectors", "turbulence_zones", "turbulence_cells"):
             assert set(resolved[section][0]) == {k.name for k in keys}
         else:
             assert set(resolved[section]) == {k.name for k in keys}

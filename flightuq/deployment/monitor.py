@@ -21,7 +21,7 @@ from flightuq.errors import ConfigError
 # Defaults from the paper: a z-score of one standard deviation ("no more than a single standard deviation
 # above the norm"), 0.6 on the Figure 2 min-max scale; for the Gamma CDF, Phi(1) = 0.841, the fraction of a
 # normal sample below one standard deviation, so gamma and z mean the same where u is Gaussian.
-DEFAULT_THRESHOLD = {"z": 1.0, "gamma": 0.841, "minmax": 0.6}
+DEFAULT_THRESHOLD = {"z": 1.0, "gamma": 0.841, "minmax": 0.6, "robust-minmax": 0.6}
 # Release at half the threshold unless told: the paper's single threshold (release = threshold) handed control
 # back at the edge of the uncertain region, the policy turned back into it, and the monitor chattered
 # (28.6 switches an episode on paper-north against 6.0 at half; docs/deployment.md).

@@ -7,7 +7,12 @@ Three scales, all monotone in u (so "higher score" always means "less confident"
   fixed at 0 (the paper's footnote: uncertainty is positive); a 0-1 scale, the fraction of training decisions
   that were more confident;
 - `minmax`: (u - min) / (max - min) over a heading-averaged uncertainty field (the paper's Figure 2, where
-  the threshold is 0.6); 0-1 on the field, beyond it outside the field's range.
+  the threshold is 0.6); 0-1 on the field, beyond it outside the field's range;
+- `robust-minmax`: the same over the field's 1st and 99th percentiles (`ROBUST_QUANTILES`) instead of its
+  minimum and maximum, so that no small region sets the scale: on the paper's grid the detector's core (where
+  p_d is 0.4-0.8 per decision) covers under 1 % of the cells, and with plain min-max it alone decides what 0.6
+  means (u_a ~ 30, reached only within a few km of the detector). Scores fall below 0 and above 1 on the 1 %
+  of the field at either end.
 
 Pure numpy/scipy: the monitor and its tests need no torch.
 """
@@ -22,7 +27,8 @@ import numpy as np
 
 from flightuq.errors import ConfigError
 
-METHODS = ("z", "gamma", "minmax")
+METHODS = ("z", "gamma", "minmax", "robust-minmax")
+ROBUST_QUANTILES = (0.01, 0.99)  # robust-minmax's "min" and "max": these quantiles of the field
 
 # Smallest std / range used as a divisor: a constant channel scores 0 instead of dividing by zero.
 _TINY = 1e-300
@@ -58,6 +64,20 @@ def field_range(values: np.ndarray) -> dict[str, float]:
     """min and max of a (heading-averaged) uncertainty field, NaNs ignored."""
     values = np.asarray(values, dtype=np.float64)
     return {"min": float(np.nanmin(values)), "max": float(np.nanmax(values))}
+
+
+def robust_field_range(values: np.ndarray) -> dict[str, float]:
+    """The `ROBUST_QUANTILES` of a (heading-averaged) uncertainty field as its "min" and "max", NaNs ignored
+    (linear interpolation between cells, numpy's default)."""
+    lo, hi = np.nanquantile(np.asarray(values, dtype=np.float64), ROBUST_QUANTILES)
+    return {"min": float(lo), "max": float(hi)}
+
+
+def robust_minmax(values: np.ndarray) -> np.ndarray:
+    """(u - q01) / (q99 - q01) over the field itself (a constant field scores 0)."""
+    values = np.asarray(values, dtype=np.float64)
+    r = robust_field_range(values)
+    return (values - r["min"]) / max(r["max"] - r["min"], _TINY)
 
 
 @dataclass(frozen=True)
@@ -106,11 +126,15 @@ class Normaliser:
 
     @classmethod
     def from_params(cls, method: str, epistemic: dict[str, float], aleatoric: dict[str, float]) -> Normaliser:
-        """`epistemic`/`aleatoric`: `buffer_stats` output (z, gamma) or `field_range` output (minmax)."""
+        """`epistemic`/`aleatoric`: `buffer_stats` output (z, gamma), `field_range` output (minmax) or
+        `robust_field_range` output (robust-minmax)."""
         check_method(method)
-        keys = {"z": ("mean", "std"), "gamma": ("gamma_shape", "gamma_scale"), "minmax": ("min", "max")}[
-            method
-        ]
+        keys = {
+            "z": ("mean", "std"),
+            "gamma": ("gamma_shape", "gamma_scale"),
+            "minmax": ("min", "max"),
+            "robust-minmax": ("min", "max"),
+        }[method]
         scales = []
         for params in (epistemic, aleatoric):
             chosen = {k: float(params[k]) for k in keys}

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from flightuq.channels import CHANNELS, RAW_NAME
-from flightuq.deployment.normalisation import Normaliser, buffer_stats, field_range
+from flightuq.deployment.normalisation import Normaliser, buffer_stats, field_range, robust_field_range
 from flightuq.episodes.fields import UncertaintyField, policy_field, scenario_grid
 from flightuq.fileio import atomic_write
 from flightuq.run_files import NORMALISATION_FILE
@@ -113,7 +113,9 @@ class NormalisationFile:
                 "minmax": {},
             }
             changed = True
-        if scenario is not None and field is not None and scenario_key(scenario) not in self.doc["minmax"]:
+        # "robust" missing: an entry written before robust-minmax existed; computed again with it.
+        entry = self.doc["minmax"].get(scenario_key(scenario)) if scenario is not None else None
+        if scenario is not None and field is not None and (entry is None or "robust" not in entry):
             self.doc["minmax"][scenario_key(scenario)] = {
                 "scenario": scenario.name,
                 "grid": {
@@ -122,6 +124,7 @@ class NormalisationFile:
                     "headings": len(field.headings_deg),
                 },
                 **{c: field_range(getattr(field, RAW_NAME[c])) for c in CHANNELS},
+                "robust": {c: robust_field_range(getattr(field, RAW_NAME[c])) for c in CHANNELS},
             }
             self.notes.append(f"{self.path.name}: min-max over the {scenario.name} field added")
             changed = True
@@ -148,8 +151,9 @@ class NormalisationFile:
         """The normaliser for `method` (minmax: the entry of `scenario`, which `ensure` must have added)."""
         assert self.doc is not None, "call ensure() first"
         doc = self.doc
-        if method == "minmax":
+        if method in ("minmax", "robust-minmax"):
             if scenario is None:
-                raise ValueError("minmax: needs the scenario whose field it was computed over")
+                raise ValueError(f"{method}: needs the scenario whose field it was computed over")
             doc = self.doc["minmax"][scenario_key(scenario)]
+            doc = doc["robust"] if method == "robust-minmax" else doc
         return Normaliser.from_params(method, doc["epistemic"], doc["aleatoric"])

@@ -114,6 +114,11 @@ def normaliser_for(
         return None, None
     if method == "minmax":
         return (lambda u_e, u_a: (minmax(u_e), minmax(u_a))), {"method": "minmax", "over": "this field"}
+    if method == "robust-minmax":
+        from flightuq.deployment.normalisation import ROBUST_QUANTILES, robust_minmax
+
+        meta = {"method": method, "over": "this field", "quantiles": list(ROBUST_QUANTILES)}
+        return (lambda u_e, u_a: (robust_minmax(u_e), robust_minmax(u_a))), meta
     from flightuq.deployment.normalisation_file import NormalisationFile
     from flightuq.deployment.sources import AgentSource
     from flightuq.workflows.deploy import check_run

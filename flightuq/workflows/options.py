@@ -45,7 +45,7 @@ EVALUATION_SEED = 12345  # `flightuq evaluate`'s start conditions
 RUNS_ON = ("local", "ray")  # `--runs-on`: where sweep, reproduce and explore train their runs (pool or Ray)
 STUDY_SCALES = ("quick", "paper")  # `flightuq reproduce --scale`: the shipped studies/<scale>.toml
 EXPLORE_SCALES = {"quick": "exploration-quick", "full": "exploration"}  # `flightuq explore --scale` -> study
-FIELD_NORMALISATIONS = ("none", "minmax", "z", "gamma")  # `flightuq field --normalise`
+FIELD_NORMALISATIONS = ("none", "minmax", "robust-minmax", "z", "gamma")  # `flightuq field --normalise`
 
 
 def option(
@@ -223,7 +223,7 @@ def _deploy_help(name: str) -> Callable[[], str]:
         return {
             "normalise": f"score scale: {', '.join(METHODS)} (z: standard deviations over the buffer, the "
             "paper's default; gamma: CDF of a Gamma fit, 0-1; minmax: over the scenario's field, 0-1, the "
-            "paper's Figure 2)",
+            "paper's Figure 2; robust-minmax: over the field's 1st-99th percentiles, docs/aleatoric.md)",
             "threshold": "engage above this score (default: "
             + ", ".join(f"{k} {v:g}" for k, v in DEFAULT_THRESHOLD.items())
             + ")",
@@ -336,7 +336,8 @@ class FieldOptions:
     )
     normalise: str = option(
         "none",
-        f"{'|'.join(FIELD_NORMALISATIONS)}: the score shown (minmax: 0-1 over this field; z, gamma: over the "
+        f"{'|'.join(FIELD_NORMALISATIONS)}: the score shown (minmax: 0-1 over this field; robust-minmax: over its 1st-99th "
+        "percentiles; z, gamma: over the "
         "run's replay buffer, RUN/normalisation.json, as `flightuq deploy`; default: {default}, raw u)",
     )
     scenario: str | None = _run_scenario("bundled name or .toml path (default: the run's own)")
