@@ -88,4 +88,6 @@ def _describe(names: list[str]) -> str:
     parts = [f"{detectors} detector{'s' if detectors != 1 else ''}"]
     if any(n.startswith("wind_") for n in names):
         parts.append("wind")
+    if zones := sum(n.startswith("weather") and n.endswith("_severity") for n in names):
+        parts.append(f"weather radar of {zones} zone{'s' if zones != 1 else ''}")
     return f"{len(names)} values ({', '.join(parts)})"
