@@ -63,7 +63,7 @@ def field_figure(
 ) -> Figure:
     """The figure `plot_field` saves (see there)."""
     panels = field_panels(field, channel, scale)
-    fig = _figure(1, len(panels), _map_height(field), extra_in=1.4)
+    fig = _figure(1, len(panels), map_height(field), extra_in=1.4)
     axes = fig.subplots(1, len(panels), squeeze=False)[0]
     for ax, (values, label) in zip(axes, panels, strict=True):
         vmin, vmax = _range([values])
@@ -115,7 +115,7 @@ def field_grid_figure(
     if [len(r) for r in rows] != [len(r) for r in names] or not rows or not rows[0]:
         raise ValueError("plot_field_grid: `titles` must have the shape of `fields` (and not be empty)")
     ncols = max(len(r) for r in rows)
-    fig = _figure(len(rows), ncols, max(_map_height(f) for row in rows for f in row), extra_in=0.6)
+    fig = _figure(len(rows), ncols, max(map_height(f) for row in rows for f in row), extra_in=0.6)
     axes = fig.subplots(len(rows), ncols, squeeze=False)
     maps = [[_single_panel(f, channel, scale) for f in row] for row in rows]
     shared = _range([m for row in maps for m, _ in row])
@@ -168,7 +168,7 @@ def save_png(fig: Figure, out: str | Path) -> Path:
     return out
 
 
-def _map_height(field: UncertaintyField) -> float:
+def map_height(field: UncertaintyField) -> float:
     """Inches of map height for a panel of `PANEL_WIDTH_IN` that shows `field` at its drawn aspect."""
     (lon0, lon1), (lat0, lat1) = _edges(np.asarray(field.lon_deg)), _edges(np.asarray(field.lat_deg))
     aspect = 1.0 / max(math.cos(math.radians(float(np.mean(field.lat_deg)))), 0.05)
