@@ -85,6 +85,7 @@ def draw_weather(ax: Axes, scenario: Scenario) -> list[Artist]:
             ax.fill(lon, lat, color=color, alpha=0.25, lw=0, zorder=3)
             ax.plot(lon, lat, color=color, lw=1.4, zorder=4)
         handles.append(Patch(fc=color, ec=color, alpha=0.6, label=f"{severity_name(level)} turbulence"))
+    handles += _draw_cells(ax, scenario)
     wind = scenario_wind_mps(scenario)
     if wind is not None:
         lat0, lon0 = float(np.mean(scenario.start.lat_deg)), float(np.mean(scenario.start.lon_deg))
@@ -133,4 +134,25 @@ def draw_tracks(ax: Axes, episodes: Sequence[Episode]) -> list[Line2D]:
             Line2D([], [], marker="o", mfc="white", mec="black", ls="", label="track start"),
             Line2D([], [], marker="X", color="black", ls="", label="track end"),
         ]
+    return handles
+
+
+def _draw_cells(ax: Axes, scenario: Scenario) -> list[Artist]:
+    """Turbulence cells: a fixed one as a zone's disc; one drawn per episode as the box its centre is drawn
+    from (dashed, in its most severe level's colour), since no one place is where it is."""
+    handles: list[Artist] = []
+    for c in scenario.turbulence_cells:
+        color = turbulence_color(c.severity[1])
+        fixed = all(lo == hi for lo, hi in (c.lat_deg, c.lon_deg, c.radius_m, c.severity))
+        if fixed:
+            lat, lon = range_ring(c.lat_deg[0], c.lon_deg[0], c.radius_m[0])
+            ax.fill(lon, lat, color=color, alpha=0.25, lw=0, zorder=3)
+            ax.plot(lon, lat, color=color, lw=1.4, zorder=4)
+            label = f"{severity_name(c.severity[0])} turbulence cell"
+            handles.append(Patch(fc=color, ec=color, alpha=0.6, label=label))
+            continue
+        (lat0, lat1), (lon0, lon1) = c.lat_deg, c.lon_deg
+        ax.add_patch(Rectangle((lon0, lat0), lon1 - lon0, lat1 - lat0, fill=False, ec=color, ls="--", lw=1.2))
+        label = f"moving cell centres ({c.radius_m[0] / 1000:g}-{c.radius_m[1] / 1000:g} km)"
+        handles.append(Line2D([], [], color=color, ls="--", label=label))
     return handles
