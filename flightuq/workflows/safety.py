@@ -89,9 +89,9 @@ def safety(options: SafetyOptions, say: Callable[[str], None] = print) -> Safety
     }
     if not agents:
         raise ConfigError(f"{folder}: no agent finished training; nothing to fly")
-    from flightuq.study.pool import default_workers
+    from flightuq.cores import usable_cores
 
-    workers = options.workers or default_workers()
+    workers = options.workers or usable_cores()
     say(f"[2/4] calibration flights ({design.calibration_episodes} per agent, held out)")
     failed += run_jobs(
         plan_jobs(design, folder, agents, shifts, CALIBRATION),
