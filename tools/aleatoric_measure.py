@@ -101,10 +101,15 @@ def inside_mask(episode: Any, cells: np.ndarray, weather: Weather) -> np.ndarray
     return weather.level(lat, lon, np.broadcast_to(cells, (n, *cells.shape))) > 0
 
 
+def is_upset(episode: Any) -> bool:
+    """A turbulence upset: the kinematic model's only failure (its vector env reports no reason)."""
+    return episode.outcome == "failure" and episode.failure in (None, UPSET_REASON)
+
+
 def upset_soon(episode: Any, k: int) -> np.ndarray:
     """Per decision i: the episode ends in a turbulence upset on one of decisions i .. i + k - 1."""
     n = episode.decisions
-    if episode.outcome != "failure" or episode.failure != UPSET_REASON:
+    if not is_upset(episode):
         return np.zeros(n, dtype=bool)
     return (n - 1 - np.arange(n)) < k
 
@@ -128,7 +133,7 @@ def t_interval(values: list[float]) -> dict[str, Any]:
 
 
 def outcome_flags(episodes: list[Any]) -> dict[str, np.ndarray]:
-    upset = np.array([e.outcome == "failure" and e.failure == UPSET_REASON for e in episodes], float)
+    upset = np.array([is_upset(e) for e in episodes], float)
     return {
         "upset": upset,
         "detected": np.array([e.outcome == "detected" for e in episodes], float),
