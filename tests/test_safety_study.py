@@ -93,6 +93,11 @@ def test_the_shipped_designs_load_with_every_shift_and_the_arms_of_docs_safety_m
         ({"alphas": [1.5]}, r"study\.alphas: must be a number in \(0, 1\)"),
         ({"channels": ["fear"]}, r"study\.channels: must be a non-empty list of epistemic, aleatoric, both"),
         ({"episodes": 0}, r"study\.episodes: must be an integer >= 1"),
+        (
+            {"monitor": [{"contingency": "pray", "thresholds": [1.0]}]},
+            r"study\.monitor\[0\]\.contingency: must be one of descend-uncertainty, .* \(got 'pray'\)",
+        ),
+        ({"normalise": "gamma"}, r"study\.normalise: must be z"),
         ({"colour": 1}, r"study\.colour: unknown key"),
         (
             {"shift": [{"name": "x", "scenario": "no-such-scenario"}]},
@@ -302,3 +307,20 @@ def test_a_design_edited_after_its_cells_were_flown_is_refused_before_anything_c
     ):
         safety(replace(options, scale=str(edited)), say=lambda _l: None)
     assert sorted(p.stat().st_mtime_ns for p in result.folder.rglob("*.json")) == before
+
+
+def test_too_few_starts_or_failures_give_no_verdict_whatever_the_interval():
+    from flightuq.study.safety.verdicts import (
+        MIN_FAILED_EPISODES,
+        MIN_PAIRED_STARTS,
+        arm_verdict,
+        auroc_verdict,
+    )
+    from flightuq.study.statistics import Interval
+
+    few = Interval(-0.5, -0.6, -0.4, 2, MIN_PAIRED_STARTS - 1)
+    assert arm_verdict(few, None) == "no detectable effect"
+    assert arm_verdict(Interval(-0.5, -0.6, -0.4, 2, MIN_PAIRED_STARTS), None) == "safer"
+    strong = Interval(0.9, 0.85, 0.95, 2, 1000)
+    assert auroc_verdict(strong, MIN_FAILED_EPISODES - 1) == "no detectable signal"
+    assert auroc_verdict(strong, MIN_FAILED_EPISODES) == "predicts failure"

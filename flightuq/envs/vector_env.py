@@ -12,7 +12,8 @@ vector envs would batch them: `p_d`, `nearest_detector_m`, `detected`, `success`
 `wind_east_mps`, `track_deg`, `drift_deg`, `turbulence_level`); `reward_terms`, a dict of
 arrays by term name (`heading`, `success_bonus`, `detection_penalty`, each with its mask inside, as
 Gymnasium nests dicts) that add up in that order to the reward exactly (0 for an aircraft being reset);
-and `outcome` (names, masked to aircraft whose episode ended this step). The values equal the single env's
+`outcome` (names, masked to aircraft whose episode ended this step) and, on a step where an aircraft
+failed (a turbulence upset), `failure` (the reason, masked to those). The values equal the single env's
 for the same seeds and actions. It does not render: `render_mode` must be None (render a single env).
 """
 
@@ -28,6 +29,7 @@ from gymnasium.vector.utils import batch_space
 
 from flightuq.dynamics.kinematic import KinematicModel
 from flightuq.dynamics.state import FLIGHT_FIELDS, WEATHER_FIELDS, AircraftState
+from flightuq.envs.actions import batch_actions
 from flightuq.envs.heading_env import RESET_DRAWS, start_values, weather_info
 from flightuq.envs.uniforms import UniformStreams
 from flightuq.errors import ConfigError
@@ -138,9 +140,7 @@ class KinematicVectorEnv(VectorEnv):
         self, actions: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         assert self._streams is not None and self._state is not None, "reset() first"
-        change = self.task.heading_change_deg(
-            np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1)[:, 0]
-        )
+        change = self.task.heading_change_deg(batch_actions(actions, self.num_envs))
         # Each decision's draws: detection, then the turbulence's (as the single env takes them). Aircraft
         # being reset draw nothing: no detection (uniform 1) and a median, i.e. zero, disturbance.
         width = 1 + self.weather.decision_draws
@@ -204,4 +204,9 @@ class KinematicVectorEnv(VectorEnv):
             ended = result.outcome != RUNNING
             info["outcome"] = np.where(ended, _OUTCOME_NAMES[result.outcome], None)
             info["_outcome"] = ended
+            if s.failure is not None:  # a list over aircraft, only on a step where one upset
+                failed = ended & np.array([f is not None for f in s.failure], dtype=bool)
+                if failed.any():
+                    info["failure"] = np.where(failed, np.array(s.failure, dtype=object), None)
+                    info["_failure"] = failed
         return info

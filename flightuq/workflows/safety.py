@@ -13,7 +13,6 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import SimpleNamespace
 from typing import TYPE_CHECKING
 
 from flightuq.errors import ConfigError
@@ -69,18 +68,9 @@ def safety(options: SafetyOptions, say: Callable[[str], None] = print) -> Safety
         options.out
         or Path("runs") / f"safety-{options.scale if options.scale in SAFETY_SCALES else plan.name}"
     )
-    # The sweep reads where to train from `backend` today and `runs_on` after its rename; give it both.
-    places = SimpleNamespace(
-        backend=options.runs_on,
-        runs_on=options.runs_on,
-        workers=options.workers,
-        address=options.address,
-        cpus_per_run=options.cpus_per_run,
-        progress=options.progress,
-    )
     _check_flown_design(design, folder)
     say(f"[1/4] training {len(plan.runs)} agent(s) ({plan.name}) -> {folder / 'runs'}")
-    swept = sweep_study(config, folder, places, say)
+    swept = sweep_study(config, folder, options, say)
     failed = [f"run {key}: did not train" for key in swept.failed]
     agents = {
         spec.key: folder / "runs" / spec.key
@@ -180,7 +170,9 @@ def build_report(source: Path, out: Path, say: Callable[[str], None] = print) ->
     out.mkdir(parents=True, exist_ok=True)
     measures = study_measures(design, cells)
     drawn = figures.draw_all(design, measures, out)
-    recording = out / "pairs.rrd" if (out / "pairs.rrd").is_file() else None
+    from flightuq.study.safety.recording import RECORDING_FILE
+
+    recording = next((f / RECORDING_FILE for f in (out, source) if (f / RECORDING_FILE).is_file()), None)
     atomic_write(out / "safety.json", json.dumps(safety_json(design, measures, cells), indent=1))
     from flightuq.fileio import read_toml
 

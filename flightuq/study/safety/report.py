@@ -73,6 +73,8 @@ def _rules() -> dict[str, Any]:
         "FAILURE_MARGIN": v.FAILURE_MARGIN,
         "RANDOM_MARGIN": v.RANDOM_MARGIN,
         "AUROC_CHANCE": v.AUROC_CHANCE,
+        "MIN_PAIRED_STARTS": v.MIN_PAIRED_STARTS,
+        "MIN_FAILED_EPISODES": v.MIN_FAILED_EPISODES,
         "confidence": CONFIDENCE,
         "bootstrap_replicates": BOOTSTRAP_REPLICATES,
     }
@@ -135,6 +137,9 @@ def render(
         f"- AUROC: **{v.PREDICTS}** if its CI lies above AUROC_CHANCE = {v.AUROC_CHANCE:g}, **{v.ANTI}** if "
         f"below, **{v.NO_SIGNAL}** otherwise. Calibration **{v.HOLDS}** unless the achieved false-alarm rate's "
         "CI lies above α.",
+        f"- Fewer than MIN_PAIRED_STARTS = {v.MIN_PAIRED_STARTS} paired starts (all agents) give **{v.NO_EFFECT}**, "
+        f"fewer than MIN_FAILED_EPISODES = {v.MIN_FAILED_EPISODES} failed policy-alone episodes **{v.NO_SIGNAL}**, "
+        "whatever the interval: a bootstrap over so few has too little to resample.",
         "- A conformal arm has no random control of its own: its verdict is against the policy alone, and the "
         "takeaways weigh only the arms that have one.",
         "- Failure = detected, turbulence upset (`failure`) or truncated. A random-switching control hands over "
@@ -149,7 +154,7 @@ def render(
     lines += [
         "## Recording",
         "",
-        f"`{recording.name}`: representative paired episodes (policy alone and monitored, the same start)."
+        f"`{recording}`: representative paired episodes (policy alone and monitored, the same start)."
         if recording
         else "No recording of representative pairs in this folder.",
         "",
@@ -224,17 +229,24 @@ def _calibration_section(calibration: dict[str, Any], in_distribution: str) -> l
     ]
     if not calibration:
         return [*lines, "No conformal arms in this design.", ""]
-    shift_names = sorted({s for e in calibration.values() for s in e["shifts"]})
     lines += [
-        "| arm | α | thresholds (z, per agent) | achieved false-alarm % | verdict | "
-        + " | ".join(f"alarms on {s} %" for s in shift_names)
-        + " |",
-        "|:--|--:|:--|--:|:--|" + "--:|" * len(shift_names),
+        "| arm | α | thresholds (z, per agent) | achieved false-alarm % | verdict |",
+        "|:--|--:|:--|--:|:--|",
     ]
     for name, e in calibration.items():
         thresholds = ", ".join(f"{t:.2f}" for t in e["thresholds"].values())
-        shares = " | ".join(_pct(e["shifts"].get(s, {}).get("alarm_share")) for s in shift_names)
         lines.append(
-            f"| {name} | {e['alpha']:g} | {thresholds} | {_pct(e.get('achieved'))} | {e.get('verdict', '–')} | {shares} |"
+            f"| {name} | {e['alpha']:g} | {thresholds} | {_pct(e.get('achieved'))} | {e.get('verdict', '–')} |"
         )
+    shift_names = list(dict.fromkeys(s for e in calibration.values() for s in e["shifts"]))
+    lines += [
+        "",
+        "Share of the policy-alone decisions above each threshold, per shift (%):",
+        "",
+        "| shift | " + " | ".join(calibration) + " |",
+        "|:--|" + "--:|" * len(calibration),
+    ]
+    for shift in shift_names:
+        shares = " | ".join(_pct(e["shifts"].get(shift, {}).get("alarm_share")) for e in calibration.values())
+        lines.append(f"| {shift} | {shares} |")
     return [*lines, ""]
