@@ -19,10 +19,9 @@ from safetensors import SafetensorError, safe_open
 
 from flightuq.errors import ConfigError
 from flightuq.fileio import atomic_write
-from flightuq.run_files import BUFFER_FILE, MODEL_FILE
+from flightuq.run_files import BUFFER_FILE, CHECKPOINT_DIR, MODEL_FILE
 
 _META_KEY = "flightuq"
-CHECKPOINT_DIR = "checkpoints"
 T = TypeVar("T")
 FRAMEWORKS = {"torch": "pt", "numpy": "numpy"}  # load_checkpoint's `arrays` -> safetensors' framework
 ARRAY_KINDS = tuple(FRAMEWORKS)
