@@ -127,8 +127,8 @@ def test_a_refused_recording_leaves_no_folder(words, given, env, said, run, tmp_
         positional = ["--controller", "baseline", "--no-jsbsim", "--no-deploy"]
     where = [] if words[0] == "evaluate" else ["--out", str(out)]
     before = snapshot(run)
-    short = ["--grid", "4x4", "--headings", "1"] if words[0] == "field" else ["--episodes", "1"]
-    assert main([*words, *positional, *given, *where, *short]) == 2
+    short = {"field": ["--grid", "4x4", "--headings", "1"], "safety": ["--scale", "quick"]}
+    assert main([*words, *positional, *given, *where, *short.get(words[0], ["--episodes", "1"])]) == 2
     assert said in one_line(capsys)
     assert not (tmp_path / "out").exists()
     assert snapshot(run) == before
