@@ -54,7 +54,7 @@ STUDY_SCALES = (
 # (all truncated, 3-5 switches), confident-action 0 of 3; alone 3 of 3 (docs/deployment.md).
 DEPLOY_CONTINGENCY = "baseline"
 EXPLORE_SCALES = {"quick": "exploration-quick", "full": "exploration"}  # `flightuq explore --scale` -> study
-FIELD_NORMALISATIONS = ("none", "minmax", "z", "gamma")  # `flightuq field --normalise`
+FIELD_NORMALISATIONS = ("none", "minmax", "robust-minmax", "z", "gamma")  # `flightuq field --normalise`
 
 
 def option(
@@ -244,7 +244,7 @@ def _deploy_help(name: str) -> Callable[[], str]:
         return {
             "normalise": f"score scale: {', '.join(METHODS)} (z: standard deviations over the buffer, the "
             "paper's default; gamma: CDF of a Gamma fit, 0-1; minmax: over the scenario's field, 0-1, the "
-            "paper's Figure 2)",
+            "paper's Figure 2; robust-minmax: over the field's 1st-99th percentiles, docs/aleatoric.md)",
             "threshold": "engage above this score (default: "
             + ", ".join(f"{k} {v:g}" for k, v in DEFAULT_THRESHOLD.items())
             + ")",
@@ -358,7 +358,8 @@ class FieldOptions:
     )
     normalise: str = option(
         "none",
-        f"{'|'.join(FIELD_NORMALISATIONS)}: the score shown (minmax: 0-1 over this field; z, gamma: over the "
+        f"{'|'.join(FIELD_NORMALISATIONS)}: the score shown (minmax: 0-1 over this field; robust-minmax: over its 1st-99th "
+        "percentiles; z, gamma: over the "
         "run's replay buffer, RUN/normalisation.json, as `flightuq deploy`; default: {default}, raw u)",
     )
     scenario: str | None = _run_scenario("bundled name or .toml path (default: the run's own)")
