@@ -13,9 +13,8 @@ import numpy as np
 import pytest
 import torch
 from support.readback import Recording
+from support.tiny_run import train_tiny_run
 
-from flightuq.agent.config import AgentConfig, TrainConfig
-from flightuq.agent.train import Trainer
 from flightuq.cli import main
 from flightuq.run_files import BUFFER_FILE, MODEL_FILE
 from flightuq.workflows import deploy as deploy_workflow
@@ -26,12 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("runs") / "tiny"
-    agent = AgentConfig(ensemble_size=3, hidden_sizes=(32, 32), batch_size=32, learning_starts=200)
-    Trainer(
-        TrainConfig(num_envs=4, total_steps=600, checkpoint_interval=600, progress=False, agent=agent), out
-    ).run()
-    return out
+    return train_tiny_run(tmp_path_factory.mktemp("runs") / "tiny")
 
 
 @pytest.fixture(scope="module")

@@ -10,9 +10,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from support.tiny_run import train_tiny_run
 
-from flightuq.agent.config import AgentConfig, TrainConfig
-from flightuq.agent.train import Trainer
 from flightuq.channels import scores
 from flightuq.cli import main
 from flightuq.deployment import (
@@ -35,12 +34,7 @@ TOLERANCE = 1e-4  # relative: float32 networks, rows summed in another order by 
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("runs") / "tiny"
-    agent = AgentConfig(ensemble_size=3, hidden_sizes=(32, 32), batch_size=32, learning_starts=200)
-    Trainer(
-        TrainConfig(num_envs=4, total_steps=600, checkpoint_interval=600, progress=False, agent=agent), out
-    ).run()
-    return out
+    return train_tiny_run(tmp_path_factory.mktemp("runs") / "tiny")
 
 
 def short_paper(decisions: int):
