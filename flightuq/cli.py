@@ -11,7 +11,6 @@ rerun stay unloaded).
 from __future__ import annotations
 
 import argparse
-import errno
 import importlib
 import re
 import sys
@@ -109,16 +108,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"flightuq {args.command}: interrupted", file=sys.stderr)
         return 130
     except OSError as e:
-        if e.errno not in _WRITE_ERRNOS:
+        from flightuq.fileio import WRITE_ERRNOS
+
+        if e.errno not in WRITE_ERRNOS:
             raise  # a bug, not the machine's disk or permissions
         where = f" {e.filename}" if e.filename else ""
         print(f"flightuq {args.command}: error: cannot write{where}: {e.strerror or e}", file=sys.stderr)
         return 2
-
-
-# What the machine, not the command, can make a write fail with: a full disk or quota, a read-only or
-# forbidden folder, a file too large. The atomic writes leave no half file behind.
-_WRITE_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EFBIG}
 
 
 if __name__ == "__main__":

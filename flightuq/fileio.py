@@ -9,6 +9,7 @@ given) naming the file, so a corrupt file is one line on the command line, never
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import tempfile
@@ -18,6 +19,13 @@ from pathlib import Path
 from typing import Any, BinaryIO
 
 from flightuq.errors import ConfigError, FlightUQError
+
+# What the machine, not the command, can make a write fail with: a full disk or quota, a read-only or forbidden
+# folder, a file too large, the device itself. The command line and the trainer report these in one line (the
+# atomic writes leave no half file behind); any other OSError is a bug and raises.
+WRITE_ERRNOS = frozenset(
+    {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EFBIG, errno.EIO}
+)
 
 
 @contextlib.contextmanager

@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import ctypes
 import dataclasses
-import errno
 import math
 import platform
 import sys
@@ -72,6 +71,7 @@ from flightuq.agent.train_signals import StopRequest
 from flightuq.agent.train_snapshots import write_fields
 from flightuq.agent.train_state import last_good, write_checkpoint, write_final
 from flightuq.errors import ConfigError, FlightUQError
+from flightuq.fileio import WRITE_ERRNOS
 from flightuq.run_files import (
     CONFIG_FILE,
     DIVERGED_FILE,
@@ -84,8 +84,6 @@ from flightuq.run_files import (
 )
 
 OnLog = Callable[[dict[str, Any]], None]
-# A write to the run folder that fails for one of these is reported as such (one line, exit 2).
-WRITE_ERRORS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.EIO, errno.EACCES})
 
 
 class TrainingDiverged(FlightUQError):
@@ -178,7 +176,7 @@ class Trainer:
             self._lock.release()
             if made:
                 remove_if_only_lock(self.out)
-            if isinstance(e, OSError) and e.errno in WRITE_ERRORS:
+            if isinstance(e, OSError) and e.errno in WRITE_ERRNOS:
                 raise self._write_failed(e, "while starting") from None
             raise
 
@@ -332,7 +330,7 @@ class Trainer:
             self._checkpoint()
             self.save_final()
         except OSError as e:
-            if e.errno not in WRITE_ERRORS:
+            if e.errno not in WRITE_ERRNOS:
                 raise
             raise self._write_failed(e, f"at step {self.step}") from None
         finally:
