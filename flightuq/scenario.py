@@ -612,20 +612,8 @@ def parse_scenario(data: dict[str, Any], *, source: str = "<dict>", default_name
     if sections["kinematic"].turn_lag_s is CALIBRATED:
         lag = CALIBRATED_TURN_LAG_S[sections["aircraft"].model]
         sections["kinematic"] = Kinematic(sections["kinematic"].turn_model, lag)
-    raw_zones = data.get("turbulence_zones", [])
-    if not isinstance(raw_zones, list) or not all(isinstance(z, dict) for z in raw_zones):
-        fail("turbulence_zones", "must be an array of tables ([[turbulence_zones]])", raw_zones)
-    zones = tuple(
-        TurbulenceZone(**_parse_table(z, _ZONE_SCHEMA, f"turbulence_zones[{i}]", fail))
-        for i, z in enumerate(raw_zones)
-    )
-    raw_cells = data.get("turbulence_cells", [])
-    if not isinstance(raw_cells, list) or not all(isinstance(c, dict) for c in raw_cells):
-        fail("turbulence_cells", "must be an array of tables ([[turbulence_cells]])", raw_cells)
-    cells = tuple(
-        TurbulenceCell(**_parse_table(c, _CELL_SCHEMA, f"turbulence_cells[{i}]", fail))
-        for i, c in enumerate(raw_cells)
-    )
+    zones = _parse_tables(data, "turbulence_zones", _ZONE_SCHEMA, TurbulenceZone, fail)
+    cells = _parse_tables(data, "turbulence_cells", _CELL_SCHEMA, TurbulenceCell, fail)
     wind: Wind = sections["wind"]
     airspeed = sections["aircraft"].airspeed_mps
     if wind.speed_mps[1] >= airspeed:
@@ -675,6 +663,20 @@ def degrees_ahead_of_goal(start: Start, goal: Goal) -> list[float]:
         return [sign * ((lon - goal.at_deg + 180.0) % 360.0 - 180.0) for lon in start.lon_deg]
     sign = 1.0 if goal.direction == "south" else -1.0
     return [sign * (lat - goal.at_deg) for lat in start.lat_deg]
+
+
+def _parse_tables(
+    data: dict[str, Any],
+    name: str,
+    keys: tuple[Key, ...],
+    make: Callable[..., Any],
+    fail: Callable[..., None],
+) -> tuple[Any, ...]:
+    """The optional array of tables `[[name]]`, each table checked against `keys` and made with `make`."""
+    raw = data.get(name, [])
+    if not isinstance(raw, list) or not all(isinstance(t, dict) for t in raw):
+        fail(name, f"must be an array of tables ([[{name}]])", raw)
+    return tuple(make(**_parse_table(t, keys, f"{name}[{i}]", fail)) for i, t in enumerate(raw))
 
 
 def _parse_table(raw: dict[str, Any], keys: tuple[Key, ...], prefix: str, fail: Callable[..., None]) -> dict:
