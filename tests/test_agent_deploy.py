@@ -138,6 +138,31 @@ def test_uncertainty_at_is_taken_at_the_deterministic_action_in_bounded_chunks(r
     assert agent.uncertainty_at(obs[:0])[0].shape == (0,)
 
 
+def test_batches_take_onednn_for_the_square_layers_and_single_rows_addmm(run, monkeypatch):
+    from flightuq.agent import torch_networks
+
+    if not torch_networks.onednn_linear_available():
+        pytest.skip("this torch build has no oneDNN linear")
+    agent = load_agent(run, inference="torch")
+    calls: list[int] = []
+    linear = torch_networks._linear
+
+    def spy(x, w, b):
+        calls.append(len(x))
+        return linear(x, w, b)
+
+    monkeypatch.setattr(torch_networks, "_linear", spy)
+    for n in (torch_networks.ONEDNN_MIN_ROWS - 1, torch_networks.ONEDNN_MIN_ROWS, 50):
+        obs = observations(run, n)
+        mean_action, u_e, u_a, _ = reference(run, obs)
+        calls.clear()
+        action, *got = agent.policy_and_uncertainty(obs)
+        # the 32 x 32 layer: the actor's second and each of the 3 critics' second
+        assert calls == ([] if n < torch_networks.ONEDNN_MIN_ROWS else [n] * 4)
+        np.testing.assert_allclose(action, mean_action, rtol=1e-5, atol=1e-6)
+        assert_u_close(got, u_e, u_a)
+
+
 @pytest.mark.parametrize("inference", INFERENCE)
 @pytest.mark.parametrize("chunk_size", [-1, 0, 2.5, True, "16"])
 def test_chunk_size_must_be_a_positive_integer_on_every_backend(run, inference, chunk_size):

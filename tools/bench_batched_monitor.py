@@ -12,10 +12,12 @@ this process (one torch thread; the kinematic env steps in-process), so other wo
 not count (wall times are printed beside them, with the load average). Floors: batched >= 20x single per
 decision, monitored <= 3x alone.
 
-The networks' arithmetic bounds both ratios: per row the source runs the actor and N critics, the policy
-alone only the actor; and today the policy's action is a second actor pass (`batched.policy_and_scores`,
-the seam for a one-forward inference entry). The "one forward" column is the same run less that second
-pass, timed per row here: what the batch costs once the source gives the action too.
+The networks' arithmetic bounds both ratios: per row the source runs the actor and N critics (one forward
+gives the policy's action too), the policy alone only the actor; and each aircraft under descend-uncertainty
+adds its 4 x H probe rows (32 at H = 8) a decision. The "rows/dec" column counts the rows the source scored
+per decision of the batch, and "of bound" compares the batch's rate with the arithmetic alone (rows/dec x
+the source's CPU time per row at 256 rows): where it is near 100 % the batch is as fast as its arithmetic,
+and only fewer rows or a faster kernel make it faster.
 
 Without RUN an agent is trained for --steps in a temp folder: the default configuration (the demo's
 networks: 5 critics of 2 x 256), or with --tiny the tests' (3 critics of 2 x 32).
@@ -61,6 +63,28 @@ def per_row_s(fn, rows, repeats: int = 5) -> float:  # type: ignore[no-untyped-d
         fn(rows)
         best = min(best, (time.process_time() - c0) / len(rows))
     return best
+
+
+class CountingSource:
+    """The source, counting the rows each call scores (its attributes, `agent` included, passed through)."""
+
+    def __init__(self, source) -> None:  # type: ignore[no-untyped-def]
+        self.source, self.rows = source, 0
+
+    def __getattr__(self, name: str):  # type: ignore[no-untyped-def]
+        return getattr(self.source, name)
+
+    def __call__(self, obs):  # type: ignore[no-untyped-def]
+        self.rows += len(obs)
+        return self.source(obs)
+
+    def policy_and_uncertainty(self, obs):  # type: ignore[no-untyped-def]
+        self.rows += len(obs)
+        return self.source.policy_and_uncertainty(obs)
+
+    def candidates(self, obs, env_actions):  # type: ignore[no-untyped-def]
+        self.rows += len(obs)
+        return self.source.candidates(obs, env_actions)
 
 
 def train(steps: int, folder: Path, tiny: bool) -> Path:
@@ -126,15 +150,16 @@ def bench(run: Path, args: argparse.Namespace) -> None:
     )
     rows = agent.buffer_observations()[: args.aircraft]
     actor_row_s = per_row_s(policy.act, rows)
+    source_row_s = per_row_s(source.policy_and_uncertainty, rows)
     print(
-        f"per row at {len(rows)} rows: source (actor + critics) {1e6 * per_row_s(source, rows):.2f} us, "
+        f"per row at {len(rows)} rows: source (actor + critics, one forward) {1e6 * source_row_s:.2f} us, "
         f"policy action (actor) {1e6 * actor_row_s:.2f} us\n"
     )
     print(
         "| scenario | contingency | under contingency | single dec/s | batched dec/s | speedup | alone dec/s "
-        "| monitored / alone | one forward (projected): speedup, cost | wall: speedup, cost |"
+        "| monitored / alone | rows/dec | of bound | wall: speedup, cost |"
     )
-    print("|:--|:--|--:|--:|--:|--:|--:|--:|--:|--:|")
+    print("|:--|:--|--:|--:|--:|--:|--:|--:|--:|--:|--:|")
     own = run_scenario(agent, None)
     for base in (own, load_scenario("paper-north")):
         data = base.to_dict()
@@ -154,12 +179,13 @@ def bench(run: Path, args: argparse.Namespace) -> None:
                 lambda: [fly_episode(env, controller, seed=k) for k in range(args.single_episodes)],  # noqa: B023
                 args.repeats,
             )
+            counting = CountingSource(source)
             batched, batch_cpu, batch_wall = timed(
                 lambda: fly_monitored_batch(
                     venv,  # noqa: B023
                     scenario,  # noqa: B023
                     policy=policy,
-                    source=source,
+                    source=counting,  # noqa: B023
                     normaliser=normaliser,
                     gate=BatchMonitor(**monitor),
                     contingency=contingency,  # noqa: B023
@@ -179,15 +205,15 @@ def bench(run: Path, args: argparse.Namespace) -> None:
                 n_alone / alone_cpu,
             )
             speedup, cost = batch_rate / single_rate, alone_rate / batch_rate
-            # One forward: the policy's actions from the source's own actor pass (batched.policy_and_scores)
-            joint_rate = n_batch / (batch_cpu - n_batch * actor_row_s)
+            rows_per_decision = counting.rows / args.repeats / n_batch
+            of_bound = batch_rate * rows_per_decision * source_row_s
             wall_speedup = (n_batch / batch_wall) / (n_single / single_wall)
             wall_cost = (n_alone / alone_wall) / (n_batch / batch_wall)
             print(
                 f"| {base.name} | {contingency} | {under:.1%} | {single_rate:.0f} | {batch_rate:.0f} | "
                 f"**{speedup:.1f}x** {'ok' if speedup >= SPEEDUP_FLOOR else 'below 20x'} | {alone_rate:.0f} "
                 f"| **{cost:.2f}x** {'ok' if cost <= COST_CEILING else 'above 3x'} | "
-                f"{joint_rate / single_rate:.1f}x, {alone_rate / joint_rate:.2f}x | "
+                f"{rows_per_decision:.1f} | {of_bound:.0%} | "
                 f"{wall_speedup:.1f}x, {wall_cost:.2f}x |",
                 flush=True,
             )

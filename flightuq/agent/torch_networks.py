@@ -9,7 +9,13 @@ operations in the agent's precision (the actor in float32, the critics' hidden m
 - a bfloat16 product is widened into float32 before the bias is added (the mixed-type add was half the
   module forward's time in a profile); the same values (float32 addition either way);
 - the first layer's bias is a row of its weight against a column of ones;
-- the narrow last layer as W^T x^T, so each member's (mu, raw sigma) come out as two rows.
+- the narrow last layer as W^T x^T, so each member's (mu, raw sigma) come out as two rows;
+- from `ONEDNN_MIN_ROWS` rows the square float32 hidden layers (width x width, ~90 % of the arithmetic) run
+  on oneDNN with weights packed once (`torch.ops.mkldnn._linear_pointwise`, the kernel torch's own compiler
+  emits for CPU linears) instead of addmm's MKL: on an AMD EPYC (Zen 4) here oneDNN's float32 kernel ran
+  2.2x MKL's at 256 rows and 1.5x at 32, and lost below ~16 rows to its call overhead
+  (`python tools/bench_kernels.py` prints both on the machine at hand). Values agree to float32 rounding
+  (a different summation order), as between any two differently shaped products.
 """
 
 from __future__ import annotations
@@ -25,6 +31,27 @@ if TYPE_CHECKING:  # the weights' type only: inference imports this backend
 
 # Row counts whose buffers are kept (a field uses one or two, the monitor a few); more are dropped first.
 _KEPT_SHAPES = 8
+# Rows from which the square float32 hidden layers run on oneDNN (module docstring); a decision's one row
+# stays on addmm.
+ONEDNN_MIN_ROWS = 32
+# oneDNN packs a weight for a typical row count; the packed weight serves any count (measured 16-8448).
+_PACK_ROWS_HINT = 1024
+
+
+def onednn_linear_available() -> bool:
+    """Whether this torch build has oneDNN and its fused linear op (CPU builds on x86 and ARM do)."""
+    try:
+        return bool(torch.backends.mkldnn.is_available()) and hasattr(torch.ops.mkldnn, "_linear_pointwise")
+    except (AttributeError, RuntimeError):
+        return False
+
+
+def packed_linear(w_in_out: torch.Tensor) -> torch.Tensor | None:
+    """A float32 (in, out) weight packed for oneDNN's linear (which wants (out, in)); None where oneDNN
+    is unavailable or the weight is not float32 on the CPU."""
+    if w_in_out.dtype != torch.float32 or w_in_out.device.type != "cpu" or not onednn_linear_available():
+        return None
+    return torch.ops.mkldnn._reorder_linear_weight(w_in_out.t().contiguous(), _PACK_ROWS_HINT)
 
 
 def module_tensors(sac: Any) -> dict[str, torch.Tensor]:
@@ -49,6 +76,8 @@ class TorchNetworks:
         self.bfloat16 = hidden_matmul_dtype == torch.bfloat16
         self.obs_dim, self.act_dim = weights.obs_dim, weights.act_dim
         self.actor_layers = [(w.t(), b) for w, b in weights.actor]
+        # oneDNN copies of the square float32 layers (None where not square, not float32 or no oneDNN)
+        self.actor_packed = [_square_packed(w) for w, _ in self.actor_layers]
         self.actor_head = (weights.head[0].t(), weights.head[1])
         dtype = hidden_matmul_dtype
         last_w, last_b = weights.critic[-1]
@@ -59,11 +88,13 @@ class TorchNetworks:
                     (w[k].contiguous() if dtype is None else w[k].to(dtype), b[k, 0], dtype)
                     for w, b in weights.critic[1:-1]
                 ],
+                [_square_packed(w[k]) if dtype is None else None for w, _ in weights.critic[1:-1]],
                 (last_w[k].t().contiguous(), last_b[k, 0][:, None]),
             )
             for k in range(weights.ensemble_size)
         ]
         self._work: dict[int, dict[str, Any]] = {}
+        self.onednn_min_rows: float = ONEDNN_MIN_ROWS  # math.inf: addmm at every row count (benchmarks)
 
     def policy(self, obs: np.ndarray) -> np.ndarray:
         with torch.inference_mode():
@@ -82,11 +113,14 @@ class TorchNetworks:
                 ws["x0"][:, self.obs_dim : -1] = self._tensor(act)
             x0, out = ws["x0"], ws["out"]
             x0[:, : self.obs_dim] = o
-            for k, (first, hidden, (w_last, b_last)) in enumerate(self.members):
+            onednn = len(o) >= self.onednn_min_rows
+            for k, (first, hidden, packed, (w_last, b_last)) in enumerate(self.members):
                 x = torch.mm(x0, first, out=ws["act"][0])
-                for i, (w, b, dtype) in enumerate(hidden, start=1):
+                for i, ((w, b, dtype), w_packed) in enumerate(zip(hidden, packed, strict=True), start=1):
                     x.relu_()
-                    if dtype is None:
+                    if onednn and w_packed is not None:
+                        x = _linear(x, w_packed, b)
+                    elif dtype is None:
                         x = torch.addmm(b, x, w, out=ws["act"][i])
                     else:
                         product = torch.mm(ws["narrow"][i].copy_(x), w, out=ws["product"][i])
@@ -96,9 +130,10 @@ class TorchNetworks:
 
     def _actor(self, obs: torch.Tensor, ws: dict[str, Any]) -> None:
         """The deterministic action into x0's action columns."""
-        x = obs
-        for (w, b), out in zip(self.actor_layers, ws["actor"], strict=True):
-            x = torch.addmm(b, x, w, out=out).relu_()
+        x, onednn = obs, len(obs) >= self.onednn_min_rows
+        for (w, b), w_packed, out in zip(self.actor_layers, self.actor_packed, ws["actor"], strict=True):
+            x = _linear(x, w_packed, b) if onednn and w_packed is not None else torch.addmm(b, x, w, out=out)
+            x = x.relu_()
         head = torch.addmm(self.actor_head[1], x, self.actor_head[0], out=ws["head"])
         torch.tanh(head, out=ws["x0"][:, self.obs_dim : -1])
 
@@ -113,7 +148,7 @@ class TorchNetworks:
             def buf(cols: int, dtype: Any = None) -> torch.Tensor:
                 return torch.empty(rows, cols, dtype=dtype or self.torch_dtype, device=self.device)
 
-            first, hidden, _ = self.members[0]
+            first, hidden, _, _ = self.members[0]
             x0 = buf(self.obs_dim + self.act_dim + 1)
             x0[:, -1] = 1.0
             self._work[rows] = {
@@ -126,3 +161,13 @@ class TorchNetworks:
                 "out": torch.empty(len(self.members), 2, rows, dtype=self.torch_dtype, device=self.device),
             }
         return self._work[rows]
+
+
+def _square_packed(w_in_out: torch.Tensor) -> torch.Tensor | None:
+    """`packed_linear` of a square layer (the ones worth it), else None."""
+    return packed_linear(w_in_out) if w_in_out.shape[0] == w_in_out.shape[1] else None
+
+
+def _linear(x: torch.Tensor, w_packed: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """x W^T + b on oneDNN (a fresh tensor: the op allocates its output)."""
+    return torch.ops.mkldnn._linear_pointwise(x, w_packed, b, "none", [None], "")
