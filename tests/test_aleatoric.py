@@ -225,3 +225,47 @@ def test_robust_minmax_ignores_one_spike_that_sets_plain_minmax():
     n = Normaliser.from_params("robust-minmax", robust_field_range(field), robust_field_range(field))
     assert n.score(1.5, 2.0)[1] == pytest.approx((2.0 - lo) / (hi - lo))
     assert n.aleatoric.inverse(0.6) == pytest.approx(lo + 0.6 * (hi - lo))
+
+
+def test_the_baseline_clears_a_radar_cell_by_the_tangent_of_the_largest_radius():
+    """A cell 50 deg left of the nose, its edge 10 km off, the goal 10 deg right: with R = 40 km
+    (paper-cells' largest) and a 5 km margin the circle about 10 + 40 km off has radius 45 km and the line
+    to the goal passes 50 sin 60 = 43.3 km from its centre, so the aim is the tangent asin(45 / 50) = 64.2
+    deg right of the centre's bearing (14.2 deg right of the nose); an empty slot or a cell behind changes
+    nothing."""
+    from flightuq.controllers.baseline import BaselineController
+
+    ctl = BaselineController(CELLS, weather_margin_m=5000.0)
+    names = observation_names(CELLS)
+    c = names.index("weather0_edge_distance")
+    assert ctl.cell_radius_m == 40_000.0 and ctl.radar_columns == [c, c + 4]
+    obs = np.zeros(len(names), np.float32)
+    goal = math.radians(10.0)  # the goal 10 deg right of the nose
+    obs[3], obs[4] = math.sin(goal), math.cos(goal)
+    obs[5], obs[7] = 1.0, -1.0  # the detector far behind
+    obs[c + 4 : c + 8] = [1.0, 0.0, 0.0, 0.0]  # the second slot empty
+    left = math.radians(-50.0)
+    obs[c : c + 4] = [10_000.0 / CELLS.observation.distance_scale_m, math.sin(left), math.cos(left), 5 / 7]
+    max_change = CELLS.action.max_heading_change_deg
+    want = (math.degrees(math.asin(45.0 / 50.0)) - 50.0) / max_change  # right, the goal's side
+    assert 0.5 < want < 1.0
+    np.testing.assert_allclose(ctl(obs), [want], rtol=1e-5)
+    obs[c + 3] = 0.0  # severity 0: an empty slot
+    np.testing.assert_allclose(ctl(obs), [10.0 / max_change], rtol=1e-6)
+    obs[c + 1 : c + 4] = [0.0, -1.0, 5 / 7]  # the cell behind
+    np.testing.assert_allclose(ctl(obs), [10.0 / max_change], rtol=1e-6)
+
+
+def test_the_baseline_flies_round_the_figure2_cell_that_it_used_to_fly_into():
+    from flightuq.controllers.baseline import BaselineController
+    from flightuq.deployment.batched import fly_alone_batch
+
+    figure2 = load_scenario("paper-cells-figure2")
+    ctl = BaselineController(figure2)
+    env = KinematicVectorEnv(16, figure2)
+    aware = [e.outcome for e in fly_alone_batch(env, figure2, ctl, seed=0)]
+    ctl.radar_columns = []  # blind to the radar: straight through the cell across the route
+    blind = [e.outcome for e in fly_alone_batch(env, figure2, ctl, seed=0)]
+    env.close()
+    assert aware == ["success"] * 16
+    assert blind.count("failure") >= 12
