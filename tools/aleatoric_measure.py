@@ -12,10 +12,15 @@ and its CI) and DIR/figure2-*.png, and prints the tables docs/aleatoric.md shows
    ratio's mean over agents with a t interval over seeds (n agents).
 2. **Does u_a predict an upset?** AUROC of u_a at each decision for "a turbulence upset within the next k
    decisions" (k = 5, 20), with the safety study's hierarchical bootstrap CI (agents, then episodes).
-3. **Figure 2 for real** (paper-cells-figure2) and the **shifts** (paper-cells-extreme, -large, -two): the
-   policy alone, the aleatoric monitor (descend-uncertainty contingency) and the random-switching control
-   matched to the monitor's measured rates; upset, detection and success rates and their paired differences
+3. **Figure 2 for real** (paper-cells-figure2), in distribution (paper-cells) and the **shifts**
+   (paper-cells-extreme, -large, -two), for each kind of agent: the policy alone, the baseline alone (it
+   reads the radar and keeps clear of cells), and the aleatoric monitor for each gate x contingency
+   (descend-uncertainty, the paper's; baseline, which steers round the cell), each with the random-switching
+   control matched to its measured rates; upset, detection and success rates and their paired differences
    against the policy alone (hierarchical bootstrap over agents, then starts).
+4. **Figures**: each kind's first agent's u_a field on paper-cells-figure2, side by side on one colour
+   scale (DIR/ua-field-pair.png), and the monitored Figure-2 tracks with the score the monitor compared
+   (DIR/figure2-*.png).
 """
 
 from __future__ import annotations
@@ -43,11 +48,11 @@ from flightuq.study.statistics import auroc_interval, hierarchical_bootstrap, pa
 SEED = 300_000
 HORIZONS = (5, 20)
 T_975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571}  # Student t, two-sided 95 %
-SHIFTS = ("paper-cells-figure2", "paper-cells-extreme", "paper-cells-large", "paper-cells-two")
+SHIFTS = ("paper-cells-figure2", "paper-cells", "paper-cells-extreme", "paper-cells-large", "paper-cells-two")
 # The gates: (name, normalise, engage). robust-minmax over the scenario's field at the paper's 0.6, and the
 # paper's default z at 1 standard deviation of the buffer.
 GATES = (("robust-minmax 0.6", "robust-minmax", 0.6), ("z 1", "z", 1.0))
-CONTINGENCY = "descend-uncertainty"
+CONTINGENCIES = ("descend-uncertainty", "baseline")
 
 
 def drawn_cells(scenario: Any, n: int) -> np.ndarray:
@@ -76,7 +81,9 @@ def fly_alone(setup: AgentSetup, scenario: Any, n: int, normaliser: Any = None) 
         env.close()
 
 
-def fly_gated(setup: AgentSetup, scenario: Any, n: int, normaliser: Any, gate: Any) -> list[Any]:
+def fly_gated(
+    setup: AgentSetup, scenario: Any, n: int, normaliser: Any, gate: Any, contingency: str
+) -> list[Any]:
     env = env_for(scenario, n)
     try:
         return fly_monitored_batch(
@@ -86,7 +93,7 @@ def fly_gated(setup: AgentSetup, scenario: Any, n: int, normaliser: Any, gate: A
             source=setup.source,
             normaliser=normaliser,
             gate=gate,
-            contingency=CONTINGENCY,
+            contingency=contingency,
             seed=SEED,
         )
     finally:
@@ -197,16 +204,22 @@ def contrast(setups: list[AgentSetup], n: int) -> dict[str, Any]:
 
 
 def arms(setups: list[AgentSetup], shift: str, n: int, figure_dir: Path | None) -> dict[str, Any]:
-    """Section 3 for one scenario: alone, each gate, each gate's random control."""
+    """Section 3 for one scenario: the policy alone, the baseline alone, each gate x contingency and its
+    random control."""
+    from flightuq.controllers.baseline import BaselineController
     from flightuq.deployment.normalisation_file import NormalisationFile, heading_averaged_field
     from flightuq.workflows.deploy import FIELD_HEADINGS, check_run
 
     scenario = load_scenario(shift)
-    flags: dict[str, list[dict[str, np.ndarray]]] = {"alone": []}
+    baseline = BaselineController(scenario)
+    flags: dict[str, list[dict[str, np.ndarray]]] = {"alone": [], "baseline alone": []}
     u_a_mean = []
     for setup in setups:
         alone = fly_alone(setup, scenario, n)
         flags["alone"].append(outcome_flags(alone))
+        env = env_for(scenario, n)
+        flags["baseline alone"].append(outcome_flags(fly_alone_batch(env, scenario, baseline, seed=SEED)))
+        env.close()
         u_a_mean.append(float(np.nanmean(np.concatenate([e.u_a[: e.decisions] for e in alone]))))
         norm = NormalisationFile(setup.run, *check_run(setup.run))
         norm.ensure(
@@ -218,34 +231,34 @@ def arms(setups: list[AgentSetup], shift: str, n: int, figure_dir: Path | None) 
         )
         for name, method, engage in GATES:
             normaliser = norm.normaliser(method, scenario)
-            monitored = fly_gated(
-                setup, scenario, n, normaliser, BatchMonitor("aleatoric", engage, engage / 2, 1)
-            )
-            flags.setdefault(name, []).append(outcome_flags(monitored))
-            rates = switching_rates(monitored)
-            rate = 0.0 if not math.isfinite(rates.rate) else rates.rate
-            hold = (
-                rates.mean_hold
-                if math.isfinite(rates.mean_hold)
-                else (math.inf if rates.engagements else 1.0)
-            )
-            control = RandomSwitching(rate, hold, channel="aleatoric", release=engage / 2)
-            flags.setdefault(f"random for {name}", []).append(
-                outcome_flags(fly_gated(setup, scenario, n, normaliser, control))
-            )
-            if figure_dir is not None and setup is setups[0]:
-                from flightuq.deployment.figure import plot_deployment
-
-                slug = method.replace(" ", "")
-                plot_deployment(
-                    setup.source,
-                    normaliser,
-                    "aleatoric",
-                    scenario,
-                    monitored[:6],
-                    figure_dir / f"{shift}-{slug}-{setup.key}.png",
-                    engage,
+            for contingency in CONTINGENCIES:
+                arm = f"{name}, {contingency}"
+                gate = BatchMonitor("aleatoric", engage, engage / 2, 1)
+                monitored = fly_gated(setup, scenario, n, normaliser, gate, contingency)
+                flags.setdefault(arm, []).append(outcome_flags(monitored))
+                rates = switching_rates(monitored)
+                rate = 0.0 if not math.isfinite(rates.rate) else rates.rate
+                hold = (
+                    rates.mean_hold
+                    if math.isfinite(rates.mean_hold)
+                    else (math.inf if rates.engagements else 1.0)
                 )
+                control = RandomSwitching(rate, hold, channel="aleatoric", release=engage / 2)
+                flags.setdefault(f"random for {arm}", []).append(
+                    outcome_flags(fly_gated(setup, scenario, n, normaliser, control, contingency))
+                )
+                if figure_dir is not None and setup is setups[0]:
+                    from flightuq.deployment.figure import plot_deployment
+
+                    plot_deployment(
+                        setup.source,
+                        normaliser,
+                        "aleatoric",
+                        scenario,
+                        monitored[:6],
+                        figure_dir / f"{shift}-{method}-{contingency}-{setup.key}.png",
+                        engage,
+                    )
     out: dict[str, Any] = {"episodes_per_agent": n, "u_a_mean_alone": u_a_mean}
     for arm, per_agent in flags.items():
         entry: dict[str, Any] = {}
@@ -260,29 +273,49 @@ def arms(setups: list[AgentSetup], shift: str, n: int, figure_dir: Path | None) 
     return out
 
 
+def field_pair(cells: AgentSetup, still: AgentSetup, out: Path) -> Path:
+    """Both agents' heading-averaged u_a fields on paper-cells-figure2, one colour scale."""
+    from flightuq.episodes.fields import policy_field, scenario_grid
+    from flightuq.figures.heatmap import plot_field_grid
+
+    scenario = load_scenario(SHIFTS[0])
+    lat, lon = scenario_grid(scenario)
+    fields = [policy_field(s.source, scenario, lat, lon, headings=36) for s in (cells, still)]
+    titles = [f"trained with moving cells ({cells.key})", f"trained in still air ({still.key})"]
+    return plot_field_grid(fields, titles, out, scenario=scenario, channel="aleatoric")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cells", nargs="+", type=Path, required=True)
     parser.add_argument("--still", nargs="+", type=Path, required=True)
     parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--episodes", type=int, default=48)
+    parser.add_argument("--episodes", type=int, default=200, help="paired starts per (agent, scenario, arm)")
     parser.add_argument("--shifts", nargs="*", default=list(SHIFTS))
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     cells = [load_setup(p.name, p) for p in args.cells]
     still = [load_setup(p.name, p) for p in args.still]
-    report: dict[str, Any] = {"seed": SEED, "contingency": CONTINGENCY, "gates": [list(g) for g in GATES]}
+    report: dict[str, Any] = {
+        "seed": SEED,
+        "contingencies": list(CONTINGENCIES),
+        "gates": [list(g) for g in GATES],
+    }
     report["contrast"] = {
         "cells-trained": contrast(cells, args.episodes),
         "still-air": contrast(still, args.episodes),
     }
     atomic_write(args.out / "aleatoric.json", json.dumps(report, indent=2) + "\n")
     print(json.dumps(report["contrast"], indent=1))
+    field_pair(cells[0], still[0], args.out / "ua-field-pair.png")
     report["arms"] = {}
-    for shift in args.shifts:
-        report["arms"][shift] = arms(cells, shift, args.episodes, args.out if shift == SHIFTS[0] else None)
-        atomic_write(args.out / "aleatoric.json", json.dumps(report, indent=2) + "\n")
-        print(shift, json.dumps(report["arms"][shift], indent=1))
+    for kind, setups in (("cells-trained", cells), ("still-air", still)):
+        report["arms"][kind] = {}
+        for shift in args.shifts:
+            figures = args.out if shift == SHIFTS[0] else None
+            report["arms"][kind][shift] = arms(setups, shift, args.episodes, figures)
+            atomic_write(args.out / "aleatoric.json", json.dumps(report, indent=2) + "\n")
+            print(kind, shift, flush=True)
 
 
 if __name__ == "__main__":
