@@ -82,7 +82,8 @@ def test_the_score_panel_draws_each_track_s_compared_score_coloured_by_who_flew(
         whole = np.array(segments[:-1])
         np.testing.assert_allclose(whole[:, 0, 1], want[:-2])  # from each decision's score
         np.testing.assert_allclose(whole[:, 1, 1], want[1:-1])  # to the next one's
-        np.testing.assert_array_equal(whole[:, :, 0], np.column_stack([np.arange(len(want) - 2)] * 2) + [0, 1])
+        steps = np.arange(len(want) - 2)
+        np.testing.assert_array_equal(whole[:, :, 0], np.column_stack([steps, steps + 1]))
         colours = [tuple(c) for c in line.get_colors()]
         expected = [matplotlib.colors.to_rgba(controller_color(str(c))) for c in episode.controller[:-1]]
         assert colours == [tuple(c) for c in expected[: len(segments)]]
@@ -93,7 +94,9 @@ def test_the_score_panel_draws_each_track_s_compared_score_coloured_by_who_flew(
 
 def test_plot_deployment_writes_the_two_panel_png(flown, tmp_path):
     source, normaliser, scenario, episodes = flown
-    out = plot_deployment(source, normaliser, "both", scenario, episodes, tmp_path / "f" / "deploy.png", THRESHOLD)
+    out = plot_deployment(
+        source, normaliser, "both", scenario, episodes, tmp_path / "f" / "deploy.png", THRESHOLD
+    )
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     from matplotlib.image import imread
 
