@@ -145,8 +145,10 @@ def test_moving_cells_on_the_radar_follow_the_episode_and_grids_see_the_nominal_
     _, _, dist = WGS84.inv(st.lon_deg, st.lat_deg, c[1], c[0])
     assert obs[-8] == pytest.approx((dist - c[2]) / 1e5, abs=1e-6) and obs[-5] == pytest.approx(c[3] / 7)
     assert list(obs[-4:]) == [1.0, 0.0, 0.0, 0.0]  # one cell trained: the second slot padded
-    grid = Observer(CELLS).observe([0.0], [0.0], [0.0])[0]  # nominal: lat 0, lon 1.4, 30 km, level 5
-    _, _, dist = WGS84.inv(0.0, 0.0, 1.4, 0.0)
+    grid = Observer(CELLS).observe([0.0], [0.0], [0.0])[0]  # nominal: the middle of each range, level 5
+    ranges = CELLS.turbulence_cells[0]
+    assert ranges.lat_deg == (-1.0, 1.0) and ranges.lon_deg == (0.3, 2.6) and ranges.radius_m == (2e4, 4e4)
+    _, _, dist = WGS84.inv(0.0, 0.0, 1.45, 0.0)
     assert grid[-8] == pytest.approx((dist - 30000.0) / 1e5, abs=1e-6) and grid[-5] == pytest.approx(5 / 7)
 
 

@@ -426,17 +426,21 @@ def fly_arm(
     arm: Arm,
     *,
     policy: Controller,
-    source: PolicyUncertainty,
+    source: PolicyUncertainty | None,
     normaliser: Normaliser,
     candidates: CandidateSource | None = None,
     seed: int = 0,
 ) -> list[Episode]:
     """`arm` flown on the M starts seed, seed + 1, ... of the vector env `env`: the same starts for every arm
-    given the same seed. Every arm keeps the policy's scores at each decision (the alone arms too)."""
+    given the same seed. Every arm keeps the policy's scores at each decision (the alone arms too), unless
+    `source` is None (the alone arms only: a monitored arm needs it)."""
     gate = arm.gate()
     if gate is None:
         flown = BaselineController(scenario) if arm.kind == "baseline" else policy
-        return fly_alone_batch(env, scenario, flown, source=source, normaliser=normaliser, seed=seed)
+        scored = {"source": source, "normaliser": normaliser} if source is not None else {}
+        return fly_alone_batch(env, scenario, flown, seed=seed, **scored)
+    if source is None:
+        raise ValueError(f"fly_arm: a {arm.kind} arm needs an uncertainty source")
     return fly_monitored_batch(
         env,
         scenario,

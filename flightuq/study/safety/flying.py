@@ -2,11 +2,11 @@
 
 Start k of every arm is reset with `seeds[k]`, whatever flies it, so the arms of an (agent, shift) are
 paired start by start. Every arm flies as one batch over the vector env's aircraft (sub-env i reset with
-seeds[0] + i, which is the single-env loop's episode seeded so): the policy and the baseline alone with
-`fly_alone_batch`, the monitor with `fly_monitored_batch` and a `BatchMonitor`, the random-switching control
-with the same loop and a `RandomSwitching` gate matched to its monitored arm's measured rates. JSBSim's
-vector env steps its aircraft in this process (`workers_on="inline"`: a study worker is one core already).
-This module is the one place that decides how an arm is flown.
+seeds[0] + i, which is the single-env loop's episode seeded so) through the deployment's own
+`deployment.batched.fly_arm`: the study's arm (`design.Arm`) becomes a deployment `Arm` here — a conformal arm
+a monitor at its calibrated threshold, a random-switching control matched to its monitored arm's measured
+rates. JSBSim's vector env steps its aircraft in this process (`workers_on="inline"`: a study worker is one
+core already).
 """
 
 from __future__ import annotations
@@ -106,41 +106,25 @@ def fly_arm(
     """Fly `arm` from every start in `seeds` (module docstring). `threshold` overrides the arm's own (a
     conformal arm's, calibrated per agent); `control` is the measured switching (`SwitchingRates.to_dict`)
     of the monitored arm a random arm copies."""
-    from flightuq.deployment.batched import fly_alone_batch, fly_monitored_batch
+    from flightuq.deployment.batched import fly_arm as fly_deployment_arm
     from flightuq.registration import make_vector_env
 
     if seeds.step != 1 or not len(seeds):
         raise ValueError("fly_arm: the starts must be consecutive seeds")
+    flown = deployment_arm(arm, threshold, control)
     options = {"workers_on": "inline"} if BACKENDS[backend] == JSBSIM_ID else {}
     env = make_vector_env(BACKENDS[backend], len(seeds), scenario, **options)
-    engage = math.nan
     try:
-        if arm.kind in (POLICY, BASELINE):
-            from flightuq.controllers.baseline import BaselineController
-
-            controller = setup.policy if arm.kind == POLICY else BaselineController(scenario)
-            scored = arm.kind == POLICY  # the scores at (s, pi(s)) the policy alone flew past
-            episodes = fly_alone_batch(
-                env,
-                scenario,
-                controller,
-                source=setup.source if scored else None,
-                normaliser=setup.normaliser if scored else None,
-                seed=seeds.start,
-            )
-        else:
-            gate = _gate(arm, threshold, control)
-            engage = gate.engage
-            episodes = fly_monitored_batch(
-                env,
-                scenario,
-                policy=setup.policy,
-                source=setup.source,
-                normaliser=setup.normaliser,
-                gate=gate,
-                contingency=arm.contingency,
-                seed=seeds.start,
-            )
+        episodes = fly_deployment_arm(
+            env,
+            scenario,
+            flown,
+            policy=setup.policy,
+            # the baseline alone unscored: nothing reads its scores, and they would cost a forward a decision
+            source=None if arm.kind == BASELINE else setup.source,
+            normaliser=setup.normaliser,
+            seed=seeds.start,
+        )
     finally:
         env.close()
     rows = [row_of(e, k, seed) for k, (seed, e) in enumerate(zip(seeds, episodes, strict=True))]
@@ -148,7 +132,7 @@ def fly_arm(
         for row in rows:
             row.update(contingency_decisions=row["decisions"], engagements=0, switches=0)
     scores = [_scores(e) for e in episodes] if arm.kind == POLICY else []
-    return ArmFlights(rows, list(episodes), scores, engage)
+    return ArmFlights(rows, list(episodes), scores, flown.engage if flown.kind == "monitor" else math.nan)
 
 
 def _scores(episode: Any) -> np.ndarray:
@@ -166,14 +150,17 @@ def release_of(engage: float) -> float:
 NEVER = 1e300  # the engage threshold of a conformal arm whose alpha the calibration flights cannot promise
 
 
-def _gate(arm: Arm, threshold: float | None, control: dict[str, Any] | None) -> Any:
-    from flightuq.deployment.batch_monitor import BatchMonitor
-    from flightuq.deployment.random_switching import RandomSwitching
+def deployment_arm(arm: Arm, threshold: float | None, control: dict[str, Any] | None) -> Any:
+    """The study's arm as the deployment's `Arm` (`deployment.batched`, which flies it): a conformal arm is a
+    monitor at its calibrated `threshold`, a random arm copies `control`, its monitored arm's switching."""
+    from flightuq.deployment.batched import Arm as DeploymentArm
 
-    engage = arm.threshold if threshold is None else threshold
-    engage = engage if math.isfinite(engage) else NEVER
+    if arm.kind in (POLICY, BASELINE):
+        return DeploymentArm(arm.kind)
     if arm.kind != RANDOM:
-        return BatchMonitor(arm.channel, engage, release_of(engage), DWELL)
+        engage = arm.threshold if threshold is None else threshold
+        engage = engage if math.isfinite(engage) else NEVER
+        return DeploymentArm("monitor", arm.channel, engage, release_of(engage), DWELL, arm.contingency)
     if control is None:
         raise ValueError(f"fly_arm: {arm.name} needs the measured switching of {arm.control_of}")
     rate = control.get("rate")
@@ -182,4 +169,11 @@ def _gate(arm: Arm, threshold: float | None, control: dict[str, Any] | None) -> 
     # (a hold to the episode's end) or nothing handed over (any hold: it is never drawn).
     rate = 0.0 if rate is None else float(rate)
     mean_hold = (math.inf if control.get("engagements") else 1.0) if mean_hold is None else float(mean_hold)
-    return RandomSwitching(rate, mean_hold, channel=arm.channel, release=release_of(arm.threshold))
+    return DeploymentArm(
+        "random",
+        arm.channel,
+        release=release_of(arm.threshold),
+        contingency=arm.contingency,
+        rate=rate,
+        mean_hold=mean_hold,
+    )
