@@ -53,6 +53,14 @@ def test_the_seed_count_sets_every_group_without_its_own_seeds_and_the_replicate
     text = path.read_text()
     seeded_config(source, 4, tmp_path / "four")
     assert path.read_text() == text and tomllib.loads(text)["study"]["seeds"] == 4
+    # Another seed count on the same folder is refused before anything is written over.
+    with pytest.raises(ConfigError) as refused:
+        seeded_config(source, 3, tmp_path / "four")
+    assert str(refused.value) == (
+        f"{path}: this folder's study was set up from another config or seed count (study.seeds 4, now 3); "
+        "resume it with the settings it was started with, or give another --out"
+    )
+    assert path.read_text() == text
 
 
 def test_a_config_without_a_seed_axis_is_used_as_it_is(tmp_path):

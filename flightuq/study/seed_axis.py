@@ -84,7 +84,9 @@ def expand(data: dict[str, Any], source: Path | str, seeds: int | None = None) -
 
 def seeded_config(config: Path, seeds: int | None, folder: Path) -> Path:
     """`config` with its seed axis set, written as `folder`/study.toml (resumable: the same config and seeds
-    write the same file); `config` itself where there is nothing to set."""
+    write the same file); `config` itself where there is nothing to set. A folder whose study.toml says
+    something else (another config, another --seeds) is refused in one line, the file left as it was: the
+    sweep in it was planned from that file."""
     text = read_text(config)
     try:
         data = tomllib.loads(text)
@@ -100,8 +102,22 @@ def seeded_config(config: Path, seeds: int | None, folder: Path) -> Path:
         f"{expanded['study']['replicates']} replicate seed(s) of the control (lambda_e = 0). Written by the "
         "study command; the source config's comments explain the design.\n"
     )
-    atomic_write(path, head + tomli_w.dumps(expanded))
+    text = head + tomli_w.dumps(expanded)
+    if path.exists() and read_text(path) != text:
+        raise ConfigError(
+            f"{path}: this folder's study was set up from another config or seed count (study.seeds "
+            f"{_written_seeds(path)}, now {expanded['study']['seeds']}); resume it with the settings it was "
+            "started with, or give another --out"
+        )
+    atomic_write(path, text)
     return path
+
+
+def _written_seeds(path: Path) -> Any:
+    try:
+        return tomllib.loads(read_text(path)).get("study", {}).get("seeds", "?")
+    except tomllib.TOMLDecodeError:
+        return "unreadable"
 
 
 def _count(value: Any, minimum: int) -> bool:
