@@ -274,15 +274,14 @@ def arms(setups: list[AgentSetup], shift: str, n: int, figure_dir: Path | None) 
 
 
 def field_pair(cells: AgentSetup, still: AgentSetup, out: Path) -> Path:
-    """Both agents' heading-averaged u_a fields on paper-cells-figure2, one colour scale."""
-    from flightuq.episodes.fields import policy_field, scenario_grid
-    from flightuq.figures.heatmap import plot_field_grid
+    """Both agents' heading-averaged u_a fields on paper-cells-figure2, one colour scale, and their ratio
+    (tools/field_pair.py)."""
+    from field_pair import draw_pair, fields  # tools/ is this script's folder
 
-    scenario = load_scenario(SHIFTS[0])
-    lat, lon = scenario_grid(scenario)
-    fields = [policy_field(s.source, scenario, lat, lon, headings=36) for s in (cells, still)]
-    titles = [f"trained with moving cells ({cells.key})", f"trained in still air ({still.key})"]
-    return plot_field_grid(fields, titles, out, scenario=scenario, channel="aleatoric")
+    # the whole box the training cells are drawn from (lat -1..1, lon 0.3..2.6), the start and the goal line
+    bounds, grid = (-1.2, 1.2, -0.3, 3.3), (96, 144)
+    scenario, maps = fields([still.run, cells.run], SHIFTS[0], "aleatoric", bounds, grid, 36)
+    return draw_pair(scenario, maps, ["still air", "moving cells"], "aleatoric", out)
 
 
 def main() -> None:
