@@ -163,6 +163,18 @@ def test_batches_take_onednn_for_the_square_layers_and_single_rows_addmm(run, mo
         assert_u_close(got, u_e, u_a)
 
 
+def test_the_torch_inference_pickles_and_repacks_its_onednn_weights(run):
+    import pickle
+
+    source = AgentSource(load_agent(run))
+    obs = observations(run, 50)
+    copy = pickle.loads(pickle.dumps(source.inference))  # oneDNN's packed tensors cannot be pickled
+    assert not copy.backend._work
+    got, want = copy.policy_and_uncertainty(obs), source.inference.policy_and_uncertainty(obs)
+    for a, b in zip(got, want, strict=True):
+        np.testing.assert_array_equal(a, b)  # the same kernels on the same rows
+
+
 @pytest.mark.parametrize("inference", INFERENCE)
 @pytest.mark.parametrize("chunk_size", [-1, 0, 2.5, True, "16"])
 def test_chunk_size_must_be_a_positive_integer_on_every_backend(run, inference, chunk_size):

@@ -76,8 +76,6 @@ class TorchNetworks:
         self.bfloat16 = hidden_matmul_dtype == torch.bfloat16
         self.obs_dim, self.act_dim = weights.obs_dim, weights.act_dim
         self.actor_layers = [(w.t(), b) for w, b in weights.actor]
-        # oneDNN copies of the square float32 layers (None where not square, not float32 or no oneDNN)
-        self.actor_packed = [_square_packed(w) for w, _ in self.actor_layers]
         self.actor_head = (weights.head[0].t(), weights.head[1])
         dtype = hidden_matmul_dtype
         last_w, last_b = weights.critic[-1]
@@ -88,13 +86,35 @@ class TorchNetworks:
                     (w[k].contiguous() if dtype is None else w[k].to(dtype), b[k, 0], dtype)
                     for w, b in weights.critic[1:-1]
                 ],
-                [_square_packed(w[k]) if dtype is None else None for w, _ in weights.critic[1:-1]],
                 (last_w[k].t().contiguous(), last_b[k, 0][:, None]),
             )
             for k in range(weights.ensemble_size)
         ]
         self._work: dict[int, dict[str, Any]] = {}
         self.onednn_min_rows: float = ONEDNN_MIN_ROWS  # math.inf: addmm at every row count (benchmarks)
+        self._pack()
+
+    def _pack(self) -> None:
+        """oneDNN copies of the square float32 layers (None where not square, not float32 or no oneDNN):
+        the actor's, and each critic member's hidden ones."""
+        self.actor_packed = [_square_packed(w) for w, _ in self.actor_layers]
+        self.critic_packed = [
+            [_square_packed(w) if dtype is None else None for w, _, dtype in hidden]
+            for _, hidden, _ in self.members
+        ]
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickled without the packed weights (oneDNN's opaque tensors have no storage to pickle) and the
+        work buffers; both are rebuilt on load."""
+        state = self.__dict__.copy()
+        for name in ("actor_packed", "critic_packed"):
+            state.pop(name)
+        state["_work"] = {}
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._pack()
 
     def policy(self, obs: np.ndarray) -> np.ndarray:
         with torch.inference_mode():
@@ -114,7 +134,9 @@ class TorchNetworks:
             x0, out = ws["x0"], ws["out"]
             x0[:, : self.obs_dim] = o
             onednn = len(o) >= self.onednn_min_rows
-            for k, (first, hidden, packed, (w_last, b_last)) in enumerate(self.members):
+            for k, ((first, hidden, (w_last, b_last)), packed) in enumerate(
+                zip(self.members, self.critic_packed, strict=True)
+            ):
                 x = torch.mm(x0, first, out=ws["act"][0])
                 for i, ((w, b, dtype), w_packed) in enumerate(zip(hidden, packed, strict=True), start=1):
                     x.relu_()
@@ -148,7 +170,7 @@ class TorchNetworks:
             def buf(cols: int, dtype: Any = None) -> torch.Tensor:
                 return torch.empty(rows, cols, dtype=dtype or self.torch_dtype, device=self.device)
 
-            first, hidden, _, _ = self.members[0]
+            first, hidden, _ = self.members[0]
             x0 = buf(self.obs_dim + self.act_dim + 1)
             x0[:, -1] = 1.0
             self._work[rows] = {
