@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +44,7 @@ from flightuq.envs.vector_env import KinematicVectorEnv
 from flightuq.fileio import atomic_write
 from flightuq.scenario import load_scenario
 from flightuq.study.safety.flying import AgentSetup, load_setup
+from flightuq.study.safety.verdicts import arm_verdict, auroc_verdict
 from flightuq.study.statistics import auroc_interval, hierarchical_bootstrap, paired_difference
 
 SEED = 300_000
@@ -53,6 +55,7 @@ SHIFTS = ("paper-cells-figure2", "paper-cells", "paper-cells-extreme", "paper-ce
 # paper's default z at 1 standard deviation of the buffer.
 GATES = (("robust-minmax 0.6", "robust-minmax", 0.6), ("z 1", "z", 1.0))
 CONTINGENCIES = ("descend-uncertainty", "baseline")
+MEASURES = ("upset", "detected", "success", "failed", "contingency_share")
 
 
 def drawn_cells(scenario: Any, n: int) -> np.ndarray:
@@ -145,6 +148,7 @@ def outcome_flags(episodes: list[Any]) -> dict[str, np.ndarray]:
         "upset": upset,
         "detected": np.array([e.outcome == "detected" for e in episodes], float),
         "success": np.array([e.outcome == "success" for e in episodes], float),
+        "failed": np.array([e.outcome != "success" for e in episodes], float),  # the safety study's failure
         "contingency_share": np.array(
             [np.mean(np.asarray(e.controller[: e.decisions]) != POLICY) for e in episodes], float
         ),
@@ -193,10 +197,13 @@ def contrast(setups: list[AgentSetup], n: int) -> dict[str, Any]:
     }
     for k in HORIZONS:
         positives = sum(int(lab.sum()) for agent in labels[k] for lab in agent)
+        upset_episodes = int(sum(u.sum() for u in upsets))
         try:
+            interval = auroc_interval(scores, labels[k])
             out[f"auroc_upset_within_{k}"] = {
-                **auroc_interval(scores, labels[k]).to_dict(),
+                **interval.to_dict(),
                 "positives": positives,
+                "verdict": auroc_verdict(interval, upset_episodes),
             }
         except ValueError as e:
             out[f"auroc_upset_within_{k}"] = {"error": str(e), "positives": positives}
@@ -262,13 +269,26 @@ def arms(setups: list[AgentSetup], shift: str, n: int, figure_dir: Path | None) 
     out: dict[str, Any] = {"episodes_per_agent": n, "u_a_mean_alone": u_a_mean}
     for arm, per_agent in flags.items():
         entry: dict[str, Any] = {}
-        for measure in ("upset", "detected", "success", "contingency_share"):
+        control = flags.get(f"random for {arm}")
+        for measure in MEASURES:
             groups = [f[measure] for f in per_agent]
             entry[measure] = hierarchical_bootstrap(groups).to_dict()
             if arm != "alone" and measure != "contingency_share":
                 entry[f"{measure}_minus_alone"] = paired_difference(
                     groups, [f[measure] for f in flags["alone"]]
                 ).to_dict()
+            if control is not None and measure != "contingency_share":
+                entry[f"{measure}_minus_random"] = paired_difference(
+                    groups, [f[measure] for f in control]
+                ).to_dict()
+        if control is not None:  # the safety study's rule, on failure (not success), per monitored arm
+            vs_alone = paired_difference(
+                [f["failed"] for f in per_agent], [f["failed"] for f in flags["alone"]]
+            )
+            vs_random = paired_difference([f["failed"] for f in per_agent], [f["failed"] for f in control])
+            entry["verdict"] = arm_verdict(vs_alone, vs_random)
+        # per-episode flags, agent by agent, so that any later rule can be computed from the file
+        entry["episodes"] = {m: [f[m].astype(int).tolist() for f in per_agent] for m in MEASURES[:-1]}
         out[arm] = entry
     return out
 
@@ -284,6 +304,60 @@ def field_pair(cells: AgentSetup, still: AgentSetup, out: Path) -> Path:
     return draw_pair(scenario, maps, ["still air", "moving cells"], "aleatoric", out)
 
 
+def pct(entry: dict[str, Any], signed: bool = False) -> str:
+    """A rate or a difference as percent with its CI."""
+    sign = "+" if signed else ""
+    return f"{100 * entry['estimate']:{sign}.1f} [{100 * entry['low']:{sign}.1f}, {100 * entry['high']:{sign}.1f}]"
+
+
+def tables(report: dict[str, Any]) -> str:
+    """The markdown tables docs/aleatoric.md shows, from aleatoric.json."""
+    lines = [
+        "| agents | u_a inside / outside (t CI over seeds) | per seed | AUROC upset within 5 | within 20 | "
+        "upset rate |",
+        "|---|---|---|---|---|---|",
+    ]
+    for kind, c in report["contrast"].items():
+        r = c["ratio"]
+        aurocs = []
+        for k in HORIZONS:
+            a = c[f"auroc_upset_within_{k}"]
+            aurocs.append(
+                f"{a['estimate']:.2f} [{a['low']:.2f}, {a['high']:.2f}] ({a['positives']} of {a['n']}; "
+                f"{a['verdict']})"
+                if "estimate" in a
+                else a.get("error", "-")
+            )
+        per_seed = ", ".join(f"{x:.2f}" for x in c["ratio_per_agent"])
+        lines.append(
+            f"| {kind} | **{r['mean']:.2f} [{r['low']:.2f}, {r['high']:.2f}]** (n = {r['n']}) | {per_seed} | "
+            f"{aurocs[0]} | {aurocs[1]} | {pct(c['upset_rate'])} (n {c['upset_rate']['n']}) |"
+        )
+    for kind, shifts in report.get("arms", {}).items():
+        lines += [
+            "",
+            f"**{kind} agents** (rates in %, 95 % CI; Δ: paired difference, arm minus the policy alone or "
+            "minus its random control):",
+            "",
+            "| scenario | arm | upset | success | under contingency | Δ upset | Δ failure | Δ failure vs random "
+            "| verdict |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for shift, arms in shifts.items():
+            for arm, e in arms.items():
+                if not isinstance(e, dict) or arm.startswith("random for"):
+                    continue
+                rel = "upset_minus_alone" in e
+                lines.append(
+                    f"| `{shift}` | {arm} | {pct(e['upset'])} | {pct(e['success'])} | "
+                    f"{pct(e['contingency_share'])} | {pct(e['upset_minus_alone'], True) if rel else '-'} | "
+                    f"{pct(e['failed_minus_alone'], True) if rel else '-'} | "
+                    f"{pct(e['failed_minus_random'], True) if 'failed_minus_random' in e else '-'} | "
+                    f"{e.get('verdict', '')} |"
+                )
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cells", nargs="+", type=Path, required=True)
@@ -291,6 +365,12 @@ def main() -> None:
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--episodes", type=int, default=200, help="paired starts per (agent, scenario, arm)")
     parser.add_argument("--shifts", nargs="*", default=list(SHIFTS))
+    parser.add_argument("--tables-only", type=Path, help="print the tables of this aleatoric.json and stop")
+    if "--tables-only" in sys.argv:  # the other arguments are not needed
+        only = argparse.ArgumentParser()
+        only.add_argument("--tables-only", type=Path, required=True)
+        print(tables(json.loads(only.parse_args().tables_only.read_text())))
+        return
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     cells = [load_setup(p.name, p) for p in args.cells]
@@ -315,6 +395,7 @@ def main() -> None:
             report["arms"][kind][shift] = arms(setups, shift, args.episodes, figures)
             atomic_write(args.out / "aleatoric.json", json.dumps(report, indent=2) + "\n")
             print(kind, shift, flush=True)
+    print(tables(report))
 
 
 if __name__ == "__main__":
