@@ -104,7 +104,21 @@ class Interrupted(Exception):
     pass
 
 
+@pytest.fixture
+def python_signal_handlers():
+    """Python's own SIGINT and SIGTERM handling for the test, whatever the process was started with (a
+    shell's background job, `nohup`, ignores SIGINT, and the trainer rightly leaves an ignored signal
+    ignored); the process's handlers are put back after."""
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    yield
+    for signum, handler in saved.items():
+        signal.signal(signum, signal.SIG_DFL if handler is None else handler)
+
+
 @pytest.mark.parametrize("how", ["killed", "ctrl-c", "sigterm"])
+@pytest.mark.usefixtures("python_signal_handlers")
 def test_an_interrupted_run_resumes_exactly_like_the_uninterrupted_one(tmp_path, short_scenario, how):
     """Kinematic vector env, 4 aircraft: interrupted mid log interval, mid episodes, resumed, it writes the
     same metrics and evaluations and ends with the same weights, optimiser, generators, collector state and
