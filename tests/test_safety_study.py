@@ -324,3 +324,24 @@ def test_too_few_starts_or_failures_give_no_verdict_whatever_the_interval():
     strong = Interval(0.9, 0.85, 0.95, 2, 1000)
     assert auroc_verdict(strong, MIN_FAILED_EPISODES - 1) == "no detectable signal"
     assert auroc_verdict(strong, MIN_FAILED_EPISODES) == "predicts failure"
+
+
+def test_the_study_on_ray_flies_the_same_cells_as_the_local_pool(tiny_study, tmp_path):
+    """`--runs-on ray` (a fresh local instance of 2 CPUs): the agents train as Ray tasks and come back, the
+    flights run as Ray tasks on bundles of them, and every cell's rows equal the local pool's."""
+    pytest.importorskip("ray")
+    from dataclasses import replace
+
+    from flightuq.study.safety.cells import read_cells
+    from flightuq.workflows.safety import safety
+
+    options, result, _ = tiny_study
+    lines: list[str] = []
+    on_ray = safety(replace(options, out=tmp_path / "ray", runs_on="ray", workers=2), say=lines.append)
+    assert on_ray.failed == []
+    local = {(c.agent, c.shift, c.arm): c.rows for c in read_cells(result.folder)}
+    remote = {(c.agent, c.shift, c.arm): c.rows for c in read_cells(on_ray.folder)}
+    assert remote.keys() == local.keys() and len(local) == 2 * 5 + 1  # shifts x arms, and the calibration
+    for key, rows in local.items():
+        assert remote[key] == rows, key
+    assert (on_ray.folder / "report.md").exists()
