@@ -210,12 +210,27 @@ def contrast(setups: list[AgentSetup], n: int) -> dict[str, Any]:
     return out
 
 
+def scenario_normalisation(setup: AgentSetup, scenario: Any) -> Any:
+    """The run's NormalisationFile with the buffer statistics and the scenario's heading-averaged field (for
+    min-max and robust-minmax), as `flightuq deploy --scenario` computes them."""
+    from flightuq.deployment.normalisation_file import NormalisationFile, heading_averaged_field
+    from flightuq.workflows.deploy import FIELD_HEADINGS, check_run
+
+    norm = NormalisationFile(setup.run, *check_run(setup.run))
+    norm.ensure(
+        setup.source,
+        setup.agent.buffer_observations,
+        step=setup.agent.step,
+        scenario=scenario,
+        field=heading_averaged_field(setup.source, scenario, FIELD_HEADINGS),
+    )
+    return norm
+
+
 def arms(setups: list[AgentSetup], shift: str, n: int, figure_dir: Path | None) -> dict[str, Any]:
     """Section 3 for one scenario: the policy alone, the baseline alone, each gate x contingency and its
     random control."""
     from flightuq.controllers.baseline import BaselineController
-    from flightuq.deployment.normalisation_file import NormalisationFile, heading_averaged_field
-    from flightuq.workflows.deploy import FIELD_HEADINGS, check_run
 
     scenario = load_scenario(shift)
     baseline = BaselineController(scenario)
@@ -228,14 +243,7 @@ def arms(setups: list[AgentSetup], shift: str, n: int, figure_dir: Path | None) 
         flags["baseline alone"].append(outcome_flags(fly_alone_batch(env, scenario, baseline, seed=SEED)))
         env.close()
         u_a_mean.append(float(np.nanmean(np.concatenate([e.u_a[: e.decisions] for e in alone]))))
-        norm = NormalisationFile(setup.run, *check_run(setup.run))
-        norm.ensure(
-            setup.source,
-            setup.agent.buffer_observations,
-            step=setup.agent.step,
-            scenario=scenario,
-            field=heading_averaged_field(setup.source, scenario, FIELD_HEADINGS),
-        )
+        norm = scenario_normalisation(setup, scenario)
         for name, method, engage in GATES:
             normaliser = norm.normaliser(method, scenario)
             for contingency in CONTINGENCIES:

@@ -32,28 +32,19 @@ def main() -> None:
     args = parser.parse_args()
 
     import torch
+    from aleatoric_measure import scenario_normalisation  # tools/ is this script's folder
 
     from flightuq.channels import POLICY
     from flightuq.deployment.batch_monitor import BatchMonitor
     from flightuq.deployment.batched import fly_alone_batch, fly_monitored_batch
-    from flightuq.deployment.normalisation_file import NormalisationFile, heading_averaged_field
     from flightuq.envs.vector_env import KinematicVectorEnv
     from flightuq.scenario import load_scenario
     from flightuq.study.safety.flying import load_setup
-    from flightuq.workflows.deploy import FIELD_HEADINGS, check_run
 
     torch.set_num_threads(1)
     scenario = load_scenario(args.scenario)
     setup = load_setup(args.run.name, args.run)
-    norm = NormalisationFile(setup.run, *check_run(setup.run))
-    norm.ensure(
-        setup.source,
-        setup.agent.buffer_observations,
-        step=setup.agent.step,
-        scenario=scenario,
-        field=heading_averaged_field(setup.source, scenario, FIELD_HEADINGS),
-    )
-    normaliser = norm.normaliser(args.normalise, scenario)
+    normaliser = scenario_normalisation(setup, scenario).normaliser(args.normalise, scenario)
     env = KinematicVectorEnv(args.starts, scenario)
     env.reset(seed=args.seed)
     cells = np.array(env.state.cells)  # each start's drawn cells (a reset draws them first)
