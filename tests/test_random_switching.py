@@ -111,6 +111,11 @@ def test_the_control_flies_any_contingency_and_a_monitored_arm_s_rates():
         )
     like = RandomSwitching.like(switching_rates([lane_episode("PCCPPC")]), release=0.5)
     assert (like.rate, like.mean_hold, like.release) == (0.5, 2.0, 0.5)
+    # An arm that never handed over (no hold measured) and one that never handed back (a hold to the end).
+    calm = RandomSwitching.like(switching_rates([lane_episode("PPPP")]))
+    assert (calm.rate, calm.mean_hold) == (0.0, 1.0)
+    stuck = RandomSwitching.like(switching_rates([lane_episode("PPCCC")]))
+    assert stuck.rate == pytest.approx(1 / 3) and stuck.mean_hold == math.inf
 
 
 @pytest.mark.parametrize(

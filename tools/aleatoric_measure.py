@@ -252,13 +252,7 @@ def arms(setups: list[AgentSetup], shift: str, n: int, figure_dir: Path | None) 
                 monitored = fly_gated(setup, scenario, n, normaliser, gate, contingency)
                 flags.setdefault(arm, []).append(outcome_flags(monitored))
                 rates = switching_rates(monitored)
-                rate = 0.0 if not math.isfinite(rates.rate) else rates.rate
-                hold = (
-                    rates.mean_hold
-                    if math.isfinite(rates.mean_hold)
-                    else (math.inf if rates.engagements else 1.0)
-                )
-                control = RandomSwitching(rate, hold, channel="aleatoric", release=engage / 2)
+                control = RandomSwitching.like(rates, channel="aleatoric", release=engage / 2)
                 flags.setdefault(f"random for {arm}", []).append(
                     outcome_flags(fly_gated(setup, scenario, n, normaliser, control, contingency))
                 )

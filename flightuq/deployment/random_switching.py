@@ -84,6 +84,17 @@ def switching_rates(episodes: Sequence[Any]) -> SwitchingRates:
     )
 
 
+def matched(rate: float | None, mean_hold: float | None, engagements: int) -> tuple[float, float]:
+    """(rate, mean hold) a control can draw from a monitored arm's measured ones; None or a non-finite value
+    where nothing was measured (`SwitchingRates.to_dict` writes those as None): no opportunity to hand over
+    is rate 0; no hold measured is a hold to the episode's end if the arm handed over, else any hold (1: a
+    hold that is never drawn)."""
+    rate = 0.0 if rate is None or not math.isfinite(rate) else float(rate)
+    if mean_hold is None or not math.isfinite(mean_hold):
+        mean_hold = math.inf if engagements else 1.0
+    return rate, float(mean_hold)
+
+
 class RandomSwitching:
     """The control of the module docstring, a gate for `fly_monitored_batch`.
 
@@ -107,8 +118,10 @@ class RandomSwitching:
     def like(
         cls, rates: SwitchingRates, *, channel: str = "both", release: float = math.nan
     ) -> RandomSwitching:
-        """The control matched to a monitored arm's measured rates."""
-        return cls(rates.rate, rates.mean_hold, channel=channel, release=release)
+        """The control matched to a monitored arm's measured rates (`matched`: also where it had no
+        opportunity to hand over or never handed back)."""
+        rate, mean_hold = matched(rates.rate, rates.mean_hold, rates.engagements)
+        return cls(rate, mean_hold, channel=channel, release=release)
 
     def reset(self, seeds: Sequence[int], horizon: int) -> None:
         """Draw each aircraft's coins and holds for `horizon` decisions from its episode seed."""

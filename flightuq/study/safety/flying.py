@@ -163,12 +163,9 @@ def deployment_arm(arm: Arm, threshold: float | None, control: dict[str, Any] | 
         return DeploymentArm("monitor", arm.channel, engage, release_of(engage), DWELL, arm.contingency)
     if control is None:
         raise ValueError(f"fly_arm: {arm.name} needs the measured switching of {arm.control_of}")
-    rate = control.get("rate")
-    mean_hold = control.get("mean_hold")
-    # to_dict writes a non-finite value as None: no opportunity to hand over (rate 0), nothing handed back
-    # (a hold to the episode's end) or nothing handed over (any hold: it is never drawn).
-    rate = 0.0 if rate is None else float(rate)
-    mean_hold = (math.inf if control.get("engagements") else 1.0) if mean_hold is None else float(mean_hold)
+    from flightuq.deployment.random_switching import matched
+
+    rate, mean_hold = matched(control.get("rate"), control.get("mean_hold"), control.get("engagements", 0))
     return DeploymentArm(
         "random",
         arm.channel,
