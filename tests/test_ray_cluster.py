@@ -81,3 +81,56 @@ def test_missing_ray_names_what_asked_for_it(monkeypatch):
         ConfigError, match=r"^workers_on 'ray': Ray is not installed \(pip install flightuq\[ray\]\)$"
     ):
         import_ray("workers_on 'ray'")
+
+
+class InterruptedRay:
+    """A Ray whose tasks start and whose first wait is a Ctrl-C: records what the driver cancels."""
+
+    def __init__(self) -> None:
+        self.cancelled: list[int] = []
+        self.started: list[int] = []
+        self.shut_down = False
+
+    def remote(self, **options):
+        def decorate(fn):
+            return SimpleNamespace(
+                remote=lambda *args: self.started.append(len(self.started)) or self.started[-1]
+            )
+
+        return decorate
+
+    def wait(self, pending, **kwargs):
+        raise KeyboardInterrupt
+
+    def cancel(self, ref, force):
+        assert force
+        self.cancelled.append(ref)
+
+    def shutdown(self):
+        self.shut_down = True
+
+
+def test_ctrl_c_cancels_every_started_task_of_a_sweep_and_of_the_safety_study(monkeypatch, tmp_path):
+    """On an external cluster a task nobody cancels runs on after the driver stopped: both Ray paths
+    cancel every task they started before the interrupt leaves, and shut down the instance they started."""
+    from flightuq.study import remote
+    from flightuq.study.pool import Job as SweepJob
+    from flightuq.study.safety import jobs as safety_jobs
+
+    sweep_ray = InterruptedRay()
+    monkeypatch.setattr(remote, "join_ray", lambda *args: (sweep_ray, True))
+    spec = SimpleNamespace(key="main/seed=0", to_dict=dict)  # the task never runs: only sent
+    sweep = [SweepJob(spec, tmp_path / f"run{i}") for i in range(3)]
+    with pytest.raises(KeyboardInterrupt):
+        remote.run_ray(sweep, address=None, workers=2, cpus_per_run=1, progress=None, on_done=None)
+    assert sweep_ray.cancelled == sweep_ray.started == [0, 1, 2] and sweep_ray.shut_down
+
+    safety_ray = InterruptedRay()
+    monkeypatch.setattr("flightuq.ray_cluster.join_ray", lambda *args: (safety_ray, False))
+    monkeypatch.setattr("flightuq.study.bundle.pack", lambda run: (b"", {}))
+    config = tmp_path / "safety.toml"
+    config.write_text("")
+    flights = [safety_jobs.Job(f"agent{i}", str(tmp_path / "agent"), "paper", ("policy",)) for i in range(2)]
+    with pytest.raises(KeyboardInterrupt):
+        safety_jobs.run_jobs(flights, config=config, folder=tmp_path, runs_on="ray", workers=2, say=print)
+    assert safety_ray.cancelled == safety_ray.started == [0, 1] and not safety_ray.shut_down

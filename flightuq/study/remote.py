@@ -42,9 +42,9 @@ def run_ray(
     """Train `jobs` as Ray tasks (module docstring) on the cluster at `address`, or on a local instance
     of `workers` CPUs (an instance this process already joined is used as it is)."""
     ray, started = join_ray("--runs-on ray", address, workers)
+    streams = {}
     try:
         task = ray.remote(num_cpus=cpus_per_run, max_retries=0)(train_task)
-        streams = {}
         for job in jobs:
             partial = pack(job.folder)[0] if checkpoint_paths(job.folder) else None
             streams[task.remote(job.spec.to_dict(), partial)] = job

@@ -212,11 +212,12 @@ def _run_ray(
 
     ray, started = join_ray("--runs-on ray", address, workers)  # no address: a fresh local instance
     failures = []
+    refs: dict[Any, Job] = {}
     try:
         task = ray.remote(num_cpus=1, max_retries=0)(_ray_job)
         bundles = {run: pack(Path(run))[0] for run in {j.run for j in jobs}}
         text = config.read_text()
-        refs = {task.remote(job, str(config), text, bundles[job.run]): job for job in jobs}
+        refs.update({task.remote(job, str(config), text, bundles[job.run]): job for job in jobs})
         pending = list(refs)
         while pending:
             ready, pending = ray.wait(pending, num_returns=1, timeout=POLL_S)
@@ -228,6 +229,12 @@ def _run_ray(
                     say(f"  {job.agent} {job.shift}: {len(job.arms)} arm(s) flown")
                 except Exception as e:
                     failures.append(_failed(job, getattr(e, "cause", None) or e))
+    except BaseException:
+        # Ctrl-C: stop the flights (on an external cluster they would fly on); the cells written so far stay
+        for ref in refs:
+            with contextlib.suppress(Exception):
+                ray.cancel(ref, force=True)
+        raise
     finally:
         if started:
             ray.shutdown()
