@@ -113,6 +113,21 @@ def test_both_raw_is_two_panels_and_both_normalised_is_their_maximum():
     assert "minmax" in scored.axes[-1].get_ylabel()
 
 
+def test_a_long_title_is_wrapped_inside_the_figure():
+    """The reproduction's Figure 2 caption (two lines, the first ~85 characters) ran off both edges of a
+    single map: each line now wraps to the figure's width and the title's box lies inside it."""
+    title = (
+        "Figure 2: Agent-3 seed 0 (of n = 3 seeds), aleatoric field at step 200,001 (min-max)\n"
+        "n = 5 monitored flights: policy green, heuristic purple"
+    )
+    fig = field_figure(_field(), SCENARIO, channel="aleatoric", scale="minmax", title=title)
+    fig.canvas.draw()
+    box = fig._suptitle.get_window_extent()
+    assert box.x0 >= 0 and box.x1 <= fig.bbox.x1 and box.y1 <= fig.bbox.y1
+    shown = fig._suptitle.get_text()
+    assert shown.replace("\n", " ") == title.replace("\n", " ") and shown.count("\n") >= 2
+
+
 def test_tracks_are_coloured_by_controller(tmp_path):
     n = 30
     episode = Episode(

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from types import SimpleNamespace
 
 import matplotlib.image
 import numpy as np
@@ -20,7 +21,7 @@ from flightuq.scenario import load_scenario
 from flightuq.study import figures
 from flightuq.study.data import FieldSnapshot, StudyData, load_runs
 from flightuq.study.field_snapshots import fill_fields
-from flightuq.study.findings import all_findings, finding_2, finding_5, smooth
+from flightuq.study.findings import all_findings, episode_outcome, finding_2, finding_5, finding_6, smooth
 from flightuq.study.grid import RunSpec
 from flightuq.study.runaway_flags import first_runaway, returns_of
 from flightuq.study.runs import execute
@@ -370,3 +371,70 @@ def test_the_study_recording_is_skipped_without_the_recording_package_only(tmp_p
     with pytest.raises(AttributeError):
         record_study(None, tmp_path, "rec")  # type: ignore[arg-type]
     assert list(tmp_path.iterdir()) == []
+
+
+def test_finding_3_says_so_when_no_agents_u_e_fell(synthetic):
+    """Where every lambda_e > 0 agent's field-mean u_e rose there is no reduction to locate: inconclusive,
+    and the report says that (not that a pair of agents is missing)."""
+    study = study_of(synthetic)
+    for lam, runs in study.agents().items():
+        for run in runs.values():
+            if lam > 0:
+                run.fields[FIELD_STEPS[1]] = FieldSnapshot(FIELD_STEPS[1], LAT, LON, 1.2 * U, U)
+    verdict = next(v for v in all_findings(study, None) if v.finding == 3)
+    assert verdict.status == INCONCLUSIVE and verdict.evidence == ()
+    assert verdict.note.startswith(
+        f"the field-mean u_e of no lambda_e > 0 agent fell from step {FIELD_STEPS[0]} to {FIELD_STEPS[1]} (0 of 9"
+    )
+
+
+def flown(outcome: str, controllers: str) -> SimpleNamespace:
+    """A monitored episode: its outcome and the controller of each decision (p policy, h heuristic)."""
+    names = {"p": "policy", "h": "descend-uncertainty"}
+    return SimpleNamespace(index=0, outcome=outcome, controller=[names[c] for c in controllers])
+
+
+def test_finding_6_judges_the_engaged_episodes_and_counts_failures_without_engaging():
+    """A detected episode in which the monitor never engaged is no engaged episode: with none engaged the
+    finding is inconclusive and says how many failed unwatched; over three seeds of engaged episodes that
+    handed over and back and reached the goal it holds; one seed of them is no CI."""
+    quiet = {seed: [flown("success", "pppp")] * 4 + [flown("detected", "ppp")] for seed in (0, 1, 2)}
+    verdict = finding_6(quiet)
+    assert episode_outcome(flown("detected", "ppp")) == UNCLEAR
+    assert verdict.status == INCONCLUSIVE and verdict.evidence == ()
+    assert (
+        verdict.note
+        == "the monitor engaged on none of 15 episodes (3 seeds x 5); 3 of them failed with the policy flying"
+    )
+
+    engaged = {seed: [flown("success", "phhpp")] * 3 + [flown("detected", "ppp")] for seed in (0, 1, 2)}
+    held = finding_6(engaged)
+    share = held.evidence[0]
+    assert held.status == HELD and share.interval.estimate == 1.0 and share.interval.agents == 3
+    assert episode_outcome(flown("success", "phhh")) == AGAINST  # never handed back
+    assert episode_outcome(flown("detected", "phpp")) == AGAINST  # handed over, then failed
+    assert finding_6({0: engaged[0]}).status == INCONCLUSIVE
+
+
+def test_an_extended_grid_effect_must_exceed_what_two_lambda_0_seeds_differ_by(tmp_path):
+    """The run-mean u_e ratio of a lambda_e > 0 run to its seed's lambda_e = 0 run counts as an effect only
+    beyond 1.5x and beyond the largest ratio between two lambda_e = 0 seeds (their noise floor)."""
+    from flightuq.study.extended import grid_rows, mean_u_e_ratio
+
+    def scale_u_e(folder: Path, factor: float) -> None:
+        records = [json.loads(line) for line in (folder / "metrics.jsonl").read_text().splitlines()]
+        lines = [json.dumps({**r, "u_e": r["u_e"] * factor}) for r in records]
+        (folder / "metrics.jsonl").write_text("\n".join(lines) + "\n")
+
+    write_run(tmp_path, "a0-s0", 0.0, 0)
+    scale_u_e(write_run(tmp_path, "a2-s0", 1e-2, 0), 6.0)  # ~2x seed 0's lambda_e = 0
+    rows = {r.run.key: r for r in grid_rows(study_of(tmp_path))}
+    effect = rows["a2-s0"].effect
+    assert effect is not None and effect > 1.5 and rows["a2-s0"].noise is None and rows["a2-s0"].effect_seen
+
+    scale_u_e(write_run(tmp_path, "a0-s1", 0.0, 1), 3.0)  # a second lambda_e = 0 seed, 3.3x the first
+    runs = {r.key: r for r in load_runs(tmp_path)}
+    noise = mean_u_e_ratio(runs["a0-s1"], runs["a0-s0"])
+    assert noise > effect
+    row = {r.run.key: r for r in grid_rows(study_of(tmp_path))}["a2-s0"]
+    assert row.effect == pytest.approx(effect) and row.noise == pytest.approx(noise) and not row.effect_seen

@@ -4,6 +4,7 @@ as tall as 1 deg of lon, so distances look alike in both directions near the fie
 from __future__ import annotations
 
 import math
+import textwrap
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -19,6 +20,9 @@ from flightuq.episodes.fields import UncertaintyField
 from flightuq.figures.overlays import draw_scenario, draw_tracks
 from flightuq.fileio import atomic_open
 from flightuq.scenario import Scenario
+
+# A single map's title (matplotlib's suptitle default is 'large', 12 pt).
+TITLE_PT = 12.0
 
 CMAP = "viridis"
 DPI = 110
@@ -77,8 +81,15 @@ def field_figure(
         fontsize="small",
     )
     if title:
-        fig.suptitle(title)
+        fig.suptitle(fitted(title, fig.get_figwidth(), TITLE_PT), fontsize=TITLE_PT)
     return fig
+
+
+def fitted(text: str, width_in: float, points: float) -> str:
+    """`text` with each line wrapped to what a figure `width_in` wide holds at `points` (a character is
+    ~0.55 em on average, 0.6 to spare): a long caption on one panel ran off both edges."""
+    chars = max(20, int(width_in * 72 / (0.6 * points)))
+    return "\n".join(textwrap.fill(line, chars) if line else line for line in text.split("\n"))
 
 
 def plot_field(

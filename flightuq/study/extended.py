@@ -25,10 +25,13 @@ class GridRow:
     max_u_e: float | None
     max_q: float | None
     effect: float | None  # run-mean batch u_e / the lambda_e = 0 reference's over the same steps
+    # The largest such ratio between two lambda_e = 0 seeds (the noise floor; None under two seeds)
+    noise: float | None = None
 
     @property
     def effect_seen(self) -> bool:
-        r = threshold("effect_ratio")
+        """Beyond `effect_ratio` and beyond what two seeds of lambda_e = 0 differ by."""
+        r = max(threshold("effect_ratio"), self.noise or 0.0)
         return self.effect is not None and (self.effect >= r or self.effect <= 1 / r)
 
 
@@ -57,6 +60,21 @@ def mean_u_e_ratio(run: RunData, ref: RunData) -> float | None:
     return float(np.mean(a) / np.mean(b)) if np.all(np.isfinite(a)) else float("inf")
 
 
+def noise_ratio(run: RunData, runs: list[RunData]) -> float | None:
+    """The largest run-mean u_e ratio (either way up) between two lambda_e = 0 seeds of `run`'s target rule
+    and scenario: how far two identical configurations land apart."""
+    same = [
+        r
+        for r in runs
+        if r.lambda_e == 0
+        and r.target_rule == run.target_rule
+        and r.config.get("scenario") == run.config.get("scenario")
+    ]
+    ratios = [mean_u_e_ratio(a, b) for i, a in enumerate(same) for b in same[i + 1 :] if a.seed != b.seed]
+    ratios = [max(x, 1 / x) for x in ratios if x is not None and 0 < x < math.inf]
+    return max(ratios) if ratios else None
+
+
 def grid_rows(study: StudyData) -> list[GridRow]:
     rows = []
     for run in sorted(study.runs, key=lambda r: (r.schedule, r.target_rule, r.lambda_e, r.seed)):
@@ -75,6 +93,7 @@ def grid_rows(study: StudyData) -> list[GridRow]:
                 float(np.max(u)) if len(u) else None,
                 float(np.max(q)) if len(q) else None,
                 mean_u_e_ratio(run, ref) if ref is not None else None,
+                noise_ratio(run, study.runs) if ref is not None else None,
             )
         )
     return rows
@@ -90,9 +109,15 @@ def onsets(rows: list[GridRow]) -> list[str]:
         effect = min((r.run.lambda_e for r in mine if r.effect_seen), default=None)
         broke = min((r.run.lambda_e for r in mine if r.run.failed), default=None)
         tried = sorted({r.run.lambda_e for r in mine})
+        noise = max((r.noise for r in mine if r.noise is not None), default=None)
+        beyond = (
+            f" (beyond the {noise:.2f}x two lambda_e = 0 seeds differ by)"
+            if noise is not None and noise > threshold("effect_ratio")
+            else ""
+        )
         lines.append(
             f"{key[0]} schedule, {key[1]} target (lambda_e tried: {', '.join(f'{x:g}' for x in tried)}): "
-            f"effect on u_e {_at(effect, tried[-1])}, divergence or runaway {_at(broke, tried[-1])}"
+            f"effect on u_e{beyond} {_at(effect, tried[-1])}, divergence or runaway {_at(broke, tried[-1])}"
         )
     return lines
 

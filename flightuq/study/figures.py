@@ -290,8 +290,11 @@ def figure_extended(runs: Sequence[RunData], out: Path) -> Drawn:
     drawn: dict[str, Any] = {}
     colours = plt.get_cmap("plasma")
     lambdas = sorted({r.lambda_e for r in runs})
+    seeds = sorted({r.seed for r in runs})
     for run in runs:
-        colour = colours(lambdas.index(run.lambda_e) / max(1, len(lambdas) - 1) * 0.85)
+        colour = np.asarray(colours(lambdas.index(run.lambda_e) / max(1, len(lambdas) - 1) * 0.85)[:3])
+        # Seeds of one configuration in lighter shades of its colour, so each line can be told apart.
+        colour = colour + (1 - colour) * 0.6 * seeds.index(run.seed) / max(1, len(seeds))
         style = "-" if run.target_rule == "pair_min" else "--"
         label = f"lambda_e={run.lambda_e:g} {run.schedule} {run.target_rule} s{run.seed}"
         for ax, metric in ((top, "u_e"), (bottom, "q_mean")):
@@ -305,7 +308,8 @@ def figure_extended(runs: Sequence[RunData], out: Path) -> Drawn:
     bottom.set_ylabel("batch mean Q")
     bottom.set_xlabel("environment steps")
     top.set_title(
-        f"Extended grid: n = {len(runs)} runs, one seed each line; solid pair_min, dashed other rules"
+        f"Extended grid: n = {len(runs)} runs, a line each (lighter: a later seed)\n"
+        "solid pair_min, dashed other target rules"
     )
     if runs:
         top.legend(fontsize=6, ncol=2)

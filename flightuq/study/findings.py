@@ -346,6 +346,7 @@ def finding_3(study: StudyData) -> Verdict:
             fmt="+.2f",
         ),
     )
+    paired = sum(1 for (lam, s), c in corr.items() if lam > 0 and c is not None and corr.get((0.0, s)))
     return _over_agents(
         3,
         f"mean over seeds of Spearman corr(u_e({first}), u_e({first}) - u_e({second})) over the field's cells "
@@ -354,6 +355,12 @@ def finding_3(study: StudyData) -> Verdict:
         outcomes,
         details,
         found,
+        missing=(
+            f"the field-mean u_e of no lambda_e > 0 agent fell from step {first} to {second} (0 of {paired} "
+            "agent-seeds): there is no reduction whose place to compare"
+            if paired
+            else ""
+        ),
     )
 
 
@@ -364,9 +371,10 @@ def _over_agents(
     outcomes: dict[int, list[str]],
     details: list[str],
     found: Sequence[Evidence | None],
+    missing: str = "",
 ) -> Verdict:
     """The verdict of a finding judged on per-seed values (`found`); each seed's agents' outcomes are the
-    details."""
+    details. `missing`: why there are no per-seed values, where the default reason (no pair) is wrong."""
     per_seed = {seed: combine(o) for seed, o in sorted(outcomes.items())}
     shown = tuple(e for e in found if e is not None)
     return Verdict(
@@ -377,7 +385,7 @@ def _over_agents(
         tuple(measures),
         per_seed,
         tuple(details),
-        "" if shown else "needs Agent+0 and a lambda_e > 0 agent of the same seed",
+        "" if shown else missing or "needs Agent+0 and a lambda_e > 0 agent of the same seed",
         shown,
     )
 
@@ -405,7 +413,12 @@ def finding_4(study: StudyData) -> Verdict:
     for seed in study.seeds():
         runs = [agents[lam][seed] for lam in sorted(agents) if seed in agents[lam]]
         finals = [final_summary(r) for r in runs]
-        if len(runs) < 2 or any(f is None for f in finals):
+        if len(runs) < 2:
+            details.append(
+                f"seed {seed}: {agent_label(runs[0].lambda_e)} only (a replicate): nothing to compare"
+            )
+            continue
+        if any(f is None for f in finals):
             details.append(f"seed {seed}: no final evaluation for every agent")
             continue
         decayed = all(_decayed(r) for r in runs)
@@ -529,14 +542,15 @@ def _failure(run: RunData) -> str:
 
 
 def episode_outcome(episode: Any, policy: str = "policy") -> str:
-    """SUPPORTS: handed to the heuristic, back to the policy, and reached the goal; AGAINST: missed the
-    goal or never handed back; UNCLEAR: the monitor never engaged on this start."""
+    """SUPPORTS: handed to the heuristic, back to the policy, and reached the goal; AGAINST: handed over,
+    then missed the goal or never handed back; UNCLEAR: the monitor never engaged on this start (whatever the
+    policy then did: the claim is about the engaged episodes; `finding_6` counts failures without it)."""
     controllers = list(episode.controller[:-1]) if len(episode.controller) > 1 else list(episode.controller)
     away = [i for i, c in enumerate(controllers) if c != policy]
-    if episode.outcome != "success":
-        return AGAINST
     if not away:
         return UNCLEAR
+    if episode.outcome != "success":
+        return AGAINST
     returned = any(c == policy for c in controllers[away[0] :])
     return SUPPORTS if returned else AGAINST
 
@@ -582,8 +596,20 @@ def finding_6(deployments: dict[int, Sequence[Any]] | None, reason: str = "") ->
         (Measure("monitored success rate", tuple(share), fmt=".2f"),),
         per_seed,
         tuple(details),
-        "" if found is not None else "the monitor engaged on no episode",
+        "" if found is not None else _never_engaged(deployments),
         (found,) if found is not None else (),
+    )
+
+
+def _never_engaged(deployments: dict[int, Sequence[Any]]) -> str:
+    episodes = [e for seed_episodes in deployments.values() for e in seed_episodes]
+    failed = sum(e.outcome != "success" for e in episodes)
+    per_seed = {len(e) for e in deployments.values()}
+    each = (
+        f"{len(deployments)} seeds x {per_seed.pop()}" if len(per_seed) == 1 else f"{len(deployments)} seeds"
+    )
+    return f"the monitor engaged on none of {len(episodes)} episodes ({each})" + (
+        f"; {failed} of them failed with the policy flying" if failed else ""
     )
 
 

@@ -93,7 +93,8 @@ THRESHOLDS = {
             "effect_ratio",
             1.5,
             "extended grid: an effect is a run-mean batch u_e >= 1.5x or <= 1/1.5x the "
-            "lambda_e = 0 run of the same target rule and seed over the same steps (one seed: indicative only)",
+            "lambda_e = 0 run of the same target rule and seed over the same steps, and beyond the largest such "
+            "ratio between two lambda_e = 0 seeds where there are two (one seed: indicative only)",
         ),
     )
 }

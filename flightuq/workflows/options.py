@@ -397,7 +397,7 @@ def _report_only(help: str) -> Any:
 class ReproduceOptions:
     scale: str = option(
         "quick",
-        f"{' or '.join(STUDY_SCALES)} (quick: <= 15 min on 2 cores; paper: 3 seeds x 200 k steps, ~2 h; "
+        f"{' or '.join(STUDY_SCALES)} (quick: <= 15 min on 2 cores; paper: 3 seeds x 200 k steps, ~2 h 40 min; "
         "paper-1m: the paper's 1 M steps, days), or a study .toml (default: {default})",
     )  # a shipped study (STUDY_SCALES) or the path of a study .toml
     # The sweep folder (default runs/study-<name>); with report_only the report folder (default DIR/report).
