@@ -39,7 +39,9 @@ def test_a_ci_straddling_its_threshold_is_inconclusive_never_held():
     assert above.says == HELD
     assert evidence("x", {0: 1.0, 1: 1.1, 2: 1.2}, 0.8, supports_above=False).says == NOT_HELD
     # Two seeds: their CI is their two values, however far from the threshold.
-    assert evidence("x", {0: 5.0, 1: 6.0}, 0.8, supports_above=True).says == INCONCLUSIVE
+    two = evidence("x", {0: 5.0, 1: 6.0}, 0.8, supports_above=True)
+    assert two.says == INCONCLUSIVE
+    assert two.text() == "x: 5.5 (n = 2 seeds: no CI under 3 seeds); claim > 0.8: inconclusive"
     assert evidence("x", {0: float("nan")}, 0.8, supports_above=True) is None
     assert all_of([above, straddles]) == INCONCLUSIVE and all_of([above, above]) == HELD
     assert all_of([above, evidence("x", {0: 0.1, 1: 0.2, 2: 0.3}, 0.8, True)]) == NOT_HELD

@@ -605,9 +605,8 @@ def _never_engaged(deployments: dict[int, Sequence[Any]]) -> str:
     episodes = [e for seed_episodes in deployments.values() for e in seed_episodes]
     failed = sum(e.outcome != "success" for e in episodes)
     per_seed = {len(e) for e in deployments.values()}
-    each = (
-        f"{len(deployments)} seeds x {per_seed.pop()}" if len(per_seed) == 1 else f"{len(deployments)} seeds"
-    )
+    seeds = f"{len(deployments)} seed{'s' if len(deployments) != 1 else ''}"
+    each = f"{seeds} x {per_seed.pop()}" if len(per_seed) == 1 else seeds
     return f"the monitor engaged on none of {len(episodes)} episodes ({each})" + (
         f"; {failed} of them failed with the policy flying" if failed else ""
     )

@@ -167,10 +167,13 @@ class Evidence:
             if self.noise is not None
             else ""
         )
-        return (
-            f"{self.name}: {i.estimate:{f}} [{i.low:{f}}, {i.high:{f}}] ({i.level:.0%} CI, {self.n_text()}); "
-            f"claim {side} {self.threshold:{f}}: {self.says}{noise}"
+        # Under MIN_SEEDS seeds a bootstrap over seeds is no CI (one seed resamples to itself): say so.
+        ci = (
+            f"[{i.low:{f}}, {i.high:{f}}] ({i.level:.0%} CI, {self.n_text()})"
+            if i.agents >= MIN_SEEDS
+            else f"({self.n_text()}: no CI under {MIN_SEEDS} seeds)"
         )
+        return f"{self.name}: {i.estimate:{f}} {ci}; claim {side} {self.threshold:{f}}: {self.says}{noise}"
 
     def to_dict(self) -> dict[str, object]:
         return {
