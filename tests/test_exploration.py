@@ -349,3 +349,14 @@ def test_a_corrupt_sweep_summary_is_one_line_naming_the_file(tmp_path):
     assert "\n" not in str(e.value)
     (tmp_path / "summary.json").write_text('{"scenario=sparse-1": {"status": "done"}}')
     assert study_text(tmp_path)[2] == {"scenario=sparse-1": "done"}
+
+
+def test_a_cell_under_three_seeds_prints_no_ci():
+    """One or two seeds resample to themselves: the report gives the estimate and says there is no CI."""
+    from flightuq.study.exploration_report import _ci
+    from flightuq.study.statistics import hierarchical_bootstrap
+
+    two = hierarchical_bootstrap([np.array([0.5]), np.array([1.5])])
+    assert _ci(two, 200) == "+1.00 (n = 2 × 200: no CI under 3 seeds)"
+    three = hierarchical_bootstrap([np.array([0.5]), np.array([1.5]), np.array([1.0])])
+    assert _ci(three, 1).startswith("+1.00 [") and _ci(three, 1).endswith("(n = 3)")

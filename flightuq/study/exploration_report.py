@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 from flightuq.errors import ConfigError
 from flightuq.fileio import read_toml
+from flightuq.study.verdicts import MIN_SEEDS
 
 if TYPE_CHECKING:
     from flightuq.study.exploration import RunMeasures, StudyVerdicts
@@ -361,6 +362,8 @@ def _ci(interval: Any, episodes: int) -> str:
     if interval is None:
         return "-"
     n = f"n = {interval.agents} × {episodes}" if episodes > 1 else f"n = {interval.agents}"
+    if interval.agents < MIN_SEEDS:  # a bootstrap over one or two seeds is no CI
+        return f"{interval.estimate:+.2f} ({n}: no CI under {MIN_SEEDS} seeds)"
     return f"{interval.estimate:+.2f} [{interval.low:+.2f}, {interval.high:+.2f}] ({n})"
 
 
