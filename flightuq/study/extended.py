@@ -77,6 +77,7 @@ def noise_ratio(run: RunData, runs: list[RunData]) -> float | None:
 
 def grid_rows(study: StudyData) -> list[GridRow]:
     rows = []
+    noise: dict[tuple[str, Any], float | None] = {}  # per (target rule, scenario): one floor for all its runs
     for run in sorted(study.runs, key=lambda r: (r.schedule, r.target_rule, r.lambda_e, r.seed)):
         _, u = run.series("u_e")
         _, q = run.series("q_mean")
@@ -86,6 +87,10 @@ def grid_rows(study: StudyData) -> list[GridRow]:
             _, rolling = run.series("success_rate")
             success = float(rolling[-1]) if len(rolling) else None
         ref = reference_for(run, study.runs) if run.lambda_e > 0 else None
+        if ref is not None:
+            key = (run.target_rule, run.config.get("scenario"))
+            if key not in noise:
+                noise[key] = noise_ratio(run, study.runs)
         rows.append(
             GridRow(
                 run,
@@ -93,7 +98,7 @@ def grid_rows(study: StudyData) -> list[GridRow]:
                 float(np.max(u)) if len(u) else None,
                 float(np.max(q)) if len(q) else None,
                 mean_u_e_ratio(run, ref) if ref is not None else None,
-                noise_ratio(run, study.runs) if ref is not None else None,
+                noise[key] if ref is not None else None,
             )
         )
     return rows

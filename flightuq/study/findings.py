@@ -320,9 +320,11 @@ def finding_3(study: StudyData) -> Verdict:
         measures.append(
             Measure(f"{agent_label(lam)} corr(goal proximity, drop)", tuple(c[1] for c in values), fmt=".2f")
         )
+    paired = 0  # lambda_e > 0 agent-seeds with both correlations (the note's count where none fell)
     for lam in sorted(x for x in agents if x > 0):
         for seed in agents[lam]:
             a, r = corr[(lam, seed)], corr.get((0.0, seed))
+            paired += a is not None and r is not None
             ratio = field_ratio(agents[lam][seed], first, second)
             if a is None or r is None or ratio is None or ratio >= threshold("reduction_needed"):
                 outcome = UNCLEAR
@@ -346,7 +348,6 @@ def finding_3(study: StudyData) -> Verdict:
             fmt="+.2f",
         ),
     )
-    paired = sum(1 for (lam, s), c in corr.items() if lam > 0 and c is not None and corr.get((0.0, s)))
     return _over_agents(
         3,
         f"mean over seeds of Spearman corr(u_e({first}), u_e({first}) - u_e({second})) over the field's cells "

@@ -136,14 +136,12 @@ def likely_reason(v: Verdict, study: StudyData, rows: Sequence[GridRow]) -> str:
             f"{s['pair_min_pessimism'] / max(s['bonus'][1e-3], 1e-300):.0f}x smaller than pair_min's pessimism "
             "and far below the reward, so the agents' data hardly differ with lambda_e"
         )
-    mattered = any(r.effect_seen or r.run.failed for r in rows if r.run.lambda_e > 0)
-    where = (
-        "; the extended grid below shows where lambda_e starts to matter"
-        if mattered
-        else "; in the grid below no lambda_e moved u_e beyond the seeds' spread or broke a run"
-        if onsets(list(rows))
-        else ""
-    )
+    tried = [r for r in rows if r.run.lambda_e > 0]  # the runs `onsets` reads
+    where = ""
+    if any(r.effect_seen or r.run.failed for r in tried):
+        where = "; the extended grid below shows where lambda_e starts to matter"
+    elif tried:
+        where = "; in the grid below no lambda_e moved u_e beyond the seeds' spread or broke a run"
     if v.finding in (2, 3) and _still_rising(study):
         weak = (
             "Agent+0's field-mean u_e was still rising between the first two snapshots, so there was no "
