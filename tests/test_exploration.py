@@ -314,7 +314,7 @@ def test_report_only_of_a_folder_without_runs_is_one_line_and_exit_2(capsys, tmp
     assert "no such folder" in capsys.readouterr().err
 
 
-def test_the_shipped_studies_plan_the_design(tmp_path):
+def test_the_shipped_studies_plan_the_design(tmp_path, capsys):
     from flightuq.study.grid import load_plan
     from flightuq.study.seed_axis import seeded_config
     from flightuq.workflows.explore import study_config
@@ -337,6 +337,8 @@ def test_the_shipped_studies_plan_the_design(tmp_path):
     fewer = load_plan(seeded_config(study_config("full"), 3, tmp_path / "three"))
     assert {r.config.agent.seed for r in fewer.runs if r.group == "main"} == {0, 1, 2}
     assert {r.config.agent.seed for r in fewer.runs if r.group == "replicates"} == {3, 4}
+    assert main(["explore", "--help"]) == 0
+    assert f"full: {len(full.runs)} runs" in " ".join(capsys.readouterr().out.split())  # the help counts them
 
 
 def test_a_corrupt_sweep_summary_is_one_line_naming_the_file(tmp_path):
@@ -360,3 +362,18 @@ def test_a_cell_under_three_seeds_prints_no_ci():
     assert _ci(two, 200) == "+1.00 (n = 2 × 200: no CI under 3 seeds)"
     three = hierarchical_bootstrap([np.array([0.5]), np.array([1.5]), np.array([1.0])])
     assert _ci(three, 1).startswith("+1.00 [") and _ci(three, 1).endswith("(n = 3)")
+
+
+def test_the_take_away_of_an_inconclusive_study_says_what_is_unsettled_not_that_it_was_mixed():
+    from flightuq.study.exploration_report import _take_away
+
+    def overall(by_distance: dict[float, str]) -> str:
+        verdicts = ex.StudyVerdicts((), by_distance, ex.overall_verdict(by_distance), ())
+        return next(line for line in _take_away([], verdicts) if line.startswith("Overall"))
+
+    line = overall({2.0: ex.INCONCLUSIVE, 3.0: ex.HELPED})
+    assert line.startswith("Overall inconclusive: at 2° the seeds' CIs straddle") and "helped at 3°" in line
+    assert "hurt" not in line and "(none)" not in line
+    assert "hurt or was mixed at 3°" in overall({2.0: ex.INCONCLUSIVE, 3.0: ex.HURT})
+    mixed = overall({2.0: ex.HELPED, 3.0: ex.HURT})
+    assert mixed.startswith("Overall the bonus helped at some goal distances (2°)") and "at 3°" in mixed

@@ -263,6 +263,14 @@ def _take_away(measures: Sequence[RunMeasures], verdicts: StudyVerdicts) -> list
                 else ""
             )
         )
+    elif unsettled := [d for d, v in verdicts.by_distance.items() if v == ex.INCONCLUSIVE]:
+        lines.append(
+            f"Overall inconclusive: at {', '.join(f'{d:g}°' for d in unsettled)} the seeds' CIs straddle the "
+            "margins, so these runs cannot say whether the bonus helped there"
+            + (f"; it helped at {', '.join(f'{d:g}°' for d in helped)}" if helped else "")
+            + (f"; it hurt or was mixed at {', '.join(f'{d:g}°' for d in hurt)}" if hurt else "")
+            + "."
+        )
     else:
         lines.append(
             "Overall the bonus helped at some goal distances ("

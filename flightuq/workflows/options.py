@@ -419,8 +419,8 @@ class ReproduceOptions:
 class ExploreOptions:
     scale: str = option(
         "quick",
-        f"{' or '.join(EXPLORE_SCALES)} (quick: <= 15 min on 2 cores, a pipeline check; full: 54 runs), or a "
-        "study .toml (default: {default})",
+        f"{' or '.join(EXPLORE_SCALES)} (quick: <= 15 min on 2 cores, a pipeline check; full: 104 runs, 2 rungs x "
+        "8 seeds), or a study .toml (default: {default})",
     )  # "quick", "full" or the path of a study .toml
     # The study folder (default runs/explore-<scale>); with report_only, the report's.
     out: Path | None = option(None, "study folder (default runs/explore-<scale>)", type=OUT_FOLDER)
