@@ -45,7 +45,6 @@ import numpy as np
 from flightuq.geodesy import forward, wrap_deg
 from flightuq.run_files import BUFFER_FILE
 from flightuq.study.statistics import ABOVE, BELOW, Interval, ci_verdict, seed_interval
-from flightuq.study.verdicts import MIN_SEEDS
 
 # ---- thresholds (fixed before the full run; docs/exploration.md says if any changed, and why)
 SUCCESS_TARGET = 0.9  # "steps to 90 % success"
@@ -224,7 +223,7 @@ def log_step_ratio(with_bonus: int | None, without: int | None, budget: int) -> 
 def equivalence_verdict(interval: Interval, margin: float, higher_helps: bool) -> str:
     """HELPED / HURT when the CI lies wholly past the margin on one side, NO_EFFECT when it lies wholly
     inside (-margin, margin), INCONCLUSIVE otherwise (it straddles a margin) or under MIN_SEEDS seeds."""
-    if interval.agents < MIN_SEEDS:
+    if not interval.from_enough_seeds:
         return INCONCLUSIVE
     above, below = (HELPED, HURT) if higher_helps else (HURT, HELPED)
     if ci_verdict(interval, margin) == ABOVE:

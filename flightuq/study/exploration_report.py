@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 from flightuq.errors import ConfigError
 from flightuq.fileio import read_toml
-from flightuq.study.verdicts import MIN_SEEDS
+from flightuq.study.statistics import MIN_SEEDS
 
 if TYPE_CHECKING:
     from flightuq.study.exploration import RunMeasures, StudyVerdicts
@@ -65,7 +65,7 @@ def render_report(
         f"95 % CI over seeds of the mean log(steps to {100 * ex.SUCCESS_TARGET:.0f} % with / without), not "
         f"reached counted at the budget, a seed where neither arm reached it left out; *helped* when the CI lies wholly below −{margin:.2f} (log {ex.SPEEDUP:g}: "
         f"a quarter fewer steps), *hurt* when wholly above +{margin:.2f}, *no effect* when wholly between, "
-        f"*inconclusive* when it straddles a margin or rests on under {ex.MIN_SEEDS} seeds. Area: the same "
+        f"*inconclusive* when it straddles a margin or rests on under {MIN_SEEDS} seeds. Area: the same "
         f"rule on the difference of the success area (mean evaluation success over the run) with margin "
         f"±{ex.AREA_MARGIN:g}. n = seeds × (evaluations × episodes) of the λe > 0 arm.",
         "",
@@ -370,7 +370,7 @@ def _ci(interval: Any, episodes: int) -> str:
     if interval is None:
         return "-"
     n = f"n = {interval.agents} × {episodes}" if episodes > 1 else f"n = {interval.agents}"
-    if interval.agents < MIN_SEEDS:  # a bootstrap over one or two seeds is no CI
+    if not interval.from_enough_seeds:
         return f"{interval.estimate:+.2f} ({n}: no CI under {MIN_SEEDS} seeds)"
     return f"{interval.estimate:+.2f} [{interval.low:+.2f}, {interval.high:+.2f}] ({n})"
 

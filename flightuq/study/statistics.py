@@ -24,6 +24,8 @@ BOOTSTRAP_REPLICATES = 2000
 AUROC_REPLICATES = 400  # each replicate re-ranks every decision: fewer, the CI's ends move by < 0.005
 CONFIDENCE = 0.95
 STATISTICS_SEED = 0
+# A CI from fewer seeds is no CI: two seeds' bootstrap is their two values, one seed's a point.
+MIN_SEEDS = 3
 
 # Verdict words of `ci_verdict`.
 BELOW = "below"
@@ -43,6 +45,12 @@ class Interval:
     n: int
     level: float = CONFIDENCE
     replicates: int = 0
+
+    @property
+    def from_enough_seeds(self) -> bool:
+        """Whether it is a CI at all: a bootstrap over fewer than MIN_SEEDS agents is not (one resamples to
+        itself). A verdict on it is inconclusive, and its text gives the estimate without brackets."""
+        return self.agents >= MIN_SEEDS
 
     def to_dict(self) -> dict[str, float | int]:
         return {

@@ -16,12 +16,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from flightuq.study.statistics import ABOVE, STRADDLES, Interval, ci_verdict, seed_interval
+from flightuq.study.statistics import ABOVE, MIN_SEEDS, STRADDLES, Interval, ci_verdict, seed_interval
 
 HELD, NOT_HELD, INCONCLUSIVE, NOT_RUN = "held", "did not hold", "inconclusive", "not run"
 SUPPORTS, AGAINST, UNCLEAR = "supports", "against", "unclear"
-# A CI from fewer seeds is no CI: two seeds' bootstrap is their two values, one seed's a point.
-MIN_SEEDS = 3
 
 
 @dataclass(frozen=True)
@@ -167,10 +165,9 @@ class Evidence:
             if self.noise is not None
             else ""
         )
-        # Under MIN_SEEDS seeds a bootstrap over seeds is no CI (one seed resamples to itself): say so.
         ci = (
             f"[{i.low:{f}}, {i.high:{f}}] ({i.level:.0%} CI, {self.n_text()})"
-            if i.agents >= MIN_SEEDS
+            if i.from_enough_seeds
             else f"({self.n_text()}: no CI under {MIN_SEEDS} seeds)"
         )
         return f"{self.name}: {i.estimate:{f}} {ci}; claim {side} {self.threshold:{f}}: {self.says}{noise}"
@@ -189,7 +186,7 @@ class Evidence:
 
 def ci_status(interval: Interval, threshold_value: float, supports_above: bool) -> str:
     """HELD / NOT_HELD / INCONCLUSIVE of a CI against a threshold (`Evidence`)."""
-    if interval.agents < MIN_SEEDS:
+    if not interval.from_enough_seeds:
         return INCONCLUSIVE
     side = ci_verdict(interval, threshold_value)
     if side == STRADDLES:
