@@ -438,3 +438,35 @@ def test_an_extended_grid_effect_must_exceed_what_two_lambda_0_seeds_differ_by(t
     assert noise > effect
     row = {r.run.key: r for r in grid_rows(study_of(tmp_path))}["a2-s0"]
     assert row.effect == pytest.approx(effect) and row.noise == pytest.approx(noise) and not row.effect_seen
+
+
+def test_a_report_built_elsewhere_reads_the_studys_own_evaluations_and_flies_only_what_changed(tmp_path):
+    from flightuq.run_files import MODEL_FILE
+    from flightuq.study.data import RunData
+    from flightuq.study.final_flights import final_evaluations
+
+    # Not a loadable model: a run the cache does not cover would fail to fly.
+    runs = []
+    for name in ("a", "b"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / MODEL_FILE).write_bytes(b"not a model " + name.encode())
+        runs.append(RunData(f"runs/main/{name}", {}, [], folder=tmp_path / name))
+    own = tmp_path / "study-report-cache"
+    own.mkdir()
+    for run in runs:
+        stat = (run.folder / MODEL_FILE).stat()
+        want = {"model": [stat.st_size, stat.st_mtime_ns], "episodes": 5, "jsbsim_episodes": 0, "seed": 7}
+        results = {"kinematic": {"success_rate": 0.8 if run.folder.name == "a" else 0.4}}
+        (own / f"runs__main__{run.folder.name}.json").write_text(
+            json.dumps({"want": want, "results": results})
+        )
+    elsewhere = tmp_path / "elsewhere"
+    common = {"episodes": 5, "jsbsim_episodes": 0, "seed": 7, "workers": 1, "say": lambda _: None}
+    final_evaluations(runs, set(), elsewhere, also_from=own, **common)
+    assert [r.final["kinematic"]["success_rate"] for r in runs] == [0.8, 0.4]
+    assert sorted(p.name for p in elsewhere.iterdir()) == ["runs__main__a.json", "runs__main__b.json"]
+    # Other episode counts are another evaluation: the cache does not stand in for it.
+    from flightuq.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="a: not a flightuq run folder"):  # it tried to fly run a
+        final_evaluations(runs, set(), tmp_path / "other", also_from=own, **{**common, "episodes": 6})

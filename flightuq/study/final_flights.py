@@ -2,8 +2,9 @@
 which the paper does not have, with the gap between them on the same starts.
 
 Each run's results are cached in the report folder, keyed by the model file and the episode counts, so a
-rerun of the report flies nothing again. Runs are evaluated in spawned worker processes, one torch thread
-each.
+rerun of the report flies nothing again; a report built into another folder reads the study's own cache too
+(`also_from`). Runs are evaluated in spawned worker processes, one torch thread each, that stop if the
+driver dies.
 """
 
 from __future__ import annotations
@@ -30,10 +31,12 @@ def final_evaluations(
     seed: int,
     workers: int,
     say: Callable[[str], None] = print,
+    also_from: Path | None = None,
 ) -> None:
     """Fill each run's `final` ("kinematic"; with its key in `jsbsim` also "jsbsim" and "kinematic_starts",
-    the kinematic flights of the JSBSim starts) from the cache or by flying. Runs without a model are left
-    out (an interrupted run, or one the divergence guard stopped)."""
+    the kinematic flights of the JSBSim starts) from the cache (or `also_from`, another cache folder, copied
+    into it) or by flying. Runs without a model are left out (an interrupted run, or one the divergence
+    guard stopped)."""
     cache.mkdir(parents=True, exist_ok=True)
     todo = []
     for run in runs:
@@ -47,8 +50,13 @@ def final_evaluations(
             "jsbsim_episodes": jsbsim_episodes if run.key in jsbsim else 0,
             "seed": seed,
         }
-        path = cache / (run.key.replace("/", "__") + ".json")
+        name = run.key.replace("/", "__") + ".json"
+        path = cache / name
         cached = _read(path)
+        if (cached is None or cached.get("want") != want) and also_from is not None:
+            cached = _read(also_from / name)
+            if cached is not None and cached.get("want") == want:
+                atomic_write(path, json.dumps(cached, indent=2))
         if cached is not None and cached.get("want") == want:
             run.final = cached["results"]
         else:
@@ -58,7 +66,11 @@ def final_evaluations(
     say(
         f"evaluating {len(todo)} final agents ({sum(bool(w['jsbsim_episodes']) for _, _, w in todo)} on JSBSim too)"
     )
-    with ProcessPoolExecutor(max(1, min(workers, len(todo))), mp_context=get_context("spawn")) as pool:
+    from flightuq.study.pool_worker import stop_when_orphaned
+
+    with ProcessPoolExecutor(
+        max(1, min(workers, len(todo))), mp_context=get_context("spawn"), initializer=stop_when_orphaned
+    ) as pool:
         futures = {
             pool.submit(evaluate_run, str(run.folder), want): (run, path, want) for run, path, want in todo
         }

@@ -2,11 +2,11 @@
 
 Workers are spawned (not forked: the driver has torch loaded, and a fork of its thread pools can hang) and
 each uses one torch thread. Progress is read from the runs' metrics.jsonl, which the workers append to.
+A worker whose driver is gone stops (`pool_worker.stop_when_orphaned`).
 """
 
 from __future__ import annotations
 
-import contextlib
 import os
 import socket
 from collections.abc import Callable
@@ -18,6 +18,7 @@ from typing import Any
 
 from flightuq.run_files import last_logged_step
 from flightuq.study.grid import RunSpec
+from flightuq.study.pool_worker import init_worker
 from flightuq.study.progress import SweepProgress
 from flightuq.study.runs import execute
 
@@ -40,7 +41,7 @@ def worker_info() -> dict[str, Any]:
 def run_local(jobs: list[Job], workers: int, progress: SweepProgress, on_done: OnDone) -> None:
     """Train `jobs` on `workers` processes; `on_done(job, outcome)` as each ends (outcome status "failed"
     with the error for a run that raised)."""
-    pool = ProcessPoolExecutor(max(1, workers), mp_context=get_context("spawn"), initializer=_init_worker)
+    pool = ProcessPoolExecutor(max(1, workers), mp_context=get_context("spawn"), initializer=init_worker)
     try:
         futures = {pool.submit(_work, job.spec.to_dict(), str(job.folder)): job for job in jobs}
         pending = set(futures)
@@ -63,14 +64,6 @@ def failed(error: BaseException) -> dict[str, Any]:
     """The outcome of a run that raised: the error in one line (a FlightUQError's message is one)."""
     text = str(error).strip().splitlines()
     return {"status": "failed", "message": f"{type(error).__name__}: {text[0] if text else ''}"}
-
-
-def _init_worker() -> None:
-    import torch
-
-    torch.set_num_threads(1)
-    with contextlib.suppress(RuntimeError):  # already set in this process
-        torch.set_num_interop_threads(1)
 
 
 def _work(spec: dict[str, Any], folder: str) -> dict[str, Any]:

@@ -97,6 +97,7 @@ def build_report(
         seed=settings.eval_seed,
         workers=options.workers or usable_cores(),
         say=say,
+        also_from=source / "report" / "cache" / "evaluations",  # --report-only into another --out
     )
     deployments, deploy_note = (
         _deploy(study, settings, out / "deploy") if options.deploy else ({}, "deployment not asked for")

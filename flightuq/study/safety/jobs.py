@@ -17,6 +17,7 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
+from flightuq.study.pool_worker import init_worker, one_torch_thread
 from flightuq.study.safety.cells import Cell, cell_path, has_cell, read_cell, write_cell
 from flightuq.study.safety.design import CALIBRATION, CONFORMAL, POLICY, RANDOM, Arm, SafetyDesign
 
@@ -177,7 +178,7 @@ def run_jobs(
         return _run_ray(jobs, config, folder, workers, address, say)
     failures = []
     if workers <= 1:
-        _init_worker()
+        one_torch_thread()
         for job in jobs:
             try:
                 _local_job(job, str(config), str(folder))
@@ -185,7 +186,7 @@ def run_jobs(
             except Exception as e:  # a job that raised: said, the others go on
                 failures.append(_failed(job, e))
         return failures
-    pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=_init_worker)
+    pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=init_worker)
     try:
         futures = {pool.submit(_local_job, job, str(config), str(folder)): job for job in jobs}
         pending = set(futures)
@@ -244,11 +245,3 @@ def _run_ray(
 def _failed(job: Job, error: BaseException) -> str:
     text = str(error).strip().splitlines()
     return f"{job.agent} {job.shift}: {type(error).__name__}: {text[0] if text else ''}"
-
-
-def _init_worker() -> None:
-    import torch
-
-    torch.set_num_threads(1)
-    with contextlib.suppress(RuntimeError):
-        torch.set_num_interop_threads(1)
