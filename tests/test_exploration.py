@@ -264,12 +264,15 @@ def test_the_success_band_is_over_seeds_at_the_nominal_steps_not_the_union_of_fl
         _run_folder(tmp_path, "sparse-1", 0.0, seed, evals, flown)
     measures = [ex.measure_run(r, ex.read_observations(r.folder)) for r in load_runs(tmp_path)]
     assert {m.eval_steps for m in measures} == {(1000, 2000)}
-    steps, median, low, high = success_band(measures)
+    steps, median, low, high = success_band(measures, band=(0.0, 1.0))
     # One x per evaluation, each the median over the three seeds (a union of the flown steps would give six
     # x, each one seed's value, and a band of triangles between them).
     np.testing.assert_array_equal(steps, [1000, 2000])
     np.testing.assert_allclose(median, [0.2, 0.3])
     np.testing.assert_allclose(low, [0.1, 0.2]) and np.testing.assert_allclose(high, [0.3, 0.4])
+    # The figure's band: the quartiles over the seeds (linear interpolation between the three values).
+    _, _, low, high = success_band(measures)
+    np.testing.assert_allclose(low, [0.15, 0.25]) and np.testing.assert_allclose(high, [0.25, 0.35])
 
 
 def test_the_success_figure_states_n_and_draws_every_panel(tmp_path):
@@ -282,8 +285,14 @@ def test_the_success_figure_states_n_and_draws_every_panel(tmp_path):
             _run_folder(tmp_path, "sparse-1", lam, seed, _evals((1000, 0.5), (2000, 1.0), (3000, 1.0)), flown)
     measures = [ex.measure_run(r, ex.read_observations(r.folder)) for r in load_runs(tmp_path)]
     (panel,) = success_figure(measures, tmp_path / "s.png").data["axes"]
-    assert panel["artists"] > 0 and "λe=0 pair_min (n=3)" in panel["legend"]
+    assert panel["artists"] > 0 and "λe=0 (n=3)" in panel["legend"] and "pair_min" in panel["title"]
     assert "3 seeds in all" in panel["suptitle"] and "20 episodes per evaluation" in panel["suptitle"]
+    import dataclasses
+
+    both = [*measures, *(dataclasses.replace(m, rule="mean") for m in measures)]
+    panels = success_figure(both, tmp_path / "s2.png").data["axes"]  # a row per target rule
+    assert [p["title"] for p in panels] == ["goal 1° west, pair_min", "goal 1° west, mean"]
+    assert all(p["artists"] > 0 and "λe=10 (n=3)" in p["legend"] for p in panels)
     (steps,) = steps_figure(measures, tmp_path / "t.png").data["axes"]
     assert steps["artists"] > 0 and "n = 3 seeds" in steps["title"]
 

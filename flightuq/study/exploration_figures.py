@@ -1,9 +1,9 @@
 """The exploration study's figures as PNG (matplotlib, Agg), drawn from `flightuq.study.exploration`'s
 measures only:
 
-    success    evaluation success against env steps, one panel per goal distance: per lambda_e the median
-               over seeds at each nominal evaluation step with its min-max band, target rules as line styles, a cross where a run was stopped
-               as a runaway
+    success    evaluation success against env steps, one panel per goal distance (columns) and target rule
+               (rows): per lambda_e the median over seeds at each nominal evaluation step with the band
+               between their quartiles, a cross where a run was stopped as a runaway
     coverage   the states of the replay buffer per 0.05 deg cell, lambda_e = 0 beside the best lambda_e, at the
                same step, one row per goal distance
     steps      steps to 90 % success against the goal distance, per lambda_e, each seed a point; a seed that
@@ -24,9 +24,11 @@ import numpy as np
 from flightuq.study.exploration import SUCCESS_TARGET, RunMeasures
 from flightuq.study.figures import describe_axes, pyplot, save_figure
 
-RULE_STYLES = {"pair_min": "-", "mean": "--", "mean_minus_std": ":"}
 LAMBDA_COLOURS = {0.0: "black", 1.0: "tab:blue", 10.0: "tab:orange"}
 _MORE_COLOURS = ("tab:green", "tab:red", "tab:purple", "tab:brown")
+# The success figure's band: the quartiles over seeds. With eight seeds a min-max band is two outliers'
+# envelope, and six of them overlapping hid every line.
+BAND = (0.25, 0.75)
 
 
 @dataclass
@@ -58,11 +60,13 @@ def lambda_colour(lam: float, all_lambdas: Sequence[float]) -> str:
     return _MORE_COLOURS[others.index(lam) % len(_MORE_COLOURS)]
 
 
-def success_band(runs: Sequence[RunMeasures]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(steps, median, min, max) of evaluation success over runs at each nominal evaluation step (the
-    measures hold the step each evaluation was due at, the same for every seed, so the median at an x is
-    over the seeds, not one seed's value beside another's); a run counts at the steps it reached (a run
-    stopped early drops out of the later steps)."""
+def success_band(
+    runs: Sequence[RunMeasures], band: tuple[float, float] = BAND
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(steps, median, low, high) of evaluation success over runs at each nominal evaluation step, low and
+    high the `band` quantiles (the measures hold the step each evaluation was due at, the same for every
+    seed, so the median at an x is over the seeds, not one seed's value beside another's); a run counts at
+    the steps it reached (a run stopped early drops out of the later steps)."""
     steps = np.unique(np.concatenate([np.asarray(r.eval_steps, dtype=float) for r in runs] or [np.zeros(0)]))
     stack = np.full((len(runs), len(steps)), np.nan)
     for i, r in enumerate(runs):
@@ -72,7 +76,8 @@ def success_band(runs: Sequence[RunMeasures]) -> tuple[np.ndarray, np.ndarray, n
         return steps, steps, steps, steps
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # a step no run reached: NaN, not drawn
-        return steps, np.nanmedian(stack, 0), np.nanmin(stack, 0), np.nanmax(stack, 0)
+        low, high = np.nanquantile(stack, band, axis=0)
+        return steps, np.nanmedian(stack, 0), low, high
 
 
 def success_figure(measures: Sequence[RunMeasures], out: Path) -> Drawn:
@@ -80,38 +85,46 @@ def success_figure(measures: Sequence[RunMeasures], out: Path) -> Drawn:
     distances = sorted({m.distance_deg for m in measures})
     lambdas = sorted({m.lambda_e for m in measures})
     rules = sorted({m.rule for m in measures}, key=lambda r: (r != "pair_min", r))
-    panels = max(1, len(distances))
+    cols, rows = max(1, len(distances)), max(1, len(rules))
     fig, axes = plt.subplots(
-        1, panels, figsize=(max(7.0, 4.6 * panels), 4.0), sharey=True, squeeze=False, layout="constrained"
+        rows,
+        cols,
+        figsize=(max(7.0, 4.6 * cols), 0.6 + 3.4 * rows),
+        sharex=True,
+        sharey=True,
+        squeeze=False,
+        layout="constrained",
     )
     drawn: dict[str, Any] = {}
-    for ax, d in zip(axes[0], distances, strict=False):
-        for lam in lambdas:
-            for rule in rules:
+    for row, rule in zip(axes, rules, strict=False):
+        for ax, d in zip(row, distances, strict=False):
+            for lam in lambdas:
                 runs = [m for m in measures if m.distance_deg == d and m.lambda_e == lam and m.rule == rule]
                 if not runs:
                     continue
                 steps, median, low, high = success_band(runs)
                 colour = lambda_colour(lam, lambdas)
-                label = f"λe={lam:g} {rule} (n={len(runs)})"
-                ax.plot(steps, median, RULE_STYLES.get(rule, "-."), color=colour, label=label, lw=1.6)
+                ax.plot(steps, median, color=colour, label=f"λe={lam:g} (n={len(runs)})", lw=1.6)
                 if len(runs) > 1:
                     ax.fill_between(steps, low, high, color=colour, alpha=0.15, lw=0)
                 for r in runs:
                     if r.runaway and r.eval_steps:
                         ax.plot(r.eval_steps[-1], r.eval_success[-1], "x", color=colour, ms=8, mew=2)
                 drawn[f"{d:g}/{lam:g}/{rule}"] = (steps, median)
-        ax.axhline(SUCCESS_TARGET, color="grey", lw=0.8, ls=":")
-        ax.set_title(f"goal {d:g}° west (sparse reward)")
+            ax.axhline(SUCCESS_TARGET, color="grey", lw=0.8, ls=":")
+            ax.set_title(f"goal {d:g}° west, {rule}", fontsize=10)
+            ax.set_ylim(-0.03, 1.03)
+            ax.grid(alpha=0.3)
+            if ax.get_legend_handles_labels()[0]:  # the target line has no label
+                ax.legend(fontsize=7, loc="upper left")
+        row[0].set_ylabel("evaluation success")
+    for ax in axes[-1]:
         ax.set_xlabel("env steps")
-        ax.set_ylim(-0.03, 1.03)
-        ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel("evaluation success (median, min–max over seeds)")
-    axes[0][-1].legend(fontsize=7, loc="lower right")
     seeds = len({m.seed for m in measures})
     episodes = sorted({m.eval_episodes for m in measures if m.eval_episodes})
     fig.suptitle(
-        "Success against steps per λe: median and min–max over seeds at each evaluation step\n"
+        "Success against steps per λe (sparse reward): median over seeds at each evaluation step, band "
+        "between their quartiles\n"
         f"(n seeds per line in the legend, {seeds} seeds in all; "
         f"{'/'.join(map(str, episodes)) or '?'} episodes per evaluation; x: stopped as a runaway; "
         "dotted: the 90 % target)",

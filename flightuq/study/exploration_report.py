@@ -184,7 +184,8 @@ def _figures(figures: dict[str, Path], maps: Sequence[CoverageMap], out: Path) -
     return [
         "## Figures",
         "",
-        "Success against steps per λe (median over seeds at each nominal evaluation step, min–max band; n seeds "
+        "Success against steps per λe, a panel per goal and target rule (median over seeds at each nominal "
+        "evaluation step, band between their quartiles; n seeds "
         "in the legend; a cross where a run stopped as a runaway):",
         "",
         f"![success]({rel(figures['success'])})",
