@@ -194,9 +194,16 @@ def steps_figure(measures: Sequence[RunMeasures], out: Path) -> Drawn:
     rules = sorted({m.rule for m in measures}, key=lambda r: (r != "pair_min", r))
     lambdas = sorted({m.lambda_e for m in measures})
     distances = sorted({m.distance_deg for m in measures})
-    fig, axes = plt.subplots(1, max(1, len(rules)), figsize=(5.0 * max(1, len(rules)), 3.8), squeeze=False)
+    fig, axes = plt.subplots(
+        1,
+        max(1, len(rules)),
+        figsize=(5.0 * max(1, len(rules)), 4.0),
+        sharey=True,
+        squeeze=False,
+        layout="constrained",
+    )
     drawn: dict[str, Any] = {}
-    width = 0.6 / max(1, len(lambdas))
+    group = 0.8 / max(1, len(lambdas))  # each lambda_e's share of a distance's slot, its seeds spread inside
     for ax, rule in zip(axes[0], rules, strict=False):
         budget = max((m.budget for m in measures if m.rule == rule), default=1)
         for j, lam in enumerate(lambdas):
@@ -204,8 +211,9 @@ def steps_figure(measures: Sequence[RunMeasures], out: Path) -> Drawn:
             xs, ys, cx, cy = [], [], [], []
             for i, d in enumerate(distances):
                 runs = [m for m in measures if m.rule == rule and m.lambda_e == lam and m.distance_deg == d]
+                spread = 0.8 * group / max(1, len(runs))
                 for k, r in enumerate(sorted(runs, key=lambda m: m.seed)):
-                    x = i + (j - (len(lambdas) - 1) / 2) * width + (k - (len(runs) - 1) / 2) * width * 0.25
+                    x = i + (j - (len(lambdas) - 1) / 2) * group + (k - (len(runs) - 1) / 2) * spread
                     if r.to_target is None:
                         cx.append(x)
                         cy.append(r.budget)
@@ -213,16 +221,21 @@ def steps_figure(measures: Sequence[RunMeasures], out: Path) -> Drawn:
                         xs.append(x)
                         ys.append(r.to_target)
             ax.plot(xs, ys, "o", color=colour, label=f"λe={lam:g}")
-            ax.plot(cx, cy, "^", color=colour, mfc="none", ms=8)
+            ax.plot(cx, cy, "^", color=colour, mfc="none", ms=6)
             drawn[f"{rule}/{lam:g}"] = {"reached": (xs, ys), "censored": (cx, cy)}
         ax.axhline(budget, color="grey", lw=0.8, ls=":")
         ax.set_xticks(range(len(distances)), [f"{d:g}°" for d in distances])
+        ax.set_xlim(-0.5, len(distances) - 0.5)
         ax.set_xlabel("goal distance west of the start")
-        ax.set_ylabel("env steps to 90 % success")
         ax.set_ylim(0, budget * 1.08)
         n = len({m.seed for m in measures if m.rule == rule})
-        ax.set_title(f"target rule {rule}, n = {n} seeds (open ▲: not reached by the budget)", fontsize=9)
+        ax.set_title(f"target rule {rule}, n = {n} seeds", fontsize=10)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="upper left")
+        ax.legend(fontsize=8, loc="lower left")
+    axes[0][0].set_ylabel("env steps to 90 % success")
+    fig.suptitle(
+        "Steps to 90 % success (two evaluations in a row), each seed a point; open ▲: not reached by the budget",
+        fontsize=9,
+    )
     drawn["axes"] = describe_axes(fig)
     return Drawn(save_figure(fig, out), drawn)
