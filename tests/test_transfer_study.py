@@ -91,3 +91,33 @@ def test_two_seeds_are_inconclusive_whatever_the_difference(tool):
     rows = [_row(m, seed, "paper", w) for seed in (0, 1) for m, w in (("a", 0), ("b", 10))]
     (found,) = [c for c in tool.comparisons(_study(rows, [0, 1], [])) if c["treated"] == "b"]
     assert found["interval"]["estimate"] == pytest.approx(1.0) and found["says"] == "inconclusive"
+
+
+@pytest.mark.slow
+def test_c_stops_at_bs_wall_time_even_started_in_the_background_and_is_read_to_its_stop_point(tool, tmp_path):
+    import json
+    import signal
+
+    s = tool.Settings(out=tmp_path, seeds=[0])
+    args = ["--scenario", "paper", "--steps", "6000", "--checkpoint-every", "400", "--seed", "0"]
+    # As a shell starts a background job (`nohup ... &`): SIGINT ignored, and so in the trainer it starts.
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        run = tool.train(s, "c-paper-s0", args, stop_after_s=1.0)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    done = json.loads((run / "done.json").read_text())
+    found = tool.checkpoints(run)
+    assert done["stopped_at"] is not None and found[-1][0] < 6000  # stopped before its steps
+    assert tool.model_meta(found[-1][1])["elapsed_s"] >= 1.0
+    # Read as if it had stopped at an earlier checkpoint's wall time: the points end there, and the summary
+    # counts the steps past it as trained on, not evaluated.
+    (step, ckpt) = found[-2]
+    until = tool.model_meta(ckpt)["elapsed_s"]
+    assert tool.curve_points(run, 10**9, until)[-1] == ckpt
+    assert tool.curve_points(run, 10**9)[-1] == found[-1][1]
+    summary = tool.run_summary(run, until)
+    assert (
+        summary["steps"] == step and summary["trained_on_to"] == tool.model_meta(tool.final_file(run))["step"]
+    )
+    assert tool.run_summary(run)["trained_on_to"] is None

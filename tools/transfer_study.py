@@ -20,7 +20,8 @@ episode by episode on the same starts, at each method's final point; the hierarc
 over seeds x episodes (flightuq/study/statistics.py): above 0 "higher", below "lower", straddling it
 "inconclusive".
 
-(b) and (c) are evaluated at their first checkpoint past each `--eval-every` steps and their last. Wall time is
+(b) and (c) are evaluated at their first checkpoint past each `--eval-every` steps and their last ((c)'s last:
+its first checkpoint at or past (b)'s wall time, whatever it trained on to). Wall time is
 the trainer's own (`elapsed_s` of each checkpoint or final model: training only); (b)'s curve
 starts at (a)'s kinematic wall time. Runs train one after another (their wall times are the comparison).
 Resumable: finished runs and evaluations are skipped, an unfinished run starts again.
@@ -113,7 +114,9 @@ def checkpoints(run: Path) -> list[tuple[int, Path]]:
 
 def train(s: Settings, name: str, args: list[str], *, stop_after_s: float | None = None) -> Path:
     """`flightuq train ... --out DIR/runs/NAME`, skipped if finished. With `stop_after_s`, the run is
-    interrupted (SIGINT) once a checkpoint with training wall time >= stop_after_s is on disk."""
+    stopped (SIGTERM: it checkpoints and exits 143) once a checkpoint with training wall time >= stop_after_s
+    is on disk. Not SIGINT: a shell starts a background job with SIGINT ignored, the trainer keeps an
+    ignored signal ignored, and a study run under nohup trained (c) on to its full steps."""
     out = run_dir(s, name)
     done = out / "done.json"
     if done.is_file():
@@ -139,10 +142,10 @@ def train(s: Settings, name: str, args: list[str], *, stop_after_s: float | None
                     continue
                 if elapsed >= stop_after_s:
                     stopped_at = step
-                    proc.send_signal(signal.SIGINT)
+                    proc.send_signal(signal.SIGTERM)
                 break
         rc = proc.wait()
-    if rc != 0 and not (stopped_at is not None and rc == 130):
+    if rc != 0 and not (stopped_at is not None and rc == 128 + signal.SIGTERM):
         raise SystemExit(f"{name}: flightuq train exited {rc} (see {s.out / 'runs' / (name + '.log')})")
     done.write_text(
         json.dumps({"command": cmd[1:], "process_wall_s": time.perf_counter() - t0, "stopped_at": stopped_at})
@@ -216,6 +219,7 @@ def run_study(s: Settings) -> dict[str, Any]:
     k_steps = ["--steps", str(s.kinematic_steps)]
     jsb = ["--backend", "jsbsim", "--env-workers", str(s.env_workers)]
     runs: dict[str, Path] = {}
+    until: dict[str, float] = {}  # (c) runs: their stop point, (b)'s training wall time
     for seed in s.seeds:  # kinematic trainings first: (b) and (f) need (a)
         for key, scenario in (("a", "paper"), ("d", "paper-wind-random"), ("e", "paper-storm")):
             name = f"{key}-{scenario}-s{seed}"
@@ -245,7 +249,7 @@ def run_study(s: Settings) -> dict[str, Any]:
                     "--seed", str(seed),
                 ],
             )  # fmt: skip
-            wall_b = model_meta(final_file(runs[b]))["elapsed_s"]
+            wall_b = until[f"c-{scenario}-s{seed}"] = model_meta(final_file(runs[b]))["elapsed_s"]
             c = f"c-{scenario}-s{seed}"
             runs[c] = train(
                 s,
@@ -295,7 +299,7 @@ def run_study(s: Settings) -> dict[str, Any]:
                 last = s.episodes if ckpt == points[-1] else s.curve_episodes
                 add("b", scenario, seed, b, ckpt, offset_s=wall_a, episodes=last)
             c = runs[f"c-{scenario}-s{seed}"]
-            points = curve_points(c, s.eval_every)
+            points = curve_points(c, s.eval_every, until[c.name])
             for ckpt in points:
                 add(
                     "c",
@@ -309,7 +313,7 @@ def run_study(s: Settings) -> dict[str, Any]:
         a = runs[f"a-paper-s{seed}"]
         for scenario in SCENARIOS:
             add("a", scenario, seed, a, final_file(a))
-    train_info = {name: run_summary(run) for name, run in runs.items()}
+    train_info = {name: run_summary(run, until.get(name)) for name, run in runs.items()}
     return {"settings": settings_dict(s), "runs": train_info, "rows": rows}
 
 
@@ -391,10 +395,21 @@ def noise_floor(rows: list[dict[str, Any]], scenario: str) -> dict[str, Any] | N
     return {"seeds": len(rates), "spread": max(rates.values()) - min(rates.values())}
 
 
-def curve_points(run: Path, every: int) -> list[Path]:
+def stop_index(found: list[tuple[int, Path]], until_s: float | None) -> int:
+    """Index in `found` (checkpoints by step) of the first checkpoint with training wall time >= until_s:
+    where a run stopped at until_s ends, however far it trained on; the last without one (or no until_s)."""
+    if until_s is not None:
+        for i, (_, ckpt) in enumerate(found):
+            if model_meta(ckpt)["elapsed_s"] >= until_s:
+                return i
+    return len(found) - 1
+
+
+def curve_points(run: Path, every: int, until_s: float | None = None) -> list[Path]:
     """A run's checkpoints to evaluate: the first one at or past each multiple of `every` steps (a vector
-    env's steps come in num_envs), and its last one."""
+    env's steps come in num_envs), and its last one: with `until_s`, its stop point (`stop_index`)."""
     found = checkpoints(run)
+    found = found[: stop_index(found, until_s) + 1]
     chosen: list[Path] = []
     last_bucket = 0
     for step, ckpt in found:
@@ -406,8 +421,12 @@ def curve_points(run: Path, every: int) -> list[Path]:
     return chosen
 
 
-def run_summary(run: Path) -> dict[str, Any]:
-    meta = model_meta(final_file(run))
+def run_summary(run: Path, until_s: float | None = None) -> dict[str, Any]:
+    """What a run trained: to its final file, or with `until_s` to its stop point (`stop_index`);
+    `trained_on_to` the steps it went on to past that point (None if none)."""
+    last = model_meta(final_file(run))
+    found = checkpoints(run)
+    meta = model_meta(found[stop_index(found, until_s)][1]) if until_s is not None and found else last
     done = json.loads((run / "done.json").read_text())
     parent = run / "parent.json"
     return {
@@ -417,6 +436,7 @@ def run_summary(run: Path) -> dict[str, Any]:
         "decisions_per_s": meta["step"] / meta["elapsed_s"],
         "process_wall_s": done["process_wall_s"],
         "stopped_at": done["stopped_at"],
+        "trained_on_to": last["step"] if last["step"] > meta["step"] else None,
         "parent": json.loads(parent.read_text())["run"] if parent.is_file() else None,
     }
 
@@ -570,6 +590,8 @@ def report(study: dict[str, Any]) -> str:
     lines += ["", "Runs:", ""]
     for name, info in runs.items():
         stop = f", stopped at its checkpoint of step {info['stopped_at']}" if info["stopped_at"] else ""
+        if info.get("trained_on_to"):
+            stop += f"; trained on to step {info['trained_on_to']:,}, the rest not evaluated"
         lines.append(
             f"- `{name}`: {info['steps']:,} steps in {info['train_wall_s']:.0f} s ({info['decisions_per_s']:.0f} "
             f"decisions/s{stop}): `{info['command']}`"

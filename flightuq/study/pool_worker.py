@@ -21,13 +21,15 @@ def stop_when_orphaned(grace_s: float = ORPHAN_GRACE_S) -> None:
     pid, SIGKILL, a crash) would leave its workers training or flying on for minutes, unseen, beside the
     next run of the study. A daemon thread watches the parent pid; when it changes the worker gets a SIGINT,
     which a training run takes as Ctrl-C (it stops at a step boundary with a checkpoint, so the study
-    resumes it), and the worker exits `grace_s` later."""
+    resumes it), or SIGTERM where SIGINT is ignored (a study started in the background by a shell), which it
+    takes the same way; the worker exits `grace_s` later."""
     parent = os.getppid()
 
     def watch() -> None:
         while os.getppid() == parent:
             time.sleep(POLL_S)
-        os.kill(os.getpid(), signal.SIGINT)
+        ignored = signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+        os.kill(os.getpid(), signal.SIGTERM if ignored else signal.SIGINT)
         time.sleep(grace_s)
         os._exit(1)
 

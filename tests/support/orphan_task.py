@@ -1,15 +1,17 @@
-"""Tasks for a study pool's worker in tests/test_pool_worker.py (importable by a spawned worker)."""
+"""A task for a study pool's worker in tests/test_pool_worker.py (importable by a spawned worker)."""
 
 from __future__ import annotations
 
+import signal
 import time
 from pathlib import Path
 
+from flightuq.agent.train_signals import StopRequest
 
-def wait_for_a_stop(marker: str) -> None:
-    """Sleep until interrupted; say so in `marker` (a training run stops with a checkpoint there)."""
-    try:
-        time.sleep(600)
-    except KeyboardInterrupt:
-        Path(marker).write_text("interrupted")
-        raise
+
+def stop_as_training_does(marker: str) -> None:
+    """Wait for a stop request as a training run does (`StopRequest`); write the signal's name to `marker`."""
+    with StopRequest(say=lambda _line: None) as stop:
+        while not stop.requested:
+            time.sleep(0.05)
+        Path(marker).write_text(signal.Signals(stop.signum).name)
