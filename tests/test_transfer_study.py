@@ -110,14 +110,19 @@ def test_c_stops_at_bs_wall_time_even_started_in_the_background_and_is_read_to_i
     found = tool.checkpoints(run)
     assert done["stopped_at"] is not None and found[-1][0] < 6000  # stopped before its steps
     assert tool.model_meta(found[-1][1])["elapsed_s"] >= 1.0
-    # Read as if it had stopped at an earlier checkpoint's wall time: the points end there, and the summary
-    # counts the steps past it as trained on, not evaluated.
-    (step, ckpt) = found[-2]
+    # Its points end at the checkpoint that called the stop; the one it wrote as it stopped is a step later.
+    trigger = next(i for i, (step, _) in enumerate(found) if step == done["stopped_at"])
+    until = tool.model_meta(found[trigger][1])["elapsed_s"]
+    assert tool.curve_points(run, 10**9, until)[-1] == found[trigger][1] and trigger == len(found) - 2
+    assert tool.run_summary(run, until)["trained_on_to"] is None  # stopped there
+    # A (c) that ignored the stop and trained on to its end (a final model): read to its stop point all the
+    # same, and the summary says how far it went on.
+    (step, ckpt) = found[1]
     until = tool.model_meta(ckpt)["elapsed_s"]
-    assert tool.curve_points(run, 10**9, until)[-1] == ckpt
-    assert tool.curve_points(run, 10**9)[-1] == found[-1][1]
-    summary = tool.run_summary(run, until)
+    (run / "model.safetensors").write_bytes(found[-1][1].read_bytes())
     assert (
-        summary["steps"] == step and summary["trained_on_to"] == tool.model_meta(tool.final_file(run))["step"]
+        tool.curve_points(run, 10**9, until)[-1] == ckpt and tool.curve_points(run, 10**9)[-1] == found[-1][1]
     )
+    summary = tool.run_summary(run, until)
+    assert summary["steps"] == step and summary["trained_on_to"] == found[-1][0]
     assert tool.run_summary(run)["trained_on_to"] is None

@@ -423,7 +423,10 @@ def curve_points(run: Path, every: int, until_s: float | None = None) -> list[Pa
 
 def run_summary(run: Path, until_s: float | None = None) -> dict[str, Any]:
     """What a run trained: to its final file, or with `until_s` to its stop point (`stop_index`);
-    `trained_on_to` the steps it went on to past that point (None if none)."""
+    `trained_on_to` the steps of a run that went on to its end past that point (None for one stopped there:
+    its last checkpoint, written as it stopped, is a step past the stop point)."""
+    from flightuq.run_files import MODEL_FILE
+
     last = model_meta(final_file(run))
     found = checkpoints(run)
     meta = model_meta(found[stop_index(found, until_s)][1]) if until_s is not None and found else last
@@ -436,7 +439,9 @@ def run_summary(run: Path, until_s: float | None = None) -> dict[str, Any]:
         "decisions_per_s": meta["step"] / meta["elapsed_s"],
         "process_wall_s": done["process_wall_s"],
         "stopped_at": done["stopped_at"],
-        "trained_on_to": last["step"] if last["step"] > meta["step"] else None,
+        "trained_on_to": last["step"]
+        if (run / MODEL_FILE).is_file() and last["step"] > meta["step"]
+        else None,
         "parent": json.loads(parent.read_text())["run"] if parent.is_file() else None,
     }
 
