@@ -5,6 +5,7 @@ positions flown, the report from hand-made run folders, and the command's bad in
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -241,9 +242,11 @@ def test_report_from_run_folders_gives_verdicts_figures_and_numbers(tmp_path, mo
     assert verdicts["cells"][0]["per_seed"]["0"] == {"with": 2000, "without": None, "says": ex.FASTER}
     assert "s0: 2,000 vs not reached (faster)" in text and "**helped**" in text
     # The control's four seeds (three paired, one replicate) end at 50, 60, 70 and 80 %: areas 1/3 to 0.43.
+    # None of them reached 90 %: their steps cannot tell two seeds apart (None, not a spread of 0).
     assert verdicts["noise"] == [
-        {"distance_deg": 1.0, "rule": "pair_min", "seeds": 4, "log_steps": 0.0, "area": pytest.approx(0.1)}
+        {"distance_deg": 1.0, "rule": "pair_min", "seeds": 4, "log_steps": None, "area": pytest.approx(0.1)}
     ]
+    assert "| 1° | pair_min | 4 | none reached 90 % | 0.100 |" in text
     assert verdicts["cells"][0]["area_ci"]["n"] == 3 * 3 * 20  # seeds x evaluations x episodes
     for name in explore.FIGURES.values():
         assert (tmp_path / name).stat().st_size > 5_000 and f"]({name})" in text
@@ -386,3 +389,16 @@ def test_the_take_away_of_an_inconclusive_study_says_what_is_unsettled_not_that_
     assert "hurt or was mixed at 3°" in overall({2.0: ex.INCONCLUSIVE, 3.0: ex.HURT})
     mixed = overall({2.0: ex.HELPED, 3.0: ex.HURT})
     assert mixed.startswith("Overall the bonus helped at some goal distances (2°)") and "at 3°" in mixed
+
+
+def test_the_noise_floor_of_steps_counts_not_reached_at_the_budget_where_any_seed_reached_it():
+    def run(seed: int, to_target: int | None) -> ex.RunMeasures:
+        return ex.RunMeasures(
+            f"s{seed}", "sparse-2", 2.0, 1.0, 0.0, "mean", seed, 15_000, 15_000, 1000, to_target, None, 0.5,
+            False, None, (1000,), (0.5,), None, None, 0, success_area=0.1 * seed,
+        )  # fmt: skip
+
+    (floor,) = ex.noise_floors([run(0, 5000), run(1, None), run(2, 10_000)])
+    assert floor.log_steps == pytest.approx(math.log(15_000 / 5000)) and floor.area == pytest.approx(0.2)
+    (floor,) = ex.noise_floors([run(0, None), run(1, None)])
+    assert floor.log_steps is None and floor.seeds == 2

@@ -419,7 +419,8 @@ def measure_run(run: Any, observations: np.ndarray | None) -> RunMeasures:
 class NoiseFloor:
     """How far two runs of the control configuration (lambda_e = 0, one distance and rule) lie apart: the
     largest |log ratio| of their steps to the target and difference of their success areas over pairs of its
-    seeds (replicates included)."""
+    seeds (replicates included). As in the cells, "not reached" counts at the budget and a pair where
+    neither seed reached the target tells nothing: where no seed reached it, log_steps is None, not 0."""
 
     distance_deg: float
     rule: str
@@ -449,12 +450,13 @@ def noise_floors(measures: Sequence[RunMeasures]) -> tuple[NoiseFloor, ...]:
         budget = max(m.budget for m in runs)
         logs = [math.log(max(budget if m.to_target is None else m.to_target, 1)) for m in runs]
         areas = [m.success_area for m in runs if m.success_area is not None]
+        reached = any(m.to_target is not None for m in runs)
         out.append(
             NoiseFloor(
                 d,
                 rule,
                 len(runs),
-                max(logs) - min(logs) if len(logs) >= 2 else None,
+                max(logs) - min(logs) if len(logs) >= 2 and reached else None,
                 max(areas) - min(areas) if len(areas) >= 2 else None,
             )
         )

@@ -92,7 +92,9 @@ def render_report(
     ]
     for f in verdicts.noise:
         lines.append(
-            f"| {f.distance_deg:g}° | {f.rule} | {f.seeds} | {_g(f.log_steps, '.2f')} | {_g(f.area, '.3f')} |"
+            f"| {f.distance_deg:g}° | {f.rule} | {f.seeds} "
+            f"| {'none reached 90 %' if f.log_steps is None and f.seeds > 1 else _g(f.log_steps, '.2f')} "
+            f"| {_g(f.area, '.3f')} |"
         )
     lines += ["", *_measures_table(measures), ""]
     lines += _figures(figures, maps, out)
