@@ -536,7 +536,8 @@ def report(study: dict[str, Any]) -> str:
         "",
         f"Seeds {st['seeds']}; success over {n} JSBSim episodes (reset seeds {st['eval_seeds']}, the same for "
         "every model); wall time is training wall time (the trainer's `elapsed_s`), kinematic included for "
-        "(b). (b) and (c): the last checkpoint; the curve is in transfer.json and transfer.png.",
+        "(b). (b): its last checkpoint; (c): its first checkpoint at or past (b)'s wall time; the curves are in "
+        "transfer.json and transfer.png.",
         "",
         "| scenario | method | seed | success | detected | failure | steps (kinematic + JSBSim) | wall s "
         "| decisions/s (JSBSim part) |",
