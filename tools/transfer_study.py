@@ -370,8 +370,8 @@ def comparisons(study: dict[str, Any]) -> list[dict[str, Any]]:
             )
             side = ci_verdict(diff, 0.0)
             says = "higher" if side == ABOVE else "lower" if side == BELOW else "inconclusive"
-            if len(common) < 3:
-                says = "inconclusive"  # under three seeds a CI is no CI
+            if not diff.from_enough_seeds:
+                says = "inconclusive"
             out.append(
                 {
                     "scenario": scenario,

@@ -296,7 +296,7 @@ def _take_away(measures: Sequence[RunMeasures], verdicts: StudyVerdicts) -> list
             + ", ".join(sorted({f"{m.lambda_e:g}" for m in measures if m.runaway}))
             + "): a large λe can wreck the critics even when annealed."
         )
-    if seeds < 3:
+    if seeds < MIN_SEEDS:
         lines.append(f"With {seeds} seed(s) per cell these verdicts are a pipeline check, not a result.")
     return [*lines, ""]
 
