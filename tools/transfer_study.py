@@ -30,11 +30,11 @@ Resumable: finished runs and evaluations are skipped, an unfinished run starts a
 
 writes DIR/transfer.json, DIR/transfer.png and DIR/report.md.
 
-Wall time on a quiet 2-core machine (JSBSim trains at ~53 decisions/s, a JSBSim episode costs ~12 s of a core,
-the kinematic runs ~300 decisions/s), with the defaults: per seed, training (a), (d), (e) 3 x 40 k kinematic
-steps (~7 min), (f) 10 k (~1 min), (b) and (c) 2 x 2 x ~190 s JSBSim (~13 min); evaluations 10 final points x
-50 episodes and 4 curve points x 20 episodes, 580 episodes at ~6 s each on 2 workers (~58 min): ~80 min a
-seed, ~4 h for 3 seeds; each replicate seed of (a) adds ~2 min of training and 2 x 50 episodes (~12 min).
+Wall time, measured on the 2-core AMD EPYC with the defaults (runs beside another study on the other core): per
+seed, training (a), (d), (e) 3 x 40 k kinematic steps (~3.5 min each), (f) 10 k (~1 min), (b) and (c) on JSBSim
+at 35-45 decisions/s, 2 x 2 x 4-5 min (~19 min); evaluations 10 final points x 50 episodes and 5 curve points
+x 20 episodes, 600 JSBSim episodes at ~6.5 s each on 2 workers (~65 min): ~1 h 40 min a seed; each replicate
+seed of (a) adds ~3.5 min of training and 2 x 50 episodes (~11 min). 3 seeds and 2 replicates: ~5.5 h.
 """
 
 from __future__ import annotations
