@@ -126,3 +126,29 @@ def test_c_stops_at_bs_wall_time_even_started_in_the_background_and_is_read_to_i
     summary = tool.run_summary(run, until)
     assert summary["steps"] == step and summary["trained_on_to"] == found[-1][0]
     assert tool.run_summary(run)["trained_on_to"] is None
+
+
+def test_report_only_writes_the_study_folder_as_dir_in_the_runs_commands(tool, tmp_path):
+    import json
+    import subprocess
+
+    rows = [_row(m, seed, "paper", w) for seed in (0, 1, 2) for m, w in (("a", 5), ("b", 8))]
+    study = _study(rows, [0, 1, 2], [])
+    out = tmp_path / "study"
+    out.mkdir()
+    parent = out / "runs" / "a-paper-s0"
+    study["runs"]["b-paper-s0"] = study["runs"]["b-paper-s0"] | {
+        "command": f"flightuq train --init-from {parent} --steps 10 --out {out / 'runs' / 'b-paper-s0'}"
+    }
+    (out / "transfer.json").write_text(json.dumps(study))
+    via_link = tmp_path / "link"
+    via_link.symlink_to(out)  # the folder named another way: its commands still match it
+    done = subprocess.run(
+        [sys.executable, str(TOOL), "--out", str(via_link), "--report-only"], capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stderr
+    expect = "flightuq train --init-from DIR/runs/a-paper-s0 --steps 10 --out DIR/runs/b-paper-s0"
+    assert json.loads((out / "transfer.json").read_text())["runs"]["b-paper-s0"]["command"] == expect
+    report = (out / "report.md").read_text()
+    assert f"`{expect}`" in report and str(tmp_path) not in report
+    assert (out / "transfer.png").stat().st_size > 5_000

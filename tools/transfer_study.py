@@ -40,6 +40,7 @@ seed of (a) adds ~3.5 min of training and 2 x 50 episodes (~11 min). 3 seeds and
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import shutil
 import signal
@@ -51,6 +52,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from flightuq.fileio import atomic_write
 
 SCENARIOS = ("paper", "paper-storm")
 EVAL_SEED = 30_000
@@ -147,8 +150,11 @@ def train(s: Settings, name: str, args: list[str], *, stop_after_s: float | None
         rc = proc.wait()
     if rc != 0 and not (stopped_at is not None and rc == 128 + signal.SIGTERM):
         raise SystemExit(f"{name}: flightuq train exited {rc} (see {s.out / 'runs' / (name + '.log')})")
-    done.write_text(
-        json.dumps({"command": cmd[1:], "process_wall_s": time.perf_counter() - t0, "stopped_at": stopped_at})
+    atomic_write(
+        done,
+        json.dumps(
+            {"command": cmd[1:], "process_wall_s": time.perf_counter() - t0, "stopped_at": stopped_at}
+        ),
     )
     say(f"{name}: done in {time.perf_counter() - t0:.0f} s")
     return out
@@ -210,7 +216,7 @@ def evaluate(s: Settings, model: Path, scenario: str, episodes: int | None = Non
         "mean_decisions": summary["mean_decisions"],
         "eval_wall_s": time.perf_counter() - t0,
     }
-    cache.write_text(json.dumps(result, indent=1) + "\n")
+    atomic_write(cache, json.dumps(result, indent=1) + "\n")  # a half-written cache would stop a resume
     say(f"eval {result['model']} on {scenario}: {result['success_rate']:.0%} ({result['eval_wall_s']:.0f} s)")
     return result
 
@@ -446,6 +452,23 @@ def run_summary(run: Path, until_s: float | None = None) -> dict[str, Any]:
     }
 
 
+def shorten_commands(study: dict[str, Any], out: Path) -> bool:
+    """Write the study folder in the runs' commands as DIR (they hold this machine's absolute paths, and the
+    report is published); True if any changed."""
+    root = out.resolve()
+    changed = False
+    for info in study["runs"].values():
+        words = []
+        for word in info["command"].split(" "):
+            path = Path(word)
+            if path.is_absolute() and path.resolve().is_relative_to(root):
+                word = str(Path("DIR") / path.resolve().relative_to(root))
+            words.append(word)
+        changed |= " ".join(words) != info["command"]
+        info["command"] = " ".join(words)
+    return changed
+
+
 def settings_dict(s: Settings) -> dict[str, Any]:
     return {
         "seeds": s.seeds,
@@ -525,7 +548,9 @@ def figure(study: dict[str, Any], path: Path) -> None:
         + (f", (a) also at replicate seeds {replicates}" if replicates else ""),
         fontsize=10,
     )
-    fig.savefig(path, dpi=110)
+    png = io.BytesIO()
+    fig.savefig(png, format="png", dpi=110)
+    atomic_write(path, png.getvalue())
 
 
 def report(study: dict[str, Any]) -> str:
@@ -650,13 +675,17 @@ def main() -> None:
     path = s.out / "transfer.json"
     if args.report_only:
         study = json.loads(path.read_text())
+        changed = shorten_commands(study, s.out)  # one written before the commands were shortened
     else:
         t0 = time.perf_counter()
         study = run_study(s)
         study["study_wall_s"] = time.perf_counter() - t0
-        path.write_text(json.dumps(study, indent=1) + "\n")
+        shorten_commands(study, s.out)
+        changed = True
+    if changed:
+        atomic_write(path, json.dumps(study, indent=1) + "\n")
     figure(study, s.out / "transfer.png")
-    (s.out / "report.md").write_text(report(study))
+    atomic_write(s.out / "report.md", report(study))
     say(f"wrote {path}, {s.out / 'transfer.png'}, {s.out / 'report.md'}")
 
 
