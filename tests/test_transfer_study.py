@@ -83,6 +83,13 @@ def test_comparisons_pair_episodes_and_say_what_their_ci_shows(tool, tmp_path):
     text = tool.report(study)
     (line,) = [x for x in text.splitlines() if x.startswith("| paper-storm | (b) − (a): JSBSim fine-tuning")]
     assert "| +70 [" in line and "| 3 × 10 | higher | 30 points (5 seeds) |" in line
+    # Each method's success over its own seeds: (a) over the study's and the replicates'.
+    summaries = {(x["scenario"], x["method"]): x for x in tool.success_summaries(study)}
+    a = summaries[("paper-storm", "a")]
+    assert a["seeds"] == [0, 1, 2, 3, 4] and a["rates"] == pytest.approx([0.2, 0.2, 0.2, 0.5, 0.3])
+    assert a["is_ci"] and a["interval"]["estimate"] == pytest.approx(0.28) and a["interval"]["n"] == 50
+    assert a["interval"]["low"] < 0.28 < a["interval"]["high"]
+    assert "| paper-storm | (a) kinematic, flown on JSBSim | 5 × 10 | 28 % [" in text
     tool.figure(study, tmp_path / "transfer.png")
     assert (tmp_path / "transfer.png").stat().st_size > 5_000
 
@@ -91,6 +98,11 @@ def test_two_seeds_are_inconclusive_whatever_the_difference(tool):
     rows = [_row(m, seed, "paper", w) for seed in (0, 1) for m, w in (("a", 0), ("b", 10))]
     (found,) = [c for c in tool.comparisons(_study(rows, [0, 1], [])) if c["treated"] == "b"]
     assert found["interval"]["estimate"] == pytest.approx(1.0) and found["says"] == "inconclusive"
+    (b,) = [x for x in tool.success_summaries(_study(rows, [0, 1], [])) if x["method"] == "b"]
+    assert not b["is_ci"]  # two seeds: no interval, and the report prints none
+    assert "| paper | (b) (a) fine-tuned on JSBSim | 2 × 10 | 100 % | 0: 100, 1: 100 |" in tool.report(
+        _study(rows, [0, 1], [])
+    )
 
 
 @pytest.mark.slow

@@ -392,6 +392,36 @@ def comparisons(study: dict[str, Any]) -> list[dict[str, Any]]:
     return out
 
 
+def success_summaries(study: dict[str, Any]) -> list[dict[str, Any]]:
+    """Per scenario and method, JSBSim success at its final point over every seed it has ((a): the study's and
+    the replicates'): each seed's rate, and the mean over seeds with the hierarchical bootstrap's 95 % CI
+    over seeds x episodes (an interval only from MIN_SEEDS seeds)."""
+    from flightuq.study.statistics import hierarchical_bootstrap
+
+    out = []
+    for scenario in SCENARIOS:
+        finals = final_rows(study["rows"], scenario, sorted({r["seed"] for r in study["rows"]}))
+        for method in METHODS:
+            per_seed = finals.get(method, {})
+            if not per_seed:
+                continue
+            seeds = sorted(per_seed)
+            interval = hierarchical_bootstrap(
+                [successes(per_seed[s], len(per_seed[s]["outcomes"])) for s in seeds]
+            )
+            out.append(
+                {
+                    "scenario": scenario,
+                    "method": method,
+                    "seeds": seeds,
+                    "rates": [per_seed[s]["success_rate"] for s in seeds],
+                    "interval": interval.to_dict(),
+                    "is_ci": interval.from_enough_seeds,
+                }
+            )
+    return out
+
+
 def noise_floor(rows: list[dict[str, Any]], scenario: str) -> dict[str, Any] | None:
     """How far apart (a)'s seeds (study seeds and replicates: one configuration) land on `scenario`."""
     finals = final_rows(rows, scenario, sorted({r["seed"] for r in rows}))
@@ -500,16 +530,19 @@ def curves(rows: list[dict[str, Any]], method: str, scenario: str) -> dict[int, 
 
 
 def figure(study: dict[str, Any], path: Path) -> None:
+    """Top: each method's JSBSim success against training wall time ((b), (c): a line per seed, the band
+    between seeds at their shared checkpoints). Bottom: success at each final point, a dot per seed, and the
+    mean over seeds with its 95 % CI (from MIN_SEEDS seeds)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     rows = study["rows"]
     n = study["settings"]["episodes"]
     curve_n = study["settings"].get("curve_episodes", n)
-    fig = Figure(figsize=(11, 4.6), layout="constrained")
+    fig = Figure(figsize=(11, 8.4), layout="constrained")
     FigureCanvasAgg(fig)
-    axes = fig.subplots(1, len(SCENARIOS), sharey=True)
-    for ax, scenario in zip(axes, SCENARIOS, strict=True):
+    axes = fig.subplots(2, len(SCENARIOS), sharey=True)
+    for ax, scenario in zip(axes[0], SCENARIOS, strict=True):
         for method, label in METHODS.items():
             per_seed = curves(rows, method, scenario)
             if not per_seed:
@@ -528,24 +561,48 @@ def figure(study: dict[str, Any], path: Path) -> None:
             else:
                 pts = np.array([p for points in per_seed.values() for p in points])
                 ax.scatter(pts[:, 0] / 60, 100 * pts[:, 1], color=colour, marker="s", s=45, zorder=3,
-                           label=label, edgecolor="k", lw=0.5)  # fmt: skip
-        shown = f"{n} episodes per final point" + (
-            f", {curve_n} at the curves' others" if curve_n != n else ""
-        )
-        ax.set_title(f"{scenario} (flown on JSBSim, {shown})", fontsize=9)
+                           label=label, edgecolor="k", lw=0.5, alpha=0.8)  # fmt: skip
+        ax.set_title(f"{scenario}: success against training wall time", fontsize=9)
         ax.set_xlabel("training wall time [min] (kinematic + JSBSim)")
         ax.set_ylim(-5, 105)
         ax.grid(alpha=0.3)
-    axes[0].set_ylabel("success rate on JSBSim [%]")
-    handles, labels = axes[-1].get_legend_handles_labels()  # the storm panel has every method
+        ax.set_ylabel("success rate on JSBSim [%]")
+    summaries = success_summaries(study)
+    for ax, scenario in zip(axes[1], SCENARIOS, strict=True):
+        shown = [x for x in summaries if x["scenario"] == scenario]
+        for i, x in enumerate(shown):
+            rates = 100 * np.array(x["rates"])
+            jitter = np.linspace(-0.18, 0.18, len(rates)) if len(rates) > 1 else np.zeros(1)
+            ax.scatter(i + jitter, rates, color=COLOURS[x["method"]], s=28, edgecolor="k", lw=0.4, zorder=3)
+            ci = x["interval"]
+            if x["is_ci"]:
+                ax.errorbar(i + 0.32, 100 * ci["estimate"], fmt="D", color="k", ms=5, capsize=4,
+                            yerr=[[100 * (ci["estimate"] - ci["low"])], [100 * (ci["high"] - ci["estimate"])]])  # fmt: skip
+            else:
+                ax.plot(i + 0.32, 100 * ci["estimate"], "D", color="0.5", ms=5)
+        ax.set_xticks(
+            range(len(shown)),
+            [f"({x['method']})\n{len(x['seeds'])} × {n}" for x in shown],
+            fontsize=8,
+        )
+        ax.set_xlim(-0.6, len(shown) - 0.3)
+        ax.set_title(f"{scenario}: final points (dots: seeds; ◆: mean, 95 % CI)", fontsize=9)
+        ax.set_xlabel("method, n = seeds × episodes")
+        ax.set_ylim(-5, 105)
+        ax.grid(alpha=0.3, axis="y")
+        ax.set_ylabel("success rate on JSBSim [%]")
+    handles, labels = axes[0][-1].get_legend_handles_labels()  # the storm panel has every method
     fig.legend(
         handles, labels, loc="outside lower center", ncols=min(3, len(labels)), fontsize=8, frameon=False
     )
     seeds = study["settings"]["seeds"]
     replicates = study["settings"].get("replicates", [])
     fig.suptitle(
-        f"Transfer kinematic → JSBSim (c172p); n = {len(seeds)} seed{'s' if len(seeds) > 1 else ''} {seeds}"
-        + (f", (a) also at replicate seeds {replicates}" if replicates else ""),
+        f"Transfer kinematic → JSBSim (c172p), flown on JSBSim; n = {len(seeds)} "
+        f"seed{'s' if len(seeds) > 1 else ''} {seeds}"
+        + (f" ((a) also at {replicates})" if replicates else "")
+        + f"; {n} episodes per final point"
+        + (f", {curve_n} at the curves' others" if curve_n != n else ""),
         fontsize=10,
     )
     png = io.BytesIO()
@@ -565,7 +622,7 @@ def report(study: dict[str, Any]) -> str:
         "transfer.json and transfer.png.",
         "",
         "| scenario | method | seed | success | detected | failure | steps (kinematic + JSBSim) | wall s "
-        "| decisions/s (JSBSim part) |",
+        "| decisions/s (fine-tune's) |",
         "|---|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for scenario in SCENARIOS:
@@ -584,6 +641,22 @@ def report(study: dict[str, Any]) -> str:
                     f"| {scenario} | {label} | {seed} | {r['success_rate']:.0%} | {r['detection_rate']:.0%} "
                     f"| {r['failure_rate']:.0%} | {steps} | {r['wall_s']:.0f} | {rate} |"
                 )
+    lines += [
+        "",
+        "Success at each method's final point over its seeds ((a): the study's and the replicates'): the mean "
+        "over seeds with the hierarchical bootstrap's 95 % CI over seeds x episodes (none under three seeds).",
+        "",
+        "| scenario | method | n (seeds × episodes) | success, mean [95 % CI] | per seed |",
+        "|---|---|---:|---:|---|",
+    ]
+    for x in success_summaries(study):
+        i = x["interval"]
+        ci = f" [{100 * i['low']:.0f}, {100 * i['high']:.0f}]" if x["is_ci"] else ""
+        per_seed = ", ".join(f"{s}: {100 * r:.0f}" for s, r in zip(x["seeds"], x["rates"], strict=True))
+        lines.append(
+            f"| {x['scenario']} | {METHODS[x['method']]} | {i['agents']} × {i['n'] // max(1, i['agents'])} "
+            f"| {100 * i['estimate']:.0f} %{ci} | {per_seed} |"
+        )
     lines += [
         "",
         "Comparisons at each method's final point: the paired difference of JSBSim success (episode by episode, "
@@ -620,9 +693,12 @@ def report(study: dict[str, Any]) -> str:
             )
     lines += ["", "Runs:", ""]
     for name, info in runs.items():
-        stop = f", stopped at its checkpoint of step {info['stopped_at']}" if info["stopped_at"] else ""
+        stop = f", stopped at its checkpoint of step {info['stopped_at']:,}" if info["stopped_at"] else ""
         if info.get("trained_on_to"):
-            stop += f"; trained on to step {info['trained_on_to']:,}, the rest not evaluated"
+            stop = (
+                f", read to its stop point (the checkpoint of step {info['stopped_at']:,}): it ignored the stop "
+                f"and trained on to step {info['trained_on_to']:,}, not evaluated"
+            )
         lines.append(
             f"- `{name}`: {info['steps']:,} steps in {info['train_wall_s']:.0f} s ({info['decisions_per_s']:.0f} "
             f"decisions/s{stop}): `{info['command']}`"
