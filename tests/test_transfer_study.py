@@ -90,6 +90,8 @@ def test_comparisons_pair_episodes_and_say_what_their_ci_shows(tool, tmp_path):
     assert a["is_ci"] and a["interval"]["estimate"] == pytest.approx(0.28) and a["interval"]["n"] == 50
     assert a["interval"]["low"] < 0.28 < a["interval"]["high"]
     assert "| paper-storm | (a) kinematic, flown on JSBSim | 5 × 10 | 28 % [" in text
+    # Every outcome has its column: (b)'s seed 0 succeeded 9, was detected once, never timed out or failed.
+    assert "| paper-storm | (b) (a) fine-tuned on JSBSim | 0 | 90% | 10% | 0% | 0% |" in text
     tool.figure(study, tmp_path / "transfer.png")
     assert (tmp_path / "transfer.png").stat().st_size > 5_000
 
@@ -140,7 +142,7 @@ def test_c_stops_at_bs_wall_time_even_started_in_the_background_and_is_read_to_i
     assert tool.run_summary(run)["trained_on_to"] is None
 
 
-def test_report_only_writes_the_study_folder_as_dir_in_the_runs_commands(tool, tmp_path):
+def test_report_only_writes_the_study_folder_as_dir_in_the_runs_commands_and_parents(tool, tmp_path):
     import json
     import subprocess
 
@@ -150,7 +152,8 @@ def test_report_only_writes_the_study_folder_as_dir_in_the_runs_commands(tool, t
     out.mkdir()
     parent = out / "runs" / "a-paper-s0"
     study["runs"]["b-paper-s0"] = study["runs"]["b-paper-s0"] | {
-        "command": f"flightuq train --init-from {parent} --steps 10 --out {out / 'runs' / 'b-paper-s0'}"
+        "command": f"flightuq train --init-from {parent} --steps 10 --out {out / 'runs' / 'b-paper-s0'}",
+        "parent": str(parent),
     }
     (out / "transfer.json").write_text(json.dumps(study))
     via_link = tmp_path / "link"
@@ -160,7 +163,16 @@ def test_report_only_writes_the_study_folder_as_dir_in_the_runs_commands(tool, t
     )
     assert done.returncode == 0, done.stderr
     expect = "flightuq train --init-from DIR/runs/a-paper-s0 --steps 10 --out DIR/runs/b-paper-s0"
-    assert json.loads((out / "transfer.json").read_text())["runs"]["b-paper-s0"]["command"] == expect
+    run = json.loads((out / "transfer.json").read_text())["runs"]["b-paper-s0"]
+    assert run["command"] == expect and run["parent"] == "DIR/runs/a-paper-s0"
     report = (out / "report.md").read_text()
     assert f"`{expect}`" in report and str(tmp_path) not in report
     assert (out / "transfer.png").stat().st_size > 5_000
+
+
+def test_the_report_counts_episodes_that_timed_out(tool):
+    row = _row("b", 0, "paper-storm", 1, episodes=4)
+    row |= {"outcomes": ["success", "truncated", "truncated", "failure"], "detection_rate": 0.0}
+    row |= {"failure_rate": 0.25}
+    text = tool.report(_study([row], [0], []))
+    assert "| paper-storm | (b) (a) fine-tuned on JSBSim | 0 | 25% | 0% | 50% | 25% |" in text

@@ -482,20 +482,24 @@ def run_summary(run: Path, until_s: float | None = None) -> dict[str, Any]:
     }
 
 
-def shorten_commands(study: dict[str, Any], out: Path) -> bool:
-    """Write the study folder in the runs' commands as DIR (they hold this machine's absolute paths, and the
-    report is published); True if any changed."""
+def shorten_paths(study: dict[str, Any], out: Path) -> bool:
+    """Write the study folder as DIR in the runs' commands and parents (they hold this machine's absolute
+    paths, and the report is published); True if any changed."""
     root = out.resolve()
+
+    def short(word: str) -> str:
+        path = Path(word)
+        if path.is_absolute() and path.resolve().is_relative_to(root):
+            return str(Path("DIR") / path.resolve().relative_to(root))
+        return word
+
     changed = False
     for info in study["runs"].values():
-        words = []
-        for word in info["command"].split(" "):
-            path = Path(word)
-            if path.is_absolute() and path.resolve().is_relative_to(root):
-                word = str(Path("DIR") / path.resolve().relative_to(root))
-            words.append(word)
-        changed |= " ".join(words) != info["command"]
-        info["command"] = " ".join(words)
+        was = (info["command"], info.get("parent"))
+        info["command"] = " ".join(short(word) for word in info["command"].split(" "))
+        if info.get("parent"):
+            info["parent"] = short(info["parent"])
+        changed |= (info["command"], info.get("parent")) != was
     return changed
 
 
@@ -562,7 +566,10 @@ def figure(study: dict[str, Any], path: Path) -> None:
                 pts = np.array([p for points in per_seed.values() for p in points])
                 ax.scatter(pts[:, 0] / 60, 100 * pts[:, 1], color=colour, marker="s", s=45, zorder=3,
                            label=label, edgecolor="k", lw=0.5, alpha=0.8)  # fmt: skip
-        ax.set_title(f"{scenario}: success against training wall time", fontsize=9)
+        ax.set_title(
+            f"{scenario}: success against training wall time\n(b), (c): a line per seed, shaded: their range",
+            fontsize=9,
+        )
         ax.set_xlabel("training wall time [min] (kinematic + JSBSim)")
         ax.set_ylim(-5, 105)
         ax.grid(alpha=0.3)
@@ -621,9 +628,9 @@ def report(study: dict[str, Any]) -> str:
         "(b). (b): its last checkpoint; (c): its first checkpoint at or past (b)'s wall time; the curves are in "
         "transfer.json and transfer.png.",
         "",
-        "| scenario | method | seed | success | detected | failure | steps (kinematic + JSBSim) | wall s "
-        "| decisions/s (fine-tune's) |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|",
+        "| scenario | method | seed | success | detected | timed out | failure | steps (kinematic + JSBSim) "
+        "| wall s | decisions/s (fine-tune's) |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for scenario in SCENARIOS:
         for method, label in METHODS.items():
@@ -639,7 +646,8 @@ def report(study: dict[str, Any]) -> str:
                     rate = f"{parent['decisions_per_s']:.0f} ({info['decisions_per_s']:.0f})"
                 lines.append(
                     f"| {scenario} | {label} | {seed} | {r['success_rate']:.0%} | {r['detection_rate']:.0%} "
-                    f"| {r['failure_rate']:.0%} | {steps} | {r['wall_s']:.0f} | {rate} |"
+                    f"| {r['outcomes'].count('truncated') / len(r['outcomes']):.0%} | {r['failure_rate']:.0%} "
+                    f"| {steps} | {r['wall_s']:.0f} | {rate} |"
                 )
     lines += [
         "",
@@ -751,12 +759,12 @@ def main() -> None:
     path = s.out / "transfer.json"
     if args.report_only:
         study = json.loads(path.read_text())
-        changed = shorten_commands(study, s.out)  # one written before the commands were shortened
+        changed = shorten_paths(study, s.out)  # one written before paths were shortened
     else:
         t0 = time.perf_counter()
         study = run_study(s)
         study["study_wall_s"] = time.perf_counter() - t0
-        shorten_commands(study, s.out)
+        shorten_paths(study, s.out)
         changed = True
     if changed:
         atomic_write(path, json.dumps(study, indent=1) + "\n")
