@@ -30,11 +30,10 @@ Resumable: finished runs and evaluations are skipped, an unfinished run starts a
 
 writes DIR/transfer.json, DIR/transfer.png and DIR/report.md.
 
-Wall time, measured on the 2-core AMD EPYC with the defaults (runs beside another study on the other core): per
-seed, training (a), (d), (e) 3 x 40 k kinematic steps (~3.5 min each), (f) 10 k (~1 min), (b) and (c) on JSBSim
-at 35-45 decisions/s, 2 x 2 x 4-5 min (~19 min); evaluations 10 final points x 50 episodes and 5 curve points
-x 20 episodes, 600 JSBSim episodes at ~6.5 s each on 2 workers (~65 min): ~1 h 40 min a seed; each replicate
-seed of (a) adds ~3.5 min of training and 2 x 50 episodes (~11 min). 3 seeds and 2 replicates: ~5.5 h.
+Wall time, measured on the 2-core AMD EPYC with the defaults (partly beside another study): training 26 runs
+one at a time, ~1.5 h ((a), (d), (e) ~3.5 min each, (f) ~1 min, (b) and (c) on JSBSim at 37-46 decisions/s
+~4-5 min each); evaluation 2 000 JSBSim episodes at ~5.2 s each on 2 workers, ~2.9 h: ~4.5 h in all
+(docs/transfer.md). `--seeds 1 --replicates 0` takes ~1.5 h.
 """
 
 from __future__ import annotations
