@@ -703,8 +703,8 @@ def report(study: dict[str, Any]) -> str:
         stop = f", stopped at its checkpoint of step {info['stopped_at']:,}" if info["stopped_at"] else ""
         if info.get("trained_on_to"):
             stop = (
-                f", read to its stop point (the checkpoint of step {info['stopped_at']:,}): it ignored the stop "
-                f"and trained on to step {info['trained_on_to']:,}, not evaluated"
+                f", read to its stop point (step {info['steps']:,}): it ignored the stop and trained on to step "
+                f"{info['trained_on_to']:,}, not evaluated"
             )
         lines.append(
             f"- `{name}`: {info['steps']:,} steps in {info['train_wall_s']:.0f} s ({info['decisions_per_s']:.0f} "
