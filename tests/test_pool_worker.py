@@ -25,6 +25,8 @@ from support.orphan_task import stop_as_training_does
 if __name__ == "__main__":
     if sys.argv[2] == "background":  # as a shell starts a background job: workers inherit it
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+    else:  # as a shell starts a foreground job, whatever this test run was started as (under nohup: ignored)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     pool = ProcessPoolExecutor(1, mp_context=get_context("spawn"), initializer=stop_when_orphaned, initargs=(2.0,))
     print(pool.submit(os.getpid).result(), flush=True)
     pool.submit(stop_as_training_does, sys.argv[1])
