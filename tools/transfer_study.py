@@ -33,7 +33,7 @@ writes DIR/transfer.json, DIR/transfer.png and DIR/report.md.
 Wall time, measured on the 2-core AMD EPYC with the defaults (partly beside another study): training 26 runs
 one at a time, ~1.5 h ((a), (d), (e) ~3.5 min each, (f) ~1 min, (b) and (c) on JSBSim at 37-46 decisions/s
 ~4-5 min each); evaluation 2 000 JSBSim episodes at ~5.2 s each on 2 workers, ~2.9 h: ~4.5 h in all
-(docs/transfer.md). `--seeds 1 --replicates 0` takes ~1.5 h.
+(docs/transfer.md). `--seeds 1 --replicates 0`: ~1.5 h by these times.
 """
 
 from __future__ import annotations
